@@ -1,0 +1,172 @@
+//! Basis families: the functions `phi_1..phi_N` that continuous atoms are built from.
+//!
+//! First step of the data flow after patch extraction: a patch's 2-D sample locations
+//! `G` (already divided by the patch radius, so inside the unit disk) are turned into the
+//! `l x N` matrix `Phi(G)` of basis values, from which the dictionary forms
+//! `D(G) = Phi(G) A`. Every family evaluates exactly at arbitrary points anywhere in the
+//! disk's bounding square `[-1, 1]^2` (and, as the same closed formula, beyond it).
+
+mod cosine;
+mod legendre;
+mod quadrature;
+mod tensor;
+mod zernike;
+
+pub use cosine::CosineBasis;
+pub use legendre::LegendreBasis;
+pub use quadrature::DiskQuadrature;
+pub use zernike::ZernikeBasis;
+
+use crate::error::{check_finite, Error, Result};
+use crate::Real;
+use nalgebra::{DMatrix, Point2};
+
+/// A finite family of functions `phi_1..phi_N` on the patch domain (the unit disk).
+///
+/// Implementors provide [`n_functions`](Basis::n_functions) and the strided point
+/// evaluation [`eval_strided`](Basis::eval_strided); batch sampling, the Gram matrix and
+/// checked evaluation come for free.
+///
+/// # Example
+/// A two-function family `{1, u}`:
+/// ```
+/// use cloud_dictionary::Basis;
+/// use nalgebra::Point2;
+///
+/// struct Affine;
+/// impl Basis<f64> for Affine {
+///     fn n_functions(&self) -> usize { 2 }
+///     fn eval_strided(&self, u: Point2<f64>, out: &mut [f64], stride: usize) {
+///         out[0] = 1.0;
+///         out[stride] = u.x;
+///     }
+///     fn quadrature_degree(&self) -> usize { 2 }
+/// }
+///
+/// let phi = Affine.sample(&[Point2::new(0.5, 0.0), Point2::new(-1.0, 1.0)])?;
+/// assert_eq!(phi[(1, 1)], -1.0);
+/// // The Gram matrix on the unit disk: diag(pi, pi / 4).
+/// let w = Affine.gram();
+/// assert!((w[(0, 0)] - std::f64::consts::PI).abs() < 1e-12);
+/// assert!((w[(1, 1)] - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+pub trait Basis<T: Real>: Send + Sync {
+    /// Number of functions, `N`.
+    fn n_functions(&self) -> usize;
+
+    /// Writes `phi_j(u)` into `out[j * stride]` for every `j` in `0..N`.
+    ///
+    /// This is the low-level hook behind every evaluation; it allocates nothing.
+    ///
+    /// # Panics
+    /// May panic if `out.len() < (N - 1) * stride + 1`; the checked methods
+    /// ([`eval_into`](Basis::eval_into), [`sample_into`](Basis::sample_into)) never call
+    /// it with a shorter slice.
+    fn eval_strided(&self, u: Point2<T>, out: &mut [T], stride: usize);
+
+    /// Total polynomial degree of a product `phi_i phi_j` (or, for non-polynomial
+    /// families, the degree of a polynomial that approximates it to machine precision on
+    /// the disk). [`gram`](Basis::gram) picks its quadrature from it. Default 64.
+    fn quadrature_degree(&self) -> usize {
+        64
+    }
+
+    /// Writes `phi_j(u)` for every `j` into `out`.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `out.len() != n_functions()`.
+    fn eval_into(&self, u: Point2<T>, out: &mut [T]) -> Result<()> {
+        let n = self.n_functions();
+        if out.len() != n {
+            return Err(Error::DimensionMismatch {
+                what: "basis values",
+                expected: n,
+                found: out.len(),
+            });
+        }
+        if n > 0 {
+            self.eval_strided(u, out, 1);
+        }
+        Ok(())
+    }
+
+    /// Writes `Phi(G)` column-major (`l` rows, `N` columns) into `out`, allocating nothing.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `out.len() != grid.len() * n_functions()`;
+    /// [`Error::NonFinite`] if a grid coordinate is NaN or infinite.
+    fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
+        let l = grid.len();
+        let n = self.n_functions();
+        if out.len() != l * n {
+            return Err(Error::DimensionMismatch {
+                what: "sampled basis buffer",
+                expected: l * n,
+                found: out.len(),
+            });
+        }
+        check_grid(grid)?;
+        if n == 0 {
+            return Ok(());
+        }
+        for (i, u) in grid.iter().enumerate() {
+            self.eval_strided(*u, &mut out[i..], l);
+        }
+        Ok(())
+    }
+
+    /// `Phi(G)`: one row per sample in `grid`, one column per function.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] if a grid coordinate is NaN or infinite.
+    fn sample(&self, grid: &[Point2<T>]) -> Result<DMatrix<T>> {
+        let mut phi = DMatrix::zeros(grid.len(), self.n_functions());
+        self.sample_into(grid, phi.as_mut_slice())?;
+        Ok(phi)
+    }
+
+    /// The Gram matrix on the unit disk, `W_ij = ∫_disk phi_i phi_j`.
+    ///
+    /// Computed by a polar product quadrature ([`DiskQuadrature`]) exact for polynomials
+    /// of degree [`quadrature_degree`](Basis::quadrature_degree).
+    fn gram(&self) -> DMatrix<T> {
+        DiskQuadrature::exact_for_degree(self.quadrature_degree()).gram(self)
+    }
+}
+
+/// Checks that every grid coordinate is finite.
+pub(crate) fn check_grid<T: Real>(grid: &[Point2<T>]) -> Result<()> {
+    check_finite("grid", grid.iter().flat_map(|p| p.coords.iter()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checked_methods_reject_wrong_sizes_and_non_finite_points() {
+        let b = CosineBasis::new(3).unwrap();
+        let mut out = vec![0.0; 8];
+        assert!(matches!(
+            b.eval_into(Point2::new(0.0, 0.0), &mut out),
+            Err(Error::DimensionMismatch { expected: 9, found: 8, .. })
+        ));
+        let grid = [Point2::new(0.0, 0.0), Point2::new(f64::NAN, 0.0)];
+        assert!(matches!(
+            b.sample(&grid),
+            Err(Error::NonFinite { what: "grid", index: 2 })
+        ));
+        assert!(matches!(
+            b.sample_into(&grid, &mut out),
+            Err(Error::DimensionMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn empty_grid_gives_empty_matrix() {
+        let b = LegendreBasis::new(2).unwrap();
+        let phi = Basis::<f64>::sample(&b, &[]).unwrap();
+        assert_eq!(phi.shape(), (0, 4));
+    }
+}

@@ -1,0 +1,69 @@
+//! The crate's single error type: every public fallible function returns [`Result`].
+
+/// Everything that can go wrong in this crate.
+///
+/// Floating-point payloads are stored as `f64` whatever the scalar type.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A parameter is outside its documented range.
+    #[error("invalid parameter `{name}`: {reason}")]
+    InvalidParameter {
+        /// The parameter's name, as spelled in the API.
+        name: &'static str,
+        /// What the documented range is.
+        reason: &'static str,
+    },
+    /// Two inputs that must agree in size do not.
+    #[error("dimension mismatch in {what}: expected {expected}, found {found}")]
+    DimensionMismatch {
+        /// Which quantity disagrees.
+        what: &'static str,
+        /// The size that was required.
+        expected: usize,
+        /// The size that was given.
+        found: usize,
+    },
+    /// An input holds a NaN or an infinity.
+    #[error("{what} holds a non-finite value at index {index}")]
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// Index of the first offending value (flat, column-major for matrices).
+        index: usize,
+    },
+    /// An input that must not be empty is empty.
+    #[error("{what} is empty")]
+    Empty {
+        /// Which input.
+        what: &'static str,
+    },
+    /// An atom has zero (or numerically zero) continuous norm, so it cannot be normalised.
+    #[error("atom {atom} has zero norm ({norm:e})")]
+    DegenerateAtom {
+        /// Index of the atom.
+        atom: usize,
+        /// Its norm.
+        norm: f64,
+    },
+    /// A dense factorization or eigen-solver failed.
+    #[error("linear algebra failure in {what}")]
+    LinearAlgebra {
+        /// Which computation.
+        what: &'static str,
+    },
+}
+
+/// The crate's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Returns [`Error::NonFinite`] naming the first non-finite entry of `values`.
+pub(crate) fn check_finite<'a, T: crate::Real>(
+    what: &'static str,
+    values: impl IntoIterator<Item = &'a T>,
+) -> Result<()> {
+    match values.into_iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(Error::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,35 @@
+#![doc = include_str!("../README.md")]
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+#![deny(clippy::float_cmp)]
+
+pub mod basis;
+pub mod dictionary;
+mod error;
+mod linalg;
+pub mod pursuit;
+pub mod rng;
+
+pub use basis::{Basis, CosineBasis, DiskQuadrature, LegendreBasis, ZernikeBasis};
+pub use dictionary::{ContinuousDictionary, GridSampler};
+pub use error::{Error, Result};
+pub use pursuit::{Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};
+
+/// The one scalar bound of the crate: a real field that is `Copy` (`f32` or `f64`).
+///
+/// Every type is generic over it; tests, docs and benchmarks use `f64`.
+pub trait Real: nalgebra::RealField + Copy {}
+
+impl<T: nalgebra::RealField + Copy> Real for T {}
+
+/// Converts an `f64` constant into the scalar type.
+#[inline]
+pub(crate) fn cst<T: Real>(x: f64) -> T {
+    T::from_subset(&x)
+}
+
+/// Converts a scalar into `f64` for error reports.
+#[inline]
+pub(crate) fn to_f64<T: Real>(x: T) -> f64 {
+    x.to_subset().unwrap_or(f64::NAN)
+}

@@ -1,0 +1,84 @@
+//! Small dense kernels and the crate's dense factorizations. This is the only file that
+//! knows about the `lapack` feature.
+
+use crate::error::{Error, Result};
+use crate::Real;
+use nalgebra::DMatrix;
+
+/// `Σ a_i b_i` with four accumulators, so the compiler vectorises it.
+#[inline]
+pub(crate) fn dot<T: Real>(a: &[T], b: &[T]) -> T {
+    debug_assert_eq!(a.len(), b.len());
+    let mut acc = [T::zero(); 4];
+    let (ca, ra) = a.split_at(a.len() - a.len() % 4);
+    let (cb, rb) = b.split_at(ca.len());
+    for (x, y) in ca.chunks_exact(4).zip(cb.chunks_exact(4)) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut tail = T::zero();
+    for (x, y) in ra.iter().zip(rb) {
+        tail += *x * *y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// `y += alpha x`.
+#[inline]
+pub(crate) fn axpy<T: Real>(alpha: T, x: &[T], y: &mut [T]) {
+    debug_assert_eq!(x.len(), y.len());
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * *xi;
+    }
+}
+
+/// Largest eigenvalue of a symmetric matrix (only its lower triangle is read).
+///
+/// With the `lapack` feature this is LAPACK's `dsyev` (in `f64`), otherwise nalgebra's
+/// symmetric QR iteration.
+pub(crate) fn max_eigenvalue_symmetric<T: Real>(m: &DMatrix<T>) -> Result<T> {
+    if m.is_empty() {
+        return Ok(T::zero());
+    }
+    let failure = Error::LinearAlgebra { what: "symmetric eigenvalues" };
+    #[cfg(feature = "lapack")]
+    {
+        let m64: DMatrix<f64> = m.map(crate::to_f64);
+        let values = nalgebra_lapack::SymmetricEigen::try_new(m64).ok_or(failure)?.eigenvalues;
+        Ok(crate::cst(values.max()))
+    }
+    #[cfg(not(feature = "lapack"))]
+    {
+        let values = m.clone().try_symmetric_eigen(T::default_epsilon(), 10_000).ok_or(failure)?.eigenvalues;
+        Ok(values.max())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn dot_and_axpy_match_naive_loops() {
+        for n in [0, 1, 3, 4, 7, 17] {
+            let a: Vec<f64> = (0..n).map(|i| i as f64 * 0.5 - 1.0).collect();
+            let b: Vec<f64> = (0..n).map(|i| (i * i) as f64 * 0.25).collect();
+            let naive: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert_relative_eq!(dot(&a, &b), naive, epsilon = 1e-12);
+            let mut y = b.clone();
+            axpy(2.0, &a, &mut y);
+            for i in 0..n {
+                assert_relative_eq!(y[i], b[i] + 2.0 * a[i], epsilon = 1e-14);
+            }
+        }
+    }
+
+    #[test]
+    fn max_eigenvalue_of_a_known_matrix() {
+        let m = DMatrix::from_row_slice(3, 3, &[2.0, 1.0, 0.0, 1.0, 2.0, 0.0, 0.0, 0.0, 1.0]);
+        assert_relative_eq!(max_eigenvalue_symmetric(&m).unwrap(), 3.0, epsilon = 1e-12);
+    }
+}

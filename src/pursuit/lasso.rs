@@ -1,0 +1,422 @@
+//! LASSO by proximal gradient: ISTA and FISTA.
+
+use super::{check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace};
+use crate::error::{Error, Result};
+use crate::linalg::{dot, max_eigenvalue_symmetric};
+use crate::{cst, Real};
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
+
+/// Which proximal-gradient method [`Lasso`] runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LassoAlgorithm {
+    /// Iterative soft thresholding: monotone, `O(1/k)`.
+    Ista,
+    /// Beck–Teboulle's accelerated variant: `O(1/k²)`. The default.
+    #[default]
+    Fista,
+}
+
+/// Parameters of [`Lasso`].
+///
+/// | field | meaning | default | range |
+/// |---|---|---|---|
+/// | `lambda` | weight `λ` of `‖z‖₁` | 0.1 | `[0, ∞)` |
+/// | `algorithm` | ISTA or FISTA | FISTA | |
+/// | `max_iterations` | iteration cap | 1000 | `1..` |
+/// | `tolerance` | stop once the duality gap is `≤ tolerance · objective` | 1e-6 | `[0, ∞)` |
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LassoParams<T> {
+    /// Weight `λ` of the `ℓ1` penalty.
+    pub lambda: T,
+    /// ISTA or FISTA.
+    pub algorithm: LassoAlgorithm,
+    /// Iteration cap.
+    pub max_iterations: usize,
+    /// Relative duality-gap tolerance (0: run to the cap).
+    pub tolerance: T,
+}
+
+impl<T: Real> Default for LassoParams<T> {
+    fn default() -> Self {
+        Self { lambda: cst(0.1), algorithm: LassoAlgorithm::Fista, max_iterations: 1000, tolerance: cst(1e-6) }
+    }
+}
+
+/// LASSO, `argmin_z ½‖y − D z‖² + λ‖z‖₁`, by ISTA or FISTA.
+///
+/// Iterates in coefficient space on `G = DᵀD` and `b = Dᵀy` (so one step costs `M²`
+/// whatever the number of samples): `z ← S_{λ/L}(x − (G x − b)/L)`, `S` the soft threshold,
+/// `x` the current point (FISTA: the extrapolated one). The step `1/L` uses `L ≥ λ_max(G)`:
+/// for a single signal a power iteration on `G` (its Rayleigh quotient times 1.05, capped
+/// by `trace G`, which bounds `λ_max` from above), for a batch the exact eigenvalue once.
+/// It stops when the duality gap `P(z) − P*(ν)`, with the dual point
+/// `ν = min(1, λ/‖Dᵀr‖_∞) r`, falls below `tolerance · P(z)` (checked every iteration for
+/// ISTA, every 10 for FISTA), or at `max_iterations`. An optional warm start
+/// ([`encode_warm_into`](Lasso::encode_warm_into)) starts from a given code.
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::{Lasso, LassoParams, Pursuit};
+/// use nalgebra::{DMatrix, DVector};
+/// // Orthonormal atoms: the solution is the soft-thresholded correlation.
+/// let lasso = Lasso::new(LassoParams { lambda: 0.5, ..Default::default() })?;
+/// let code = lasso.encode(&DMatrix::identity(3, 3), &DVector::from_vec(vec![2.0, -0.2, -1.0]))?;
+/// assert_eq!(code.support, vec![0, 2]);
+/// assert!((code.values[0] - 1.5).abs() < 1e-5 && (code.values[1] + 0.5).abs() < 1e-5);
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+///
+/// ## Reference
+/// Beck, Teboulle, "A fast iterative shrinkage-thresholding algorithm for linear inverse
+/// problems", SIAM J. Imaging Sciences, 2009.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lasso<T> {
+    params: LassoParams<T>,
+}
+
+/// How often FISTA evaluates the duality gap (it costs one extra `G z`).
+const FISTA_GAP_EVERY: usize = 10;
+
+impl<T: Real> Lasso<T> {
+    /// A solver with validated parameters.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a negative or non-finite `lambda` or `tolerance`,
+    /// or `max_iterations == 0`.
+    pub fn new(params: LassoParams<T>) -> Result<Self> {
+        if !params.lambda.is_finite() || params.lambda < T::zero() {
+            return Err(Error::InvalidParameter { name: "lambda", reason: "must be finite and >= 0" });
+        }
+        if !params.tolerance.is_finite() || params.tolerance < T::zero() {
+            return Err(Error::InvalidParameter { name: "tolerance", reason: "must be finite and >= 0" });
+        }
+        if params.max_iterations == 0 {
+            return Err(Error::InvalidParameter { name: "max_iterations", reason: "must be at least 1" });
+        }
+        Ok(Self { params })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &LassoParams<T> {
+        &self.params
+    }
+
+    /// Like [`encode_into`](Pursuit::encode_into), starting the iteration from `warm`
+    /// instead of zero (for example the code of the previous learning sweep).
+    ///
+    /// # Errors
+    /// As [`encode_into`](Pursuit::encode_into), and [`Error::DimensionMismatch`] or
+    /// [`Error::NonFinite`] if `warm` does not fit `M` atoms.
+    pub fn encode_warm_into(
+        &self,
+        atoms: DMatrixView<'_, T>,
+        signal: &[T],
+        warm: &SparseCode<T>,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) -> Result<()> {
+        warm.check_against(atoms.ncols())?;
+        self.encode_from(atoms, signal, Some(warm), work, code)
+    }
+
+    fn encode_from(
+        &self,
+        atoms: DMatrixView<'_, T>,
+        signal: &[T],
+        warm: Option<&SparseCode<T>>,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) -> Result<()> {
+        let energy = check_signal(&atoms, signal)?;
+        let m = atoms.ncols();
+        let [.., gram, b] = &mut work.buffers;
+        let mut gram = std::mem::take(gram);
+        let mut b = std::mem::take(b);
+        zeroed(&mut gram, m * m);
+        zeroed(&mut b, m);
+        let mut g = DMatrixViewMut::from_slice(&mut gram, m, m);
+        // G = DᵀD through one matrix product of the transposed view.
+        g.gemm(T::one(), &atoms.transpose(), &atoms, T::zero());
+        for (j, column) in atoms.column_iter().enumerate() {
+            b[j] = dot(column.as_slice(), signal);
+        }
+        let diagonal: Vec<T> = Vec::new();
+        let checked = check_atom_norms(&atoms, &diagonal_of(&gram, m, diagonal));
+        if checked.is_ok() {
+            let lipschitz = power_lipschitz(&gram, m, work);
+            self.iterate(&gram, &b, energy, lipschitz, warm, work, code);
+        }
+        work.buffers[6] = gram;
+        work.buffers[7] = b;
+        checked
+    }
+
+    /// Proximal-gradient iterations on `(G, b, ‖y‖²)`.
+    #[allow(clippy::too_many_arguments)]
+    fn iterate(
+        &self,
+        gram: &[T],
+        b: &[T],
+        energy: T,
+        lipschitz: T,
+        warm: Option<&SparseCode<T>>,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) {
+        let m = b.len();
+        let lambda = self.params.lambda;
+        let [z, z_prev, x, grad, ..] = &mut work.buffers;
+        let z = zeroed(z, m);
+        let z_prev = zeroed(z_prev, m);
+        let x = zeroed(x, m);
+        let grad = zeroed(grad, m);
+        if let Some(warm) = warm {
+            for (&a, &v) in warm.support.iter().zip(&warm.values) {
+                z[a] = v;
+            }
+        }
+        x.copy_from_slice(z);
+        code.clear();
+        if lipschitz <= T::zero() {
+            // D = 0: z = 0 is optimal.
+            z.fill(T::zero());
+            code.residual_norm = energy.sqrt();
+            return;
+        }
+        let step = T::one() / lipschitz;
+        let threshold = lambda * step;
+        let fista = self.params.algorithm == LassoAlgorithm::Fista;
+        let mut t = T::one();
+        for iteration in 1..=self.params.max_iterations {
+            gram_times(gram, x, grad);
+            z_prev.copy_from_slice(z);
+            for i in 0..m {
+                let v = x[i] - (grad[i] - b[i]) * step;
+                z[i] = soft_threshold(v, threshold);
+            }
+            let check = !fista || iteration % FISTA_GAP_EVERY == 0 || iteration == self.params.max_iterations;
+            if fista {
+                let t_next = (T::one() + (T::one() + cst::<T>(4.0) * t * t).sqrt()) * cst::<T>(0.5);
+                let momentum = (t - T::one()) / t_next;
+                for i in 0..m {
+                    x[i] = z[i] + momentum * (z[i] - z_prev[i]);
+                }
+                t = t_next;
+            } else {
+                x.copy_from_slice(z);
+            }
+            if check {
+                gram_times(gram, z, grad);
+                let (primal, gap) = duality_gap(b, energy, lambda, z, grad);
+                if gap <= self.params.tolerance * primal || primal <= T::zero() {
+                    break;
+                }
+            }
+        }
+        gram_times(gram, z, grad);
+        let residual2 = (energy - cst::<T>(2.0) * dot(b, z) + dot(z, grad)).max(T::zero());
+        for (i, &v) in z.iter().enumerate() {
+            if v != T::zero() {
+                code.support.push(i);
+                code.values.push(v);
+            }
+        }
+        code.residual_norm = residual2.sqrt();
+    }
+}
+
+/// Copies the diagonal of the `m x m` column-major `gram` into `out`.
+fn diagonal_of<T: Real>(gram: &[T], m: usize, mut out: Vec<T>) -> Vec<T> {
+    out.clear();
+    out.extend((0..m).map(|i| gram[i * m + i]));
+    out
+}
+
+/// `out = G v` for a column-major symmetric `G`.
+#[inline]
+fn gram_times<T: Real>(gram: &[T], v: &[T], out: &mut [T]) {
+    let m = v.len();
+    for (i, slot) in out.iter_mut().enumerate() {
+        // G is symmetric: row i = column i, which is contiguous.
+        *slot = dot(&gram[i * m..(i + 1) * m], v);
+    }
+}
+
+#[inline]
+fn soft_threshold<T: Real>(v: T, threshold: T) -> T {
+    if v > threshold {
+        v - threshold
+    } else if v < -threshold {
+        v + threshold
+    } else {
+        T::zero()
+    }
+}
+
+/// `(P(z), P(z) − P*(ν))` from `b = Dᵀy`, `‖y‖²`, `z` and `G z`.
+fn duality_gap<T: Real>(b: &[T], energy: T, lambda: T, z: &[T], gz: &[T]) -> (T, T) {
+    let bz = dot(b, z);
+    let residual2 = (energy - cst::<T>(2.0) * bz + dot(z, gz)).max(T::zero());
+    let l1 = z.iter().fold(T::zero(), |a, &v| a + v.abs());
+    let primal = cst::<T>(0.5) * residual2 + lambda * l1;
+    // Dᵀr = b − G z; scale r into the dual feasible set ‖Dᵀν‖_∞ ≤ λ.
+    let corr = b.iter().zip(gz).fold(T::zero(), |a, (&bi, &gi)| a.max((bi - gi).abs()));
+    let s = if corr > lambda { lambda / corr } else { T::one() };
+    let dual = s * (energy - bz) - cst::<T>(0.5) * s * s * residual2;
+    (primal, (primal - dual).max(T::zero()))
+}
+
+/// Upper bound on `λ_max(G)` by power iteration (see [`Lasso`]).
+fn power_lipschitz<T: Real>(gram: &[T], m: usize, work: &mut Workspace<T>) -> T {
+    let [.., v, w, _, _, _] = &mut work.buffers;
+    let v = zeroed(v, m);
+    let w = zeroed(w, m);
+    let trace = (0..m).fold(T::zero(), |a, i| a + gram[i * m + i]);
+    if trace <= T::zero() {
+        return T::zero();
+    }
+    let start = T::one() / cst::<T>(m as f64).sqrt();
+    v.fill(start);
+    let mut estimate = T::zero();
+    for _ in 0..100 {
+        gram_times(gram, v, w);
+        let next = dot(v, w);
+        let norm = dot(w, w).sqrt();
+        if norm <= T::zero() {
+            break;
+        }
+        for (vi, &wi) in v.iter_mut().zip(w.iter()) {
+            *vi = wi / norm;
+        }
+        let converged = (next - estimate).abs() <= cst::<T>(1e-6) * next;
+        estimate = next;
+        if converged {
+            break;
+        }
+    }
+    (estimate * cst::<T>(1.05)).min(trace)
+}
+
+impl<T: Real> Pursuit<T> for Lasso<T> {
+    fn encode_into(
+        &self,
+        atoms: DMatrixView<'_, T>,
+        signal: &[T],
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) -> Result<()> {
+        self.encode_from(atoms, signal, None, work, code)
+    }
+
+    /// `G = DᵀD`, its exact largest eigenvalue and `DᵀY` once, then the iterations per
+    /// signal.
+    fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
+        check_batch(atoms, signals)?;
+        let atoms_t = atoms.transpose();
+        let gram = &atoms_t * atoms;
+        check_atom_norms(&atoms.as_view(), &diagonal_of(gram.as_slice(), gram.nrows(), Vec::new()))?;
+        let lipschitz = max_eigenvalue_symmetric(&gram)? * cst::<T>(1.000_001);
+        for_each_block(signals.ncols(), |range| {
+            let block = signals.columns(range.start, range.len());
+            let correlations = &atoms_t * block;
+            let mut work = Workspace::new();
+            Ok(range
+                .enumerate()
+                .map(|(k, i)| {
+                    let energy = signals.column(i).norm_squared();
+                    let mut code = SparseCode::new();
+                    self.iterate(gram.as_slice(), correlations.column(k).as_slice(), energy, lipschitz, None, &mut work, &mut code);
+                    code
+                })
+                .collect())
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use nalgebra::DVector;
+
+    fn problem() -> (DMatrix<f64>, DVector<f64>) {
+        let atoms = DMatrix::from_fn(12, 8, |i, j| ((3 * i + 5 * j) as f64 * 0.71).sin() + 0.1 * (i as f64));
+        let y = DVector::from_fn(12, |i, _| (i as f64 * 0.9).cos());
+        (atoms, y)
+    }
+
+    fn objective(atoms: &DMatrix<f64>, y: &DVector<f64>, lambda: f64, z: &DVector<f64>) -> f64 {
+        0.5 * (y - atoms * z).norm_squared() + lambda * z.lp_norm(1)
+    }
+
+    #[test]
+    fn rejects_invalid_parameters() {
+        let bad = |p: LassoParams<f64>| Lasso::new(p).is_err();
+        assert!(bad(LassoParams { lambda: -1.0, ..Default::default() }));
+        assert!(bad(LassoParams { lambda: f64::INFINITY, ..Default::default() }));
+        assert!(bad(LassoParams { tolerance: -1e-3, ..Default::default() }));
+        assert!(bad(LassoParams { max_iterations: 0, ..Default::default() }));
+    }
+
+    #[test]
+    fn ista_objective_never_increases() {
+        let (atoms, y) = problem();
+        let lambda = 0.3;
+        let mut last = f64::INFINITY;
+        for iterations in 1..60 {
+            let p = LassoParams { lambda, algorithm: LassoAlgorithm::Ista, max_iterations: iterations, tolerance: 0.0 };
+            let code = Lasso::new(p).unwrap().encode(&atoms, &y).unwrap();
+            let f = objective(&atoms, &y, lambda, &code.to_dense(8));
+            assert!(f <= last + 1e-12, "iteration {iterations}: {f} > {last}");
+            last = f;
+        }
+    }
+
+    #[test]
+    fn solution_satisfies_the_kkt_conditions() {
+        let (atoms, y) = problem();
+        for algorithm in [LassoAlgorithm::Ista, LassoAlgorithm::Fista] {
+            let lambda = 0.2;
+            let p = LassoParams { lambda, algorithm, max_iterations: 100_000, tolerance: 1e-12 };
+            let code = Lasso::new(p).unwrap().encode(&atoms, &y).unwrap();
+            let z = code.to_dense(8);
+            let corr = atoms.transpose() * (&y - &atoms * &z);
+            for i in 0..8 {
+                if z[i] == 0.0 {
+                    assert!(corr[i].abs() <= lambda + 1e-5, "{algorithm:?} {i}: {}", corr[i]);
+                } else {
+                    assert_relative_eq!(corr[i], lambda * z[i].signum(), epsilon = 1e-5);
+                }
+            }
+            assert_relative_eq!(code.residual_norm, (&y - &atoms * &z).norm(), epsilon = 1e-9);
+        }
+    }
+
+    #[test]
+    fn warm_start_from_the_solution_stops_at_once() {
+        let (atoms, y) = problem();
+        let lasso = Lasso::new(LassoParams { lambda: 0.2, tolerance: 1e-10, max_iterations: 100_000, ..Default::default() }).unwrap();
+        let cold = lasso.encode(&atoms, &y).unwrap();
+        let one_step = Lasso::new(LassoParams { max_iterations: 10, ..*lasso.params() }).unwrap();
+        let mut warm = SparseCode::new();
+        one_step.encode_warm_into(atoms.as_view(), y.as_slice(), &cold, &mut Workspace::new(), &mut warm).unwrap();
+        assert_relative_eq!(warm.to_dense(8), cold.to_dense(8), epsilon = 1e-6);
+        let bad = SparseCode { support: vec![8], values: vec![1.0], residual_norm: 0.0 };
+        assert!(one_step.encode_warm_into(atoms.as_view(), y.as_slice(), &bad, &mut Workspace::new(), &mut warm).is_err());
+    }
+
+    #[test]
+    fn batch_and_single_signal_agree() {
+        let (atoms, _) = problem();
+        let signals = DMatrix::from_fn(12, 40, |i, j| ((i * j) as f64 * 0.13).sin());
+        let lasso = Lasso::new(LassoParams { lambda: 0.1, tolerance: 1e-12, max_iterations: 100_000, ..Default::default() }).unwrap();
+        let batch = lasso.encode_batch(&atoms, &signals).unwrap();
+        for (i, code) in batch.iter().enumerate() {
+            let y = signals.column(i).into_owned();
+            let single = lasso.encode(&atoms, &y).unwrap();
+            // The problem is ill-conditioned, so compare objectives rather than codes.
+            let (f_single, f_batch) = (objective(&atoms, &y, 0.1, &single.to_dense(8)), objective(&atoms, &y, 0.1, &code.to_dense(8)));
+            assert_relative_eq!(f_single, f_batch, epsilon = 1e-9, max_relative = 1e-9);
+        }
+    }
+}

@@ -1,0 +1,377 @@
+//! Orthogonal matching pursuit with progressive Cholesky updates.
+
+use super::{check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace};
+use crate::error::{Error, Result};
+use crate::linalg::{axpy, dot};
+use crate::{cst, Real};
+use nalgebra::{DMatrix, DMatrixView};
+
+/// An atom whose sampled norm is below this fraction of the largest sampled norm of the
+/// same matrix is never selected: the patch does not "see" it (for example a function that
+/// vanishes at every sample). Its code value is 0.
+pub const NEGLIGIBLE_ATOM_NORM: f64 = 1e-8;
+
+/// A candidate whose Cholesky pivot falls below this fraction of its squared norm lies
+/// (numerically) in the span of the atoms already chosen; it is excluded from this code and
+/// the selection is repeated.
+const DEPENDENT_PIVOT: f64 = 1e-12;
+
+/// Parameters of [`Omp`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OmpParams<T> {
+    /// Most atoms in a code, `L`. Default 4, range `1..` (capped at `min(l, M)` per signal;
+    /// use a large value to stop on the residual target alone).
+    pub sparsity: usize,
+    /// Stop once `‖y − D z‖² ≤ l · residual_tolerance`, `l` = samples in the signal, i.e.
+    /// once the mean squared residual per sample is at most this (≈ `1.1 σ²` for denoising
+    /// with noise level `σ`). Default 0: only `sparsity` stops. Range `[0, ∞)`.
+    pub residual_tolerance: T,
+}
+
+impl<T: Real> Default for OmpParams<T> {
+    fn default() -> Self {
+        Self { sparsity: 4, residual_tolerance: T::zero() }
+    }
+}
+
+impl<T: Real> OmpParams<T> {
+    /// The reference code's denoising rule: at most `sparsity` atoms, stopping once
+    /// `‖y − D z‖² ≤ 1.1 · l · σ²`.
+    pub fn denoising(sparsity: usize, sigma: T) -> Self {
+        Self { sparsity, residual_tolerance: cst::<T>(1.1) * sigma * sigma }
+    }
+}
+
+/// Orthogonal matching pursuit: greedily adds the atom most correlated with the residual
+/// (correlation divided by the atom's sampled norm, so atom scale does not bias the
+/// choice), then re-fits all chosen coefficients by least squares.
+///
+/// The least-squares systems `G_II z_I = (Dᵀy)_I` are solved through a Cholesky factor of
+/// `G_II = D_Iᵀ D_I` grown by one row per step, and the correlations are updated from Gram
+/// columns, `c = Dᵀy − G_{:,I} z_I` (Batch-OMP), so the residual is never formed. With a
+/// single signal, Gram columns are computed on demand (`l·M` per step); in
+/// [`encode_batch`](Pursuit::encode_batch) the Gram matrix `DᵀD` is computed once.
+///
+/// Atoms with negligible sampled norm are never chosen ([`NEGLIGIBLE_ATOM_NORM`]), nor are
+/// atoms linearly dependent on those already chosen. Coding stops at `L` atoms, at the
+/// residual target, or when no remaining atom correlates with the residual.
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::{Omp, OmpParams, Pursuit};
+/// use nalgebra::{DMatrix, DVector};
+/// let atoms = DMatrix::from_fn(6, 4, |i, j| ((i + 1) as f64 * (j + 1) as f64).sin());
+/// let z = DVector::from_vec(vec![0.0, 2.0, 0.0, -1.0]);
+/// let code = Omp::new(OmpParams { sparsity: 2, ..Default::default() })?.encode(&atoms, &(&atoms * &z))?;
+/// let mut support = code.support.clone();
+/// support.sort();
+/// assert_eq!(support, vec![1, 3]);
+/// assert!(code.residual_norm < 1e-10);
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+///
+/// ## Reference
+/// Pati, Rezaiifar, Krishnaprasad, "Orthogonal matching pursuit", 1993; Rubinstein,
+/// Zibulevsky, Elad, "Efficient implementation of the K-SVD algorithm using Batch
+/// Orthogonal Matching Pursuit", 2008.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Omp<T> {
+    params: OmpParams<T>,
+}
+
+impl<T: Real> Omp<T> {
+    /// A solver with validated parameters.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `sparsity == 0` or a negative or non-finite
+    /// `residual_tolerance`.
+    pub fn new(params: OmpParams<T>) -> Result<Self> {
+        if params.sparsity == 0 {
+            return Err(Error::InvalidParameter { name: "sparsity", reason: "must be at least 1" });
+        }
+        let tol = params.residual_tolerance;
+        if !tol.is_finite() || tol < T::zero() {
+            return Err(Error::InvalidParameter { name: "residual_tolerance", reason: "must be finite and >= 0" });
+        }
+        Ok(Self { params })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &OmpParams<T> {
+        &self.params
+    }
+}
+
+/// Where the pursuit gets Gram columns `Dᵀ d_j` from.
+trait GramColumns<T> {
+    fn column_into(&mut self, j: usize, out: &mut [T]);
+}
+
+/// Computes Gram columns from the sampled atoms, `l·M` per column.
+struct OnDemand<'a, T: Real> {
+    atoms: DMatrixView<'a, T>,
+}
+
+impl<T: Real> GramColumns<T> for OnDemand<'_, T> {
+    fn column_into(&mut self, j: usize, out: &mut [T]) {
+        let dj = self.atoms.column(j);
+        let dj = dj.as_slice();
+        for (m, slot) in out.iter_mut().enumerate() {
+            *slot = dot(self.atoms.column(m).as_slice(), dj);
+        }
+    }
+}
+
+/// Reads Gram columns from a precomputed `DᵀD`.
+struct Precomputed<'a, T> {
+    gram: &'a DMatrix<T>,
+}
+
+impl<T: Real> GramColumns<T> for Precomputed<'_, T> {
+    fn column_into(&mut self, j: usize, out: &mut [T]) {
+        out.copy_from_slice(self.gram.column(j).as_slice());
+    }
+}
+
+impl<T: Real> Omp<T> {
+    /// The pursuit proper, on coefficient-space inputs: `c0 = Dᵀy`, `‖y‖²`, the squared
+    /// sampled atom norms and a source of Gram columns.
+    #[allow(clippy::too_many_arguments)]
+    fn pursue(
+        &self,
+        c0: &[T],
+        energy: T,
+        norms2: &[T],
+        n_samples: usize,
+        gram: &mut impl GramColumns<T>,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) {
+        let m_atoms = c0.len();
+        code.clear();
+        code.residual_norm = energy.sqrt();
+        let target = cst::<T>(n_samples as f64) * self.params.residual_tolerance;
+        let max_atoms = self.params.sparsity.min(m_atoms).min(n_samples);
+        if energy <= target || max_atoms == 0 {
+            return;
+        }
+        let [c, gram_cols, chol, z, w, _, _, _] = &mut work.buffers;
+        let c = zeroed(c, m_atoms);
+        c.copy_from_slice(c0);
+        let gram_cols = zeroed(gram_cols, max_atoms * m_atoms);
+        let chol = zeroed(chol, max_atoms * max_atoms);
+        let z = zeroed(z, max_atoms);
+        let w = zeroed(w, max_atoms);
+        let largest = norms2.iter().fold(T::zero(), |a, &b| a.max(b));
+        let floor = largest * cst::<T>(NEGLIGIBLE_ATOM_NORM * NEGLIGIBLE_ATOM_NORM);
+        let usable = &mut work.flags;
+        usable.clear();
+        usable.extend(norms2.iter().map(|&n2| n2 > floor && n2 > T::zero()));
+        let progress_floor = energy * cst::<T>(1e-28);
+        let mut residual = energy;
+        let mut k = 0;
+        while k < max_atoms {
+            // Selection: the largest normalised correlation c_m² / ‖d_m‖².
+            let mut best = None;
+            let mut best_score = progress_floor;
+            for m in 0..m_atoms {
+                if usable[m] {
+                    let score = c[m] * c[m] / norms2[m];
+                    if score > best_score {
+                        best_score = score;
+                        best = Some(m);
+                    }
+                }
+            }
+            let Some(j) = best else { break };
+            let column = &mut gram_cols[k * m_atoms..(k + 1) * m_atoms];
+            gram.column_into(j, column);
+            // Grow the Cholesky factor of G_II by one row: L w = G_{I,j}, pivot² = g_jj − wᵀw.
+            let mut pivot2 = norms2[j];
+            for (i, &atom) in code.support.iter().enumerate() {
+                let mut s = column[atom];
+                for p in 0..i {
+                    s -= chol[i * max_atoms + p] * w[p];
+                }
+                w[i] = s / chol[i * max_atoms + i];
+                pivot2 -= w[i] * w[i];
+            }
+            usable[j] = false;
+            if pivot2 <= norms2[j] * cst::<T>(DEPENDENT_PIVOT) {
+                continue;
+            }
+            chol[k * max_atoms..k * max_atoms + k].copy_from_slice(&w[..k]);
+            chol[k * max_atoms + k] = pivot2.sqrt();
+            code.support.push(j);
+            k += 1;
+            // Solve L Lᵀ z = c0_I.
+            for i in 0..k {
+                let mut s = c0[code.support[i]];
+                for p in 0..i {
+                    s -= chol[i * max_atoms + p] * z[p];
+                }
+                z[i] = s / chol[i * max_atoms + i];
+            }
+            for i in (0..k).rev() {
+                let mut s = z[i];
+                for p in (i + 1)..k {
+                    s -= chol[p * max_atoms + i] * z[p];
+                }
+                z[i] = s / chol[i * max_atoms + i];
+            }
+            // ‖y − D_I z‖² = ‖y‖² − c0_Iᵀ z at the least-squares solution.
+            let explained: T = code.support.iter().zip(z.iter()).map(|(&a, &zi)| c0[a] * zi).fold(T::zero(), |a, b| a + b);
+            residual = (energy - explained).max(T::zero());
+            if residual <= target || k == max_atoms {
+                break;
+            }
+            c.copy_from_slice(c0);
+            for i in 0..k {
+                axpy(-z[i], &gram_cols[i * m_atoms..(i + 1) * m_atoms], c);
+            }
+        }
+        code.values.extend_from_slice(&z[..code.support.len()]);
+        code.residual_norm = residual.sqrt();
+    }
+}
+
+impl<T: Real> Pursuit<T> for Omp<T> {
+    fn encode_into(
+        &self,
+        atoms: DMatrixView<'_, T>,
+        signal: &[T],
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) -> Result<()> {
+        let energy = check_signal(&atoms, signal)?;
+        let m_atoms = atoms.ncols();
+        let [.., c0, norms2] = &mut work.buffers;
+        let mut c0 = std::mem::take(c0);
+        let mut norms2 = std::mem::take(norms2);
+        zeroed(&mut c0, m_atoms);
+        zeroed(&mut norms2, m_atoms);
+        for (m, column) in atoms.column_iter().enumerate() {
+            let d = column.as_slice();
+            norms2[m] = dot(d, d);
+            c0[m] = dot(d, signal);
+        }
+        let checked = check_atom_norms(&atoms, &norms2);
+        if checked.is_ok() {
+            self.pursue(&c0, energy, &norms2, signal.len(), &mut OnDemand { atoms }, work, code);
+        }
+        work.buffers[6] = c0;
+        work.buffers[7] = norms2;
+        checked
+    }
+
+    /// Batch-OMP: `G = DᵀD` once, `DᵀY` by blocked matrix products, then the pursuit per
+    /// signal on those precomputed pieces.
+    fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
+        check_batch(atoms, signals)?;
+        let atoms_t = atoms.transpose();
+        let gram = &atoms_t * atoms;
+        let norms2: Vec<T> = gram.diagonal().iter().copied().collect();
+        check_atom_norms(&atoms.as_view(), &norms2)?;
+        let n_samples = atoms.nrows();
+        for_each_block(signals.ncols(), |range| {
+            let block = signals.columns(range.start, range.len());
+            let correlations = &atoms_t * block;
+            let mut work = Workspace::new();
+            let mut source = Precomputed { gram: &gram };
+            Ok(range
+                .enumerate()
+                .map(|(b, i)| {
+                    let y = signals.column(i);
+                    let energy = y.norm_squared();
+                    let mut code = SparseCode::new();
+                    self.pursue(correlations.column(b).as_slice(), energy, &norms2, n_samples, &mut source, &mut work, &mut code);
+                    code
+                })
+                .collect())
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use nalgebra::DVector;
+
+    fn omp(sparsity: usize) -> Omp<f64> {
+        Omp::new(OmpParams { sparsity, ..Default::default() }).unwrap()
+    }
+
+    #[test]
+    fn rejects_invalid_parameters_and_inputs() {
+        assert!(Omp::new(OmpParams { sparsity: 0, residual_tolerance: 0.0 }).is_err());
+        assert!(Omp::new(OmpParams { sparsity: 1, residual_tolerance: -1.0 }).is_err());
+        assert!(Omp::new(OmpParams { sparsity: 1, residual_tolerance: f64::NAN }).is_err());
+        let atoms = DMatrix::<f64>::identity(3, 3);
+        let p = omp(2);
+        assert!(matches!(p.encode(&atoms, &DVector::zeros(2)), Err(Error::DimensionMismatch { .. })));
+        assert!(matches!(
+            p.encode(&atoms, &DVector::from_vec(vec![1.0, f64::NAN, 0.0])),
+            Err(Error::NonFinite { what: "signal", index: 1 })
+        ));
+        let mut bad = atoms.clone();
+        bad[(2, 1)] = f64::INFINITY;
+        assert!(matches!(
+            p.encode(&bad, &DVector::from_vec(vec![1.0, 0.0, 0.0])),
+            Err(Error::NonFinite { what: "atoms", index: 5 })
+        ));
+        assert!(matches!(p.encode(&DMatrix::zeros(3, 0), &DVector::zeros(3)), Err(Error::Empty { .. })));
+        assert!(matches!(p.encode(&DMatrix::zeros(0, 3), &DVector::zeros(0)), Err(Error::Empty { .. })));
+    }
+
+    #[test]
+    fn orthonormal_atoms_keep_the_largest_correlations() {
+        let atoms = DMatrix::<f64>::identity(5, 5);
+        let y = DVector::from_vec(vec![0.1, -3.0, 0.5, 2.0, -0.2]);
+        let code = omp(2).encode(&atoms, &y).unwrap();
+        assert_eq!(code.support, vec![1, 3]);
+        assert_relative_eq!(code.values[0], -3.0, epsilon = 1e-14);
+        assert_relative_eq!(code.residual_norm, (0.01f64 + 0.25 + 0.04).sqrt(), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn zero_and_duplicate_atoms_are_never_chosen() {
+        // Column 0 is zero, column 2 duplicates column 1.
+        let atoms = DMatrix::from_column_slice(3, 4, &[0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0]);
+        let y = DVector::from_vec(vec![1.0, 1.0, 1.0]);
+        let code = omp(3).encode(&atoms, &y).unwrap();
+        let mut support = code.support.clone();
+        support.sort();
+        assert!(support == vec![1, 3] || support == vec![2, 3], "{support:?}");
+        assert!(code.residual_norm < 1e-12);
+    }
+
+    #[test]
+    fn stops_on_the_residual_target() {
+        let atoms = DMatrix::<f64>::identity(4, 4);
+        let y = DVector::from_vec(vec![4.0, 3.0, 0.2, 0.1]);
+        // Target ‖r‖² ≤ 4 · 0.05 = 0.2: after two atoms ‖r‖² = 0.05.
+        let p = Omp::new(OmpParams { sparsity: 4, residual_tolerance: 0.05 }).unwrap();
+        let code = p.encode(&atoms, &y).unwrap();
+        assert_eq!(code.support, vec![0, 1]);
+        // A signal already under the target gets the empty code.
+        let small = p.encode(&atoms, &DVector::from_vec(vec![0.1, 0.1, 0.1, 0.1])).unwrap();
+        assert!(small.is_empty());
+        assert_relative_eq!(small.residual_norm, 0.2, epsilon = 1e-15);
+    }
+
+    #[test]
+    fn batch_and_single_signal_agree() {
+        let atoms = DMatrix::from_fn(20, 30, |i, j| ((i * 7 + j * 3) as f64 * 0.37).sin());
+        let signals = DMatrix::from_fn(20, 300, |i, j| ((i + 2 * j) as f64 * 0.11).cos());
+        let p = omp(5);
+        let batch = p.encode_batch(&atoms, &signals).unwrap();
+        for (i, code) in batch.iter().enumerate() {
+            let single = p.encode(&atoms, &signals.column(i).into_owned()).unwrap();
+            assert_eq!(single.support, code.support);
+            for (a, b) in single.values.iter().zip(&code.values) {
+                assert_relative_eq!(a, b, epsilon = 1e-8, max_relative = 1e-8);
+            }
+        }
+    }
+}
