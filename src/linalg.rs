@@ -42,16 +42,24 @@ pub(crate) fn max_eigenvalue_symmetric<T: Real>(m: &DMatrix<T>) -> Result<T> {
     if m.is_empty() {
         return Ok(T::zero());
     }
-    let failure = Error::LinearAlgebra { what: "symmetric eigenvalues" };
+    let failure = Error::LinearAlgebra {
+        what: "symmetric eigenvalues",
+    };
     #[cfg(feature = "lapack")]
     {
         let m64: DMatrix<f64> = m.map(crate::to_f64);
-        let values = nalgebra_lapack::SymmetricEigen::try_new(m64).ok_or(failure)?.eigenvalues;
+        let values = nalgebra_lapack::SymmetricEigen::try_new(m64)
+            .ok_or(failure)?
+            .eigenvalues;
         Ok(crate::cst(values.max()))
     }
     #[cfg(not(feature = "lapack"))]
     {
-        let values = m.clone().try_symmetric_eigen(T::default_epsilon(), 10_000).ok_or(failure)?.eigenvalues;
+        let values = m
+            .clone()
+            .try_symmetric_eigen(T::default_epsilon(), 10_000)
+            .ok_or(failure)?
+            .eigenvalues;
         Ok(values.max())
     }
 }

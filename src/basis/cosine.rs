@@ -19,7 +19,7 @@ use nalgebra::Point2;
 /// use cloud_dictionary::{Basis, CosineBasis};
 /// use nalgebra::Point2;
 /// let basis = CosineBasis::new(5)?; // the paper's N = 25
-/// let mut phi = vec![0.0; 25];
+/// let mut phi = vec![0.0f64; 25];
 /// basis.eval_into(Point2::new(-1.0, -1.0), &mut phi)?; // s = 0: every cosine is 1
 /// assert!(phi.iter().all(|&x| (x - 1.0).abs() < 1e-15));
 /// # Ok::<(), cloud_dictionary::Error>(())
@@ -113,7 +113,12 @@ mod tests {
         let b = CosineBasis::new(8).unwrap();
         let grid: Vec<Point2<f64>> = (0..8)
             .flat_map(|r| {
-                (0..8).map(move |c| Point2::new((2 * c + 1) as f64 / 8.0 - 1.0, (2 * r + 1) as f64 / 8.0 - 1.0))
+                (0..8).map(move |c| {
+                    Point2::new(
+                        (2 * c + 1) as f64 / 8.0 - 1.0,
+                        (2 * r + 1) as f64 / 8.0 - 1.0,
+                    )
+                })
             })
             .collect();
         let phi = b.sample(&grid).unwrap();

@@ -97,7 +97,11 @@ mod tests {
             assert_relative_eq!(p[0], s(0.0), epsilon = 1e-14);
             assert_relative_eq!(p[1], s(1.0) * x, epsilon = 1e-14);
             assert_relative_eq!(p[2], s(2.0) * (3.0 * x * x - 1.0) / 2.0, epsilon = 1e-14);
-            assert_relative_eq!(p[3], s(3.0) * (5.0 * x * x * x - 3.0 * x) / 2.0, epsilon = 1e-14);
+            assert_relative_eq!(
+                p[3],
+                s(3.0) * (5.0 * x * x * x - 3.0 * x) / 2.0,
+                epsilon = 1e-14
+            );
         }
     }
 

@@ -150,12 +150,19 @@ mod tests {
         let mut out = vec![0.0; 8];
         assert!(matches!(
             b.eval_into(Point2::new(0.0, 0.0), &mut out),
-            Err(Error::DimensionMismatch { expected: 9, found: 8, .. })
+            Err(Error::DimensionMismatch {
+                expected: 9,
+                found: 8,
+                ..
+            })
         ));
         let grid = [Point2::new(0.0, 0.0), Point2::new(f64::NAN, 0.0)];
         assert!(matches!(
             b.sample(&grid),
-            Err(Error::NonFinite { what: "grid", index: 2 })
+            Err(Error::NonFinite {
+                what: "grid",
+                index: 2
+            })
         ));
         assert!(matches!(
             b.sample_into(&grid, &mut out),

@@ -79,7 +79,10 @@ impl ZernikeBasis {
             let ladder = match ladders.iter_mut().position(|l| l.m == m_abs) {
                 Some(p) => &mut ladders[p],
                 None => {
-                    ladders.push(Ladder { m: m_abs, rungs: Vec::new() });
+                    ladders.push(Ladder {
+                        m: m_abs,
+                        rungs: Vec::new(),
+                    });
                     ladders.last_mut().expect("just pushed")
                 }
             };
@@ -93,7 +96,11 @@ impl ZernikeBasis {
             }
         }
         ladders.sort_by_key(|l| l.m);
-        Ok(Self { n_functions, ladders, max_order })
+        Ok(Self {
+            n_functions,
+            ladders,
+            max_order,
+        })
     }
 
     /// `(n, m)` of ANSI index `j`.
@@ -139,7 +146,9 @@ impl<T: Real> Basis<T> for ZernikeBasis {
                     let kf = k as f64;
                     let c = 2.0 * kf + a;
                     let denominator = 2.0 * kf * (kf + a) * (c - 2.0);
-                    let next = (cst::<T>((c - 1.0) * c * (c - 2.0)) * x + cst::<T>((c - 1.0) * a * a)) * cur
+                    let next = (cst::<T>((c - 1.0) * c * (c - 2.0)) * x
+                        + cst::<T>((c - 1.0) * a * a))
+                        * cur
                         - cst::<T>(2.0 * (kf + a - 1.0) * (kf - 1.0) * c) * prev;
                     prev = cur;
                     cur = next / cst::<T>(denominator);
@@ -191,15 +200,24 @@ mod tests {
     fn matches_the_explicit_formula() {
         let basis = ZernikeBasis::new(45).unwrap();
         let mut z = vec![0.0; 45];
-        for &(x, y) in &[(0.3, -0.4), (0.0, 0.0), (-0.9, 0.1), (1.0, 1.0)] {
+        for &(x, y) in &[(0.3f64, -0.4f64), (0.0, 0.0), (-0.9, 0.1), (1.0, 1.0)] {
             basis.eval_into(Point2::new(x, y), &mut z).unwrap();
-            let rho = (x * x + y * y as f64).sqrt();
+            let rho = (x * x + y * y).sqrt();
             let theta = f64::atan2(y, x);
             for (j, value) in z.iter().enumerate() {
                 let (n, m) = ZernikeBasis::ansi_to_nm(j);
                 let ma = m.unsigned_abs();
-                let norm = if m == 0 { (n as f64 + 1.0) / std::f64::consts::PI } else { 2.0 * (n as f64 + 1.0) / std::f64::consts::PI }.sqrt();
-                let angular = if m >= 0 { (ma as f64 * theta).cos() } else { (ma as f64 * theta).sin() };
+                let norm = if m == 0 {
+                    (n as f64 + 1.0) / std::f64::consts::PI
+                } else {
+                    2.0 * (n as f64 + 1.0) / std::f64::consts::PI
+                }
+                .sqrt();
+                let angular = if m >= 0 {
+                    (ma as f64 * theta).cos()
+                } else {
+                    (ma as f64 * theta).sin()
+                };
                 let expected = norm * radial_explicit(n, ma, rho) * angular;
                 assert_relative_eq!(*value, expected, epsilon = 1e-11, max_relative = 1e-11);
             }

@@ -1,6 +1,9 @@
 //! LASSO by proximal gradient: ISTA and FISTA.
 
-use super::{check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace};
+use super::{
+    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode,
+    Workspace,
+};
 use crate::error::{Error, Result};
 use crate::linalg::{dot, max_eigenvalue_symmetric};
 use crate::{cst, Real};
@@ -38,7 +41,12 @@ pub struct LassoParams<T> {
 
 impl<T: Real> Default for LassoParams<T> {
     fn default() -> Self {
-        Self { lambda: cst(0.1), algorithm: LassoAlgorithm::Fista, max_iterations: 1000, tolerance: cst(1e-6) }
+        Self {
+            lambda: cst(0.1),
+            algorithm: LassoAlgorithm::Fista,
+            max_iterations: 1000,
+            tolerance: cst(1e-6),
+        }
     }
 }
 
@@ -59,7 +67,7 @@ impl<T: Real> Default for LassoParams<T> {
 /// use cloud_dictionary::{Lasso, LassoParams, Pursuit};
 /// use nalgebra::{DMatrix, DVector};
 /// // Orthonormal atoms: the solution is the soft-thresholded correlation.
-/// let lasso = Lasso::new(LassoParams { lambda: 0.5, ..Default::default() })?;
+/// let lasso = Lasso::new(LassoParams { lambda: 0.5f64, ..Default::default() })?;
 /// let code = lasso.encode(&DMatrix::identity(3, 3), &DVector::from_vec(vec![2.0, -0.2, -1.0]))?;
 /// assert_eq!(code.support, vec![0, 2]);
 /// assert!((code.values[0] - 1.5).abs() < 1e-5 && (code.values[1] + 0.5).abs() < 1e-5);
@@ -85,13 +93,22 @@ impl<T: Real> Lasso<T> {
     /// or `max_iterations == 0`.
     pub fn new(params: LassoParams<T>) -> Result<Self> {
         if !params.lambda.is_finite() || params.lambda < T::zero() {
-            return Err(Error::InvalidParameter { name: "lambda", reason: "must be finite and >= 0" });
+            return Err(Error::InvalidParameter {
+                name: "lambda",
+                reason: "must be finite and >= 0",
+            });
         }
         if !params.tolerance.is_finite() || params.tolerance < T::zero() {
-            return Err(Error::InvalidParameter { name: "tolerance", reason: "must be finite and >= 0" });
+            return Err(Error::InvalidParameter {
+                name: "tolerance",
+                reason: "must be finite and >= 0",
+            });
         }
         if params.max_iterations == 0 {
-            return Err(Error::InvalidParameter { name: "max_iterations", reason: "must be at least 1" });
+            return Err(Error::InvalidParameter {
+                name: "max_iterations",
+                reason: "must be at least 1",
+            });
         }
         Ok(Self { params })
     }
@@ -194,7 +211,9 @@ impl<T: Real> Lasso<T> {
                 let v = x[i] - (grad[i] - b[i]) * step;
                 z[i] = soft_threshold(v, threshold);
             }
-            let check = !fista || iteration % FISTA_GAP_EVERY == 0 || iteration == self.params.max_iterations;
+            let check = !fista
+                || iteration % FISTA_GAP_EVERY == 0
+                || iteration == self.params.max_iterations;
             if fista {
                 let t_next = (T::one() + (T::one() + cst::<T>(4.0) * t * t).sqrt()) * cst::<T>(0.5);
                 let momentum = (t - T::one()) / t_next;
@@ -260,8 +279,15 @@ fn duality_gap<T: Real>(b: &[T], energy: T, lambda: T, z: &[T], gz: &[T]) -> (T,
     let l1 = z.iter().fold(T::zero(), |a, &v| a + v.abs());
     let primal = cst::<T>(0.5) * residual2 + lambda * l1;
     // Dᵀr = b − G z; scale r into the dual feasible set ‖Dᵀν‖_∞ ≤ λ.
-    let corr = b.iter().zip(gz).fold(T::zero(), |a, (&bi, &gi)| a.max((bi - gi).abs()));
-    let s = if corr > lambda { lambda / corr } else { T::one() };
+    let corr = b
+        .iter()
+        .zip(gz)
+        .fold(T::zero(), |a, (&bi, &gi)| a.max((bi - gi).abs()));
+    let s = if corr > lambda {
+        lambda / corr
+    } else {
+        T::one()
+    };
     let dual = s * (energy - bz) - cst::<T>(0.5) * s * s * residual2;
     (primal, (primal - dual).max(T::zero()))
 }
@@ -314,7 +340,10 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
         check_batch(atoms, signals)?;
         let atoms_t = atoms.transpose();
         let gram = &atoms_t * atoms;
-        check_atom_norms(&atoms.as_view(), &diagonal_of(gram.as_slice(), gram.nrows(), Vec::new()))?;
+        check_atom_norms(
+            &atoms.as_view(),
+            &diagonal_of(gram.as_slice(), gram.nrows(), Vec::new()),
+        )?;
         let lipschitz = max_eigenvalue_symmetric(&gram)? * cst::<T>(1.000_001);
         for_each_block(signals.ncols(), |range| {
             let block = signals.columns(range.start, range.len());
@@ -325,7 +354,15 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
                 .map(|(k, i)| {
                     let energy = signals.column(i).norm_squared();
                     let mut code = SparseCode::new();
-                    self.iterate(gram.as_slice(), correlations.column(k).as_slice(), energy, lipschitz, None, &mut work, &mut code);
+                    self.iterate(
+                        gram.as_slice(),
+                        correlations.column(k).as_slice(),
+                        energy,
+                        lipschitz,
+                        None,
+                        &mut work,
+                        &mut code,
+                    );
                     code
                 })
                 .collect())
@@ -340,7 +377,9 @@ mod tests {
     use nalgebra::DVector;
 
     fn problem() -> (DMatrix<f64>, DVector<f64>) {
-        let atoms = DMatrix::from_fn(12, 8, |i, j| ((3 * i + 5 * j) as f64 * 0.71).sin() + 0.1 * (i as f64));
+        let atoms = DMatrix::from_fn(12, 8, |i, j| {
+            ((3 * i + 5 * j) as f64 * 0.71).sin() + 0.1 * (i as f64)
+        });
         let y = DVector::from_fn(12, |i, _| (i as f64 * 0.9).cos());
         (atoms, y)
     }
@@ -352,10 +391,22 @@ mod tests {
     #[test]
     fn rejects_invalid_parameters() {
         let bad = |p: LassoParams<f64>| Lasso::new(p).is_err();
-        assert!(bad(LassoParams { lambda: -1.0, ..Default::default() }));
-        assert!(bad(LassoParams { lambda: f64::INFINITY, ..Default::default() }));
-        assert!(bad(LassoParams { tolerance: -1e-3, ..Default::default() }));
-        assert!(bad(LassoParams { max_iterations: 0, ..Default::default() }));
+        assert!(bad(LassoParams {
+            lambda: -1.0,
+            ..Default::default()
+        }));
+        assert!(bad(LassoParams {
+            lambda: f64::INFINITY,
+            ..Default::default()
+        }));
+        assert!(bad(LassoParams {
+            tolerance: -1e-3,
+            ..Default::default()
+        }));
+        assert!(bad(LassoParams {
+            max_iterations: 0,
+            ..Default::default()
+        }));
     }
 
     #[test]
@@ -364,7 +415,12 @@ mod tests {
         let lambda = 0.3;
         let mut last = f64::INFINITY;
         for iterations in 1..60 {
-            let p = LassoParams { lambda, algorithm: LassoAlgorithm::Ista, max_iterations: iterations, tolerance: 0.0 };
+            let p = LassoParams {
+                lambda,
+                algorithm: LassoAlgorithm::Ista,
+                max_iterations: iterations,
+                tolerance: 0.0,
+            };
             let code = Lasso::new(p).unwrap().encode(&atoms, &y).unwrap();
             let f = objective(&atoms, &y, lambda, &code.to_dense(8));
             assert!(f <= last + 1e-12, "iteration {iterations}: {f} > {last}");
@@ -377,45 +433,97 @@ mod tests {
         let (atoms, y) = problem();
         for algorithm in [LassoAlgorithm::Ista, LassoAlgorithm::Fista] {
             let lambda = 0.2;
-            let p = LassoParams { lambda, algorithm, max_iterations: 100_000, tolerance: 1e-12 };
+            let p = LassoParams {
+                lambda,
+                algorithm,
+                max_iterations: 100_000,
+                tolerance: 1e-12,
+            };
             let code = Lasso::new(p).unwrap().encode(&atoms, &y).unwrap();
             let z = code.to_dense(8);
             let corr = atoms.transpose() * (&y - &atoms * &z);
             for i in 0..8 {
                 if z[i] == 0.0 {
-                    assert!(corr[i].abs() <= lambda + 1e-5, "{algorithm:?} {i}: {}", corr[i]);
+                    assert!(
+                        corr[i].abs() <= lambda + 1e-5,
+                        "{algorithm:?} {i}: {}",
+                        corr[i]
+                    );
                 } else {
                     assert_relative_eq!(corr[i], lambda * z[i].signum(), epsilon = 1e-5);
                 }
             }
-            assert_relative_eq!(code.residual_norm, (&y - &atoms * &z).norm(), epsilon = 1e-9);
+            assert_relative_eq!(
+                code.residual_norm,
+                (&y - &atoms * &z).norm(),
+                epsilon = 1e-9
+            );
         }
     }
 
     #[test]
     fn warm_start_from_the_solution_stops_at_once() {
         let (atoms, y) = problem();
-        let lasso = Lasso::new(LassoParams { lambda: 0.2, tolerance: 1e-10, max_iterations: 100_000, ..Default::default() }).unwrap();
+        let lasso = Lasso::new(LassoParams {
+            lambda: 0.2,
+            tolerance: 1e-10,
+            max_iterations: 100_000,
+            ..Default::default()
+        })
+        .unwrap();
         let cold = lasso.encode(&atoms, &y).unwrap();
-        let one_step = Lasso::new(LassoParams { max_iterations: 10, ..*lasso.params() }).unwrap();
+        let one_step = Lasso::new(LassoParams {
+            max_iterations: 10,
+            ..*lasso.params()
+        })
+        .unwrap();
         let mut warm = SparseCode::new();
-        one_step.encode_warm_into(atoms.as_view(), y.as_slice(), &cold, &mut Workspace::new(), &mut warm).unwrap();
+        one_step
+            .encode_warm_into(
+                atoms.as_view(),
+                y.as_slice(),
+                &cold,
+                &mut Workspace::new(),
+                &mut warm,
+            )
+            .unwrap();
         assert_relative_eq!(warm.to_dense(8), cold.to_dense(8), epsilon = 1e-6);
-        let bad = SparseCode { support: vec![8], values: vec![1.0], residual_norm: 0.0 };
-        assert!(one_step.encode_warm_into(atoms.as_view(), y.as_slice(), &bad, &mut Workspace::new(), &mut warm).is_err());
+        let bad = SparseCode {
+            support: vec![8],
+            values: vec![1.0],
+            residual_norm: 0.0,
+        };
+        assert!(one_step
+            .encode_warm_into(
+                atoms.as_view(),
+                y.as_slice(),
+                &bad,
+                &mut Workspace::new(),
+                &mut warm
+            )
+            .is_err());
     }
 
     #[test]
     fn batch_and_single_signal_agree() {
         let (atoms, _) = problem();
         let signals = DMatrix::from_fn(12, 40, |i, j| ((i * j) as f64 * 0.13).sin());
-        let lasso = Lasso::new(LassoParams { lambda: 0.1, tolerance: 1e-12, max_iterations: 100_000, ..Default::default() }).unwrap();
+        let lasso = Lasso::new(LassoParams {
+            lambda: 0.1,
+            tolerance: 1e-12,
+            max_iterations: 100_000,
+            ..Default::default()
+        })
+        .unwrap();
         let batch = lasso.encode_batch(&atoms, &signals).unwrap();
         for (i, code) in batch.iter().enumerate() {
             let y = signals.column(i).into_owned();
             let single = lasso.encode(&atoms, &y).unwrap();
             // The problem is ill-conditioned, so compare objectives rather than codes.
-            let (f_single, f_batch) = (objective(&atoms, &y, 0.1, &single.to_dense(8)), objective(&atoms, &y, 0.1, &code.to_dense(8)));
+            let (f_single, f_batch) = (
+                objective(&atoms, &y, 0.1, &single.to_dense(8)),
+                objective(&atoms, &y, 0.1, &code.to_dense(8)),
+            );
             assert_relative_eq!(f_single, f_batch, epsilon = 1e-9, max_relative = 1e-9);
         }
     }

@@ -43,7 +43,11 @@ impl<T: Real> Default for SparseCode<T> {
 impl<T: Real> SparseCode<T> {
     /// The empty code.
     pub fn new() -> Self {
-        Self { support: Vec::new(), values: Vec::new(), residual_norm: T::zero() }
+        Self {
+            support: Vec::new(),
+            values: Vec::new(),
+            residual_norm: T::zero(),
+        }
     }
 
     /// Number of atoms used, `‖z‖_0`.
@@ -88,7 +92,11 @@ impl<T: Real> SparseCode<T> {
             });
         }
         if let Some(&m) = self.support.iter().find(|&&m| m >= n_atoms) {
-            return Err(Error::DimensionMismatch { what: "code atom index vs atoms", expected: n_atoms, found: m });
+            return Err(Error::DimensionMismatch {
+                what: "code atom index vs atoms",
+                expected: n_atoms,
+                found: m,
+            });
         }
         check_finite("code values", self.values.iter())
     }
@@ -105,7 +113,10 @@ pub struct Workspace<T> {
 impl<T: Real> Workspace<T> {
     /// Empty buffers; they grow to the largest problem seen.
     pub fn new() -> Self {
-        Self { buffers: Default::default(), flags: Vec::new() }
+        Self {
+            buffers: Default::default(),
+            flags: Vec::new(),
+        }
     }
 }
 
@@ -171,7 +182,12 @@ pub trait Pursuit<T: Real>: Send + Sync {
     /// As [`encode_into`](Pursuit::encode_into).
     fn encode(&self, atoms: &DMatrix<T>, signal: &DVector<T>) -> Result<SparseCode<T>> {
         let mut code = SparseCode::new();
-        self.encode_into(atoms.as_view(), signal.as_slice(), &mut Workspace::new(), &mut code)?;
+        self.encode_into(
+            atoms.as_view(),
+            signal.as_slice(),
+            &mut Workspace::new(),
+            &mut code,
+        )?;
         Ok(code)
     }
 
@@ -187,7 +203,12 @@ pub trait Pursuit<T: Real>: Send + Sync {
             range
                 .map(|i| {
                     let mut code = SparseCode::new();
-                    self.encode_into(atoms.as_view(), signals.column(i).as_slice(), &mut work, &mut code)?;
+                    self.encode_into(
+                        atoms.as_view(),
+                        signals.column(i).as_slice(),
+                        &mut work,
+                        &mut code,
+                    )?;
                     Ok(code)
                 })
                 .collect()
@@ -257,7 +278,10 @@ pub(crate) fn check_signal<T: Real>(atoms: &DMatrixView<'_, T>, signal: &[T]) ->
     let energy = crate::linalg::dot(signal, signal);
     if !energy.is_finite() {
         check_finite("signal", signal.iter())?;
-        return Err(Error::InvalidParameter { name: "signal", reason: "values too large: the energy overflows" });
+        return Err(Error::InvalidParameter {
+            name: "signal",
+            reason: "values too large: the energy overflows",
+        });
     }
     Ok(energy)
 }
@@ -268,7 +292,10 @@ pub(crate) fn check_atom_norms<T: Real>(atoms: &DMatrixView<'_, T>, norms2: &[T]
         return Ok(());
     }
     check_finite("atoms", atoms.iter())?;
-    Err(Error::InvalidParameter { name: "atoms", reason: "values too large: an atom's norm overflows" })
+    Err(Error::InvalidParameter {
+        name: "atoms",
+        reason: "values too large: an atom's norm overflows",
+    })
 }
 
 #[cfg(test)]
@@ -277,12 +304,24 @@ mod tests {
 
     #[test]
     fn code_checks_catch_bad_indices_and_lengths() {
-        let code = SparseCode { support: vec![0, 3], values: vec![1.0, 2.0], residual_norm: 0.0 };
+        let code = SparseCode {
+            support: vec![0, 3],
+            values: vec![1.0, 2.0],
+            residual_norm: 0.0,
+        };
         assert!(code.check_against(4).is_ok());
         assert!(code.check_against(3).is_err());
-        let ragged = SparseCode { support: vec![0], values: vec![1.0, 2.0], residual_norm: 0.0 };
+        let ragged = SparseCode {
+            support: vec![0],
+            values: vec![1.0, 2.0],
+            residual_norm: 0.0,
+        };
         assert!(ragged.check_against(4).is_err());
-        let nan = SparseCode { support: vec![0], values: vec![f64::NAN], residual_norm: 0.0 };
+        let nan = SparseCode {
+            support: vec![0],
+            values: vec![f64::NAN],
+            residual_norm: 0.0,
+        };
         assert!(matches!(nan.check_against(4), Err(Error::NonFinite { .. })));
     }
 
