@@ -95,6 +95,20 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
         Ok(dict)
     }
 
+    /// `N` atoms orthonormal in the continuous inner product, `A = W^{-1/2}`: the basis
+    /// orthonormalised on the unit disk (symmetrically, so each atom stays close to its
+    /// basis function).
+    ///
+    /// # Errors
+    /// [`Error::LinearAlgebra`] if the Gram matrix is numerically singular.
+    pub fn orthonormal(basis: B) -> Result<Self> {
+        let gram = basis.gram();
+        let a = crate::linalg::inverse_sqrt_spd(&gram)?;
+        let dict = Self::new(basis, a)?;
+        let _ = dict.gram.set(gram);
+        Ok(dict)
+    }
+
     /// The basis family.
     pub fn basis(&self) -> &B {
         &self.basis
@@ -367,6 +381,15 @@ mod tests {
         for norm in d1.atom_norms().iter() {
             assert_relative_eq!(*norm, 1.0, epsilon = 1e-12);
         }
+    }
+
+    #[test]
+    fn orthonormal_atoms_have_identity_continuous_gram() {
+        let dict =
+            ContinuousDictionary::<f64, _>::orthonormal(CosineBasis::new(4).unwrap()).unwrap();
+        let a = dict.coefficients();
+        let inner = a.transpose() * dict.gram() * a;
+        assert_relative_eq!(inner, DMatrix::identity(16, 16), epsilon = 1e-10);
     }
 
     #[test]

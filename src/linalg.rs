@@ -64,6 +64,42 @@ pub(crate) fn max_eigenvalue_symmetric<T: Real>(m: &DMatrix<T>) -> Result<T> {
     }
 }
 
+/// `M^{-1/2}` of a symmetric positive definite matrix, by its eigen-decomposition.
+///
+/// # Errors
+/// [`Error::LinearAlgebra`] if the eigen-solver fails or an eigenvalue is not positive
+/// (relative to the largest, below `1e-13`).
+pub(crate) fn inverse_sqrt_spd<T: Real>(m: &DMatrix<T>) -> Result<DMatrix<T>> {
+    let failure = Error::LinearAlgebra {
+        what: "inverse square root (matrix not positive definite)",
+    };
+    #[cfg(feature = "lapack")]
+    let (values, vectors) = {
+        let m64: DMatrix<f64> = m.map(crate::to_f64);
+        let eigen = nalgebra_lapack::SymmetricEigen::try_new(m64).ok_or(failure.clone())?;
+        (
+            eigen.eigenvalues.map(crate::cst::<T>),
+            eigen.eigenvectors.map(crate::cst::<T>),
+        )
+    };
+    #[cfg(not(feature = "lapack"))]
+    let (values, vectors) = {
+        let eigen = m
+            .clone()
+            .try_symmetric_eigen(T::default_epsilon(), 10_000)
+            .ok_or(failure.clone())?;
+        (eigen.eigenvalues, eigen.eigenvectors)
+    };
+    let largest = values.max();
+    if !(largest > T::zero()) || values.min() <= largest * crate::cst::<T>(1e-13) {
+        return Err(failure);
+    }
+    let scaled = DMatrix::from_fn(vectors.nrows(), vectors.ncols(), |i, j| {
+        vectors[(i, j)] / values[j].sqrt()
+    });
+    Ok(&scaled * vectors.transpose())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,6 +118,15 @@ mod tests {
                 assert_relative_eq!(y[i], b[i] + 2.0 * a[i], epsilon = 1e-14);
             }
         }
+    }
+
+    #[test]
+    fn inverse_sqrt_squares_to_the_inverse() {
+        let m = DMatrix::from_row_slice(3, 3, &[4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0]);
+        let r = inverse_sqrt_spd(&m).unwrap();
+        assert_relative_eq!(&r * &m * &r, DMatrix::identity(3, 3), epsilon = 1e-12);
+        let singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+        assert!(inverse_sqrt_spd(&singular).is_err());
     }
 
     #[test]

@@ -135,6 +135,26 @@ pub trait Basis<T: Real>: Send + Sync {
     }
 }
 
+/// A boxed family is a family, so the family can be chosen at run time
+/// (`Box<dyn Basis<T>>`).
+impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
+    fn n_functions(&self) -> usize {
+        (**self).n_functions()
+    }
+    fn eval_strided(&self, u: Point2<T>, out: &mut [T], stride: usize) {
+        (**self).eval_strided(u, out, stride)
+    }
+    fn quadrature_degree(&self) -> usize {
+        (**self).quadrature_degree()
+    }
+    fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
+        (**self).sample_into(grid, out)
+    }
+    fn gram(&self) -> DMatrix<T> {
+        (**self).gram()
+    }
+}
+
 /// Checks that every grid coordinate is finite.
 pub(crate) fn check_grid<T: Real>(grid: &[Point2<T>]) -> Result<()> {
     check_finite("grid", grid.iter().flat_map(|p| p.coords.iter()))
