@@ -25,6 +25,69 @@ pub(crate) fn dot<T: Real>(a: &[T], b: &[T]) -> T {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// `(a·a, a·b)` in one pass.
+#[inline]
+pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
+    debug_assert_eq!(a.len(), b.len());
+    let mut aa = [T::zero(); 4];
+    let mut ab = [T::zero(); 4];
+    let split = a.len() - a.len() % 4;
+    for (x, y) in a[..split].chunks_exact(4).zip(b[..split].chunks_exact(4)) {
+        for lane in 0..4 {
+            aa[lane] += x[lane] * x[lane];
+            ab[lane] += x[lane] * y[lane];
+        }
+    }
+    let (mut ta, mut tb) = (T::zero(), T::zero());
+    for (x, y) in a[split..].iter().zip(&b[split..]) {
+        ta += *x * *x;
+        tb += *x * *y;
+    }
+    (
+        (aa[0] + aa[1]) + (aa[2] + aa[3]) + ta,
+        (ab[0] + ab[1]) + (ab[2] + ab[3]) + tb,
+    )
+}
+
+/// `argmax_i c_i² w_i` over entries with a score above `floor`, ties to the lowest index;
+/// `None` if no score exceeds `floor`. Four independent lanes keep it vectorisable.
+#[inline]
+pub(crate) fn argmax_weighted_square<T: Real>(c: &[T], w: &[T], floor: T) -> Option<usize> {
+    debug_assert_eq!(c.len(), w.len());
+    let mut best = [floor; 4];
+    let mut index = [usize::MAX; 4];
+    let split = c.len() - c.len() % 4;
+    for (q, (cc, ww)) in c[..split]
+        .chunks_exact(4)
+        .zip(w[..split].chunks_exact(4))
+        .enumerate()
+    {
+        for lane in 0..4 {
+            let score = cc[lane] * cc[lane] * ww[lane];
+            if score > best[lane] {
+                best[lane] = score;
+                index[lane] = 4 * q + lane;
+            }
+        }
+    }
+    let (mut top, mut at) = (floor, usize::MAX);
+    for lane in 0..4 {
+        if best[lane] > top || (best[lane] >= top && index[lane] < at && index[lane] != usize::MAX)
+        {
+            top = best[lane];
+            at = index[lane];
+        }
+    }
+    for (i, (&ci, &wi)) in c[split..].iter().zip(&w[split..]).enumerate() {
+        let score = ci * ci * wi;
+        if score > top {
+            top = score;
+            at = split + i;
+        }
+    }
+    (at != usize::MAX).then_some(at)
+}
+
 /// `y += alpha x`.
 #[inline]
 pub(crate) fn axpy<T: Real>(alpha: T, x: &[T], y: &mut [T]) {
@@ -121,6 +184,33 @@ mod tests {
                 assert_relative_eq!(y[i], b[i] + 2.0 * a[i], epsilon = 1e-14);
             }
         }
+    }
+
+    #[test]
+    fn weighted_argmax_matches_a_scan_with_ties_to_the_lowest_index() {
+        for n in [1, 3, 4, 9, 33] {
+            let c: Vec<f64> = (0..n).map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.5).collect();
+            let w: Vec<f64> = (0..n).map(|i| if i % 5 == 2 { 0.0 } else { 1.0 }).collect();
+            let mut expected = None;
+            let mut top = 0.0;
+            for i in 0..n {
+                let s = c[i] * c[i] * w[i];
+                if s > top {
+                    top = s;
+                    expected = Some(i);
+                }
+            }
+            assert_eq!(argmax_weighted_square(&c, &w, 0.0), expected, "n = {n}");
+            let (aa, ab) = norm2_and_dot(&c, &w);
+            assert_relative_eq!(aa, dot(&c, &c), epsilon = 1e-12);
+            assert_relative_eq!(ab, dot(&c, &w), epsilon = 1e-12);
+        }
+        // Equal scores in different lanes: the lowest index wins.
+        assert_eq!(
+            argmax_weighted_square(&[0.0, 2.0, -2.0, 2.0, 2.0], &[1.0; 5], 0.0),
+            Some(1)
+        );
+        assert_eq!(argmax_weighted_square(&[0.0, 0.0], &[1.0; 2], 0.0), None);
     }
 
     #[test]

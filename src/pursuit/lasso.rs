@@ -334,8 +334,10 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
         self.encode_from(atoms, signal, None, work, code)
     }
 
-    /// `G = DᵀD`, its exact largest eigenvalue and `DᵀY` once, then the iterations per
-    /// signal.
+    /// `G = DᵀD` and its exact largest eigenvalue once; then the iterations run on blocks
+    /// of signals at a time, so every gradient is one matrix product
+    /// (`Dᵀ(D X) − DᵀY` when `2n < M`, else `G X − DᵀY`). A signal whose duality gap has
+    /// met the tolerance is frozen while the rest of its block goes on.
     fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
         check_batch(atoms, signals)?;
         let atoms_t = atoms.transpose();
@@ -345,28 +347,133 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
             &diagonal_of(gram.as_slice(), gram.nrows(), Vec::new()),
         )?;
         let lipschitz = max_eigenvalue_symmetric(&gram)? * cst::<T>(1.000_001);
+        let problem = BlockProblem {
+            atoms,
+            atoms_t: &atoms_t,
+            gram: &gram,
+            factored: 2 * atoms.nrows() < atoms.ncols(),
+        };
         for_each_block(signals.ncols(), |range| {
-            let block = signals.columns(range.start, range.len());
-            let correlations = &atoms_t * block;
-            let mut work = Workspace::new();
-            Ok(range
-                .enumerate()
-                .map(|(k, i)| {
-                    let energy = signals.column(i).norm_squared();
-                    let mut code = SparseCode::new();
-                    self.iterate(
-                        gram.as_slice(),
-                        correlations.column(k).as_slice(),
-                        energy,
-                        lipschitz,
-                        None,
-                        &mut work,
-                        &mut code,
-                    );
-                    code
-                })
-                .collect())
+            Ok(self.iterate_block(
+                &problem,
+                signals.columns(range.start, range.len()),
+                lipschitz,
+            ))
         })
+    }
+}
+
+/// The fixed pieces of a batch LASSO problem.
+struct BlockProblem<'a, T: Real> {
+    atoms: &'a DMatrix<T>,
+    atoms_t: &'a DMatrix<T>,
+    gram: &'a DMatrix<T>,
+    /// Whether `Dᵀ(D X)` is cheaper than `G X`.
+    factored: bool,
+}
+
+impl<T: Real> BlockProblem<'_, T> {
+    /// `out = DᵀD x` for every column of `x`.
+    fn normal_times(&self, x: &DMatrix<T>, scratch: &mut DMatrix<T>, out: &mut DMatrix<T>) {
+        if self.factored {
+            scratch.gemm(T::one(), self.atoms, x, T::zero());
+            out.gemm(T::one(), self.atoms_t, scratch, T::zero());
+        } else {
+            out.gemm(T::one(), self.gram, x, T::zero());
+        }
+    }
+}
+
+impl<T: Real> Lasso<T> {
+    /// FISTA/ISTA on a block of signals at once (see [`Pursuit::encode_batch`]).
+    fn iterate_block(
+        &self,
+        problem: &BlockProblem<'_, T>,
+        signals: nalgebra::DMatrixView<'_, T>,
+        lipschitz: T,
+    ) -> Vec<SparseCode<T>> {
+        let (m, count) = (problem.atoms.ncols(), signals.ncols());
+        let correlations = problem.atoms_t * signals;
+        let energies: Vec<T> = signals.column_iter().map(|c| c.norm_squared()).collect();
+        let mut z = DMatrix::<T>::zeros(m, count);
+        let mut codes = vec![SparseCode::new(); count];
+        if lipschitz <= T::zero() {
+            for (code, e) in codes.iter_mut().zip(&energies) {
+                code.residual_norm = e.sqrt();
+            }
+            return codes;
+        }
+        let mut z_prev = z.clone();
+        let mut x = z.clone();
+        let mut normal = z.clone();
+        let mut scratch = DMatrix::<T>::zeros(
+            if problem.factored {
+                problem.atoms.nrows()
+            } else {
+                0
+            },
+            count,
+        );
+        let mut done = vec![false; count];
+        let (step, lambda) = (T::one() / lipschitz, self.params.lambda);
+        let threshold = lambda * step;
+        let fista = self.params.algorithm == LassoAlgorithm::Fista;
+        let mut t = T::one();
+        for iteration in 1..=self.params.max_iterations {
+            problem.normal_times(&x, &mut scratch, &mut normal);
+            z_prev.copy_from(&z);
+            let momentum = if fista {
+                let t_next = (T::one() + (T::one() + cst::<T>(4.0) * t * t).sqrt()) * cst::<T>(0.5);
+                let momentum = (t - T::one()) / t_next;
+                t = t_next;
+                momentum
+            } else {
+                T::zero()
+            };
+            for col in (0..count).filter(|&c| !done[c]) {
+                let b = correlations.column(col);
+                for i in 0..m {
+                    let v = x[(i, col)] - (normal[(i, col)] - b[i]) * step;
+                    z[(i, col)] = soft_threshold(v, threshold);
+                    x[(i, col)] = z[(i, col)] + momentum * (z[(i, col)] - z_prev[(i, col)]);
+                }
+            }
+            let check = !fista || iteration % FISTA_GAP_EVERY == 0;
+            if check {
+                problem.normal_times(&z, &mut scratch, &mut normal);
+                for col in 0..count {
+                    if done[col] {
+                        continue;
+                    }
+                    let (primal, gap) = duality_gap(
+                        correlations.column(col).as_slice(),
+                        energies[col],
+                        lambda,
+                        z.column(col).as_slice(),
+                        normal.column(col).as_slice(),
+                    );
+                    done[col] = gap <= self.params.tolerance * primal || primal <= T::zero();
+                }
+                if done.iter().all(|&d| d) {
+                    break;
+                }
+            }
+        }
+        problem.normal_times(&z, &mut scratch, &mut normal);
+        for (col, code) in codes.iter_mut().enumerate() {
+            let (zc, b) = (z.column(col), correlations.column(col));
+            let residual2 = (energies[col] - cst::<T>(2.0) * b.dot(&zc)
+                + zc.dot(&normal.column(col)))
+            .max(T::zero());
+            for (i, &v) in zc.iter().enumerate() {
+                if v != T::zero() {
+                    code.support.push(i);
+                    code.values.push(v);
+                }
+            }
+            code.residual_norm = residual2.sqrt();
+        }
+        codes
     }
 }
 

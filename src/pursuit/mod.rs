@@ -107,7 +107,6 @@ impl<T: Real> SparseCode<T> {
 #[derive(Debug, Clone, Default)]
 pub struct Workspace<T> {
     pub(crate) buffers: [Vec<T>; 8],
-    pub(crate) flags: Vec<bool>,
 }
 
 impl<T: Real> Workspace<T> {
@@ -115,7 +114,6 @@ impl<T: Real> Workspace<T> {
     pub fn new() -> Self {
         Self {
             buffers: Default::default(),
-            flags: Vec::new(),
         }
     }
 }

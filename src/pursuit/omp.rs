@@ -5,7 +5,7 @@ use super::{
     Workspace,
 };
 use crate::error::{Error, Result};
-use crate::linalg::{axpy, dot};
+use crate::linalg::{argmax_weighted_square, axpy, dot, norm2_and_dot};
 use crate::{cst, Real};
 use nalgebra::{DMatrix, DMatrixView};
 
@@ -170,35 +170,32 @@ impl<T: Real> Omp<T> {
         if energy <= target || max_atoms == 0 {
             return;
         }
-        let [c, gram_cols, chol, z, w, _, _, _] = &mut work.buffers;
+        let [c, gram_cols, chol, z, w, weights, _, _] = &mut work.buffers;
         let c = zeroed(c, m_atoms);
         c.copy_from_slice(c0);
         let gram_cols = zeroed(gram_cols, max_atoms * m_atoms);
         let chol = zeroed(chol, max_atoms * max_atoms);
         let z = zeroed(z, max_atoms);
         let w = zeroed(w, max_atoms);
+        // Selection weights 1/‖d_m‖², 0 for atoms that may not be chosen (negligible,
+        // already chosen, or dependent on the chosen ones).
         let largest = norms2.iter().fold(T::zero(), |a, &b| a.max(b));
         let floor = largest * cst::<T>(NEGLIGIBLE_ATOM_NORM * NEGLIGIBLE_ATOM_NORM);
-        let usable = &mut work.flags;
-        usable.clear();
-        usable.extend(norms2.iter().map(|&n2| n2 > floor && n2 > T::zero()));
+        let weights = zeroed(weights, m_atoms);
+        for (wm, &n2) in weights.iter_mut().zip(norms2) {
+            if n2 > floor && n2 > T::zero() {
+                *wm = T::one() / n2;
+            }
+        }
         let progress_floor = energy * cst::<T>(1e-28);
         let mut residual = energy;
         let mut k = 0;
         while k < max_atoms {
             // Selection: the largest normalised correlation c_m² / ‖d_m‖².
-            let mut best = None;
-            let mut best_score = progress_floor;
-            for m in 0..m_atoms {
-                if usable[m] {
-                    let score = c[m] * c[m] / norms2[m];
-                    if score > best_score {
-                        best_score = score;
-                        best = Some(m);
-                    }
-                }
-            }
-            let Some(j) = best else { break };
+            let Some(j) = argmax_weighted_square(c, weights, progress_floor) else {
+                break;
+            };
+            weights[j] = T::zero();
             let column = &mut gram_cols[k * m_atoms..(k + 1) * m_atoms];
             gram.column_into(j, column);
             // Grow the Cholesky factor of G_II by one row: L w = G_{I,j}, pivot² = g_jj − wᵀw.
@@ -211,7 +208,6 @@ impl<T: Real> Omp<T> {
                 w[i] = s / chol[i * max_atoms + i];
                 pivot2 -= w[i] * w[i];
             }
-            usable[j] = false;
             if pivot2 <= norms2[j] * cst::<T>(DEPENDENT_PIVOT) {
                 continue;
             }
@@ -271,9 +267,7 @@ impl<T: Real> Pursuit<T> for Omp<T> {
         zeroed(&mut c0, m_atoms);
         zeroed(&mut norms2, m_atoms);
         for (m, column) in atoms.column_iter().enumerate() {
-            let d = column.as_slice();
-            norms2[m] = dot(d, d);
-            c0[m] = dot(d, signal);
+            (norms2[m], c0[m]) = norm2_and_dot(column.as_slice(), signal);
         }
         let checked = check_atom_norms(&atoms, &norms2);
         if checked.is_ok() {

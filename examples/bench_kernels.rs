@@ -1,0 +1,261 @@
+//! Benchmark program for the sampling and pursuit kernels, in the two regimes of
+//! `docs/benchmarks.md`: the paper's (thousands of small patches, each with its own
+//! `D(G)`, l in 60..200, N = M = 25, L = 4) and the standard batch size (n = 64, M = 256,
+//! L = 8, one fixed `D`). Prints medians over repeated runs, problems per second and the
+//! support-recovery rate on planted codes.
+//!
+//! ```sh
+//! cargo run --release --example bench_kernels                  # all cores
+//! RAYON_NUM_THREADS=1 cargo run --release --example bench_kernels
+//! ```
+
+use cloud_dictionary::rng::Rng;
+use cloud_dictionary::{
+    ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit,
+    SparseCode, Workspace,
+};
+use nalgebra::{DMatrix, Point2};
+use std::time::Instant;
+
+/// Median wall time of `runs` calls of `f`, in seconds.
+fn median_seconds(runs: usize, mut f: impl FnMut()) -> f64 {
+    let mut times: Vec<f64> = (0..runs)
+        .map(|_| {
+            let start = Instant::now();
+            f();
+            start.elapsed().as_secs_f64()
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[runs / 2]
+}
+
+fn disk_grid(rng: &mut Rng, n: usize) -> Vec<Point2<f64>> {
+    (0..n)
+        .map(|_| {
+            let r = rng.uniform().sqrt();
+            let t = rng.uniform_in(0.0, std::f64::consts::TAU);
+            Point2::new(r * t.cos(), r * t.sin())
+        })
+        .collect()
+}
+
+/// Planted `sparsity`-sparse codes over `m` atoms: (support, values).
+fn planted(rng: &mut Rng, m: usize, sparsity: usize) -> Vec<(usize, f64)> {
+    let mut atoms: Vec<usize> = (0..m).collect();
+    rng.shuffle(&mut atoms);
+    atoms[..sparsity]
+        .iter()
+        .map(|&a| {
+            (
+                a,
+                if rng.uniform() < 0.5 { -1.0 } else { 1.0 } * rng.uniform_in(1.0, 2.0),
+            )
+        })
+        .collect()
+}
+
+fn same_support(code: &SparseCode<f64>, truth: &[(usize, f64)]) -> bool {
+    let mut a = code.support.clone();
+    let mut b: Vec<usize> = truth.iter().map(|p| p.0).collect();
+    a.sort_unstable();
+    b.sort_unstable();
+    a == b
+}
+
+fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
+    if !omp_rows && !lasso_rows {
+        return;
+    }
+    let n_problems = 20_000;
+    let dict = ContinuousDictionary::random(CosineBasis::new(5).unwrap(), 25, 1).unwrap();
+    let mut rng = Rng::new(2);
+    let grids: Vec<Vec<Point2<f64>>> = (0..n_problems)
+        .map(|_| {
+            let l = 60 + rng.below(141);
+            disk_grid(&mut rng, l)
+        })
+        .collect();
+    let truths: Vec<Vec<(usize, f64)>> =
+        (0..n_problems).map(|_| planted(&mut rng, 25, 4)).collect();
+    let mut sampler = GridSampler::new();
+    let atoms: Vec<DMatrix<f64>> = grids
+        .iter()
+        .map(|g| sampler.sample(&dict, g).unwrap().clone_owned())
+        .collect();
+    let signals: Vec<Vec<f64>> = atoms
+        .iter()
+        .zip(&truths)
+        .map(|(d, t)| {
+            let mut y = vec![0.0; d.nrows()];
+            for &(m, v) in t {
+                for (yi, x) in y.iter_mut().zip(d.column(m).iter()) {
+                    *yi += v * x;
+                }
+            }
+            y
+        })
+        .collect();
+    let omp = Omp::new(OmpParams {
+        sparsity: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    let mean_l = grids.iter().map(Vec::len).sum::<usize>() as f64 / n_problems as f64;
+    let mut work = Workspace::new();
+    let mut code = SparseCode::new();
+
+    let skip = |on: bool, f: &mut dyn FnMut()| {
+        if on {
+            median_seconds(runs, f)
+        } else {
+            f64::NAN
+        }
+    };
+    let t_sample = skip(omp_rows, &mut || {
+        for g in &grids {
+            std::hint::black_box(sampler.sample(&dict, g).unwrap());
+        }
+    });
+    let t_omp = skip(omp_rows, &mut || {
+        for (d, y) in atoms.iter().zip(&signals) {
+            omp.encode_into(d.as_view(), y, &mut work, &mut code)
+                .unwrap();
+        }
+    });
+    let mut recovered = 0;
+    let t_both = skip(omp_rows, &mut || {
+        recovered = 0;
+        for ((g, y), t) in grids.iter().zip(&signals).zip(&truths) {
+            let d = sampler.sample(&dict, g).unwrap();
+            omp.encode_into(d, y, &mut work, &mut code).unwrap();
+            recovered += same_support(&code, t) as usize;
+        }
+    });
+    let lasso = Lasso::new(LassoParams {
+        lambda: 0.05,
+        max_iterations: 200,
+        tolerance: 1e-6,
+        ..Default::default()
+    })
+    .unwrap();
+    let t_lasso = skip(lasso_rows, &mut || {
+        for (d, y) in atoms.iter().zip(&signals) {
+            lasso
+                .encode_into(d.as_view(), y, &mut work, &mut code)
+                .unwrap();
+        }
+    });
+    // Flops: D(G) = Φ(G) A is 2lNM; OMP's norms and Dᵀy 4lM and one Gram column 2lM per atom.
+    let (n, m) = (25.0, 25.0);
+    let flops_sample = 2.0 * mean_l * n * m;
+    let flops_omp = 4.0 * mean_l * m + 4.0 * 2.0 * mean_l * m;
+    let rate = |t: f64| n_problems as f64 / t;
+    println!("## Paper regime: {n_problems} problems, l in 60..200 (mean {mean_l:.1}), N = M = 25, L = 4, one thread");
+    println!("| kernel | median s | problems/s | GFLOP/s |");
+    println!("|---|---:|---:|---:|");
+    println!(
+        "| sample D(G) = Φ(G)A | {t_sample:.4} | {:.0} | {:.1} |",
+        rate(t_sample),
+        rate(t_sample) * flops_sample * 1e-9
+    );
+    println!(
+        "| OMP, D(G) given | {t_omp:.4} | {:.0} | {:.1} |",
+        rate(t_omp),
+        rate(t_omp) * flops_omp * 1e-9
+    );
+    println!(
+        "| sample + OMP | {t_both:.4} | {:.0} | {:.1} |",
+        rate(t_both),
+        rate(t_both) * (flops_sample + flops_omp) * 1e-9
+    );
+    println!(
+        "| FISTA (λ 0.05, ≤ 200 it.), D(G) given | {t_lasso:.4} | {:.0} | - |",
+        rate(t_lasso)
+    );
+    println!(
+        "support recovery (sample + OMP): {:.2}%\n",
+        100.0 * recovered as f64 / n_problems as f64
+    );
+}
+
+fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
+    if !omp_rows && !lasso_rows {
+        return;
+    }
+    let (n, m, sparsity, count) = (64, 256, 8, 100_000);
+    let mut rng = Rng::new(3);
+    let mut atoms = DMatrix::from_fn(n, m, |_, _| rng.normal());
+    for mut c in atoms.column_iter_mut() {
+        let norm = c.norm();
+        c /= norm;
+    }
+    let truths: Vec<Vec<(usize, f64)>> =
+        (0..count).map(|_| planted(&mut rng, m, sparsity)).collect();
+    let mut signals = DMatrix::zeros(n, count);
+    for (j, t) in truths.iter().enumerate() {
+        for &(a, v) in t {
+            for i in 0..n {
+                signals[(i, j)] += v * atoms[(i, a)];
+            }
+        }
+    }
+    let omp = Omp::new(OmpParams {
+        sparsity,
+        ..Default::default()
+    })
+    .unwrap();
+    let mut codes = Vec::new();
+    let skip = |on: bool, f: &mut dyn FnMut()| {
+        if on {
+            median_seconds(runs, f)
+        } else {
+            f64::NAN
+        }
+    };
+    let t_omp = skip(omp_rows, &mut || {
+        codes = omp.encode_batch(&atoms, &signals).unwrap()
+    });
+    let recovered = codes
+        .iter()
+        .zip(&truths)
+        .filter(|(c, t)| same_support(c, t))
+        .count();
+    let n_lasso = 5_000;
+    let few = signals.columns(0, n_lasso).into_owned();
+    let lasso = Lasso::new(LassoParams {
+        lambda: 0.156,
+        max_iterations: 200,
+        tolerance: 0.0,
+        ..Default::default()
+    })
+    .unwrap();
+    let t_lasso = skip(lasso_rows, &mut || {
+        std::hint::black_box(lasso.encode_batch(&atoms, &few).unwrap());
+    });
+    let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
+    println!("## Standard size: n = 64, M = 256, fixed D, threads: {threads}");
+    println!("| kernel | signals | median s | signals/s |");
+    println!("|---|---:|---:|---:|");
+    println!(
+        "| batch OMP, L = 8 | {count} | {t_omp:.4} | {:.0} |",
+        count as f64 / t_omp
+    );
+    println!(
+        "| batch FISTA, λ = 0.156, 200 iterations | {n_lasso} | {t_lasso:.4} | {:.0} |",
+        n_lasso as f64 / t_lasso
+    );
+    println!(
+        "support recovery (batch OMP): {:.2}%",
+        100.0 * recovered as f64 / count as f64
+    );
+}
+
+fn main() {
+    // Optional arguments pick sections: `paper`, `standard`, `lasso` (default: all).
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let wants = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
+    let runs = 5;
+    paper_regime(runs, wants("paper"), wants("lasso"));
+    standard_regime(runs, wants("standard"), wants("lasso"));
+}
