@@ -1,7 +1,7 @@
 //! The paper's family: Cartesian products of cosines.
 
-use super::tensor::{GradedPairs, MAX_ORDER};
-use super::Basis;
+use super::tensor::{sin_small, sin_taylor, GradedPairs, Tables, MAX_ORDER};
+use super::{check_sample_args, Basis};
 use crate::error::Result;
 use crate::Real;
 use nalgebra::Point2;
@@ -21,7 +21,7 @@ use nalgebra::Point2;
 /// let basis = CosineBasis::new(5)?; // the paper's N = 25
 /// let mut phi = vec![0.0f64; 25];
 /// basis.eval_into(Point2::new(-1.0, -1.0), &mut phi)?; // s = 0: every cosine is 1
-/// assert!(phi.iter().all(|&x| (x - 1.0).abs() < 1e-15));
+/// assert!(phi.iter().all(|&x| (x - 1.0).abs() < 1e-14));
 /// # Ok::<(), cloud_dictionary::Error>(())
 /// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -51,10 +51,16 @@ impl CosineBasis {
     }
 }
 
-/// `out[k] = cos(k θ)` for `k < out.len()`, by the Chebyshev recurrence.
+/// `cos(π s(x)) = cos(π (x + 1)/2) = −sin(π x / 2)`.
 #[inline]
-fn cosines<T: Real>(theta: T, out: &mut [T]) {
-    let c = theta.cos();
+fn first_cosine<T: Real>(x: T) -> T {
+    -sin_small(T::frac_pi_2() * x)
+}
+
+/// `out[k] = cos(π k s(x))` for `k < out.len()`, by the Chebyshev recurrence.
+#[inline]
+fn cosines<T: Real>(x: T, out: &mut [T]) {
+    let c = first_cosine(x);
     let two_c = c + c;
     let (mut prev, mut cur) = (T::one(), c);
     for slot in out.iter_mut() {
@@ -72,12 +78,40 @@ impl<T: Real> Basis<T> for CosineBasis {
 
     fn eval_strided(&self, u: Point2<T>, out: &mut [T], stride: usize) {
         let k = self.order();
-        let half_pi = T::frac_pi_2();
         let mut fu = [T::zero(); MAX_ORDER];
         let mut fv = [T::zero(); MAX_ORDER];
-        cosines(half_pi * (u.x + T::one()), &mut fu[..k]);
-        cosines(half_pi * (u.y + T::one()), &mut fv[..k]);
+        cosines(u.x, &mut fu[..k]);
+        cosines(u.y, &mut fv[..k]);
         self.pairs.write_products(&fu, &fv, out, stride);
+    }
+
+    fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
+        check_sample_args(grid, out, self.pairs.len())?;
+        let order = self.order();
+        self.pairs.sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
+            let n = xs.len();
+            table[0][..n].fill(T::one());
+            if order > 1 {
+                // Branch-free series for the whole chunk, then libm for points outside
+                // the bounding square (rare).
+                for (t, &x) in table[1][..n].iter_mut().zip(xs) {
+                    *t = -sin_taylor(T::frac_pi_2() * x);
+                }
+                for (t, &x) in table[1][..n].iter_mut().zip(xs) {
+                    if x.abs() > T::one() {
+                        *t = first_cosine(x);
+                    }
+                }
+            }
+            for k in 2..order {
+                let (done, rest) = table.split_at_mut(k);
+                for i in 0..n {
+                    let c = done[1][i];
+                    rest[0][i] = (c + c) * done[k - 1][i] - done[k - 2][i];
+                }
+            }
+        });
+        Ok(())
     }
 
     fn quadrature_degree(&self) -> usize {

@@ -97,16 +97,8 @@ pub trait Basis<T: Real>: Send + Sync {
     /// [`Error::DimensionMismatch`] if `out.len() != grid.len() * n_functions()`;
     /// [`Error::NonFinite`] if a grid coordinate is NaN or infinite.
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
-        let l = grid.len();
-        let n = self.n_functions();
-        if out.len() != l * n {
-            return Err(Error::DimensionMismatch {
-                what: "sampled basis buffer",
-                expected: l * n,
-                found: out.len(),
-            });
-        }
-        check_grid(grid)?;
+        let (l, n) = (grid.len(), self.n_functions());
+        check_sample_args(grid, out, n)?;
         if n == 0 {
             return Ok(());
         }
@@ -153,6 +145,19 @@ impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
     fn gram(&self) -> DMatrix<T> {
         (**self).gram()
     }
+}
+
+/// The checks of [`Basis::sample_into`], for implementations that override it.
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] if `out.len() != grid.len() * n_functions`;
+/// [`Error::NonFinite`] if a grid coordinate is NaN or infinite.
+pub fn check_sample_args<T: Real>(grid: &[Point2<T>], out: &[T], n_functions: usize) -> Result<()> {
+    let expected = grid.len() * n_functions;
+    if out.len() != expected {
+        return Err(Error::DimensionMismatch { what: "sampled basis buffer", expected, found: out.len() });
+    }
+    check_grid(grid)
 }
 
 /// Checks that every grid coordinate is finite.

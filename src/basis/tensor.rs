@@ -3,9 +3,53 @@
 
 use crate::error::{Error, Result};
 use crate::Real;
+use nalgebra::Point2;
 
 /// Largest `K` a tensor family accepts (so `N <= 1024`); 1-D tables live on the stack.
 pub(crate) const MAX_ORDER: usize = 32;
+
+/// Points per chunk of the structure-of-arrays sampling path.
+pub(crate) const CHUNK: usize = 32;
+
+/// Values of the 1-D functions at a chunk of coordinates: `table[k][i] = f_k(x_i)`.
+pub(crate) type Tables<T> = [[T; CHUNK]; MAX_ORDER];
+
+/// `1 / ((2n)(2n + 1))` for `n = 10, 9, .., 1`: the nested Taylor factors of `sin`.
+const SIN_FACTORS: [f64; 10] = [
+    1.0 / 420.0,
+    1.0 / 342.0,
+    1.0 / 272.0,
+    1.0 / 210.0,
+    1.0 / 156.0,
+    1.0 / 110.0,
+    1.0 / 72.0,
+    1.0 / 42.0,
+    1.0 / 20.0,
+    1.0 / 6.0,
+];
+
+/// `sin(x)` for `|x| ≤ π/2` by its Taylor series to `x²¹` in nested form
+/// (`x (1 − x²/6 (1 − x²/20 (…)))`, truncation error below `1.2e-18`): branch-free, so a
+/// chunk of points vectorises and sampling needs no libm call per point.
+#[inline]
+pub(crate) fn sin_taylor<T: Real>(x: T) -> T {
+    let x2 = x * x;
+    let mut acc = T::one();
+    for factor in SIN_FACTORS {
+        acc = T::one() - x2 * acc * crate::cst::<T>(factor);
+    }
+    x * acc
+}
+
+/// `sin(x)`: [`sin_taylor`] on `[-π/2, π/2]`, `T::sin` elsewhere.
+#[inline]
+pub(crate) fn sin_small<T: Real>(x: T) -> T {
+    if x.abs() > T::frac_pi_2() {
+        x.sin()
+    } else {
+        sin_taylor(x)
+    }
+}
 
 /// The `K x K` index pairs `(k, j)` in graded order: by total order `k + j`, then by `j`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -49,11 +93,51 @@ impl GradedPairs {
             out[index * stride] = fu[k] * fv[j];
         }
     }
+
+    /// Column-major `Φ(G)` into `out` (`grid.len() x N`, already checked), a chunk of
+    /// points at a time: `tables` fills the 1-D values for a chunk of coordinates, then
+    /// each column is an elementwise product of two table rows.
+    pub(crate) fn sample_chunked<T: Real>(
+        &self,
+        grid: &[Point2<T>],
+        out: &mut [T],
+        tables: impl Fn(&[T], &mut Tables<T>),
+    ) {
+        let l = grid.len();
+        let mut xs = [T::zero(); CHUNK];
+        let mut ys = [T::zero(); CHUNK];
+        let mut fu: Tables<T> = [[T::zero(); CHUNK]; MAX_ORDER];
+        let mut fv: Tables<T> = [[T::zero(); CHUNK]; MAX_ORDER];
+        for start in (0..l).step_by(CHUNK) {
+            let n = CHUNK.min(l - start);
+            for (i, p) in grid[start..start + n].iter().enumerate() {
+                xs[i] = p.x;
+                ys[i] = p.y;
+            }
+            tables(&xs[..n], &mut fu);
+            tables(&ys[..n], &mut fv);
+            for (index, &(k, j)) in self.pairs.iter().enumerate() {
+                let column = &mut out[index * l + start..index * l + start + n];
+                for ((o, a), b) in column.iter_mut().zip(&fu[k][..n]).zip(&fv[j][..n]) {
+                    *o = *a * *b;
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn small_sine_matches_libm() {
+        for i in -200..=200 {
+            let x = i as f64 * std::f64::consts::FRAC_PI_2 / 200.0;
+            assert!((sin_small(x) - x.sin()).abs() <= 2.0 * f64::EPSILON, "{x}");
+        }
+        assert!((sin_small(3.0f64) - 3.0f64.sin()).abs() < 1e-15);
+    }
 
     #[test]
     fn graded_order_starts_with_low_frequencies() {
