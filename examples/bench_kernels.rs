@@ -255,7 +255,7 @@ fn main() {
     // Optional arguments pick sections: `paper`, `standard`, `lasso` (default: all).
     let args: Vec<String> = std::env::args().skip(1).collect();
     let wants = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
-    let runs = 5;
+    let runs = 9;
     paper_regime(runs, wants("paper"), wants("lasso"));
     standard_regime(runs, wants("standard"), wants("lasso"));
 }

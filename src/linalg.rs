@@ -49,43 +49,32 @@ pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
     )
 }
 
-/// `argmax_i c_i² w_i` over entries with a score above `floor`, ties to the lowest index;
-/// `None` if no score exceeds `floor`. Four independent lanes keep it vectorisable.
+/// `argmax_i c_i² w_i` among scores strictly above `floor`, ties to the lowest index.
+///
+/// Two vectorisable passes: the maximum over four independent lanes, then the first entry
+/// reaching it (the score expression is recomputed identically, so the match is exact).
 #[inline]
 pub(crate) fn argmax_weighted_square<T: Real>(c: &[T], w: &[T], floor: T) -> Option<usize> {
     debug_assert_eq!(c.len(), w.len());
-    let mut best = [floor; 4];
-    let mut index = [usize::MAX; 4];
+    let mut top = [floor; 4];
     let split = c.len() - c.len() % 4;
-    for (q, (cc, ww)) in c[..split]
-        .chunks_exact(4)
-        .zip(w[..split].chunks_exact(4))
-        .enumerate()
-    {
+    for (cc, ww) in c[..split].chunks_exact(4).zip(w[..split].chunks_exact(4)) {
         for lane in 0..4 {
             let score = cc[lane] * cc[lane] * ww[lane];
-            if score > best[lane] {
-                best[lane] = score;
-                index[lane] = 4 * q + lane;
-            }
+            top[lane] = if score > top[lane] { score } else { top[lane] };
         }
     }
-    let (mut top, mut at) = (floor, usize::MAX);
-    for lane in 0..4 {
-        if best[lane] > top || (best[lane] >= top && index[lane] < at && index[lane] != usize::MAX)
-        {
-            top = best[lane];
-            at = index[lane];
-        }
-    }
-    for (i, (&ci, &wi)) in c[split..].iter().zip(&w[split..]).enumerate() {
+    let mut best = top[0].max(top[1]).max(top[2].max(top[3]));
+    for (&ci, &wi) in c[split..].iter().zip(&w[split..]) {
         let score = ci * ci * wi;
-        if score > top {
-            top = score;
-            at = split + i;
+        if score > best {
+            best = score;
         }
     }
-    (at != usize::MAX).then_some(at)
+    if best <= floor {
+        return None;
+    }
+    c.iter().zip(w).position(|(&ci, &wi)| ci * ci * wi >= best)
 }
 
 /// `y += alpha x`.

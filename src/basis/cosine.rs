@@ -88,29 +88,30 @@ impl<T: Real> Basis<T> for CosineBasis {
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
         check_sample_args(grid, out, self.pairs.len())?;
         let order = self.order();
-        self.pairs.sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
-            let n = xs.len();
-            table[0][..n].fill(T::one());
-            if order > 1 {
-                // Branch-free series for the whole chunk, then libm for points outside
-                // the bounding square (rare).
-                for (t, &x) in table[1][..n].iter_mut().zip(xs) {
-                    *t = -sin_taylor(T::frac_pi_2() * x);
-                }
-                for (t, &x) in table[1][..n].iter_mut().zip(xs) {
-                    if x.abs() > T::one() {
-                        *t = first_cosine(x);
+        self.pairs
+            .sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
+                let n = xs.len();
+                table[0][..n].fill(T::one());
+                if order > 1 {
+                    // Branch-free series for the whole chunk, then libm for points outside
+                    // the bounding square (rare).
+                    for (t, &x) in table[1][..n].iter_mut().zip(xs) {
+                        *t = -sin_taylor(T::frac_pi_2() * x);
+                    }
+                    for (t, &x) in table[1][..n].iter_mut().zip(xs) {
+                        if x.abs() > T::one() {
+                            *t = first_cosine(x);
+                        }
                     }
                 }
-            }
-            for k in 2..order {
-                let (done, rest) = table.split_at_mut(k);
-                for i in 0..n {
-                    let c = done[1][i];
-                    rest[0][i] = (c + c) * done[k - 1][i] - done[k - 2][i];
+                for k in 2..order {
+                    let (done, rest) = table.split_at_mut(k);
+                    for i in 0..n {
+                        let c = done[1][i];
+                        rest[0][i] = (c + c) * done[k - 1][i] - done[k - 2][i];
+                    }
                 }
-            }
-        });
+            });
         Ok(())
     }
 

@@ -81,27 +81,31 @@ impl<T: Real> Basis<T> for LegendreBasis {
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
         check_sample_args(grid, out, self.pairs.len())?;
         let order = self.order();
-        self.pairs.sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
-            // Unnormalised P_k by Bonnet's recurrence, then the normalisation per row.
-            let n = xs.len();
-            table[0][..n].fill(T::one());
-            if order > 1 {
-                table[1][..n].copy_from_slice(xs);
-            }
-            for k in 2..order {
-                let (a, b) = (cst::<T>((2 * k - 1) as f64 / k as f64), cst::<T>((k - 1) as f64 / k as f64));
-                let (done, rest) = table.split_at_mut(k);
-                for i in 0..n {
-                    rest[0][i] = a * xs[i] * done[k - 1][i] - b * done[k - 2][i];
+        self.pairs
+            .sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
+                // Unnormalised P_k by Bonnet's recurrence, then the normalisation per row.
+                let n = xs.len();
+                table[0][..n].fill(T::one());
+                if order > 1 {
+                    table[1][..n].copy_from_slice(xs);
                 }
-            }
-            for (k, row) in table.iter_mut().take(order).enumerate() {
-                let scale = cst::<T>(((2 * k + 1) as f64 / 2.0).sqrt());
-                for v in &mut row[..n] {
-                    *v *= scale;
+                for k in 2..order {
+                    let (a, b) = (
+                        cst::<T>((2 * k - 1) as f64 / k as f64),
+                        cst::<T>((k - 1) as f64 / k as f64),
+                    );
+                    let (done, rest) = table.split_at_mut(k);
+                    for i in 0..n {
+                        rest[0][i] = a * xs[i] * done[k - 1][i] - b * done[k - 2][i];
+                    }
                 }
-            }
-        });
+                for (k, row) in table.iter_mut().take(order).enumerate() {
+                    let scale = cst::<T>(((2 * k + 1) as f64 / 2.0).sqrt());
+                    for v in &mut row[..n] {
+                        *v *= scale;
+                    }
+                }
+            });
         Ok(())
     }
 

@@ -155,7 +155,11 @@ impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
 pub fn check_sample_args<T: Real>(grid: &[Point2<T>], out: &[T], n_functions: usize) -> Result<()> {
     let expected = grid.len() * n_functions;
     if out.len() != expected {
-        return Err(Error::DimensionMismatch { what: "sampled basis buffer", expected, found: out.len() });
+        return Err(Error::DimensionMismatch {
+            what: "sampled basis buffer",
+            expected,
+            found: out.len(),
+        });
     }
     check_grid(grid)
 }

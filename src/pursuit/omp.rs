@@ -119,21 +119,35 @@ impl<T: Real> Omp<T> {
 
 /// Where the pursuit gets Gram columns `Dᵀ d_j` from.
 trait GramColumns<T> {
-    fn column_into(&mut self, j: usize, out: &mut [T]);
+    /// Makes the Gram column of atom `j` available as `slot`.
+    fn load(&mut self, slot: usize, j: usize);
+    /// The Gram column last loaded into `slot` (for atom `j`).
+    fn column(&self, slot: usize, j: usize) -> &[T];
 }
 
-/// Computes Gram columns from the sampled atoms, `l·M` per column.
+/// Computes Gram columns from the sampled atoms, `l·M` per column, into its own storage.
 struct OnDemand<'a, T: Real> {
     atoms: DMatrixView<'a, T>,
+    storage: Vec<T>,
 }
 
 impl<T: Real> GramColumns<T> for OnDemand<'_, T> {
-    fn column_into(&mut self, j: usize, out: &mut [T]) {
-        let dj = self.atoms.column(j);
-        let dj = dj.as_slice();
-        for (m, slot) in out.iter_mut().enumerate() {
-            *slot = dot(self.atoms.column(m).as_slice(), dj);
+    fn load(&mut self, slot: usize, j: usize) {
+        let m = self.atoms.ncols();
+        if self.storage.len() < (slot + 1) * m {
+            self.storage.resize((slot + 1) * m, T::zero());
         }
+        let dj = self.atoms.column(j);
+        let out = &mut self.storage[slot * m..(slot + 1) * m];
+        for (k, value) in out.iter_mut().enumerate() {
+            *value = dot(self.atoms.column(k).as_slice(), dj.as_slice());
+        }
+    }
+
+    #[inline]
+    fn column(&self, slot: usize, _j: usize) -> &[T] {
+        let m = self.atoms.ncols();
+        &self.storage[slot * m..(slot + 1) * m]
     }
 }
 
@@ -143,8 +157,12 @@ struct Precomputed<'a, T> {
 }
 
 impl<T: Real> GramColumns<T> for Precomputed<'_, T> {
-    fn column_into(&mut self, j: usize, out: &mut [T]) {
-        out.copy_from_slice(self.gram.column(j).as_slice());
+    fn load(&mut self, _slot: usize, _j: usize) {}
+
+    #[inline]
+    fn column(&self, _slot: usize, j: usize) -> &[T] {
+        let m = self.gram.nrows();
+        &self.gram.as_slice()[j * m..(j + 1) * m]
     }
 }
 
@@ -170,10 +188,9 @@ impl<T: Real> Omp<T> {
         if energy <= target || max_atoms == 0 {
             return;
         }
-        let [c, gram_cols, chol, z, w, weights, _, _] = &mut work.buffers;
+        let [chol, z, w, weights, c, ..] = &mut work.buffers;
         let c = zeroed(c, m_atoms);
         c.copy_from_slice(c0);
-        let gram_cols = zeroed(gram_cols, max_atoms * m_atoms);
         let chol = zeroed(chol, max_atoms * max_atoms);
         let z = zeroed(z, max_atoms);
         let w = zeroed(w, max_atoms);
@@ -196,8 +213,8 @@ impl<T: Real> Omp<T> {
                 break;
             };
             weights[j] = T::zero();
-            let column = &mut gram_cols[k * m_atoms..(k + 1) * m_atoms];
-            gram.column_into(j, column);
+            gram.load(k, j);
+            let column = gram.column(k, j);
             // Grow the Cholesky factor of G_II by one row: L w = G_{I,j}, pivot² = g_jj − wᵀw.
             let mut pivot2 = norms2[j];
             for (i, &atom) in code.support.iter().enumerate() {
@@ -241,9 +258,10 @@ impl<T: Real> Omp<T> {
             if residual <= target || k == max_atoms {
                 break;
             }
+            // c = c0 − G_{:,I} z_I.
             c.copy_from_slice(c0);
-            for i in 0..k {
-                axpy(-z[i], &gram_cols[i * m_atoms..(i + 1) * m_atoms], c);
+            for (i, &atom) in code.support.iter().enumerate() {
+                axpy(-z[i], gram.column(i, atom), c);
             }
         }
         code.values.extend_from_slice(&z[..code.support.len()]);
@@ -271,15 +289,10 @@ impl<T: Real> Pursuit<T> for Omp<T> {
         }
         let checked = check_atom_norms(&atoms, &norms2);
         if checked.is_ok() {
-            self.pursue(
-                &c0,
-                energy,
-                &norms2,
-                signal.len(),
-                &mut OnDemand { atoms },
-                work,
-                code,
-            );
+            let storage = std::mem::take(&mut work.buffers[5]);
+            let mut gram = OnDemand { atoms, storage };
+            self.pursue(&c0, energy, &norms2, signal.len(), &mut gram, work, code);
+            work.buffers[5] = gram.storage;
         }
         work.buffers[6] = c0;
         work.buffers[7] = norms2;
