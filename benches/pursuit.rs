@@ -1,0 +1,131 @@
+//! Criterion benchmarks for pursuit: OMP in the paper's regime (many small problems with
+//! their own `D(G)`, l in 60..200, N = M = 25, L = 4), batch OMP and batch FISTA at the
+//! standard size (n = 64, M = 256, L = 8, fixed `D`).
+//!
+//! `cargo bench --bench pursuit` (prefix `RAYON_NUM_THREADS=1` for one thread); figures in
+//! `docs/benchmarks.md`.
+
+use cloud_dictionary::rng::Rng;
+use cloud_dictionary::{
+    ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit,
+    SparseCode, Workspace,
+};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use nalgebra::{DMatrix, Point2};
+use std::hint::black_box;
+
+fn disk_grid(rng: &mut Rng, n: usize) -> Vec<Point2<f64>> {
+    (0..n)
+        .map(|_| {
+            let r = rng.uniform().sqrt();
+            let t = rng.uniform_in(0.0, std::f64::consts::TAU);
+            Point2::new(r * t.cos(), r * t.sin())
+        })
+        .collect()
+}
+
+/// `count` signals, each a random 4- or 8-sparse combination of the columns of `atoms`.
+fn planted_signal(rng: &mut Rng, atoms: &DMatrix<f64>, sparsity: usize) -> Vec<f64> {
+    let mut y = vec![0.0; atoms.nrows()];
+    let mut order: Vec<usize> = (0..atoms.ncols()).collect();
+    rng.shuffle(&mut order);
+    for &m in &order[..sparsity] {
+        let v = if rng.uniform() < 0.5 { -1.0 } else { 1.0 } * rng.uniform_in(1.0, 2.0);
+        for (yi, d) in y.iter_mut().zip(atoms.column(m).iter()) {
+            *yi += v * d;
+        }
+    }
+    y
+}
+
+fn paper_regime(c: &mut Criterion) {
+    let count = 1000;
+    let dict = ContinuousDictionary::random(CosineBasis::new(5).unwrap(), 25, 1).unwrap();
+    let mut rng = Rng::new(2);
+    let grids: Vec<Vec<Point2<f64>>> = (0..count)
+        .map(|_| {
+            let l = 60 + rng.below(141);
+            disk_grid(&mut rng, l)
+        })
+        .collect();
+    let atoms: Vec<DMatrix<f64>> = grids.iter().map(|g| dict.sample(g).unwrap()).collect();
+    let signals: Vec<Vec<f64>> = atoms
+        .iter()
+        .map(|d| planted_signal(&mut rng, d, 4))
+        .collect();
+    let omp = Omp::new(OmpParams {
+        sparsity: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    let (mut work, mut code, mut sampler) =
+        (Workspace::new(), SparseCode::new(), GridSampler::new());
+    let mut group =
+        c.benchmark_group("paper regime: 1000 problems, l in 60..200, N = M = 25, L = 4");
+    group.throughput(Throughput::Elements(count as u64));
+    group.bench_function("OMP, D(G) given", |b| {
+        b.iter(|| {
+            for (d, y) in atoms.iter().zip(&signals) {
+                omp.encode_into(d.as_view(), y, &mut work, &mut code)
+                    .unwrap();
+            }
+            black_box(&code);
+        })
+    });
+    group.bench_function("sample D(G) + OMP", |b| {
+        b.iter(|| {
+            for (g, y) in grids.iter().zip(&signals) {
+                let d = sampler.sample(&dict, g).unwrap();
+                omp.encode_into(d, y, &mut work, &mut code).unwrap();
+            }
+            black_box(&code);
+        })
+    });
+    group.finish();
+}
+
+fn standard_size(c: &mut Criterion) {
+    let (n, m) = (64, 256);
+    let mut rng = Rng::new(3);
+    let mut atoms = DMatrix::from_fn(n, m, |_, _| rng.normal());
+    for mut col in atoms.column_iter_mut() {
+        let norm = col.norm();
+        col /= norm;
+    }
+    let count = 10_000;
+    let columns: Vec<f64> = (0..count)
+        .flat_map(|_| planted_signal(&mut rng, &atoms, 8))
+        .collect();
+    let signals = DMatrix::from_column_slice(n, count, &columns);
+    let omp = Omp::new(OmpParams {
+        sparsity: 8,
+        ..Default::default()
+    })
+    .unwrap();
+    let mut group = c.benchmark_group("standard size: n = 64, M = 256");
+    group.throughput(Throughput::Elements(count as u64));
+    group.bench_function("batch OMP, L = 8, 10000 signals", |b| {
+        b.iter(|| black_box(omp.encode_batch(&atoms, &signals).unwrap()))
+    });
+    let few = signals.columns(0, 500).into_owned();
+    let lasso = Lasso::new(LassoParams {
+        lambda: 0.156,
+        max_iterations: 200,
+        tolerance: 0.0,
+        ..Default::default()
+    })
+    .unwrap();
+    group.throughput(Throughput::Elements(500));
+    group.bench_function(
+        "batch FISTA, lambda = 0.156, 200 iterations, 500 signals",
+        |b| b.iter(|| black_box(lasso.encode_batch(&atoms, &few).unwrap())),
+    );
+    group.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(4));
+    targets = paper_regime, standard_size
+}
+criterion_main!(benches);
