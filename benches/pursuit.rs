@@ -7,8 +7,8 @@
 
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::{
-    ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit,
-    SparseCode, Workspace,
+    ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
+    Workspace,
 };
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::{DMatrix, Point2};
@@ -49,25 +49,15 @@ fn paper_regime(c: &mut Criterion) {
         })
         .collect();
     let atoms: Vec<DMatrix<f64>> = grids.iter().map(|g| dict.sample(g).unwrap()).collect();
-    let signals: Vec<Vec<f64>> = atoms
-        .iter()
-        .map(|d| planted_signal(&mut rng, d, 4))
-        .collect();
-    let omp = Omp::new(OmpParams {
-        sparsity: 4,
-        ..Default::default()
-    })
-    .unwrap();
-    let (mut work, mut code, mut sampler) =
-        (Workspace::new(), SparseCode::new(), GridSampler::new());
-    let mut group =
-        c.benchmark_group("paper regime: 1000 problems, l in 60..200, N = M = 25, L = 4");
+    let signals: Vec<Vec<f64>> = atoms.iter().map(|d| planted_signal(&mut rng, d, 4)).collect();
+    let omp = Omp::new(OmpParams { sparsity: 4, ..Default::default() }).unwrap();
+    let (mut work, mut code, mut sampler) = (Workspace::new(), SparseCode::new(), GridSampler::new());
+    let mut group = c.benchmark_group("paper regime: 1000 problems, l in 60..200, N = M = 25, L = 4");
     group.throughput(Throughput::Elements(count as u64));
     group.bench_function("OMP, D(G) given", |b| {
         b.iter(|| {
             for (d, y) in atoms.iter().zip(&signals) {
-                omp.encode_into(d.as_view(), y, &mut work, &mut code)
-                    .unwrap();
+                omp.encode_into(d.as_view(), y, &mut work, &mut code).unwrap();
             }
             black_box(&code);
         })
@@ -93,33 +83,22 @@ fn standard_size(c: &mut Criterion) {
         col /= norm;
     }
     let count = 10_000;
-    let columns: Vec<f64> = (0..count)
-        .flat_map(|_| planted_signal(&mut rng, &atoms, 8))
-        .collect();
+    let columns: Vec<f64> = (0..count).flat_map(|_| planted_signal(&mut rng, &atoms, 8)).collect();
     let signals = DMatrix::from_column_slice(n, count, &columns);
-    let omp = Omp::new(OmpParams {
-        sparsity: 8,
-        ..Default::default()
-    })
-    .unwrap();
+    let omp = Omp::new(OmpParams { sparsity: 8, ..Default::default() }).unwrap();
     let mut group = c.benchmark_group("standard size: n = 64, M = 256");
     group.throughput(Throughput::Elements(count as u64));
     group.bench_function("batch OMP, L = 8, 10000 signals", |b| {
         b.iter(|| black_box(omp.encode_batch(&atoms, &signals).unwrap()))
     });
     let few = signals.columns(0, 500).into_owned();
-    let lasso = Lasso::new(LassoParams {
-        lambda: 0.156,
-        max_iterations: 200,
-        tolerance: 0.0,
-        ..Default::default()
-    })
-    .unwrap();
+    let lasso =
+        Lasso::new(LassoParams { lambda: 0.156, max_iterations: 200, tolerance: 0.0, ..Default::default() })
+            .unwrap();
     group.throughput(Throughput::Elements(500));
-    group.bench_function(
-        "batch FISTA, lambda = 0.156, 200 iterations, 500 signals",
-        |b| b.iter(|| black_box(lasso.encode_batch(&atoms, &few).unwrap())),
-    );
+    group.bench_function("batch FISTA, lambda = 0.156, 200 iterations, 500 signals", |b| {
+        b.iter(|| black_box(lasso.encode_batch(&atoms, &few).unwrap()))
+    });
     group.finish();
 }
 

@@ -4,9 +4,7 @@
 //! `cargo bench --bench sampling`; figures in `docs/benchmarks.md`.
 
 use cloud_dictionary::rng::Rng;
-use cloud_dictionary::{
-    Basis, ContinuousDictionary, CosineBasis, GridSampler, LegendreBasis, ZernikeBasis,
-};
+use cloud_dictionary::{Basis, ContinuousDictionary, CosineBasis, GridSampler, LegendreBasis, ZernikeBasis};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Point2;
 use std::hint::black_box;
@@ -52,12 +50,7 @@ fn sampled_atoms(c: &mut Criterion) {
     });
     let standard = ContinuousDictionary::random(CosineBasis::new(8).unwrap(), 256, 4).unwrap();
     let pixels: Vec<Point2<f64>> = (0..64)
-        .map(|i| {
-            Point2::new(
-                (2 * (i % 8) + 1) as f64 / 8.0 - 1.0,
-                (2 * (i / 8) + 1) as f64 / 8.0 - 1.0,
-            )
-        })
+        .map(|i| Point2::new((2 * (i % 8) + 1) as f64 / 8.0 - 1.0, (2 * (i / 8) + 1) as f64 / 8.0 - 1.0))
         .collect();
     group.bench_function("standard: 8x8 pixels, N = 64, M = 256", |b| {
         b.iter(|| {

@@ -11,8 +11,8 @@
 
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::{
-    ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit,
-    SparseCode, Workspace,
+    ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
+    Workspace,
 };
 use nalgebra::{DMatrix, Point2};
 use std::time::Instant;
@@ -46,12 +46,7 @@ fn planted(rng: &mut Rng, m: usize, sparsity: usize) -> Vec<(usize, f64)> {
     rng.shuffle(&mut atoms);
     atoms[..sparsity]
         .iter()
-        .map(|&a| {
-            (
-                a,
-                if rng.uniform() < 0.5 { -1.0 } else { 1.0 } * rng.uniform_in(1.0, 2.0),
-            )
-        })
+        .map(|&a| (a, if rng.uniform() < 0.5 { -1.0 } else { 1.0 } * rng.uniform_in(1.0, 2.0)))
         .collect()
 }
 
@@ -76,13 +71,10 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
             disk_grid(&mut rng, l)
         })
         .collect();
-    let truths: Vec<Vec<(usize, f64)>> =
-        (0..n_problems).map(|_| planted(&mut rng, 25, 4)).collect();
+    let truths: Vec<Vec<(usize, f64)>> = (0..n_problems).map(|_| planted(&mut rng, 25, 4)).collect();
     let mut sampler = GridSampler::new();
-    let atoms: Vec<DMatrix<f64>> = grids
-        .iter()
-        .map(|g| sampler.sample(&dict, g).unwrap().clone_owned())
-        .collect();
+    let atoms: Vec<DMatrix<f64>> =
+        grids.iter().map(|g| sampler.sample(&dict, g).unwrap().clone_owned()).collect();
     let signals: Vec<Vec<f64>> = atoms
         .iter()
         .zip(&truths)
@@ -96,11 +88,7 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
             y
         })
         .collect();
-    let omp = Omp::new(OmpParams {
-        sparsity: 4,
-        ..Default::default()
-    })
-    .unwrap();
+    let omp = Omp::new(OmpParams { sparsity: 4, ..Default::default() }).unwrap();
     let mean_l = grids.iter().map(Vec::len).sum::<usize>() as f64 / n_problems as f64;
     let mut work = Workspace::new();
     let mut code = SparseCode::new();
@@ -119,8 +107,7 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     });
     let t_omp = skip(omp_rows, &mut || {
         for (d, y) in atoms.iter().zip(&signals) {
-            omp.encode_into(d.as_view(), y, &mut work, &mut code)
-                .unwrap();
+            omp.encode_into(d.as_view(), y, &mut work, &mut code).unwrap();
         }
     });
     let mut recovered = 0;
@@ -132,18 +119,12 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
             recovered += same_support(&code, t) as usize;
         }
     });
-    let lasso = Lasso::new(LassoParams {
-        lambda: 0.05,
-        max_iterations: 200,
-        tolerance: 1e-6,
-        ..Default::default()
-    })
-    .unwrap();
+    let lasso =
+        Lasso::new(LassoParams { lambda: 0.05, max_iterations: 200, tolerance: 1e-6, ..Default::default() })
+            .unwrap();
     let t_lasso = skip(lasso_rows, &mut || {
         for (d, y) in atoms.iter().zip(&signals) {
-            lasso
-                .encode_into(d.as_view(), y, &mut work, &mut code)
-                .unwrap();
+            lasso.encode_into(d.as_view(), y, &mut work, &mut code).unwrap();
         }
     });
     // Flops: D(G) = Φ(G) A is 2lNM; OMP's norms and Dᵀy 4lM and one Gram column 2lM per atom.
@@ -159,24 +140,14 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
         rate(t_sample),
         rate(t_sample) * flops_sample * 1e-9
     );
-    println!(
-        "| OMP, D(G) given | {t_omp:.4} | {:.0} | {:.1} |",
-        rate(t_omp),
-        rate(t_omp) * flops_omp * 1e-9
-    );
+    println!("| OMP, D(G) given | {t_omp:.4} | {:.0} | {:.1} |", rate(t_omp), rate(t_omp) * flops_omp * 1e-9);
     println!(
         "| sample + OMP | {t_both:.4} | {:.0} | {:.1} |",
         rate(t_both),
         rate(t_both) * (flops_sample + flops_omp) * 1e-9
     );
-    println!(
-        "| FISTA (λ 0.05, ≤ 200 it.), D(G) given | {t_lasso:.4} | {:.0} | - |",
-        rate(t_lasso)
-    );
-    println!(
-        "support recovery (sample + OMP): {:.2}%\n",
-        100.0 * recovered as f64 / n_problems as f64
-    );
+    println!("| FISTA (λ 0.05, ≤ 200 it.), D(G) given | {t_lasso:.4} | {:.0} | - |", rate(t_lasso));
+    println!("support recovery (sample + OMP): {:.2}%\n", 100.0 * recovered as f64 / n_problems as f64);
 }
 
 fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
@@ -190,8 +161,7 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
         let norm = c.norm();
         c /= norm;
     }
-    let truths: Vec<Vec<(usize, f64)>> =
-        (0..count).map(|_| planted(&mut rng, m, sparsity)).collect();
+    let truths: Vec<Vec<(usize, f64)>> = (0..count).map(|_| planted(&mut rng, m, sparsity)).collect();
     let mut signals = DMatrix::zeros(n, count);
     for (j, t) in truths.iter().enumerate() {
         for &(a, v) in t {
@@ -200,11 +170,7 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
             }
         }
     }
-    let omp = Omp::new(OmpParams {
-        sparsity,
-        ..Default::default()
-    })
-    .unwrap();
+    let omp = Omp::new(OmpParams { sparsity, ..Default::default() }).unwrap();
     let mut codes = Vec::new();
     let skip = |on: bool, f: &mut dyn FnMut()| {
         if on {
@@ -213,23 +179,13 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
             f64::NAN
         }
     };
-    let t_omp = skip(omp_rows, &mut || {
-        codes = omp.encode_batch(&atoms, &signals).unwrap()
-    });
-    let recovered = codes
-        .iter()
-        .zip(&truths)
-        .filter(|(c, t)| same_support(c, t))
-        .count();
+    let t_omp = skip(omp_rows, &mut || codes = omp.encode_batch(&atoms, &signals).unwrap());
+    let recovered = codes.iter().zip(&truths).filter(|(c, t)| same_support(c, t)).count();
     let n_lasso = 5_000;
     let few = signals.columns(0, n_lasso).into_owned();
-    let lasso = Lasso::new(LassoParams {
-        lambda: 0.156,
-        max_iterations: 200,
-        tolerance: 0.0,
-        ..Default::default()
-    })
-    .unwrap();
+    let lasso =
+        Lasso::new(LassoParams { lambda: 0.156, max_iterations: 200, tolerance: 0.0, ..Default::default() })
+            .unwrap();
     let t_lasso = skip(lasso_rows, &mut || {
         std::hint::black_box(lasso.encode_batch(&atoms, &few).unwrap());
     });
@@ -237,18 +193,12 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     println!("## Standard size: n = 64, M = 256, fixed D, threads: {threads}");
     println!("| kernel | signals | median s | signals/s |");
     println!("|---|---:|---:|---:|");
-    println!(
-        "| batch OMP, L = 8 | {count} | {t_omp:.4} | {:.0} |",
-        count as f64 / t_omp
-    );
+    println!("| batch OMP, L = 8 | {count} | {t_omp:.4} | {:.0} |", count as f64 / t_omp);
     println!(
         "| batch FISTA, λ = 0.156, 200 iterations | {n_lasso} | {t_lasso:.4} | {:.0} |",
         n_lasso as f64 / t_lasso
     );
-    println!(
-        "support recovery (batch OMP): {:.2}%",
-        100.0 * recovered as f64 / count as f64
-    );
+    println!("support recovery (batch OMP): {:.2}%", 100.0 * recovered as f64 / count as f64);
 }
 
 fn main() {

@@ -53,11 +53,7 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
             return Err(Error::Empty { what: "dictionary" });
         }
         check_finite("coefficients", coefficients.iter())?;
-        Ok(Self {
-            basis,
-            coefficients,
-            gram: OnceLock::new(),
-        })
+        Ok(Self { basis, coefficients, gram: OnceLock::new() })
     }
 
     /// The first `n_atoms` basis functions as atoms (`A` = the first columns of `I_N`),
@@ -83,10 +79,7 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
     /// [`Error::InvalidParameter`] if `n_atoms == 0`.
     pub fn random(basis: B, n_atoms: usize, seed: u64) -> Result<Self> {
         if n_atoms == 0 {
-            return Err(Error::InvalidParameter {
-                name: "n_atoms",
-                reason: "must be at least 1",
-            });
+            return Err(Error::InvalidParameter { name: "n_atoms", reason: "must be at least 1" });
         }
         let mut rng = Rng::new(seed);
         let a = DMatrix::from_fn(basis.n_functions(), n_atoms, |_, _| cst::<T>(rng.normal()));
@@ -181,10 +174,7 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
         let largest = norms.max();
         let floor = largest * cst::<T>(1e-12);
         if let Some(atom) = norms.iter().position(|&n| n <= floor || n <= T::zero()) {
-            return Err(Error::DegenerateAtom {
-                atom,
-                norm: to_f64(norms[atom]),
-            });
+            return Err(Error::DegenerateAtom { atom, norm: to_f64(norms[atom]) });
         }
         for (mut column, norm) in self.coefficients.column_iter_mut().zip(norms.iter()) {
             column /= *norm;
@@ -287,13 +277,7 @@ pub struct GridSampler<T> {
 impl<T: Real> GridSampler<T> {
     /// Empty buffers.
     pub fn new() -> Self {
-        Self {
-            phi: Vec::new(),
-            atoms: Vec::new(),
-            rows: 0,
-            n_functions: 0,
-            n_atoms: 0,
-        }
+        Self { phi: Vec::new(), atoms: Vec::new(), rows: 0, n_functions: 0, n_atoms: 0 }
     }
 
     /// Samples `Φ(G)` and `D(G) = Φ(G) A` into the buffers and returns a view of `D(G)`.
@@ -318,20 +302,12 @@ impl<T: Real> GridSampler<T> {
 
     /// `Φ(G)` of the last [`sample`](Self::sample) call.
     pub fn basis_values(&self) -> DMatrixView<'_, T> {
-        DMatrixView::from_slice(
-            &self.phi[..self.rows * self.n_functions],
-            self.rows,
-            self.n_functions,
-        )
+        DMatrixView::from_slice(&self.phi[..self.rows * self.n_functions], self.rows, self.n_functions)
     }
 
     /// `D(G)` of the last [`sample`](Self::sample) call.
     pub fn atoms(&self) -> DMatrixView<'_, T> {
-        DMatrixView::from_slice(
-            &self.atoms[..self.rows * self.n_atoms],
-            self.rows,
-            self.n_atoms,
-        )
+        DMatrixView::from_slice(&self.atoms[..self.rows * self.n_atoms], self.rows, self.n_atoms)
     }
 }
 
@@ -346,11 +322,7 @@ mod tests {
         let b = CosineBasis::new(3).unwrap();
         assert!(matches!(
             ContinuousDictionary::new(b.clone(), DMatrix::<f64>::zeros(8, 4)),
-            Err(Error::DimensionMismatch {
-                expected: 9,
-                found: 8,
-                ..
-            })
+            Err(Error::DimensionMismatch { expected: 9, found: 8, .. })
         ));
         assert!(matches!(
             ContinuousDictionary::new(b.clone(), DMatrix::<f64>::zeros(9, 0)),
@@ -360,10 +332,7 @@ mod tests {
         a[(3, 1)] = f64::INFINITY;
         assert!(matches!(
             ContinuousDictionary::new(b.clone(), a),
-            Err(Error::NonFinite {
-                what: "coefficients",
-                index: 12
-            })
+            Err(Error::NonFinite { what: "coefficients", index: 12 })
         ));
         assert!(ContinuousDictionary::<f64, _>::identity(b.clone(), 10).is_err());
         assert!(ContinuousDictionary::<f64, _>::identity(b.clone(), 0).is_err());
@@ -385,8 +354,7 @@ mod tests {
 
     #[test]
     fn orthonormal_atoms_have_identity_continuous_gram() {
-        let dict =
-            ContinuousDictionary::<f64, _>::orthonormal(CosineBasis::new(4).unwrap()).unwrap();
+        let dict = ContinuousDictionary::<f64, _>::orthonormal(CosineBasis::new(4).unwrap()).unwrap();
         let a = dict.coefficients();
         let inner = a.transpose() * dict.gram() * a;
         assert_relative_eq!(inner, DMatrix::identity(16, 16), epsilon = 1e-10);
@@ -398,37 +366,24 @@ mod tests {
         let mut a = DMatrix::<f64>::identity(4, 3);
         a[(2, 2)] = 0.0;
         let mut d = ContinuousDictionary::new(b, a.clone()).unwrap();
-        assert!(matches!(
-            d.normalize(),
-            Err(Error::DegenerateAtom { atom: 2, .. })
-        ));
+        assert!(matches!(d.normalize(), Err(Error::DegenerateAtom { atom: 2, .. })));
         assert_eq!(d.coefficients(), &a);
     }
 
     #[test]
     fn sampler_agrees_with_sample_and_synthesis_with_the_dense_product() {
-        let dict =
-            ContinuousDictionary::<f64, _>::random(CosineBasis::new(4).unwrap(), 10, 7).unwrap();
-        let grid: Vec<_> = (0..13)
-            .map(|i| Point2::new(0.07 * i as f64 - 0.4, 0.3 - 0.05 * i as f64))
-            .collect();
+        let dict = ContinuousDictionary::<f64, _>::random(CosineBasis::new(4).unwrap(), 10, 7).unwrap();
+        let grid: Vec<_> =
+            (0..13).map(|i| Point2::new(0.07 * i as f64 - 0.4, 0.3 - 0.05 * i as f64)).collect();
         let dense = dict.sample(&grid).unwrap();
         let mut sampler = GridSampler::new();
         let view = sampler.sample(&dict, &grid).unwrap();
         assert_relative_eq!(view.clone_owned(), dense, epsilon = 1e-13);
-        let code = SparseCode {
-            support: vec![1, 6],
-            values: vec![0.5, -2.0],
-            residual_norm: 0.0,
-        };
+        let code = SparseCode { support: vec![1, 6], values: vec![0.5, -2.0], residual_norm: 0.0 };
         let w = dict.synthesize(&grid, &code).unwrap();
         let expected = dense.column(1) * 0.5 - dense.column(6) * 2.0;
         assert_relative_eq!(w, expected, epsilon = 1e-12);
-        let bad = SparseCode {
-            support: vec![10],
-            values: vec![1.0],
-            residual_norm: 0.0,
-        };
+        let bad = SparseCode { support: vec![10], values: vec![1.0], residual_norm: 0.0 };
         assert!(dict.synthesize(&grid, &bad).is_err());
     }
 }

@@ -13,9 +13,7 @@ pub mod rng;
 pub use basis::{Basis, CosineBasis, DiskQuadrature, LegendreBasis, ZernikeBasis};
 pub use dictionary::{ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
-pub use pursuit::{
-    Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace,
-};
+pub use pursuit::{Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};
 
 /// The one scalar bound of the crate: a real field that is `Copy` (`f32` or `f64`).
 ///

@@ -43,10 +43,7 @@ pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
         ta += *x * *x;
         tb += *x * *y;
     }
-    (
-        (aa[0] + aa[1]) + (aa[2] + aa[3]) + ta,
-        (ab[0] + ab[1]) + (ab[2] + ab[3]) + tb,
-    )
+    ((aa[0] + aa[1]) + (aa[2] + aa[3]) + ta, (ab[0] + ab[1]) + (ab[2] + ab[3]) + tb)
 }
 
 /// `argmax_i c_i² w_i` among scores strictly above `floor`, ties to the lowest index.
@@ -94,24 +91,16 @@ pub(crate) fn max_eigenvalue_symmetric<T: Real>(m: &DMatrix<T>) -> Result<T> {
     if m.is_empty() {
         return Ok(T::zero());
     }
-    let failure = Error::LinearAlgebra {
-        what: "symmetric eigenvalues",
-    };
+    let failure = Error::LinearAlgebra { what: "symmetric eigenvalues" };
     #[cfg(feature = "lapack")]
     {
         let m64: DMatrix<f64> = m.map(crate::to_f64);
-        let values = nalgebra_lapack::SymmetricEigen::try_new(m64)
-            .ok_or(failure)?
-            .eigenvalues;
+        let values = nalgebra_lapack::SymmetricEigen::try_new(m64).ok_or(failure)?.eigenvalues;
         Ok(crate::cst(values.max()))
     }
     #[cfg(not(feature = "lapack"))]
     {
-        let values = m
-            .clone()
-            .try_symmetric_eigen(T::default_epsilon(), 10_000)
-            .ok_or(failure)?
-            .eigenvalues;
+        let values = m.clone().try_symmetric_eigen(T::default_epsilon(), 10_000).ok_or(failure)?.eigenvalues;
         Ok(values.max())
     }
 }
@@ -122,36 +111,24 @@ pub(crate) fn max_eigenvalue_symmetric<T: Real>(m: &DMatrix<T>) -> Result<T> {
 /// [`Error::LinearAlgebra`] if the eigen-solver fails or an eigenvalue is not positive
 /// (relative to the largest, below `1e-13`).
 pub(crate) fn inverse_sqrt_spd<T: Real>(m: &DMatrix<T>) -> Result<DMatrix<T>> {
-    let failure = Error::LinearAlgebra {
-        what: "inverse square root (matrix not positive definite)",
-    };
+    let failure = Error::LinearAlgebra { what: "inverse square root (matrix not positive definite)" };
     #[cfg(feature = "lapack")]
     let (values, vectors) = {
         let m64: DMatrix<f64> = m.map(crate::to_f64);
         let eigen = nalgebra_lapack::SymmetricEigen::try_new(m64).ok_or(failure.clone())?;
-        (
-            eigen.eigenvalues.map(crate::cst::<T>),
-            eigen.eigenvectors.map(crate::cst::<T>),
-        )
+        (eigen.eigenvalues.map(crate::cst::<T>), eigen.eigenvectors.map(crate::cst::<T>))
     };
     #[cfg(not(feature = "lapack"))]
     let (values, vectors) = {
-        let eigen = m
-            .clone()
-            .try_symmetric_eigen(T::default_epsilon(), 10_000)
-            .ok_or(failure.clone())?;
+        let eigen = m.clone().try_symmetric_eigen(T::default_epsilon(), 10_000).ok_or(failure.clone())?;
         (eigen.eigenvalues, eigen.eigenvectors)
     };
     let largest = values.max();
-    if !largest.is_finite()
-        || largest <= T::zero()
-        || values.min() <= largest * crate::cst::<T>(1e-13)
-    {
+    if !largest.is_finite() || largest <= T::zero() || values.min() <= largest * crate::cst::<T>(1e-13) {
         return Err(failure);
     }
-    let scaled = DMatrix::from_fn(vectors.nrows(), vectors.ncols(), |i, j| {
-        vectors[(i, j)] / values[j].sqrt()
-    });
+    let scaled =
+        DMatrix::from_fn(vectors.nrows(), vectors.ncols(), |i, j| vectors[(i, j)] / values[j].sqrt());
     Ok(&scaled * vectors.transpose())
 }
 
@@ -195,10 +172,7 @@ mod tests {
             assert_relative_eq!(ab, dot(&c, &w), epsilon = 1e-12);
         }
         // Equal scores in different lanes: the lowest index wins.
-        assert_eq!(
-            argmax_weighted_square(&[0.0, 2.0, -2.0, 2.0, 2.0], &[1.0; 5], 0.0),
-            Some(1)
-        );
+        assert_eq!(argmax_weighted_square(&[0.0, 2.0, -2.0, 2.0, 2.0], &[1.0; 5], 0.0), Some(1));
         assert_eq!(argmax_weighted_square(&[0.0, 0.0], &[1.0; 2], 0.0), None);
     }
 

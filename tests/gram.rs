@@ -13,11 +13,7 @@ fn gram_matrices_are_symmetric_positive_definite() {
         assert_eq!(w.shape(), (25, 25));
         assert_relative_eq!(w, w.transpose(), epsilon = 1e-14);
         let eigen = w.clone().symmetric_eigen();
-        assert!(
-            eigen.eigenvalues.min() > 1e-10,
-            "{name}: {}",
-            eigen.eigenvalues.min()
-        );
+        assert!(eigen.eigenvalues.min() > 1e-10, "{name}: {}", eigen.eigenvalues.min());
         assert!(w.clone().cholesky().is_some(), "{name}");
     }
 }

@@ -6,8 +6,8 @@ mod common;
 use approx::assert_relative_eq;
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::{
-    ContinuousDictionary, Error, GridSampler, Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams,
-    Pursuit, SparseCode, Workspace,
+    ContinuousDictionary, Error, GridSampler, Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit,
+    SparseCode, Workspace,
 };
 use nalgebra::{DMatrix, DVector};
 
@@ -19,11 +19,7 @@ fn recovery<B: cloud_dictionary::Basis<f64>>(
     trials: usize,
 ) -> usize {
     let sparsity = 4;
-    let omp = Omp::new(OmpParams {
-        sparsity,
-        ..Default::default()
-    })
-    .unwrap();
+    let omp = Omp::new(OmpParams { sparsity, ..Default::default() }).unwrap();
     let mut rng = Rng::new(11);
     let mut sampler = GridSampler::new();
     let mut work = Workspace::new();
@@ -40,12 +36,8 @@ fn recovery<B: cloud_dictionary::Basis<f64>>(
             }
         }
         omp.encode_into(atoms, &y, &mut work, &mut code).unwrap();
-        let mut got: Vec<(usize, f64)> = code
-            .support
-            .iter()
-            .copied()
-            .zip(code.values.iter().copied())
-            .collect();
+        let mut got: Vec<(usize, f64)> =
+            code.support.iter().copied().zip(code.values.iter().copied()).collect();
         got.sort_by_key(|p| p.0);
         planted.sort_by_key(|p| p.0);
         if got.iter().map(|p| p.0).eq(planted.iter().map(|p| p.0)) {
@@ -96,10 +88,7 @@ fn omp_stops_on_the_error_target() {
     for yi in y.iter_mut() {
         *yi += sigma * rng.normal();
     }
-    let params = OmpParams {
-        sparsity: 25,
-        residual_tolerance: 1.1 * sigma * sigma,
-    };
+    let params = OmpParams { sparsity: 25, residual_tolerance: 1.1 * sigma * sigma };
     let code = Omp::new(params).unwrap().encode(&atoms, &y).unwrap();
     let target = 120.0 * params.residual_tolerance;
     assert!(code.residual_norm.powi(2) <= target);
@@ -107,13 +96,8 @@ fn omp_stops_on_the_error_target() {
     // One atom fewer would not have met the target: the reported residual is the true one.
     let z = code.to_dense(25);
     assert_relative_eq!(code.residual_norm, (&y - &atoms * z).norm(), epsilon = 1e-9);
-    let fewer = Omp::new(OmpParams {
-        sparsity: code.n_nonzero() - 1,
-        ..params
-    })
-    .unwrap()
-    .encode(&atoms, &y)
-    .unwrap();
+    let fewer =
+        Omp::new(OmpParams { sparsity: code.n_nonzero() - 1, ..params }).unwrap().encode(&atoms, &y).unwrap();
     assert!(fewer.residual_norm.powi(2) > target);
 }
 
@@ -138,11 +122,7 @@ fn batch_omp_recovers_planted_codes_at_the_standard_size() {
         }
         codes.push(planted);
     }
-    let omp = Omp::new(OmpParams {
-        sparsity: l,
-        ..Default::default()
-    })
-    .unwrap();
+    let omp = Omp::new(OmpParams { sparsity: l, ..Default::default() }).unwrap();
     let got = omp.encode_batch(&atoms, &signals).unwrap();
     let recovered = got
         .iter()
@@ -156,10 +136,7 @@ fn batch_omp_recovers_planted_codes_at_the_standard_size() {
         })
         .count();
     // Random 64 x 256 dictionaries do not guarantee recovery at L = 8; most codes are found.
-    assert!(
-        recovered as f64 >= 0.9 * count as f64,
-        "recovered {recovered} of {count}"
-    );
+    assert!(recovered as f64 >= 0.9 * count as f64, "recovered {recovered} of {count}");
 }
 
 /// Cyclic coordinate descent to high accuracy: the LASSO reference.
@@ -199,16 +176,10 @@ fn ista_and_fista_match_coordinate_descent() {
         let lambda = 0.5 + trial as f64 * 0.2;
         let reference = coordinate_descent(&atoms, &y, lambda);
         for algorithm in [LassoAlgorithm::Ista, LassoAlgorithm::Fista] {
-            let p = LassoParams {
-                lambda,
-                algorithm,
-                max_iterations: 200_000,
-                tolerance: 1e-13,
-            };
+            let p = LassoParams { lambda, algorithm, max_iterations: 200_000, tolerance: 1e-13 };
             let code = Lasso::new(p).unwrap().encode(&atoms, &y).unwrap();
             let z = code.to_dense(25);
-            let f =
-                |z: &DVector<f64>| 0.5 * (&y - &atoms * z).norm_squared() + lambda * z.lp_norm(1);
+            let f = |z: &DVector<f64>| 0.5 * (&y - &atoms * z).norm_squared() + lambda * z.lp_norm(1);
             assert_relative_eq!(f(&z), f(&reference), max_relative = 1e-9);
             assert_relative_eq!(z, reference, epsilon = 1e-4);
         }
@@ -224,25 +195,13 @@ fn pursuit_errors_are_reported_not_panicked() {
     let omp = Omp::new(OmpParams::default()).unwrap();
     let solvers: [&dyn Pursuit<f64>; 2] = [&omp, &lasso];
     for solver in solvers {
-        assert!(matches!(
-            solver.encode(&atoms, &DVector::zeros(9)),
-            Err(Error::DimensionMismatch { .. })
-        ));
+        assert!(matches!(solver.encode(&atoms, &DVector::zeros(9)), Err(Error::DimensionMismatch { .. })));
         let mut y = DVector::zeros(10);
         y[3] = f64::NEG_INFINITY;
-        assert!(matches!(
-            solver.encode(&atoms, &y),
-            Err(Error::NonFinite {
-                what: "signal",
-                index: 3
-            })
-        ));
+        assert!(matches!(solver.encode(&atoms, &y), Err(Error::NonFinite { what: "signal", index: 3 })));
         let mut bad = atoms.clone();
         bad[(0, 0)] = f64::NAN;
-        assert!(matches!(
-            solver.encode_batch(&bad, &DMatrix::zeros(10, 3)),
-            Err(Error::NonFinite { .. })
-        ));
+        assert!(matches!(solver.encode_batch(&bad, &DMatrix::zeros(10, 3)), Err(Error::NonFinite { .. })));
         // A single point and more atoms than samples: a valid (tiny) problem.
         let one = dict.sample(&grid[..1]).unwrap();
         let code = solver.encode(&one, &DVector::from_element(1, 0.3)).unwrap();

@@ -3,9 +3,7 @@
 mod common;
 
 use approx::relative_eq;
-use cloud_dictionary::{
-    Basis, ContinuousDictionary, CosineBasis, LegendreBasis, SparseCode, ZernikeBasis,
-};
+use cloud_dictionary::{Basis, ContinuousDictionary, CosineBasis, LegendreBasis, SparseCode, ZernikeBasis};
 use nalgebra::{DMatrix, Point2};
 use proptest::prelude::*;
 

@@ -35,9 +35,7 @@ impl CosineBasis {
     /// # Errors
     /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) unless `1 <= order <= 32`.
     pub fn new(order: usize) -> Result<Self> {
-        Ok(Self {
-            pairs: GradedPairs::new(order)?,
-        })
+        Ok(Self { pairs: GradedPairs::new(order)? })
     }
 
     /// `K`, the number of frequencies per axis.
@@ -88,30 +86,29 @@ impl<T: Real> Basis<T> for CosineBasis {
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
         check_sample_args(grid, out, self.pairs.len())?;
         let order = self.order();
-        self.pairs
-            .sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
-                let n = xs.len();
-                table[0][..n].fill(T::one());
-                if order > 1 {
-                    // Branch-free series for the whole chunk, then libm for points outside
-                    // the bounding square (rare).
-                    for (t, &x) in table[1][..n].iter_mut().zip(xs) {
-                        *t = -sin_taylor(T::frac_pi_2() * x);
-                    }
-                    for (t, &x) in table[1][..n].iter_mut().zip(xs) {
-                        if x.abs() > T::one() {
-                            *t = first_cosine(x);
-                        }
+        self.pairs.sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
+            let n = xs.len();
+            table[0][..n].fill(T::one());
+            if order > 1 {
+                // Branch-free series for the whole chunk, then libm for points outside
+                // the bounding square (rare).
+                for (t, &x) in table[1][..n].iter_mut().zip(xs) {
+                    *t = -sin_taylor(T::frac_pi_2() * x);
+                }
+                for (t, &x) in table[1][..n].iter_mut().zip(xs) {
+                    if x.abs() > T::one() {
+                        *t = first_cosine(x);
                     }
                 }
-                for k in 2..order {
-                    let (done, rest) = table.split_at_mut(k);
-                    for i in 0..n {
-                        let c = done[1][i];
-                        rest[0][i] = (c + c) * done[k - 1][i] - done[k - 2][i];
-                    }
+            }
+            for k in 2..order {
+                let (done, rest) = table.split_at_mut(k);
+                for i in 0..n {
+                    let c = done[1][i];
+                    rest[0][i] = (c + c) * done[k - 1][i] - done[k - 2][i];
                 }
-            });
+            }
+        });
         Ok(())
     }
 
@@ -136,8 +133,8 @@ mod tests {
             for (i, value) in out.iter().enumerate() {
                 let (k, j) = b.frequencies(i).unwrap();
                 let pi = std::f64::consts::PI;
-                let expected = (pi * k as f64 * (x + 1.0) / 2.0).cos()
-                    * (pi * j as f64 * (y + 1.0) / 2.0).cos();
+                let expected =
+                    (pi * k as f64 * (x + 1.0) / 2.0).cos() * (pi * j as f64 * (y + 1.0) / 2.0).cos();
                 assert_relative_eq!(*value, expected, epsilon = 1e-13);
             }
         }
@@ -148,12 +145,8 @@ mod tests {
         let b = CosineBasis::new(8).unwrap();
         let grid: Vec<Point2<f64>> = (0..8)
             .flat_map(|r| {
-                (0..8).map(move |c| {
-                    Point2::new(
-                        (2 * c + 1) as f64 / 8.0 - 1.0,
-                        (2 * r + 1) as f64 / 8.0 - 1.0,
-                    )
-                })
+                (0..8)
+                    .map(move |c| Point2::new((2 * c + 1) as f64 / 8.0 - 1.0, (2 * r + 1) as f64 / 8.0 - 1.0))
             })
             .collect();
         let phi = b.sample(&grid).unwrap();

@@ -35,9 +35,7 @@ impl LegendreBasis {
     /// # Errors
     /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) unless `1 <= order <= 32`.
     pub fn new(order: usize) -> Result<Self> {
-        Ok(Self {
-            pairs: GradedPairs::new(order)?,
-        })
+        Ok(Self { pairs: GradedPairs::new(order)? })
     }
 
     /// `K`, the number of degrees per axis.
@@ -81,31 +79,27 @@ impl<T: Real> Basis<T> for LegendreBasis {
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
         check_sample_args(grid, out, self.pairs.len())?;
         let order = self.order();
-        self.pairs
-            .sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
-                // Unnormalised P_k by Bonnet's recurrence, then the normalisation per row.
-                let n = xs.len();
-                table[0][..n].fill(T::one());
-                if order > 1 {
-                    table[1][..n].copy_from_slice(xs);
+        self.pairs.sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
+            // Unnormalised P_k by Bonnet's recurrence, then the normalisation per row.
+            let n = xs.len();
+            table[0][..n].fill(T::one());
+            if order > 1 {
+                table[1][..n].copy_from_slice(xs);
+            }
+            for k in 2..order {
+                let (a, b) = (cst::<T>((2 * k - 1) as f64 / k as f64), cst::<T>((k - 1) as f64 / k as f64));
+                let (done, rest) = table.split_at_mut(k);
+                for i in 0..n {
+                    rest[0][i] = a * xs[i] * done[k - 1][i] - b * done[k - 2][i];
                 }
-                for k in 2..order {
-                    let (a, b) = (
-                        cst::<T>((2 * k - 1) as f64 / k as f64),
-                        cst::<T>((k - 1) as f64 / k as f64),
-                    );
-                    let (done, rest) = table.split_at_mut(k);
-                    for i in 0..n {
-                        rest[0][i] = a * xs[i] * done[k - 1][i] - b * done[k - 2][i];
-                    }
+            }
+            for (k, row) in table.iter_mut().take(order).enumerate() {
+                let scale = cst::<T>(((2 * k + 1) as f64 / 2.0).sqrt());
+                for v in &mut row[..n] {
+                    *v *= scale;
                 }
-                for (k, row) in table.iter_mut().take(order).enumerate() {
-                    let scale = cst::<T>(((2 * k + 1) as f64 / 2.0).sqrt());
-                    for v in &mut row[..n] {
-                        *v *= scale;
-                    }
-                }
-            });
+            }
+        });
         Ok(())
     }
 
@@ -128,11 +122,7 @@ mod tests {
             assert_relative_eq!(p[0], s(0.0), epsilon = 1e-14);
             assert_relative_eq!(p[1], s(1.0) * x, epsilon = 1e-14);
             assert_relative_eq!(p[2], s(2.0) * (3.0 * x * x - 1.0) / 2.0, epsilon = 1e-14);
-            assert_relative_eq!(
-                p[3],
-                s(3.0) * (5.0 * x * x * x - 3.0 * x) / 2.0,
-                epsilon = 1e-14
-            );
+            assert_relative_eq!(p[3], s(3.0) * (5.0 * x * x * x - 3.0 * x) / 2.0, epsilon = 1e-14);
         }
     }
 

@@ -79,11 +79,7 @@ pub trait Basis<T: Real>: Send + Sync {
     fn eval_into(&self, u: Point2<T>, out: &mut [T]) -> Result<()> {
         let n = self.n_functions();
         if out.len() != n {
-            return Err(Error::DimensionMismatch {
-                what: "basis values",
-                expected: n,
-                found: out.len(),
-            });
+            return Err(Error::DimensionMismatch { what: "basis values", expected: n, found: out.len() });
         }
         if n > 0 {
             self.eval_strided(u, out, 1);
@@ -155,11 +151,7 @@ impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
 pub fn check_sample_args<T: Real>(grid: &[Point2<T>], out: &[T], n_functions: usize) -> Result<()> {
     let expected = grid.len() * n_functions;
     if out.len() != expected {
-        return Err(Error::DimensionMismatch {
-            what: "sampled basis buffer",
-            expected,
-            found: out.len(),
-        });
+        return Err(Error::DimensionMismatch { what: "sampled basis buffer", expected, found: out.len() });
     }
     check_grid(grid)
 }
@@ -179,24 +171,11 @@ mod tests {
         let mut out = vec![0.0; 8];
         assert!(matches!(
             b.eval_into(Point2::new(0.0, 0.0), &mut out),
-            Err(Error::DimensionMismatch {
-                expected: 9,
-                found: 8,
-                ..
-            })
+            Err(Error::DimensionMismatch { expected: 9, found: 8, .. })
         ));
         let grid = [Point2::new(0.0, 0.0), Point2::new(f64::NAN, 0.0)];
-        assert!(matches!(
-            b.sample(&grid),
-            Err(Error::NonFinite {
-                what: "grid",
-                index: 2
-            })
-        ));
-        assert!(matches!(
-            b.sample_into(&grid, &mut out),
-            Err(Error::DimensionMismatch { .. })
-        ));
+        assert!(matches!(b.sample(&grid), Err(Error::NonFinite { what: "grid", index: 2 })));
+        assert!(matches!(b.sample_into(&grid, &mut out), Err(Error::DimensionMismatch { .. })));
     }
 
     #[test]

@@ -115,11 +115,7 @@ mod tests {
             let rule = gauss_legendre(n);
             for degree in 0..(2 * n) {
                 let integral: f64 = rule.iter().map(|(x, w)| w * x.powi(degree as i32)).sum();
-                let exact = if degree % 2 == 1 {
-                    0.0
-                } else {
-                    2.0 / (degree as f64 + 1.0)
-                };
+                let exact = if degree % 2 == 1 { 0.0 } else { 2.0 / (degree as f64 + 1.0) };
                 assert_relative_eq!(integral, exact, epsilon = 1e-14);
             }
         }
@@ -131,27 +127,15 @@ mod tests {
         // here checked through the recursion-free cases a + b ≤ 3.
         let q = DiskQuadrature::<f64>::exact_for_degree(6);
         let integrate = |f: &dyn Fn(f64, f64) -> f64| -> f64 {
-            q.points()
-                .iter()
-                .zip(q.weights())
-                .map(|(p, w)| w * f(p.x, p.y))
-                .sum()
+            q.points().iter().zip(q.weights()).map(|(p, w)| w * f(p.x, p.y)).sum()
         };
         let pi = std::f64::consts::PI;
         assert_relative_eq!(integrate(&|_, _| 1.0), pi, epsilon = 1e-14);
         assert_relative_eq!(integrate(&|u, _| u * u), pi / 4.0, epsilon = 1e-14);
         assert_relative_eq!(integrate(&|u, v| u * u * v * v), pi / 24.0, epsilon = 1e-14);
         assert_relative_eq!(integrate(&|u, _| u.powi(4)), pi / 8.0, epsilon = 1e-14);
-        assert_relative_eq!(
-            integrate(&|u, _| u.powi(6)),
-            5.0 * pi / 64.0,
-            epsilon = 1e-14
-        );
-        assert_relative_eq!(
-            integrate(&|u, v| u.powi(3) * v + u * v.powi(5)),
-            0.0,
-            epsilon = 1e-14
-        );
+        assert_relative_eq!(integrate(&|u, _| u.powi(6)), 5.0 * pi / 64.0, epsilon = 1e-14);
+        assert_relative_eq!(integrate(&|u, v| u.powi(3) * v + u * v.powi(5)), 0.0, epsilon = 1e-14);
         assert!(q.weights().iter().all(|&w| w > 0.0));
         assert!(q.points().iter().all(|p| p.coords.norm() < 1.0));
     }

@@ -59,10 +59,7 @@ impl ZernikeBasis {
     pub fn new(n_functions: usize) -> Result<Self> {
         let max_n = (MAX_RADIAL_ORDER + 1) * (MAX_RADIAL_ORDER + 2) / 2;
         if n_functions == 0 || n_functions > max_n {
-            return Err(Error::InvalidParameter {
-                name: "n_functions",
-                reason: "must be in 1..=861",
-            });
+            return Err(Error::InvalidParameter { name: "n_functions", reason: "must be in 1..=861" });
         }
         let mut ladders: Vec<Ladder> = Vec::new();
         let mut max_order = 0;
@@ -79,10 +76,7 @@ impl ZernikeBasis {
             let ladder = match ladders.iter_mut().position(|l| l.m == m_abs) {
                 Some(p) => &mut ladders[p],
                 None => {
-                    ladders.push(Ladder {
-                        m: m_abs,
-                        rungs: Vec::new(),
-                    });
+                    ladders.push(Ladder { m: m_abs, rungs: Vec::new() });
                     ladders.last_mut().expect("just pushed")
                 }
             };
@@ -96,11 +90,7 @@ impl ZernikeBasis {
             }
         }
         ladders.sort_by_key(|l| l.m);
-        Ok(Self {
-            n_functions,
-            ladders,
-            max_order,
-        })
+        Ok(Self { n_functions, ladders, max_order })
     }
 
     /// `(n, m)` of ANSI index `j`.
@@ -146,9 +136,7 @@ impl<T: Real> Basis<T> for ZernikeBasis {
                     let kf = k as f64;
                     let c = 2.0 * kf + a;
                     let denominator = 2.0 * kf * (kf + a) * (c - 2.0);
-                    let next = (cst::<T>((c - 1.0) * c * (c - 2.0)) * x
-                        + cst::<T>((c - 1.0) * a * a))
-                        * cur
+                    let next = (cst::<T>((c - 1.0) * c * (c - 2.0)) * x + cst::<T>((c - 1.0) * a * a)) * cur
                         - cst::<T>(2.0 * (kf + a - 1.0) * (kf - 1.0) * c) * prev;
                     prev = cur;
                     cur = next / cst::<T>(denominator);
@@ -213,11 +201,7 @@ mod tests {
                     2.0 * (n as f64 + 1.0) / std::f64::consts::PI
                 }
                 .sqrt();
-                let angular = if m >= 0 {
-                    (ma as f64 * theta).cos()
-                } else {
-                    (ma as f64 * theta).sin()
-                };
+                let angular = if m >= 0 { (ma as f64 * theta).cos() } else { (ma as f64 * theta).sin() };
                 let expected = norm * radial_explicit(n, ma, rho) * angular;
                 assert_relative_eq!(*value, expected, epsilon = 1e-11, max_relative = 1e-11);
             }

@@ -1,8 +1,7 @@
 //! LASSO by proximal gradient: ISTA and FISTA.
 
 use super::{
-    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode,
-    Workspace,
+    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace,
 };
 use crate::error::{Error, Result};
 use crate::linalg::{dot, max_eigenvalue_symmetric};
@@ -93,22 +92,13 @@ impl<T: Real> Lasso<T> {
     /// or `max_iterations == 0`.
     pub fn new(params: LassoParams<T>) -> Result<Self> {
         if !params.lambda.is_finite() || params.lambda < T::zero() {
-            return Err(Error::InvalidParameter {
-                name: "lambda",
-                reason: "must be finite and >= 0",
-            });
+            return Err(Error::InvalidParameter { name: "lambda", reason: "must be finite and >= 0" });
         }
         if !params.tolerance.is_finite() || params.tolerance < T::zero() {
-            return Err(Error::InvalidParameter {
-                name: "tolerance",
-                reason: "must be finite and >= 0",
-            });
+            return Err(Error::InvalidParameter { name: "tolerance", reason: "must be finite and >= 0" });
         }
         if params.max_iterations == 0 {
-            return Err(Error::InvalidParameter {
-                name: "max_iterations",
-                reason: "must be at least 1",
-            });
+            return Err(Error::InvalidParameter { name: "max_iterations", reason: "must be at least 1" });
         }
         Ok(Self { params })
     }
@@ -211,9 +201,7 @@ impl<T: Real> Lasso<T> {
                 let v = x[i] - (grad[i] - b[i]) * step;
                 z[i] = soft_threshold(v, threshold);
             }
-            let check = !fista
-                || iteration % FISTA_GAP_EVERY == 0
-                || iteration == self.params.max_iterations;
+            let check = !fista || iteration % FISTA_GAP_EVERY == 0 || iteration == self.params.max_iterations;
             if fista {
                 let t_next = (T::one() + (T::one() + cst::<T>(4.0) * t * t).sqrt()) * cst::<T>(0.5);
                 let momentum = (t - T::one()) / t_next;
@@ -279,15 +267,8 @@ fn duality_gap<T: Real>(b: &[T], energy: T, lambda: T, z: &[T], gz: &[T]) -> (T,
     let l1 = z.iter().fold(T::zero(), |a, &v| a + v.abs());
     let primal = cst::<T>(0.5) * residual2 + lambda * l1;
     // Dᵀr = b − G z; scale r into the dual feasible set ‖Dᵀν‖_∞ ≤ λ.
-    let corr = b
-        .iter()
-        .zip(gz)
-        .fold(T::zero(), |a, (&bi, &gi)| a.max((bi - gi).abs()));
-    let s = if corr > lambda {
-        lambda / corr
-    } else {
-        T::one()
-    };
+    let corr = b.iter().zip(gz).fold(T::zero(), |a, (&bi, &gi)| a.max((bi - gi).abs()));
+    let s = if corr > lambda { lambda / corr } else { T::one() };
     let dual = s * (energy - bz) - cst::<T>(0.5) * s * s * residual2;
     (primal, (primal - dual).max(T::zero()))
 }
@@ -342,10 +323,7 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
         check_batch(atoms, signals)?;
         let atoms_t = atoms.transpose();
         let gram = &atoms_t * atoms;
-        check_atom_norms(
-            &atoms.as_view(),
-            &diagonal_of(gram.as_slice(), gram.nrows(), Vec::new()),
-        )?;
+        check_atom_norms(&atoms.as_view(), &diagonal_of(gram.as_slice(), gram.nrows(), Vec::new()))?;
         let lipschitz = max_eigenvalue_symmetric(&gram)? * cst::<T>(1.000_001);
         let problem = BlockProblem {
             atoms,
@@ -354,11 +332,7 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
             factored: 2 * atoms.nrows() < atoms.ncols(),
         };
         for_each_block(signals.ncols(), |range| {
-            Ok(self.iterate_block(
-                &problem,
-                signals.columns(range.start, range.len()),
-                lipschitz,
-            ))
+            Ok(self.iterate_block(&problem, signals.columns(range.start, range.len()), lipschitz))
         })
     }
 }
@@ -406,14 +380,8 @@ impl<T: Real> Lasso<T> {
         let mut z_prev = z.clone();
         let mut x = z.clone();
         let mut normal = z.clone();
-        let mut scratch = DMatrix::<T>::zeros(
-            if problem.factored {
-                problem.atoms.nrows()
-            } else {
-                0
-            },
-            count,
-        );
+        let mut scratch =
+            DMatrix::<T>::zeros(if problem.factored { problem.atoms.nrows() } else { 0 }, count);
         let mut done = vec![false; count];
         let (step, lambda) = (T::one() / lipschitz, self.params.lambda);
         let threshold = lambda * step;
@@ -462,9 +430,8 @@ impl<T: Real> Lasso<T> {
         problem.normal_times(&z, &mut scratch, &mut normal);
         for (col, code) in codes.iter_mut().enumerate() {
             let (zc, b) = (z.column(col), correlations.column(col));
-            let residual2 = (energies[col] - cst::<T>(2.0) * b.dot(&zc)
-                + zc.dot(&normal.column(col)))
-            .max(T::zero());
+            let residual2 =
+                (energies[col] - cst::<T>(2.0) * b.dot(&zc) + zc.dot(&normal.column(col))).max(T::zero());
             for (i, &v) in zc.iter().enumerate() {
                 if v != T::zero() {
                     code.support.push(i);
@@ -484,9 +451,7 @@ mod tests {
     use nalgebra::DVector;
 
     fn problem() -> (DMatrix<f64>, DVector<f64>) {
-        let atoms = DMatrix::from_fn(12, 8, |i, j| {
-            ((3 * i + 5 * j) as f64 * 0.71).sin() + 0.1 * (i as f64)
-        });
+        let atoms = DMatrix::from_fn(12, 8, |i, j| ((3 * i + 5 * j) as f64 * 0.71).sin() + 0.1 * (i as f64));
         let y = DVector::from_fn(12, |i, _| (i as f64 * 0.9).cos());
         (atoms, y)
     }
@@ -498,22 +463,10 @@ mod tests {
     #[test]
     fn rejects_invalid_parameters() {
         let bad = |p: LassoParams<f64>| Lasso::new(p).is_err();
-        assert!(bad(LassoParams {
-            lambda: -1.0,
-            ..Default::default()
-        }));
-        assert!(bad(LassoParams {
-            lambda: f64::INFINITY,
-            ..Default::default()
-        }));
-        assert!(bad(LassoParams {
-            tolerance: -1e-3,
-            ..Default::default()
-        }));
-        assert!(bad(LassoParams {
-            max_iterations: 0,
-            ..Default::default()
-        }));
+        assert!(bad(LassoParams { lambda: -1.0, ..Default::default() }));
+        assert!(bad(LassoParams { lambda: f64::INFINITY, ..Default::default() }));
+        assert!(bad(LassoParams { tolerance: -1e-3, ..Default::default() }));
+        assert!(bad(LassoParams { max_iterations: 0, ..Default::default() }));
     }
 
     #[test]
@@ -540,31 +493,18 @@ mod tests {
         let (atoms, y) = problem();
         for algorithm in [LassoAlgorithm::Ista, LassoAlgorithm::Fista] {
             let lambda = 0.2;
-            let p = LassoParams {
-                lambda,
-                algorithm,
-                max_iterations: 100_000,
-                tolerance: 1e-12,
-            };
+            let p = LassoParams { lambda, algorithm, max_iterations: 100_000, tolerance: 1e-12 };
             let code = Lasso::new(p).unwrap().encode(&atoms, &y).unwrap();
             let z = code.to_dense(8);
             let corr = atoms.transpose() * (&y - &atoms * &z);
             for i in 0..8 {
                 if z[i] == 0.0 {
-                    assert!(
-                        corr[i].abs() <= lambda + 1e-5,
-                        "{algorithm:?} {i}: {}",
-                        corr[i]
-                    );
+                    assert!(corr[i].abs() <= lambda + 1e-5, "{algorithm:?} {i}: {}", corr[i]);
                 } else {
                     assert_relative_eq!(corr[i], lambda * z[i].signum(), epsilon = 1e-5);
                 }
             }
-            assert_relative_eq!(
-                code.residual_norm,
-                (&y - &atoms * &z).norm(),
-                epsilon = 1e-9
-            );
+            assert_relative_eq!(code.residual_norm, (&y - &atoms * &z).norm(), epsilon = 1e-9);
         }
     }
 
@@ -579,35 +519,15 @@ mod tests {
         })
         .unwrap();
         let cold = lasso.encode(&atoms, &y).unwrap();
-        let one_step = Lasso::new(LassoParams {
-            max_iterations: 10,
-            ..*lasso.params()
-        })
-        .unwrap();
+        let one_step = Lasso::new(LassoParams { max_iterations: 10, ..*lasso.params() }).unwrap();
         let mut warm = SparseCode::new();
         one_step
-            .encode_warm_into(
-                atoms.as_view(),
-                y.as_slice(),
-                &cold,
-                &mut Workspace::new(),
-                &mut warm,
-            )
+            .encode_warm_into(atoms.as_view(), y.as_slice(), &cold, &mut Workspace::new(), &mut warm)
             .unwrap();
         assert_relative_eq!(warm.to_dense(8), cold.to_dense(8), epsilon = 1e-6);
-        let bad = SparseCode {
-            support: vec![8],
-            values: vec![1.0],
-            residual_norm: 0.0,
-        };
+        let bad = SparseCode { support: vec![8], values: vec![1.0], residual_norm: 0.0 };
         assert!(one_step
-            .encode_warm_into(
-                atoms.as_view(),
-                y.as_slice(),
-                &bad,
-                &mut Workspace::new(),
-                &mut warm
-            )
+            .encode_warm_into(atoms.as_view(), y.as_slice(), &bad, &mut Workspace::new(), &mut warm)
             .is_err());
     }
 

@@ -10,7 +10,7 @@ mod lasso;
 mod omp;
 
 pub use lasso::{Lasso, LassoAlgorithm, LassoParams};
-pub use omp::{Omp, OmpParams};
+pub use omp::{Omp, OmpParams, NEGLIGIBLE_ATOM_NORM};
 
 use crate::error::{check_finite, Error, Result};
 use crate::Real;
@@ -43,11 +43,7 @@ impl<T: Real> Default for SparseCode<T> {
 impl<T: Real> SparseCode<T> {
     /// The empty code.
     pub fn new() -> Self {
-        Self {
-            support: Vec::new(),
-            values: Vec::new(),
-            residual_norm: T::zero(),
-        }
+        Self { support: Vec::new(), values: Vec::new(), residual_norm: T::zero() }
     }
 
     /// Number of atoms used, `‖z‖_0`.
@@ -112,9 +108,7 @@ pub struct Workspace<T> {
 impl<T: Real> Workspace<T> {
     /// Empty buffers; they grow to the largest problem seen.
     pub fn new() -> Self {
-        Self {
-            buffers: Default::default(),
-        }
+        Self { buffers: Default::default() }
     }
 }
 
@@ -180,12 +174,7 @@ pub trait Pursuit<T: Real>: Send + Sync {
     /// As [`encode_into`](Pursuit::encode_into).
     fn encode(&self, atoms: &DMatrix<T>, signal: &DVector<T>) -> Result<SparseCode<T>> {
         let mut code = SparseCode::new();
-        self.encode_into(
-            atoms.as_view(),
-            signal.as_slice(),
-            &mut Workspace::new(),
-            &mut code,
-        )?;
+        self.encode_into(atoms.as_view(), signal.as_slice(), &mut Workspace::new(), &mut code)?;
         Ok(code)
     }
 
@@ -201,12 +190,7 @@ pub trait Pursuit<T: Real>: Send + Sync {
             range
                 .map(|i| {
                     let mut code = SparseCode::new();
-                    self.encode_into(
-                        atoms.as_view(),
-                        signals.column(i).as_slice(),
-                        &mut work,
-                        &mut code,
-                    )?;
+                    self.encode_into(atoms.as_view(), signals.column(i).as_slice(), &mut work, &mut code)?;
                     Ok(code)
                 })
                 .collect()
@@ -290,10 +274,7 @@ pub(crate) fn check_atom_norms<T: Real>(atoms: &DMatrixView<'_, T>, norms2: &[T]
         return Ok(());
     }
     check_finite("atoms", atoms.iter())?;
-    Err(Error::InvalidParameter {
-        name: "atoms",
-        reason: "values too large: an atom's norm overflows",
-    })
+    Err(Error::InvalidParameter { name: "atoms", reason: "values too large: an atom's norm overflows" })
 }
 
 #[cfg(test)]
@@ -302,24 +283,12 @@ mod tests {
 
     #[test]
     fn code_checks_catch_bad_indices_and_lengths() {
-        let code = SparseCode {
-            support: vec![0, 3],
-            values: vec![1.0, 2.0],
-            residual_norm: 0.0,
-        };
+        let code = SparseCode { support: vec![0, 3], values: vec![1.0, 2.0], residual_norm: 0.0 };
         assert!(code.check_against(4).is_ok());
         assert!(code.check_against(3).is_err());
-        let ragged = SparseCode {
-            support: vec![0],
-            values: vec![1.0, 2.0],
-            residual_norm: 0.0,
-        };
+        let ragged = SparseCode { support: vec![0], values: vec![1.0, 2.0], residual_norm: 0.0 };
         assert!(ragged.check_against(4).is_err());
-        let nan = SparseCode {
-            support: vec![0],
-            values: vec![f64::NAN],
-            residual_norm: 0.0,
-        };
+        let nan = SparseCode { support: vec![0], values: vec![f64::NAN], residual_norm: 0.0 };
         assert!(matches!(nan.check_against(4), Err(Error::NonFinite { .. })));
     }
 

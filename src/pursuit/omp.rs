@@ -1,8 +1,7 @@
 //! Orthogonal matching pursuit with progressive Cholesky updates.
 
 use super::{
-    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode,
-    Workspace,
+    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace,
 };
 use crate::error::{Error, Result};
 use crate::linalg::{argmax_weighted_square, axpy, dot, norm2_and_dot};
@@ -33,10 +32,7 @@ pub struct OmpParams<T> {
 
 impl<T: Real> Default for OmpParams<T> {
     fn default() -> Self {
-        Self {
-            sparsity: 4,
-            residual_tolerance: T::zero(),
-        }
+        Self { sparsity: 4, residual_tolerance: T::zero() }
     }
 }
 
@@ -44,10 +40,7 @@ impl<T: Real> OmpParams<T> {
     /// The reference code's denoising rule: at most `sparsity` atoms, stopping once
     /// `‖y − D z‖² ≤ 1.1 · l · σ²`.
     pub fn denoising(sparsity: usize, sigma: T) -> Self {
-        Self {
-            sparsity,
-            residual_tolerance: cst::<T>(1.1) * sigma * sigma,
-        }
+        Self { sparsity, residual_tolerance: cst::<T>(1.1) * sigma * sigma }
     }
 }
 
@@ -96,10 +89,7 @@ impl<T: Real> Omp<T> {
     /// `residual_tolerance`.
     pub fn new(params: OmpParams<T>) -> Result<Self> {
         if params.sparsity == 0 {
-            return Err(Error::InvalidParameter {
-                name: "sparsity",
-                reason: "must be at least 1",
-            });
+            return Err(Error::InvalidParameter { name: "sparsity", reason: "must be at least 1" });
         }
         let tol = params.residual_tolerance;
         if !tol.is_finite() || tol < T::zero() {
@@ -248,12 +238,8 @@ impl<T: Real> Omp<T> {
                 z[i] = s / chol[i * max_atoms + i];
             }
             // ‖y − D_I z‖² = ‖y‖² − c0_Iᵀ z at the least-squares solution.
-            let explained: T = code
-                .support
-                .iter()
-                .zip(z.iter())
-                .map(|(&a, &zi)| c0[a] * zi)
-                .fold(T::zero(), |a, b| a + b);
+            let explained: T =
+                code.support.iter().zip(z.iter()).map(|(&a, &zi)| c0[a] * zi).fold(T::zero(), |a, b| a + b);
             residual = (energy - explained).max(T::zero());
             if residual <= target || k == max_atoms {
                 break;
@@ -342,60 +328,29 @@ mod tests {
     use nalgebra::DVector;
 
     fn omp(sparsity: usize) -> Omp<f64> {
-        Omp::new(OmpParams {
-            sparsity,
-            ..Default::default()
-        })
-        .unwrap()
+        Omp::new(OmpParams { sparsity, ..Default::default() }).unwrap()
     }
 
     #[test]
     fn rejects_invalid_parameters_and_inputs() {
-        assert!(Omp::new(OmpParams {
-            sparsity: 0,
-            residual_tolerance: 0.0
-        })
-        .is_err());
-        assert!(Omp::new(OmpParams {
-            sparsity: 1,
-            residual_tolerance: -1.0
-        })
-        .is_err());
-        assert!(Omp::new(OmpParams {
-            sparsity: 1,
-            residual_tolerance: f64::NAN
-        })
-        .is_err());
+        assert!(Omp::new(OmpParams { sparsity: 0, residual_tolerance: 0.0 }).is_err());
+        assert!(Omp::new(OmpParams { sparsity: 1, residual_tolerance: -1.0 }).is_err());
+        assert!(Omp::new(OmpParams { sparsity: 1, residual_tolerance: f64::NAN }).is_err());
         let atoms = DMatrix::<f64>::identity(3, 3);
         let p = omp(2);
-        assert!(matches!(
-            p.encode(&atoms, &DVector::zeros(2)),
-            Err(Error::DimensionMismatch { .. })
-        ));
+        assert!(matches!(p.encode(&atoms, &DVector::zeros(2)), Err(Error::DimensionMismatch { .. })));
         assert!(matches!(
             p.encode(&atoms, &DVector::from_vec(vec![1.0, f64::NAN, 0.0])),
-            Err(Error::NonFinite {
-                what: "signal",
-                index: 1
-            })
+            Err(Error::NonFinite { what: "signal", index: 1 })
         ));
         let mut bad = atoms.clone();
         bad[(2, 1)] = f64::INFINITY;
         assert!(matches!(
             p.encode(&bad, &DVector::from_vec(vec![1.0, 0.0, 0.0])),
-            Err(Error::NonFinite {
-                what: "atoms",
-                index: 5
-            })
+            Err(Error::NonFinite { what: "atoms", index: 5 })
         ));
-        assert!(matches!(
-            p.encode(&DMatrix::zeros(3, 0), &DVector::zeros(3)),
-            Err(Error::Empty { .. })
-        ));
-        assert!(matches!(
-            p.encode(&DMatrix::zeros(0, 3), &DVector::zeros(0)),
-            Err(Error::Empty { .. })
-        ));
+        assert!(matches!(p.encode(&DMatrix::zeros(3, 0), &DVector::zeros(3)), Err(Error::Empty { .. })));
+        assert!(matches!(p.encode(&DMatrix::zeros(0, 3), &DVector::zeros(0)), Err(Error::Empty { .. })));
     }
 
     #[test]
@@ -405,29 +360,19 @@ mod tests {
         let code = omp(2).encode(&atoms, &y).unwrap();
         assert_eq!(code.support, vec![1, 3]);
         assert_relative_eq!(code.values[0], -3.0, epsilon = 1e-14);
-        assert_relative_eq!(
-            code.residual_norm,
-            (0.01f64 + 0.25 + 0.04).sqrt(),
-            epsilon = 1e-12
-        );
+        assert_relative_eq!(code.residual_norm, (0.01f64 + 0.25 + 0.04).sqrt(), epsilon = 1e-12);
     }
 
     #[test]
     fn zero_and_duplicate_atoms_are_never_chosen() {
         // Column 0 is zero, column 2 duplicates column 1.
-        let atoms = DMatrix::from_column_slice(
-            3,
-            4,
-            &[0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        );
+        let atoms =
+            DMatrix::from_column_slice(3, 4, &[0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0]);
         let y = DVector::from_vec(vec![1.0, 1.0, 1.0]);
         let code = omp(3).encode(&atoms, &y).unwrap();
         let mut support = code.support.clone();
         support.sort();
-        assert!(
-            support == vec![1, 3] || support == vec![2, 3],
-            "{support:?}"
-        );
+        assert!(support == vec![1, 3] || support == vec![2, 3], "{support:?}");
         assert!(code.residual_norm < 1e-12);
     }
 
@@ -436,17 +381,11 @@ mod tests {
         let atoms = DMatrix::<f64>::identity(4, 4);
         let y = DVector::from_vec(vec![4.0, 3.0, 0.2, 0.1]);
         // Target ‖r‖² ≤ 4 · 0.05 = 0.2: after two atoms ‖r‖² = 0.05.
-        let p = Omp::new(OmpParams {
-            sparsity: 4,
-            residual_tolerance: 0.05,
-        })
-        .unwrap();
+        let p = Omp::new(OmpParams { sparsity: 4, residual_tolerance: 0.05 }).unwrap();
         let code = p.encode(&atoms, &y).unwrap();
         assert_eq!(code.support, vec![0, 1]);
         // A signal already under the target gets the empty code.
-        let small = p
-            .encode(&atoms, &DVector::from_vec(vec![0.1, 0.1, 0.1, 0.1]))
-            .unwrap();
+        let small = p.encode(&atoms, &DVector::from_vec(vec![0.1, 0.1, 0.1, 0.1])).unwrap();
         assert!(small.is_empty());
         assert_relative_eq!(small.residual_norm, 0.2, epsilon = 1e-15);
     }
