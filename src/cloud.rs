@@ -1,0 +1,217 @@
+//! Point clouds: validated positions and the spatial index built once per cloud.
+//!
+//! First stage of the data flow. A [`PointCloud`] owns its positions and an R*-tree over
+//! them (rstar, kept private), and answers the neighbourhood queries that patch extraction
+//! needs: radius (ball) queries, `k` nearest neighbours, and the point-spacing estimate
+//! behind the radius helper.
+
+use crate::error::{Error, Result};
+use crate::rng::Rng;
+use crate::{cst, to_f64, Real};
+use nalgebra::Point3;
+use rstar::primitives::GeomWithData;
+use rstar::RTree;
+
+type Indexed = GeomWithData<[f64; 3], usize>;
+
+/// A point cloud with its spatial index.
+///
+/// Positions are checked once (non-empty, all finite; duplicates are allowed). The index
+/// stores its own `f64` copy of the coordinates whatever the scalar type.
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::PointCloud;
+/// let cloud = PointCloud::<f64>::from_arrays(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])?;
+/// assert_eq!(cloud.n_points(), 3);
+/// assert_eq!(cloud.within(&cloud.points()[0], 1.5), vec![0, 1]);
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct PointCloud<T: Real> {
+    points: Vec<Point3<T>>,
+    tree: RTree<Indexed>,
+}
+
+impl<T: Real> PointCloud<T> {
+    /// Takes ownership of `points` (no copy) and builds the index.
+    ///
+    /// # Errors
+    /// [`Error::Empty`] for no points; [`Error::NonFinite`] for a NaN or infinite coordinate
+    /// (the index is the flat coordinate index, `3 * point + axis`).
+    pub fn new(points: Vec<Point3<T>>) -> Result<Self> {
+        if points.is_empty() {
+            return Err(Error::Empty { what: "point cloud" });
+        }
+        crate::error::check_finite("point cloud", points.iter().flat_map(|p| p.coords.iter()))?;
+        let entries =
+            points.iter().enumerate().map(|(i, p)| Indexed::new([to_f64(p.x), to_f64(p.y), to_f64(p.z)], i)).collect();
+        Ok(Self { points, tree: RTree::bulk_load(entries) })
+    }
+
+    /// From `[x, y, z]` arrays.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn from_arrays(points: &[[T; 3]]) -> Result<Self> {
+        Self::new(points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect())
+    }
+
+    /// From `f32` arrays, converted once.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn from_f32(points: &[[f32; 3]]) -> Result<Self> {
+        Self::new(points.iter().map(|p| Point3::new(cst(p[0] as f64), cst(p[1] as f64), cst(p[2] as f64))).collect())
+    }
+
+    /// Number of points.
+    pub fn n_points(&self) -> usize {
+        self.points.len()
+    }
+
+    /// The positions, in input order.
+    pub fn points(&self) -> &[Point3<T>] {
+        &self.points
+    }
+
+    /// Indices of the points within distance `radius` of `centre` (inclusive), ascending.
+    pub fn within(&self, centre: &Point3<T>, radius: T) -> Vec<usize> {
+        let mut out = Vec::new();
+        self.within_into(centre, radius, &mut out);
+        out
+    }
+
+    /// [`within`](Self::within) into a reused buffer (cleared first).
+    pub fn within_into(&self, centre: &Point3<T>, radius: T, out: &mut Vec<usize>) {
+        out.clear();
+        let r = to_f64(radius);
+        let query = [to_f64(centre.x), to_f64(centre.y), to_f64(centre.z)];
+        out.extend(self.tree.locate_within_distance(query, r * r).map(|e| e.data));
+        out.sort_unstable();
+    }
+
+    /// The `k` nearest points to `centre` (including a point at `centre` itself), nearest
+    /// first, as `(index, distance)`.
+    pub fn nearest(&self, centre: &Point3<T>, k: usize) -> Vec<(usize, T)> {
+        let query = [to_f64(centre.x), to_f64(centre.y), to_f64(centre.z)];
+        self.tree
+            .nearest_neighbor_iter_with_distance_2(&query)
+            .take(k)
+            .map(|(e, d2)| (e.data, cst(d2.sqrt())))
+            .collect()
+    }
+
+    /// Mean distance from a point to its `k` nearest other points, averaged over up to
+    /// 10,000 points drawn with a fixed seed (all points for smaller clouds): the cloud's
+    /// point spacing, in its own units.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `k == 0`; [`Error::Empty`] if the cloud has fewer
+    /// than `k + 1` points or all sampled points coincide with their neighbours.
+    pub fn mean_spacing(&self, k: usize) -> Result<T> {
+        Ok(cst(self.spacing_stats(k)?.0))
+    }
+
+    /// A patch radius at which a patch holds about `points_per_patch` points, assuming a
+    /// locally uniform surface sampling: `r = d_k √(points_per_patch / k)` with `d_k` the
+    /// median distance to the `k = 8`-th nearest neighbour (over the same sample as
+    /// [`mean_spacing`](Self::mean_spacing)).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] if `points_per_patch < 3`; [`Error::Empty`] if the cloud
+    /// has fewer than 9 points or no spread.
+    pub fn radius_for_points(&self, points_per_patch: usize) -> Result<T> {
+        if points_per_patch < 3 {
+            return Err(Error::InvalidParameter { name: "points_per_patch", reason: "must be at least 3" });
+        }
+        let k = 8;
+        let (_, median_kth) = self.spacing_stats(k)?;
+        Ok(cst(median_kth * (points_per_patch as f64 / k as f64).sqrt()))
+    }
+
+    /// `(mean distance to the k nearest others, median distance to the k-th)`.
+    fn spacing_stats(&self, k: usize) -> Result<(f64, f64)> {
+        if k == 0 {
+            return Err(Error::InvalidParameter { name: "k", reason: "must be at least 1" });
+        }
+        if self.n_points() <= k {
+            return Err(Error::Empty { what: "point cloud with more than k points" });
+        }
+        let sample: Vec<usize> = if self.n_points() <= 10_000 {
+            (0..self.n_points()).collect()
+        } else {
+            let mut rng = Rng::new(0x5eed);
+            (0..10_000).map(|_| rng.below(self.n_points())).collect()
+        };
+        let mut mean = 0.0;
+        let mut kth = Vec::with_capacity(sample.len());
+        for &i in &sample {
+            let p = &self.points[i];
+            let query = [to_f64(p.x), to_f64(p.y), to_f64(p.z)];
+            let distances: Vec<f64> = self
+                .tree
+                .nearest_neighbor_iter_with_distance_2(&query)
+                .filter(|(e, _)| e.data != i)
+                .take(k)
+                .map(|(_, d2)| d2.sqrt())
+                .collect();
+            mean += distances.iter().sum::<f64>() / k as f64;
+            kth.push(distances[k - 1]);
+        }
+        mean /= sample.len() as f64;
+        kth.sort_by(f64::total_cmp);
+        let median = kth[kth.len() / 2];
+        if !(median > 0.0) || !(mean > 0.0) {
+            return Err(Error::Empty { what: "point cloud spread (all neighbours coincide)" });
+        }
+        Ok((mean, median))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn grid_cloud(n: usize, spacing: f64) -> PointCloud<f64> {
+        let points = (0..n * n).map(|i| Point3::new((i % n) as f64 * spacing, (i / n) as f64 * spacing, 0.0)).collect();
+        PointCloud::new(points).unwrap()
+    }
+
+    #[test]
+    fn rejects_empty_and_non_finite_clouds() {
+        assert!(matches!(PointCloud::<f64>::new(vec![]), Err(Error::Empty { .. })));
+        let bad = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, f64::NAN, 0.0)];
+        assert!(matches!(PointCloud::new(bad), Err(Error::NonFinite { index: 4, .. })));
+        assert!(PointCloud::from_f32(&[[0.0, 1.0, f32::INFINITY]]).is_err());
+    }
+
+    #[test]
+    fn ball_queries_match_brute_force() {
+        let cloud = grid_cloud(20, 0.1);
+        let centre = Point3::new(0.93, 0.41, 0.05);
+        let mut brute: Vec<usize> =
+            (0..cloud.n_points()).filter(|&i| (cloud.points()[i] - centre).norm() <= 0.25).collect();
+        brute.sort_unstable();
+        assert_eq!(cloud.within(&centre, 0.25), brute);
+        let nearest = cloud.nearest(&Point3::new(0.0, 0.0, 0.0), 3);
+        assert_eq!(nearest[0].0, 0);
+        assert_relative_eq!(nearest[1].1, 0.1, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn spacing_and_radius_scale_with_units() {
+        let small = grid_cloud(40, 0.01);
+        let large = grid_cloud(40, 10.0);
+        assert_relative_eq!(small.mean_spacing(4).unwrap(), 0.01, max_relative = 0.05);
+        let ratio = large.radius_for_points(100).unwrap() / small.radius_for_points(100).unwrap();
+        assert_relative_eq!(ratio, 1000.0, max_relative = 1e-9);
+        // About 100 points in a ball of the suggested radius, away from the border.
+        let r = small.radius_for_points(100).unwrap();
+        let count = small.within(&Point3::new(0.2, 0.2, 0.0), r).len();
+        assert!((60..=160).contains(&count), "{count} points at r = {r}");
+        assert!(small.radius_for_points(2).is_err());
+        assert!(PointCloud::<f64>::from_arrays(&[[0.0; 3]; 20]).unwrap().mean_spacing(4).is_err());
+    }
+}
