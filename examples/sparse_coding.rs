@@ -72,7 +72,9 @@ fn run<B: Basis<f64>>(name: &str, basis: B, sigma: f64) -> cloud_dictionary::Res
 
 fn main() -> cloud_dictionary::Result<()> {
     let sigma = 0.01;
-    println!("200 patches, 100 noisy samples each (σ = {sigma}), atoms orthonormal on the disk (N = M = 25)\n");
+    println!(
+        "200 patches, 100 noisy samples each (σ = {sigma}), atoms orthonormal on the disk (N = M = 25)\n"
+    );
     println!("| family | pursuit | RMS noise | RMS error at samples | RMS error off samples | atoms |");
     println!("|---|---|---:|---:|---:|---:|");
     run("cosine K=5", CosineBasis::new(5)?, sigma)?;

@@ -44,8 +44,11 @@ impl<T: Real> PointCloud<T> {
             return Err(Error::Empty { what: "point cloud" });
         }
         crate::error::check_finite("point cloud", points.iter().flat_map(|p| p.coords.iter()))?;
-        let entries =
-            points.iter().enumerate().map(|(i, p)| Indexed::new([to_f64(p.x), to_f64(p.y), to_f64(p.z)], i)).collect();
+        let entries = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| Indexed::new([to_f64(p.x), to_f64(p.y), to_f64(p.z)], i))
+            .collect();
         Ok(Self { points, tree: RTree::bulk_load(entries) })
     }
 
@@ -62,7 +65,12 @@ impl<T: Real> PointCloud<T> {
     /// # Errors
     /// As [`new`](Self::new).
     pub fn from_f32(points: &[[f32; 3]]) -> Result<Self> {
-        Self::new(points.iter().map(|p| Point3::new(cst(p[0] as f64), cst(p[1] as f64), cst(p[2] as f64))).collect())
+        Self::new(
+            points
+                .iter()
+                .map(|p| Point3::new(cst(p[0] as f64), cst(p[1] as f64), cst(p[2] as f64)))
+                .collect(),
+        )
     }
 
     /// Number of points.
@@ -162,7 +170,7 @@ impl<T: Real> PointCloud<T> {
         mean /= sample.len() as f64;
         kth.sort_by(f64::total_cmp);
         let median = kth[kth.len() / 2];
-        if !(median > 0.0) || !(mean > 0.0) {
+        if median.is_nan() || mean.is_nan() || median <= 0.0 || mean <= 0.0 {
             return Err(Error::Empty { what: "point cloud spread (all neighbours coincide)" });
         }
         Ok((mean, median))
@@ -175,7 +183,9 @@ mod tests {
     use approx::assert_relative_eq;
 
     fn grid_cloud(n: usize, spacing: f64) -> PointCloud<f64> {
-        let points = (0..n * n).map(|i| Point3::new((i % n) as f64 * spacing, (i / n) as f64 * spacing, 0.0)).collect();
+        let points = (0..n * n)
+            .map(|i| Point3::new((i % n) as f64 * spacing, (i / n) as f64 * spacing, 0.0))
+            .collect();
         PointCloud::new(points).unwrap()
     }
 
@@ -184,7 +194,7 @@ mod tests {
         assert!(matches!(PointCloud::<f64>::new(vec![]), Err(Error::Empty { .. })));
         let bad = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, f64::NAN, 0.0)];
         assert!(matches!(PointCloud::new(bad), Err(Error::NonFinite { index: 4, .. })));
-        assert!(PointCloud::from_f32(&[[0.0, 1.0, f32::INFINITY]]).is_err());
+        assert!(PointCloud::<f64>::from_f32(&[[0.0, 1.0, f32::INFINITY]]).is_err());
     }
 
     #[test]

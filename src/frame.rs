@@ -10,11 +10,13 @@ use nalgebra::{Matrix3, Point2, Point3, Rotation3, Vector3};
 /// How the sign of a patch normal is fixed.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub enum NormalOrientation<T: Real> {
-    /// Intrinsic rule (the default): the normal points so that the heights have a
-    /// non-negative third moment, `Σ w_i³ ≥ 0`, i.e. toward the convex side: every patch
-    /// is seen as a bump rather than a dip. Invariant under rigid motions and reordering.
+    /// Intrinsic rule (the default): the normal points to the patch's convex side, so that
+    /// heights fall away from the centre, `Σ w_i ρ_i² ≤ 0` (`ρ_i` the in-plane distance to
+    /// the centre): every patch is seen as a bump rather than a dip. Invariant under rigid
+    /// motions and reordering; arbitrary (but deterministic) on flat or saddle patches,
+    /// where the statistic vanishes.
     #[default]
-    ThirdMoment,
+    Convex,
     /// The normal points toward this viewpoint (e.g. the scanner position):
     /// `n · (viewpoint − centroid) ≥ 0`.
     Toward(Point3<T>),
@@ -79,7 +81,8 @@ pub const ISOTROPY_TOLERANCE: f64 = 1e-3;
 /// Fits the canonical frame of the points `indices` of `points`, centred at `centre`.
 ///
 /// 1. Centroid `μ` and covariance; eigenvectors sorted by eigenvalue, largest first; the
-///    normal `n` is the smallest, its sign fixed by `orientation`.
+///    normal `n` is the smallest, its sign fixed by `orientation` (default: toward the
+///    convex side).
 /// 2. First axis `e1`: the largest eigenvector. When the two in-plane eigenvalues are
 ///    nearly equal (relative gap below [`ISOTROPY_TOLERANCE`]) the PCA direction is
 ///    arbitrary, so `e1` is taken along the in-plane third-moment vector
@@ -104,7 +107,9 @@ pub(crate) fn fit_frame<T: Real>(
     covariance /= count;
     let eigen = covariance.symmetric_eigen();
     let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eigen.eigenvalues[b].partial_cmp(&eigen.eigenvalues[a]).unwrap_or(std::cmp::Ordering::Equal));
+    order.sort_by(|&a, &b| {
+        eigen.eigenvalues[b].partial_cmp(&eigen.eigenvalues[a]).unwrap_or(std::cmp::Ordering::Equal)
+    });
     let (l1, l2) = (eigen.eigenvalues[order[0]], eigen.eigenvalues[order[1]]);
     let scale2 = radius * radius;
     if l1 <= scale2 * cst::<T>(1e-24) {
@@ -117,14 +122,18 @@ pub(crate) fn fit_frame<T: Real>(
     let (mut e1, e2_pca, mut n) = (axis(0), axis(1), axis(2));
     let centroid = Point3::from(centroid);
 
-    // Normal sign.
+    // The origin does not depend on the normal's sign.
+    let offset = centre - centroid;
+    let origin = centre - n * offset.dot(&n);
     let flip_normal = match orientation {
-        NormalOrientation::ThirdMoment => {
-            let m3 = indices.iter().fold(T::zero(), |acc, &i| {
+        NormalOrientation::Convex => {
+            let bending = indices.iter().fold(T::zero(), |acc, &i| {
                 let w = (points[i] - centroid).dot(&n);
-                acc + w * w * w
+                let d = points[i] - origin;
+                let rho2 = d.norm_squared() - d.dot(&n) * d.dot(&n);
+                acc + w * rho2
             });
-            m3 < T::zero()
+            bending > T::zero()
         }
         NormalOrientation::Toward(view) => (view - centroid).dot(&n) < T::zero(),
         NormalOrientation::Normals(normals) => {
@@ -136,9 +145,7 @@ pub(crate) fn fit_frame<T: Real>(
         n = -n;
     }
 
-    // In-plane coordinates relative to the projected centre.
-    let offset = centre - centroid;
-    let origin = centre - n * offset.dot(&n);
+    // In-plane axes, relative to the projected centre.
     if (l1 - l2) <= l1 * cst::<T>(ISOTROPY_TOLERANCE) {
         let t = indices.iter().fold(Vector3::zeros(), |acc, &i| {
             let d = points[i] - origin;
@@ -184,7 +191,7 @@ mod tests {
             })
             .collect();
         let indices: Vec<usize> = (0..40).collect();
-        let frame = fit_frame(&points, &indices, &points[17], 0.6, &NormalOrientation::ThirdMoment).unwrap();
+        let frame = fit_frame(&points, &indices, &points[17], 0.6, &NormalOrientation::Convex).unwrap();
         let r = frame.rotation.matrix();
         assert_relative_eq!(r.transpose() * r, Matrix3::identity(), epsilon = 1e-12);
         assert_relative_eq!(r.determinant(), 1.0, epsilon = 1e-12);
@@ -202,7 +209,7 @@ mod tests {
     fn degenerate_neighbourhoods_are_named() {
         let same = vec![Point3::new(1.0, 2.0, 3.0); 10];
         let idx: Vec<usize> = (0..10).collect();
-        let o = NormalOrientation::ThirdMoment;
+        let o = NormalOrientation::Convex;
         assert_eq!(fit_frame(&same, &idx, &same[0], 1.0, &o), Err(Degeneracy::ZeroSpread));
         let line: Vec<_> = (0..10).map(|i| Point3::new(i as f64, 2.0 * i as f64, 0.0)).collect();
         assert_eq!(fit_frame(&line, &idx, &line[0], 1.0, &o), Err(Degeneracy::Collinear));
@@ -210,7 +217,7 @@ mod tests {
 
     #[test]
     fn orientation_rules_fix_the_normal_sign() {
-        // A cap of the unit sphere around the north pole: convex side is +z.
+        // A cap of the unit sphere around the north pole: the convex side is +z.
         let points: Vec<Point3<f64>> = (0..60)
             .map(|i| {
                 let (t, rho) = (i as f64 * 2.399, 0.05 + 0.4 * ((i % 10) as f64 / 10.0));
@@ -218,9 +225,10 @@ mod tests {
             })
             .collect();
         let idx: Vec<usize> = (0..60).collect();
-        let up = fit_frame(&points, &idx, &points[0], 0.5, &NormalOrientation::ThirdMoment).unwrap();
+        let up = fit_frame(&points, &idx, &points[0], 0.5, &NormalOrientation::Convex).unwrap();
         assert!(up.normal().z > 0.9);
-        let down = fit_frame(&points, &idx, &points[0], 0.5, &NormalOrientation::Toward(Point3::origin())).unwrap();
+        let down =
+            fit_frame(&points, &idx, &points[0], 0.5, &NormalOrientation::Toward(Point3::origin())).unwrap();
         assert!(down.normal().z < -0.9);
         let normals: Vec<Vector3<f64>> = points.iter().map(|p| -p.coords).collect();
         let given = fit_frame(&points, &idx, &points[0], 0.5, &NormalOrientation::Normals(normals)).unwrap();

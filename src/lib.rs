@@ -4,16 +4,24 @@
 #![deny(clippy::float_cmp)]
 
 pub mod basis;
+pub mod cloud;
 pub mod dictionary;
 mod error;
+pub mod frame;
 mod linalg;
+pub mod patch;
 pub mod pursuit;
+pub mod reconstruct;
 pub mod rng;
 
 pub use basis::{Basis, CosineBasis, DiskQuadrature, LegendreBasis, ZernikeBasis};
+pub use cloud::PointCloud;
 pub use dictionary::{ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
+pub use frame::{Degeneracy, LocalFrame, NormalOrientation};
+pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use pursuit::{Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};
+pub use reconstruct::{Accumulator, Reconstruction, Weighting};
 
 /// The one scalar bound of the crate: a real field that is `Copy` (`f32` or `f64`).
 ///

@@ -1,0 +1,591 @@
+//! Patch extraction: centres, neighbourhoods, canonical frames and patch signals.
+//!
+//! Second stage of the data flow: a [`PointCloud`] is covered by patches; each
+//! [`Patch`] carries the indices of its points, its [`LocalFrame`], the grid `G` (local
+//! `(u, v)` divided by the radius, inside the unit disk) and the signal `y` (the normal
+//! displacements `w`, divided by the radius too, so patches of clouds in any unit look
+//! alike to a dictionary).
+
+use crate::cloud::PointCloud;
+use crate::error::{Error, Result};
+use crate::frame::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
+use crate::rng::Rng;
+use crate::{cst, Real};
+use nalgebra::{DVector, Point2};
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// Which points around a centre form its patch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Neighbourhood {
+    /// Every point within Euclidean distance `r` (the default).
+    #[default]
+    Euclidean,
+    /// Points within distance `r` along shortest paths of the symmetrised
+    /// `neighbours`-nearest-neighbour graph, restricted to the Euclidean ball: a patch no
+    /// longer jumps across thin parts (the two sides of an ear).
+    Geodesic {
+        /// `k` of the k-NN graph (8 is a good start).
+        neighbours: usize,
+    },
+}
+
+/// Where patches are centred.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CentreStrategy {
+    /// A patch around every point.
+    Every,
+    /// `count` distinct points drawn with `seed`, in ascending index order.
+    Random {
+        /// Number of centres (at most the number of points).
+        count: usize,
+        /// Seed of the draw.
+        seed: u64,
+    },
+    /// Farthest-point sampling until every point is within `r` of a centre, started from a
+    /// point drawn with `seed`; `rounds > 1` repeats it with seeds `seed, seed + 1, …` and
+    /// joins the centres (the reference code used 2 rounds). Points that still end up in no
+    /// patch (geodesic neighbourhoods, skipped patches) get a patch of their own.
+    FarthestPointCover {
+        /// Independent rounds, `1..`.
+        rounds: usize,
+        /// Seed of the first round.
+        seed: u64,
+    },
+    /// The given point indices.
+    Given(Vec<usize>),
+}
+
+/// Parameters of [`PatchExtractor`].
+///
+/// | field | meaning | default | range |
+/// |---|---|---|---|
+/// | `radius` | patch radius `r`, in cloud units | (required) | finite, `> 0` |
+/// | `neighbourhood` | Euclidean or geodesic ball | Euclidean | geodesic `neighbours ≥ 1` |
+/// | `min_points` | fewer points: the patch is skipped | 6 | `3..` |
+/// | `orientation` | rule for the normal's sign | convex side | normals: one per point, finite |
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchParams<T: Real> {
+    /// Patch radius `r`.
+    pub radius: T,
+    /// Euclidean or geodesic neighbourhoods.
+    pub neighbourhood: Neighbourhood,
+    /// Minimum number of points in a patch.
+    pub min_points: usize,
+    /// How the normal's sign is fixed.
+    pub orientation: NormalOrientation<T>,
+}
+
+impl<T: Real> PatchParams<T> {
+    /// Defaults for everything but the radius.
+    pub fn with_radius(radius: T) -> Self {
+        Self {
+            radius,
+            neighbourhood: Neighbourhood::Euclidean,
+            min_points: 6,
+            orientation: NormalOrientation::Convex,
+        }
+    }
+}
+
+/// One patch: its points, frame, grid and signal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Patch<T: Real> {
+    /// Index of the centre point.
+    pub centre: usize,
+    /// Indices of the patch's points in the cloud, ascending.
+    pub indices: Vec<usize>,
+    /// The canonical local frame.
+    pub frame: LocalFrame<T>,
+    /// `G`: local `(u, v) / r` of each point, in the order of `indices`; `|(u, v)| ≤ 1`.
+    pub grid: Vec<Point2<T>>,
+    /// `y`: the normal displacement `w / r` of each point from the fitted plane.
+    pub signal: DVector<T>,
+}
+
+impl<T: Real> Patch<T> {
+    /// Number of points, `l`.
+    pub fn n_points(&self) -> usize {
+        self.indices.len()
+    }
+}
+
+/// A patch that could not be formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SkippedPatch {
+    /// The centre point.
+    pub centre: usize,
+    /// Why.
+    pub reason: Degeneracy,
+}
+
+/// The result of an extraction: the patches, in the order of their centres, and the
+/// centres that were skipped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchSet<T: Real> {
+    /// The patches.
+    pub patches: Vec<Patch<T>>,
+    /// The degenerate neighbourhoods.
+    pub skipped: Vec<SkippedPatch>,
+}
+
+impl<T: Real> PatchSet<T> {
+    /// How many patches contain each of `n_points` points.
+    pub fn coverage(&self, n_points: usize) -> Vec<u32> {
+        let mut counts = vec![0u32; n_points];
+        for patch in &self.patches {
+            for &i in &patch.indices {
+                if let Some(c) = counts.get_mut(i) {
+                    *c += 1;
+                }
+            }
+        }
+        counts
+    }
+}
+
+/// Extracts patches from a cloud with validated [`PatchParams`].
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::{CentreStrategy, PatchExtractor, PatchParams, PointCloud};
+/// use nalgebra::Point3;
+/// let points: Vec<_> = (0..400).map(|i| Point3::new((i % 20) as f64, (i / 20) as f64, 0.0)).collect();
+/// let cloud = PointCloud::new(points)?;
+/// let extractor = PatchExtractor::new(PatchParams::with_radius(2.5))?;
+/// let set = extractor.extract(&cloud, &CentreStrategy::FarthestPointCover { rounds: 1, seed: 7 })?;
+/// assert!(set.coverage(cloud.n_points()).iter().all(|&c| c > 0));
+/// assert!(set.patches.iter().all(|p| p.signal.iter().all(|w| w.abs() < 1e-12))); // a plane
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchExtractor<T: Real> {
+    params: PatchParams<T>,
+}
+
+impl<T: Real> PatchExtractor<T> {
+    /// An extractor with validated parameters.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a radius that is not finite and positive,
+    /// `min_points < 3`, a geodesic neighbourhood with `neighbours == 0`;
+    /// [`Error::NonFinite`] for non-finite orientation data.
+    pub fn new(params: PatchParams<T>) -> Result<Self> {
+        if !params.radius.is_finite() || params.radius <= T::zero() {
+            return Err(Error::InvalidParameter { name: "radius", reason: "must be finite and > 0" });
+        }
+        if params.min_points < 3 {
+            return Err(Error::InvalidParameter { name: "min_points", reason: "must be at least 3" });
+        }
+        if let Neighbourhood::Geodesic { neighbours: 0 } = params.neighbourhood {
+            return Err(Error::InvalidParameter { name: "neighbours", reason: "must be at least 1" });
+        }
+        match &params.orientation {
+            NormalOrientation::Convex => {}
+            NormalOrientation::Toward(p) => crate::error::check_finite("viewpoint", p.coords.iter())?,
+            NormalOrientation::Normals(n) => {
+                crate::error::check_finite("normals", n.iter().flat_map(|v| v.iter()))?
+            }
+        }
+        Ok(Self { params })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &PatchParams<T> {
+        &self.params
+    }
+
+    /// The centres a strategy picks on `cloud` (see [`CentreStrategy`]).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `Random` with `count` 0 or above the number of points,
+    /// or `FarthestPointCover` with `rounds == 0`; [`Error::DimensionMismatch`] for a given
+    /// index outside the cloud.
+    pub fn centres(&self, cloud: &PointCloud<T>, strategy: &CentreStrategy) -> Result<Vec<usize>> {
+        let n = cloud.n_points();
+        match strategy {
+            CentreStrategy::Every => Ok((0..n).collect()),
+            CentreStrategy::Random { count, seed } => {
+                if *count == 0 || *count > n {
+                    return Err(Error::InvalidParameter {
+                        name: "count",
+                        reason: "must be in 1..=number of points",
+                    });
+                }
+                let mut all: Vec<usize> = (0..n).collect();
+                Rng::new(*seed).shuffle(&mut all);
+                all.truncate(*count);
+                all.sort_unstable();
+                Ok(all)
+            }
+            CentreStrategy::FarthestPointCover { rounds, seed } => {
+                if *rounds == 0 {
+                    return Err(Error::InvalidParameter { name: "rounds", reason: "must be at least 1" });
+                }
+                let mut centres = Vec::new();
+                for round in 0..*rounds {
+                    centres.extend(farthest_point_cover(
+                        cloud,
+                        self.params.radius,
+                        seed.wrapping_add(round as u64),
+                    ));
+                }
+                Ok(centres)
+            }
+            CentreStrategy::Given(list) => {
+                if let Some(&bad) = list.iter().find(|&&i| i >= n) {
+                    return Err(Error::DimensionMismatch {
+                        what: "centre index vs points",
+                        expected: n,
+                        found: bad,
+                    });
+                }
+                Ok(list.clone())
+            }
+        }
+    }
+
+    /// Picks the centres with `strategy` and extracts their patches; for
+    /// [`CentreStrategy::FarthestPointCover`] it then adds a patch around every point that
+    /// is still in none.
+    ///
+    /// # Errors
+    /// As [`centres`](Self::centres) and [`extract_at`](Self::extract_at).
+    pub fn extract(&self, cloud: &PointCloud<T>, strategy: &CentreStrategy) -> Result<PatchSet<T>> {
+        let centres = self.centres(cloud, strategy)?;
+        let mut set = self.extract_at(cloud, &centres)?;
+        if let CentreStrategy::FarthestPointCover { .. } = strategy {
+            let mut covered: Vec<bool> = set.coverage(cloud.n_points()).iter().map(|&c| c > 0).collect();
+            for i in 0..cloud.n_points() {
+                if covered[i] {
+                    continue;
+                }
+                let extra = self.extract_at(cloud, &[i])?;
+                for patch in &extra.patches {
+                    for &j in &patch.indices {
+                        covered[j] = true;
+                    }
+                }
+                covered[i] = true;
+                set.patches.extend(extra.patches);
+                set.skipped.extend(extra.skipped);
+            }
+        }
+        Ok(set)
+    }
+
+    /// The patches around the given centres, in order (in parallel under the `parallel`
+    /// feature; the result is identical without it). Degenerate neighbourhoods are skipped
+    /// and listed in [`PatchSet::skipped`].
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a centre index outside the cloud, or per-point
+    /// normals whose count differs from the cloud's.
+    pub fn extract_at(&self, cloud: &PointCloud<T>, centres: &[usize]) -> Result<PatchSet<T>> {
+        let n = cloud.n_points();
+        if let Some(&bad) = centres.iter().find(|&&i| i >= n) {
+            return Err(Error::DimensionMismatch { what: "centre index vs points", expected: n, found: bad });
+        }
+        if let NormalOrientation::Normals(normals) = &self.params.orientation {
+            if normals.len() != n {
+                return Err(Error::DimensionMismatch {
+                    what: "normals vs points",
+                    expected: n,
+                    found: normals.len(),
+                });
+            }
+        }
+        let graph = match self.params.neighbourhood {
+            Neighbourhood::Geodesic { neighbours } => Some(KnnGraph::new(cloud, neighbours)),
+            Neighbourhood::Euclidean => None,
+        };
+        let build =
+            |scratch: &mut Scratch<T>, &centre: &usize| self.patch_at(cloud, graph.as_ref(), centre, scratch);
+        #[cfg(feature = "parallel")]
+        let results: Vec<std::result::Result<Patch<T>, SkippedPatch>> = {
+            use rayon::prelude::*;
+            centres.par_iter().map_init(|| Scratch::new(n), build).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let results: Vec<std::result::Result<Patch<T>, SkippedPatch>> = {
+            let mut scratch = Scratch::new(n);
+            centres.iter().map(|c| build(&mut scratch, c)).collect()
+        };
+        let mut set = PatchSet { patches: Vec::with_capacity(results.len()), skipped: Vec::new() };
+        for result in results {
+            match result {
+                Ok(patch) => set.patches.push(patch),
+                Err(skip) => set.skipped.push(skip),
+            }
+        }
+        Ok(set)
+    }
+
+    fn patch_at(
+        &self,
+        cloud: &PointCloud<T>,
+        graph: Option<&KnnGraph<T>>,
+        centre: usize,
+        scratch: &mut Scratch<T>,
+    ) -> std::result::Result<Patch<T>, SkippedPatch> {
+        let points = cloud.points();
+        let r = self.params.radius;
+        let c = points[centre];
+        let mut indices = Vec::new();
+        cloud.within_into(&c, r, &mut indices);
+        if let Some(graph) = graph {
+            indices = graph.geodesic_ball(centre, &indices, r, scratch);
+        }
+        let skip = |reason| SkippedPatch { centre, reason };
+        if indices.len() < self.params.min_points {
+            return Err(skip(Degeneracy::TooFewPoints {
+                found: indices.len(),
+                required: self.params.min_points,
+            }));
+        }
+        let frame = fit_frame(points, &indices, &c, r, &self.params.orientation).map_err(skip)?;
+        let mut grid = Vec::with_capacity(indices.len());
+        let mut signal = DVector::zeros(indices.len());
+        for (k, &i) in indices.iter().enumerate() {
+            let (uv, w) = split_local(&frame, &points[i]);
+            grid.push(uv);
+            signal[k] = w;
+        }
+        Ok(Patch { centre, indices, frame, grid, signal })
+    }
+}
+
+/// Farthest-point sampling from a seeded start until the farthest point is within `radius`
+/// of a centre. Distances only shrink, so a lazy max-heap finds the farthest point; adding a
+/// centre updates only the points within the current farthest distance of it.
+fn farthest_point_cover<T: Real>(cloud: &PointCloud<T>, radius: T, seed: u64) -> Vec<usize> {
+    let points = cloud.points();
+    let n = points.len();
+    let mut distance = vec![T::max_value().unwrap_or_else(|| cst(f64::MAX)); n];
+    let mut heap: BinaryHeap<ByDistance<T>> = BinaryHeap::new();
+    let mut centres = Vec::new();
+    let mut next = Rng::new(seed).below(n);
+    let mut reach = T::max_value().unwrap_or_else(|| cst(f64::MAX));
+    let mut nearby = Vec::new();
+    loop {
+        centres.push(next);
+        distance[next] = T::zero();
+        let c = points[next];
+        if reach >= cst(f64::MAX) {
+            nearby.clear();
+            nearby.extend(0..n);
+        } else {
+            cloud.within_into(&c, reach, &mut nearby);
+        }
+        for &i in &nearby {
+            let d = (points[i] - c).norm();
+            if d < distance[i] {
+                distance[i] = d;
+                heap.push(ByDistance(d, i));
+            }
+        }
+        // The farthest point not stale in the heap.
+        let mut found = None;
+        while let Some(ByDistance(d, i)) = heap.pop() {
+            // Entries are pushed when a distance shrinks, so an entry is current exactly
+            // when it is not larger than the point's distance.
+            if d <= distance[i] {
+                found = Some((d, i));
+                break;
+            }
+        }
+        match found {
+            Some((d, i)) if d > radius => {
+                heap.push(ByDistance(d, i));
+                reach = d;
+                next = i;
+            }
+            _ => return centres,
+        }
+    }
+}
+
+/// Heap entry ordered by distance, then by index (for determinism).
+struct ByDistance<T>(T, usize);
+
+impl<T: Real> PartialEq for ByDistance<T> {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl<T: Real> Eq for ByDistance<T> {}
+impl<T: Real> PartialOrd for ByDistance<T> {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl<T: Real> Ord for ByDistance<T> {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.0.partial_cmp(&other.0).unwrap_or(Ordering::Equal).then_with(|| other.1.cmp(&self.1))
+    }
+}
+
+/// Per-thread scratch of the geodesic search: distances indexed by point, reset after use.
+struct Scratch<T> {
+    distance: Vec<T>,
+    in_ball: Vec<bool>,
+}
+
+impl<T: Real> Scratch<T> {
+    fn new(n: usize) -> Self {
+        Self { distance: vec![T::zero(); n], in_ball: vec![false; n] }
+    }
+}
+
+/// The symmetrised k-nearest-neighbour graph of a cloud, in compressed rows.
+struct KnnGraph<T> {
+    offsets: Vec<usize>,
+    targets: Vec<(usize, T)>,
+}
+
+impl<T: Real> KnnGraph<T> {
+    fn new(cloud: &PointCloud<T>, k: usize) -> Self {
+        let n = cloud.n_points();
+        let neighbours = |i: usize| -> Vec<(usize, T)> {
+            cloud.nearest(&cloud.points()[i], k + 1).into_iter().filter(|&(j, _)| j != i).take(k).collect()
+        };
+        #[cfg(feature = "parallel")]
+        let lists: Vec<Vec<(usize, T)>> = {
+            use rayon::prelude::*;
+            (0..n).into_par_iter().map(neighbours).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let lists: Vec<Vec<(usize, T)>> = (0..n).map(neighbours).collect();
+        let mut edges: Vec<(usize, usize, T)> = Vec::with_capacity(2 * n * k);
+        for (i, list) in lists.iter().enumerate() {
+            for &(j, d) in list {
+                edges.push((i, j, d));
+                edges.push((j, i, d));
+            }
+        }
+        edges.sort_by_key(|e| (e.0, e.1));
+        edges.dedup_by(|a, b| a.0 == b.0 && a.1 == b.1);
+        let mut offsets = vec![0usize; n + 1];
+        for &(i, _, _) in &edges {
+            offsets[i + 1] += 1;
+        }
+        for i in 0..n {
+            offsets[i + 1] += offsets[i];
+        }
+        let targets = edges.into_iter().map(|(_, j, d)| (j, d)).collect();
+        Self { offsets, targets }
+    }
+
+    /// The points of `ball` (ascending) within graph distance `radius` of `centre`, paths
+    /// restricted to `ball`; ascending.
+    fn geodesic_ball(
+        &self,
+        centre: usize,
+        ball: &[usize],
+        radius: T,
+        scratch: &mut Scratch<T>,
+    ) -> Vec<usize> {
+        let infinity = T::max_value().unwrap_or_else(|| cst(f64::MAX));
+        for &i in ball {
+            scratch.in_ball[i] = true;
+            scratch.distance[i] = infinity;
+        }
+        let mut heap = BinaryHeap::new();
+        scratch.distance[centre] = T::zero();
+        heap.push(std::cmp::Reverse(ByDistance(T::zero(), centre)));
+        let mut reached = Vec::new();
+        while let Some(std::cmp::Reverse(ByDistance(d, i))) = heap.pop() {
+            if d > scratch.distance[i] {
+                continue;
+            }
+            reached.push(i);
+            for &(j, w) in &self.targets[self.offsets[i]..self.offsets[i + 1]] {
+                let nd = d + w;
+                if scratch.in_ball[j] && nd <= radius && nd < scratch.distance[j] {
+                    scratch.distance[j] = nd;
+                    heap.push(std::cmp::Reverse(ByDistance(nd, j)));
+                }
+            }
+        }
+        for &i in ball {
+            scratch.in_ball[i] = false;
+        }
+        reached.sort_unstable();
+        reached.dedup();
+        reached
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+
+    fn plane(n: usize) -> PointCloud<f64> {
+        PointCloud::new((0..n * n).map(|i| Point3::new((i % n) as f64, (i / n) as f64, 0.0)).collect())
+            .unwrap()
+    }
+
+    #[test]
+    fn invalid_parameters_are_rejected() {
+        let bad = |p: PatchParams<f64>| PatchExtractor::new(p).is_err();
+        assert!(bad(PatchParams::with_radius(0.0)));
+        assert!(bad(PatchParams::with_radius(f64::NAN)));
+        assert!(bad(PatchParams { min_points: 2, ..PatchParams::with_radius(1.0) }));
+        assert!(bad(PatchParams {
+            neighbourhood: Neighbourhood::Geodesic { neighbours: 0 },
+            ..PatchParams::with_radius(1.0)
+        }));
+        let e = PatchExtractor::new(PatchParams::with_radius(1.5)).unwrap();
+        let cloud = plane(5);
+        assert!(e.centres(&cloud, &CentreStrategy::Random { count: 26, seed: 1 }).is_err());
+        assert!(e.centres(&cloud, &CentreStrategy::FarthestPointCover { rounds: 0, seed: 1 }).is_err());
+        assert!(e.extract_at(&cloud, &[25]).is_err());
+        let normals =
+            PatchParams { orientation: NormalOrientation::Normals(vec![]), ..PatchParams::with_radius(1.5) };
+        assert!(PatchExtractor::new(normals).unwrap().extract_at(&cloud, &[0]).is_err());
+    }
+
+    #[test]
+    fn farthest_point_cover_covers_and_thins_with_the_radius() {
+        let cloud = plane(30);
+        let mut counts = Vec::new();
+        for r in [1.5, 3.0, 6.0] {
+            let e = PatchExtractor::new(PatchParams::with_radius(r)).unwrap();
+            let centres =
+                e.centres(&cloud, &CentreStrategy::FarthestPointCover { rounds: 1, seed: 3 }).unwrap();
+            for p in cloud.points() {
+                assert!(centres.iter().any(|&c| (cloud.points()[c] - p).norm() <= r));
+            }
+            counts.push(centres.len());
+        }
+        assert!(counts[0] > counts[1] && counts[1] > counts[2], "{counts:?}");
+    }
+
+    #[test]
+    fn geodesic_balls_do_not_jump_across_a_thin_gap() {
+        // Two parallel sheets 1.2 apart, spacing 0.5: a Euclidean ball of radius 2 reaches
+        // both, the 4-NN graph joins only points of the same sheet.
+        let points: Vec<Point3<f64>> = (0..200)
+            .map(|i| {
+                Point3::new(
+                    0.5 * (i % 10) as f64,
+                    0.5 * ((i / 10) % 10) as f64,
+                    if i < 100 { 0.0 } else { 1.2 },
+                )
+            })
+            .collect();
+        let cloud = PointCloud::new(points).unwrap();
+        let euclid = PatchExtractor::new(PatchParams::with_radius(2.0)).unwrap();
+        let geo = PatchExtractor::new(PatchParams {
+            neighbourhood: Neighbourhood::Geodesic { neighbours: 4 },
+            ..PatchParams::with_radius(2.0)
+        })
+        .unwrap();
+        let a = &euclid.extract_at(&cloud, &[55]).unwrap();
+        let b = &geo.extract_at(&cloud, &[55]).unwrap();
+        assert!(a.skipped.is_empty() && b.skipped.is_empty());
+        assert!(a.patches[0].indices.iter().any(|&i| i >= 100));
+        assert!(b.patches[0].indices.iter().all(|&i| i < 100));
+    }
+}

@@ -1,0 +1,152 @@
+//! Averaged reconstruction: patch estimates mapped back to 3-D and averaged per point.
+//!
+//! Last stage of the data flow. Each patch returns, for its own points, new heights (or
+//! whole local points); the [`Accumulator`] maps them through the patch frame and every
+//! point ends as the weighted mean of its estimates.
+
+use crate::cloud::PointCloud;
+use crate::error::{check_finite, Error, Result};
+use crate::patch::Patch;
+use crate::{cst, Real};
+use nalgebra::{Point3, Vector3};
+
+/// How much each patch's estimate of a point counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Weighting {
+    /// Every estimate counts the same (the default).
+    #[default]
+    Uniform,
+    /// Estimates near the patch centre count more: `exp(−2 ρ²)`, `ρ = |(u, v)|` in patch
+    /// units (1 at the centre, about 0.14 at the rim), so patch borders, where a fit is
+    /// least reliable, weigh least.
+    DistanceToCentre,
+}
+
+/// The averaged cloud and how many patches each point received.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reconstruction<T: Real> {
+    /// One position per input point; points in no patch keep their input position.
+    pub points: Vec<Point3<T>>,
+    /// Number of patch estimates per point.
+    pub coverage: Vec<u32>,
+}
+
+/// Accumulates patch estimates and averages them per point.
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::{Accumulator, CentreStrategy, PatchExtractor, PatchParams, PointCloud, Weighting};
+/// use nalgebra::Point3;
+/// let points: Vec<_> = (0..100).map(|i| Point3::new((i % 10) as f64, (i / 10) as f64, 0.01 * (i % 3) as f64)).collect();
+/// let cloud = PointCloud::new(points)?;
+/// let set = PatchExtractor::new(PatchParams::with_radius(2.0))?.extract(&cloud, &CentreStrategy::Every)?;
+/// let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+/// for patch in &set.patches {
+///     acc.add_heights(patch, patch.signal.as_slice())?; // identity: each patch returns its own w
+/// }
+/// let out = acc.finish(&cloud)?;
+/// for (a, b) in out.points.iter().zip(cloud.points()) {
+///     assert!((a - b).norm() < 1e-12);
+/// }
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Accumulator<T: Real> {
+    sums: Vec<Vector3<T>>,
+    weights: Vec<T>,
+    counts: Vec<u32>,
+    weighting: Weighting,
+}
+
+impl<T: Real> Accumulator<T> {
+    /// An empty accumulator for a cloud of `n_points` points.
+    pub fn new(n_points: usize, weighting: Weighting) -> Self {
+        Self {
+            sums: vec![Vector3::zeros(); n_points],
+            weights: vec![T::zero(); n_points],
+            counts: vec![0; n_points],
+            weighting,
+        }
+    }
+
+    /// Adds a patch estimate that replaces only the normal coordinate: `heights[k]` is the
+    /// new `w / r` of the patch's `k`-th point (the default update).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `heights` does not have one value per patch point
+    /// or the patch names a point outside the accumulator; [`Error::NonFinite`] for a
+    /// non-finite height.
+    pub fn add_heights(&mut self, patch: &Patch<T>, heights: &[T]) -> Result<()> {
+        self.check(patch, heights.len())?;
+        check_finite("heights", heights.iter())?;
+        for ((&i, uv), &h) in patch.indices.iter().zip(&patch.grid).zip(heights) {
+            let world = patch.frame.to_world(&Point3::new(uv.x, uv.y, h));
+            self.accumulate(i, world, uv.coords.norm_squared());
+        }
+        Ok(())
+    }
+
+    /// Adds a patch estimate that replaces whole local points (patch units, `(u, v, w)`
+    /// divided by the radius), for methods that also move points tangentially.
+    ///
+    /// # Errors
+    /// As [`add_heights`](Self::add_heights).
+    pub fn add_local_points(&mut self, patch: &Patch<T>, local: &[Point3<T>]) -> Result<()> {
+        self.check(patch, local.len())?;
+        check_finite("local points", local.iter().flat_map(|p| p.coords.iter()))?;
+        for ((&i, uv), p) in patch.indices.iter().zip(&patch.grid).zip(local) {
+            self.accumulate(i, patch.frame.to_world(p), uv.coords.norm_squared());
+        }
+        Ok(())
+    }
+
+    /// The weighted mean per point; points without estimates keep their position in `cloud`.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `cloud` has a different number of points.
+    pub fn finish(self, cloud: &PointCloud<T>) -> Result<Reconstruction<T>> {
+        if cloud.n_points() != self.sums.len() {
+            return Err(Error::DimensionMismatch {
+                what: "cloud vs accumulator points",
+                expected: self.sums.len(),
+                found: cloud.n_points(),
+            });
+        }
+        let points = cloud
+            .points()
+            .iter()
+            .zip(self.sums.iter().zip(&self.weights))
+            .map(|(p, (s, &w))| if w > T::zero() { Point3::from(s / w) } else { *p })
+            .collect();
+        Ok(Reconstruction { points, coverage: self.counts })
+    }
+
+    fn check(&self, patch: &Patch<T>, len: usize) -> Result<()> {
+        if len != patch.n_points() {
+            return Err(Error::DimensionMismatch {
+                what: "estimates vs patch points",
+                expected: patch.n_points(),
+                found: len,
+            });
+        }
+        if let Some(&bad) = patch.indices.iter().find(|&&i| i >= self.sums.len()) {
+            return Err(Error::DimensionMismatch {
+                what: "patch point vs accumulator points",
+                expected: self.sums.len(),
+                found: bad,
+            });
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn accumulate(&mut self, i: usize, world: Point3<T>, rho2: T) {
+        let w = match self.weighting {
+            Weighting::Uniform => T::one(),
+            Weighting::DistanceToCentre => (-cst::<T>(2.0) * rho2).exp(),
+        };
+        self.sums[i] += world.coords * w;
+        self.weights[i] += w;
+        self.counts[i] += 1;
+    }
+}
