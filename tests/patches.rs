@@ -4,8 +4,8 @@
 use approx::assert_relative_eq;
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::{
-    Accumulator, CentreStrategy, Degeneracy, Error, Neighbourhood, PatchExtractor, PatchParams, PatchSet, PointCloud,
-    Weighting,
+    Accumulator, CentreStrategy, Degeneracy, Error, Neighbourhood, PatchExtractor, PatchParams, PatchSet,
+    PointCloud, Weighting,
 };
 use nalgebra::{Point3, Rotation3, Translation3, Vector3};
 use proptest::prelude::*;
@@ -17,14 +17,19 @@ fn surface_points(seed: u64, n: usize) -> Vec<Point3<f64>> {
     (0..n)
         .map(|_| {
             let (x, y) = (rng.uniform_in(-1.0, 1.0), rng.uniform_in(-1.0, 1.0));
-            Point3::new(x, y, c[0] * x * x + c[1] * x * y + c[2] * y * y + c[3] * x * x * x + c[4] * y * y * x)
+            Point3::new(
+                x,
+                y,
+                c[0] * x * x + c[1] * x * y + c[2] * y * y + c[3] * x * x * x + c[4] * y * y * x,
+            )
         })
         .collect()
 }
 
 fn extract(points: Vec<Point3<f64>>, radius: f64, centres: &[usize]) -> (PointCloud<f64>, PatchSet<f64>) {
     let cloud = PointCloud::new(points).unwrap();
-    let set = PatchExtractor::new(PatchParams::with_radius(radius)).unwrap().extract_at(&cloud, centres).unwrap();
+    let set =
+        PatchExtractor::new(PatchParams::with_radius(radius)).unwrap().extract_at(&cloud, centres).unwrap();
     (cloud, set)
 }
 
@@ -76,7 +81,9 @@ fn a_sampled_plane_has_zero_signal() {
     let (e1, e2) = (Vector3::new(1.0, 2.0, -0.5).normalize(), Vector3::new(0.3, -0.1, 0.2));
     let e2 = (e2 - e1 * e1.dot(&e2)).normalize();
     let points: Vec<Point3<f64>> = (0..500)
-        .map(|_| Point3::new(3.0, -1.0, 7.0) + e1 * rng.uniform_in(-5.0, 5.0) + e2 * rng.uniform_in(-5.0, 5.0))
+        .map(|_| {
+            Point3::new(3.0, -1.0, 7.0) + e1 * rng.uniform_in(-5.0, 5.0) + e2 * rng.uniform_in(-5.0, 5.0)
+        })
         .collect();
     let (_, set) = extract(points, 1.5, &(0..500).step_by(7).collect::<Vec<_>>());
     assert!(!set.patches.is_empty());
@@ -96,7 +103,11 @@ fn a_sampled_sphere_gives_the_analytic_height() {
         let polar = ring as f64 * 0.02;
         for k in 0..12 {
             let az = k as f64 * std::f64::consts::TAU / 12.0 + 0.1 * ring as f64;
-            points.push(Point3::new(big_r * polar.sin() * az.cos(), big_r * polar.sin() * az.sin(), big_r * polar.cos()));
+            points.push(Point3::new(
+                big_r * polar.sin() * az.cos(),
+                big_r * polar.sin() * az.sin(),
+                big_r * polar.cos(),
+            ));
         }
     }
     let radius = 0.5;
@@ -133,7 +144,11 @@ fn a_sampled_paraboloid_gives_the_analytic_height() {
     for (k, z) in heights.iter().enumerate() {
         assert_relative_eq!(patch.signal[k] * radius, -(z - mean), epsilon = 1e-12);
         let p = points[patch.indices[k]];
-        assert_relative_eq!(patch.grid[k].coords.norm() * radius, (p.x * p.x + p.y * p.y).sqrt(), epsilon = 1e-12);
+        assert_relative_eq!(
+            patch.grid[k].coords.norm() * radius,
+            (p.x * p.x + p.y * p.y).sqrt(),
+            epsilon = 1e-12
+        );
     }
 }
 
@@ -143,7 +158,8 @@ fn farthest_point_cover_covers_every_point_and_thins_as_r_grows() {
     let mut counts = Vec::new();
     for (radius, rounds) in [(0.15, 1), (0.3, 1), (0.3, 2), (0.6, 1)] {
         let extractor = PatchExtractor::new(PatchParams::with_radius(radius)).unwrap();
-        let set = extractor.extract(&cloud, &CentreStrategy::FarthestPointCover { rounds, seed: 11 }).unwrap();
+        let set =
+            extractor.extract(&cloud, &CentreStrategy::FarthestPointCover { rounds, seed: 11 }).unwrap();
         assert!(set.coverage(cloud.n_points()).iter().all(|&c| c > 0), "r = {radius}");
         counts.push((radius, rounds, set.patches.len()));
     }
@@ -158,8 +174,14 @@ fn farthest_point_cover_covers_every_point_and_thins_as_r_grows() {
 #[test]
 fn geodesic_cover_still_covers_every_point() {
     let cloud = PointCloud::new(surface_points(4, 2000)).unwrap();
-    let params = PatchParams { neighbourhood: Neighbourhood::Geodesic { neighbours: 8 }, ..PatchParams::with_radius(0.25) };
-    let set = PatchExtractor::new(params).unwrap().extract(&cloud, &CentreStrategy::FarthestPointCover { rounds: 1, seed: 2 }).unwrap();
+    let params = PatchParams {
+        neighbourhood: Neighbourhood::Geodesic { neighbours: 8 },
+        ..PatchParams::with_radius(0.25)
+    };
+    let set = PatchExtractor::new(params)
+        .unwrap()
+        .extract(&cloud, &CentreStrategy::FarthestPointCover { rounds: 1, seed: 2 })
+        .unwrap();
     assert!(set.coverage(cloud.n_points()).iter().all(|&c| c > 0));
 }
 
@@ -175,8 +197,12 @@ fn identity_reconstruction_returns_the_input_exactly() {
             let mut full = Accumulator::new(cloud.n_points(), weighting);
             for patch in &set.patches {
                 heights.add_heights(patch, patch.signal.as_slice()).unwrap();
-                let local: Vec<Point3<f64>> =
-                    patch.grid.iter().zip(patch.signal.iter()).map(|(g, &w)| Point3::new(g.x, g.y, w)).collect();
+                let local: Vec<Point3<f64>> = patch
+                    .grid
+                    .iter()
+                    .zip(patch.signal.iter())
+                    .map(|(g, &w)| Point3::new(g.x, g.y, w))
+                    .collect();
                 full.add_local_points(patch, &local).unwrap();
             }
             for acc in [heights, full] {
@@ -240,10 +266,16 @@ fn hostile_inputs_give_errors_or_documented_skips() {
         .iter()
         .all(|s| s.reason == Degeneracy::Collinear || matches!(s.reason, Degeneracy::TooFewPoints { .. })));
     // Non-finite coordinates, empty clouds, bad radii.
-    assert!(matches!(PointCloud::<f64>::from_arrays(&[[0.0, f64::INFINITY, 0.0]]), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        PointCloud::<f64>::from_arrays(&[[0.0, f64::INFINITY, 0.0]]),
+        Err(Error::NonFinite { .. })
+    ));
     assert!(matches!(PointCloud::<f64>::from_arrays(&[]), Err(Error::Empty { .. })));
     for radius in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-        assert!(matches!(PatchExtractor::new(PatchParams::with_radius(radius)), Err(Error::InvalidParameter { .. })));
+        assert!(matches!(
+            PatchExtractor::new(PatchParams::with_radius(radius)),
+            Err(Error::InvalidParameter { .. })
+        ));
     }
 }
 
