@@ -46,6 +46,16 @@ pub enum Error {
         /// Its norm.
         norm: f64,
     },
+    /// A training signal has fewer samples than the learner needs.
+    #[error("training signal {signal} has {found} samples, at least {required} needed")]
+    TooFewSamples {
+        /// Index of the signal.
+        signal: usize,
+        /// Samples it has.
+        found: usize,
+        /// Samples required.
+        required: usize,
+    },
     /// A dense factorization or eigen-solver failed.
     #[error("linear algebra failure in {what}")]
     LinearAlgebra {

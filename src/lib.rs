@@ -8,6 +8,7 @@ pub mod cloud;
 pub mod dictionary;
 mod error;
 pub mod frame;
+pub mod learn;
 mod linalg;
 pub mod patch;
 pub mod pursuit;
@@ -18,6 +19,7 @@ pub use basis::{Basis, CosineBasis, DiskQuadrature, LegendreBasis, ZernikeBasis}
 pub use cloud::PointCloud;
 pub use dictionary::{ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
+pub use learn::{Fitted, Learner, LearnerParams, LearnerPursuit, TrainingSet};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use pursuit::{Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};

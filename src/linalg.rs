@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::Real;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
 /// `Σ a_i b_i` with four accumulators, so the compiler vectorises it.
 #[inline]
@@ -105,6 +105,26 @@ pub(crate) fn max_eigenvalue_symmetric<T: Real>(m: &DMatrix<T>) -> Result<T> {
     }
 }
 
+/// Solves `H x = rhs` for a symmetric positive definite `H` by Cholesky (LAPACK's
+/// `dpotrf`/`dpotrs` with the `lapack` feature, in `f64`).
+///
+/// # Errors
+/// [`Error::LinearAlgebra`] if `H` is not numerically positive definite.
+pub(crate) fn solve_spd<T: Real>(h: DMatrix<T>, rhs: &DVector<T>) -> Result<DVector<T>> {
+    let failure = Error::LinearAlgebra { what: "Cholesky solve (matrix not positive definite)" };
+    #[cfg(feature = "lapack")]
+    {
+        let chol = nalgebra_lapack::Cholesky::new(h.map(crate::to_f64)).ok_or(failure.clone())?;
+        let x = chol.solve(&rhs.map(crate::to_f64)).ok_or(failure)?;
+        Ok(x.map(crate::cst::<T>))
+    }
+    #[cfg(not(feature = "lapack"))]
+    {
+        let chol = h.cholesky().ok_or(failure)?;
+        Ok(chol.solve(rhs))
+    }
+}
+
 /// `M^{-1/2}` of a symmetric positive definite matrix, by its eigen-decomposition.
 ///
 /// # Errors
@@ -183,6 +203,15 @@ mod tests {
         assert_relative_eq!(&r * &m * &r, DMatrix::identity(3, 3), epsilon = 1e-12);
         let singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
         assert!(inverse_sqrt_spd(&singular).is_err());
+    }
+
+    #[test]
+    fn spd_solve_inverts_and_rejects_indefinite_matrices() {
+        let h = DMatrix::from_row_slice(2, 2, &[4.0, 1.0, 1.0, 3.0]);
+        let x = solve_spd(h.clone(), &DVector::from_vec(vec![1.0, 2.0])).unwrap();
+        assert_relative_eq!(&h * x, DVector::from_vec(vec![1.0, 2.0]), epsilon = 1e-12);
+        let bad = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        assert!(solve_spd(bad, &DVector::from_vec(vec![1.0, 0.0])).is_err());
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! LASSO by proximal gradient: ISTA and FISTA.
 
-use super::{
+use super::{normal_products, NormalPieces, 
     check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace,
 };
 use crate::error::{Error, Result};
@@ -136,14 +136,13 @@ impl<T: Real> Lasso<T> {
     ) -> Result<()> {
         let energy = check_signal(&atoms, signal)?;
         let m = atoms.ncols();
-        let [.., gram, b] = &mut work.buffers;
+        let [.., gram, b, _, _] = &mut work.buffers;
         let mut gram = std::mem::take(gram);
         let mut b = std::mem::take(b);
         zeroed(&mut gram, m * m);
         zeroed(&mut b, m);
         let mut g = DMatrixViewMut::from_slice(&mut gram, m, m);
-        // G = DᵀD through one matrix product of the transposed view.
-        g.gemm(T::one(), &atoms.transpose(), &atoms, T::zero());
+        g.gemm_tr(T::one(), &atoms, &atoms, T::zero());
         for (j, column) in atoms.column_iter().enumerate() {
             b[j] = dot(column.as_slice(), signal);
         }
@@ -156,6 +155,28 @@ impl<T: Real> Lasso<T> {
         work.buffers[6] = gram;
         work.buffers[7] = b;
         checked
+    }
+
+    /// Codes a signal from its normal-equation pieces against `D = Φ A` (see
+    /// [`NormalPieces`]); inputs are trusted (the learner validated them).
+    pub(crate) fn encode_normal(
+        &self,
+        coefficients: &DMatrix<T>,
+        pieces: &NormalPieces<'_, T>,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) {
+        let m = coefficients.ncols();
+        let [.., gram, c0, norms2, pa, _] = &mut work.buffers;
+        let (mut gram, mut c0, mut norms2, mut pa) =
+            (std::mem::take(gram), std::mem::take(c0), std::mem::take(norms2), std::mem::take(pa));
+        normal_products(coefficients, pieces, &mut pa, &mut c0, &mut norms2);
+        zeroed(&mut gram, m * m);
+        let pa_view = DMatrixView::from_slice(&pa, coefficients.nrows(), m);
+        DMatrixViewMut::from_slice(&mut gram, m, m).gemm_tr(T::one(), coefficients, &pa_view, T::zero());
+        let lipschitz = power_lipschitz(&gram, m, work);
+        self.iterate(&gram, &c0, pieces.energy, lipschitz, None, work, code);
+        (work.buffers[5], work.buffers[6], work.buffers[7], work.buffers[8]) = (gram, c0, norms2, pa);
     }
 
     /// Proximal-gradient iterations on `(G, b, ‖y‖²)`.
@@ -275,7 +296,7 @@ fn duality_gap<T: Real>(b: &[T], energy: T, lambda: T, z: &[T], gz: &[T]) -> (T,
 
 /// Upper bound on `λ_max(G)` by power iteration (see [`Lasso`]).
 fn power_lipschitz<T: Real>(gram: &[T], m: usize, work: &mut Workspace<T>) -> T {
-    let [.., v, w, _, _, _] = &mut work.buffers;
+    let [.., v, w, _, _, _, _, _] = &mut work.buffers;
     let v = zeroed(v, m);
     let w = zeroed(w, m);
     let trace = (0..m).fold(T::zero(), |a, i| a + gram[i * m + i]);

@@ -102,7 +102,7 @@ impl<T: Real> SparseCode<T> {
 /// it to every [`Pursuit::encode_into`] call.
 #[derive(Debug, Clone, Default)]
 pub struct Workspace<T> {
-    pub(crate) buffers: [Vec<T>; 8],
+    pub(crate) buffers: [Vec<T>; 10],
 }
 
 impl<T: Real> Workspace<T> {
@@ -198,8 +198,43 @@ pub trait Pursuit<T: Real>: Send + Sync {
     }
 }
 
+/// A signal known only through its normal-equation pieces in a basis: `P = Φᵀ Φ` (`N x N`),
+/// `b = Φᵀ y`, `‖y‖²` and the number of samples. With `D = Φ A`, `Dᵀy = Aᵀ b` and
+/// `DᵀD = Aᵀ P A`, so a solver can code the signal without `Φ` (used by the learner, which
+/// caches these pieces per training signal).
+pub(crate) struct NormalPieces<'a, T> {
+    pub(crate) p: &'a [T],
+    pub(crate) b: &'a [T],
+    pub(crate) energy: T,
+    pub(crate) n_samples: usize,
+}
+
+/// Computes `P A` into `pa` and, per atom, `Dᵀy = aᵀ b` into `c0` and `‖d_m‖² = aᵀ P a`
+/// into `norms2`.
+pub(crate) fn normal_products<T: Real>(
+    coefficients: &DMatrix<T>,
+    pieces: &NormalPieces<'_, T>,
+    pa: &mut Vec<T>,
+    c0: &mut Vec<T>,
+    norms2: &mut Vec<T>,
+) {
+    let (n, m) = coefficients.shape();
+    zeroed(pa, n * m);
+    zeroed(c0, m);
+    zeroed(norms2, m);
+    let p = DMatrixView::from_slice(pieces.p, n, n);
+    let mut pa_view = nalgebra::DMatrixViewMut::from_slice(pa, n, m);
+    pa_view.gemm(T::one(), &p, coefficients, T::zero());
+    for (j, a) in coefficients.column_iter().enumerate() {
+        let a = a.as_slice();
+        c0[j] = crate::linalg::dot(a, pieces.b);
+        norms2[j] = crate::linalg::dot(a, &pa[j * n..(j + 1) * n]);
+    }
+}
+
 /// Signals per parallel task in batch coding.
 pub(crate) const BATCH_BLOCK: usize = 256;
+
 
 /// Runs `job` on consecutive blocks of `0..n` (in parallel with the `parallel` feature) and
 /// concatenates the results in order.

@@ -1,6 +1,7 @@
 //! Orthogonal matching pursuit with progressive Cholesky updates.
 
 use super::{
+    normal_products, NormalPieces,
     check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace,
 };
 use crate::error::{Error, Result};
@@ -141,6 +142,52 @@ impl<T: Real> GramColumns<T> for OnDemand<'_, T> {
     }
 }
 
+/// Gram columns in coefficient space: `Dᵀ d_j = Aᵀ (P A)_j`.
+struct CoefficientSpace<'a, T: Real> {
+    coefficients: &'a DMatrix<T>,
+    pa: &'a [T],
+    storage: Vec<T>,
+}
+
+impl<T: Real> GramColumns<T> for CoefficientSpace<'_, T> {
+    fn load(&mut self, slot: usize, j: usize) {
+        let (n, m) = self.coefficients.shape();
+        if self.storage.len() < (slot + 1) * m {
+            self.storage.resize((slot + 1) * m, T::zero());
+        }
+        let paj = &self.pa[j * n..(j + 1) * n];
+        for (k, a) in self.coefficients.column_iter().enumerate() {
+            self.storage[slot * m + k] = dot(a.as_slice(), paj);
+        }
+    }
+
+    #[inline]
+    fn column(&self, slot: usize, _j: usize) -> &[T] {
+        let m = self.coefficients.ncols();
+        &self.storage[slot * m..(slot + 1) * m]
+    }
+}
+
+impl<T: Real> Omp<T> {
+    /// Codes a signal from its normal-equation pieces against `D = Φ A` (see
+    /// [`NormalPieces`]); inputs are trusted (the learner validated them).
+    pub(crate) fn encode_normal(
+        &self,
+        coefficients: &DMatrix<T>,
+        pieces: &NormalPieces<'_, T>,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) {
+        let [.., storage, c0, norms2, pa, _] = &mut work.buffers;
+        let (storage, mut c0, mut norms2, mut pa) =
+            (std::mem::take(storage), std::mem::take(c0), std::mem::take(norms2), std::mem::take(pa));
+        normal_products(coefficients, pieces, &mut pa, &mut c0, &mut norms2);
+        let mut gram = CoefficientSpace { coefficients, pa: &pa, storage };
+        self.pursue(&c0, pieces.energy, &norms2, pieces.n_samples, &mut gram, work, code);
+        (work.buffers[5], work.buffers[6], work.buffers[7], work.buffers[8]) = (gram.storage, c0, norms2, pa);
+    }
+}
+
 /// Reads Gram columns from a precomputed `DᵀD`.
 struct Precomputed<'a, T> {
     gram: &'a DMatrix<T>,
@@ -265,7 +312,7 @@ impl<T: Real> Pursuit<T> for Omp<T> {
     ) -> Result<()> {
         let energy = check_signal(&atoms, signal)?;
         let m_atoms = atoms.ncols();
-        let [.., c0, norms2] = &mut work.buffers;
+        let [.., c0, norms2, _, _] = &mut work.buffers;
         let mut c0 = std::mem::take(c0);
         let mut norms2 = std::mem::take(norms2);
         zeroed(&mut c0, m_atoms);

@@ -1,0 +1,144 @@
+//! One atom's update in continuous K-SVD, and the replacement of unused atoms.
+//!
+//! Everything runs on the cached normal-equation pieces of each signal
+//! (`P_i = Φ_iᵀΦ_i`, `b_i = Φ_iᵀy_i`) and on `c_i = A z_i`, the basis coefficients of the
+//! signal's current synthesis, so no `Φ(G_i)` is rebuilt.
+
+use super::training::Cached;
+use crate::error::Result;
+use crate::linalg::{dot, solve_spd};
+use crate::pursuit::SparseCode;
+use crate::{cst, Real};
+use nalgebra::{DMatrix, DVector};
+
+/// `out = P v` for a column-major symmetric `N x N` matrix `p`.
+#[inline]
+pub(crate) fn p_times<T: Real>(p: &[T], v: &[T], out: &mut [T]) {
+    let n = v.len();
+    for (i, slot) in out.iter_mut().enumerate() {
+        *slot = dot(&p[i * n..(i + 1) * n], v);
+    }
+}
+
+/// `vᵀ W v`.
+fn w_norm<T: Real>(w: &DMatrix<T>, v: &DVector<T>) -> T {
+    v.dot(&(w * v)).max(T::zero()).sqrt()
+}
+
+/// Where atom `m` is used: `(signal, position in its code)`.
+pub(crate) type Users = Vec<(usize, usize)>;
+
+/// The learner state an atom update touches.
+pub(crate) struct State<'a, T: Real> {
+    pub(crate) cache: &'a [Cached<T>],
+    pub(crate) codes: &'a mut [SparseCode<T>],
+    /// `c_i = A z_i`, `N` values per signal.
+    pub(crate) synthesis: &'a mut [T],
+    pub(crate) gram: &'a DMatrix<T>,
+}
+
+/// Updates atom `a` (`N` coefficients) and its code entries against the residuals without
+/// it, restricted to `users`, by `rounds` alternations of
+/// `(Σ z_i² P_i + μI) a = Σ z_i q_i + μ a_old` and `z_i = aᵀq_i / aᵀP_i a`, where
+/// `q_i = Φ_iᵀ e_i = b_i − P_i (c_i − a_old z_i)` and `μ = regularization · trace(Σ z_i² P_i) / N`
+/// (a proximal pull toward the old atom: directions no patch observes stay as they were,
+/// and an ill-conditioned system stays bounded). The atom ends with unit continuous norm
+/// (codes scaled to match). Returns `false`, leaving everything unchanged, if the atom
+/// collapses to zero norm.
+pub(crate) fn update_atom<T: Real>(
+    a: &mut DVector<T>,
+    users: &Users,
+    state: &mut State<'_, T>,
+    rounds: usize,
+    regularization: T,
+) -> Result<bool> {
+    let n = a.len();
+    if users.is_empty() {
+        return Ok(true);
+    }
+    // Residual pieces without this atom, fixed during its update.
+    let mut c_minus = vec![T::zero(); users.len() * n];
+    let mut q = vec![T::zero(); users.len() * n];
+    let mut z: Vec<T> = Vec::with_capacity(users.len());
+    for (u, &(i, slot)) in users.iter().enumerate() {
+        let zi = state.codes[i].values[slot];
+        z.push(zi);
+        let cm = &mut c_minus[u * n..(u + 1) * n];
+        for k in 0..n {
+            cm[k] = state.synthesis[i * n + k] - a[k] * zi;
+        }
+        let qi = &mut q[u * n..(u + 1) * n];
+        p_times(&state.cache[i].p, cm, qi);
+        for k in 0..n {
+            qi[k] = state.cache[i].b[k] - qi[k];
+        }
+    }
+    let old = a.clone();
+    let mut current = a.clone();
+    let mut scratch = vec![T::zero(); n];
+    for _ in 0..rounds.max(1) {
+        // a-step.
+        let mut h = DMatrix::<T>::zeros(n, n);
+        let mut rhs = DVector::<T>::zeros(n);
+        for (u, &(i, _)) in users.iter().enumerate() {
+            let z2 = z[u] * z[u];
+            for (hv, pv) in h.as_mut_slice().iter_mut().zip(&state.cache[i].p) {
+                *hv += z2 * *pv;
+            }
+            for (r, qv) in rhs.iter_mut().zip(&q[u * n..(u + 1) * n]) {
+                *r += z[u] * *qv;
+            }
+        }
+        let trace = (0..n).fold(T::zero(), |acc, k| acc + h[(k, k)]);
+        let mu = regularization * trace / cst::<T>(n as f64) + (T::default_epsilon() * T::default_epsilon());
+        for k in 0..n {
+            h[(k, k)] += mu;
+            rhs[k] += mu * old[k];
+        }
+        current = solve_spd(h, &rhs)?;
+        // z-step.
+        for (u, &(i, _)) in users.iter().enumerate() {
+            p_times(&state.cache[i].p, current.as_slice(), &mut scratch);
+            let denominator = dot(current.as_slice(), &scratch);
+            z[u] = if denominator > T::zero() { dot(current.as_slice(), &q[u * n..(u + 1) * n]) / denominator } else { T::zero() };
+        }
+    }
+    let norm = w_norm(state.gram, &current);
+    if !norm.is_finite() || norm <= cst::<T>(1e-12) * w_norm(state.gram, &old).max(T::default_epsilon() * T::default_epsilon()) {
+        return Ok(false);
+    }
+    current /= norm;
+    for (u, &(i, slot)) in users.iter().enumerate() {
+        let zi = z[u] * norm;
+        state.codes[i].values[slot] = zi;
+        for k in 0..n {
+            state.synthesis[i * n + k] = c_minus[u * n + k] + current[k] * zi;
+        }
+    }
+    *a = current;
+    Ok(true)
+}
+
+/// The basis coefficients of the least-squares fit of signal `i`'s residual,
+/// `(P_i + μI) a = b_i − P_i c_i`, normalised to unit continuous norm; `None` if the
+/// residual is numerically zero.
+pub(crate) fn residual_atom<T: Real>(
+    cached: &Cached<T>,
+    synthesis: &[T],
+    gram: &DMatrix<T>,
+    regularization: T,
+) -> Result<Option<DVector<T>>> {
+    let n = synthesis.len();
+    let mut pc = vec![T::zero(); n];
+    p_times(&cached.p, synthesis, &mut pc);
+    let rhs = DVector::from_iterator(n, cached.b.iter().zip(&pc).map(|(&b, &p)| b - p));
+    let mut h = DMatrix::from_column_slice(n, n, &cached.p);
+    let trace = (0..n).fold(T::zero(), |acc, k| acc + h[(k, k)]);
+    let mu = regularization.max(cst(1e-8)) * trace / cst::<T>(n as f64) + (T::default_epsilon() * T::default_epsilon());
+    for k in 0..n {
+        h[(k, k)] += mu;
+    }
+    let a = solve_spd(h, &rhs)?;
+    let norm = w_norm(gram, &a);
+    Ok((norm.is_finite() && norm > cst::<T>(1e-12)).then(|| a / norm))
+}
