@@ -63,9 +63,10 @@ pub enum Initialization<T> {
 /// | `pursuit` | coder during learning | OMP, `L = 4` | valid solver parameters |
 /// | `init` | starting dictionary | `Random { seed: 0 }` | |
 /// | `max_iterations` | sweep cap | 20 | `1..` |
-/// | `tolerance` | stop once the coding error falls by less than this fraction in a sweep | 1e-4 | `[0, ∞)` |
+/// | `tolerance` | stop once the coding error changes by less than this fraction in a sweep | 1e-4 | `[0, ∞)` |
 /// | `atom_update_rounds` | alternations of the `a_m` and `z_im` steps per atom | 2 | `1..` |
 /// | `regularization` | relative weight `μ` of the proximal term in the atom normal equations | 1e-6 | `[0, ∞)` |
+/// | `max_coherence` | an atom whose `|cos|` (continuous inner product) with an earlier atom exceeds this is replaced | 0.95 | `(0, 1]` |
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnerParams<T> {
     /// Number of atoms, `M`.
@@ -76,12 +77,14 @@ pub struct LearnerParams<T> {
     pub init: Initialization<T>,
     /// Sweep cap.
     pub max_iterations: usize,
-    /// Relative error decrease below which learning stops.
+    /// Relative error change below which learning stops (0: run every sweep).
     pub tolerance: T,
     /// Alternations per atom update.
     pub atom_update_rounds: usize,
     /// Proximal regularisation of the atom update.
     pub regularization: T,
+    /// Coherence above which a duplicate atom is replaced (1: never).
+    pub max_coherence: T,
 }
 
 impl<T: Real> Default for LearnerParams<T> {
@@ -94,6 +97,7 @@ impl<T: Real> Default for LearnerParams<T> {
             tolerance: cst(1e-4),
             atom_update_rounds: 2,
             regularization: cst(1e-6),
+            max_coherence: cst(0.95),
         }
     }
 }
@@ -103,7 +107,7 @@ impl<T: Real> Default for LearnerParams<T> {
 pub enum StopReason {
     /// `max_iterations` sweeps ran.
     MaxIterations,
-    /// The error fell by less than `tolerance` in a sweep.
+    /// The error changed by less than `tolerance` (relative) in a sweep.
     Converged,
     /// The observer asked to stop.
     Observer,
@@ -147,7 +151,8 @@ impl<T: Real> Coder<T> {
 /// worst-represented signal not used yet for a replacement; (3) update the atoms in
 /// sequence, each against the residuals without it, restricted to the signals that use it,
 /// by alternating least squares on `a_m` (regularised `N x N` normal equations) and the
-/// `z_im`, keeping atoms at unit continuous norm. Same seed and input give the same result,
+/// `z_im`, keeping atoms at unit continuous norm; (4) replace every atom whose coherence
+/// with an earlier atom exceeds `max_coherence` the same way as in (2). Same seed and input give the same result,
 /// with or without `parallel`.
 ///
 /// # Example
@@ -205,6 +210,9 @@ impl<T: Real> Learner<T> {
         if !params.regularization.is_finite() || params.regularization < T::zero() {
             return invalid("regularization", "must be finite and >= 0");
         }
+        if !params.max_coherence.is_finite() || params.max_coherence <= T::zero() || params.max_coherence > T::one() {
+            return invalid("max_coherence", "must be in (0, 1]");
+        }
         if let Initialization::Coefficients(a) = &params.init {
             crate::error::check_finite("initial coefficients", a.iter())?;
         }
@@ -253,7 +261,6 @@ impl<T: Real> Learner<T> {
         }
         let cache = build_cache(&basis, data)?;
         let mut dict = self.initial_dictionary(basis, data, &cache)?;
-        let n = dict.n_functions();
         let n_samples = data.n_samples();
         let mut reports = Vec::new();
         let mut stop = StopReason::MaxIterations;
@@ -278,15 +285,11 @@ impl<T: Real> Learner<T> {
             let candidates: Vec<usize> = worst.into_iter().filter(|&i| !used_for_replacement[i]).collect();
             let mut candidates = candidates.into_iter();
             let mut replaced = Vec::new();
+            let reg = self.params.regularization;
             for m in (0..a.ncols()).filter(|&m| users[m].is_empty()) {
-                for i in candidates.by_ref() {
-                    used_for_replacement[i] = true;
-                    let synthesis_i = &synthesis[i * n..(i + 1) * n];
-                    if let Some(atom) = residual_atom(&cache[i], synthesis_i, &gram, self.params.regularization)? {
-                        a.set_column(m, &atom);
-                        replaced.push(m);
-                        break;
-                    }
+                let mut pool = Replacements { candidates: &mut candidates, used: &mut used_for_replacement, cache: &cache };
+                if pool.replace(m, &mut a, &synthesis, &gram, reg)? {
+                    replaced.push(m);
                 }
             }
             // Atom updates in sequence.
@@ -295,6 +298,18 @@ impl<T: Real> Learner<T> {
                 let mut atom: DVector<T> = a.column(m).into_owned();
                 if update_atom(&mut atom, users_m, &mut state, self.params.atom_update_rounds, self.params.regularization)? {
                     a.set_column(m, &atom);
+                }
+            }
+            // Duplicates: an atom too close to an earlier one is replaced (the codes that used
+            // it are refreshed by the next sweep's coding).
+            if self.params.max_coherence < T::one() {
+                let wa = &gram * &a;
+                for m in 1..a.ncols() {
+                    let duplicate = (0..m).any(|k| a.column(k).dot(&wa.column(m)).abs() > self.params.max_coherence);
+                    let mut pool = Replacements { candidates: &mut candidates, used: &mut used_for_replacement, cache: &cache };
+                    if duplicate && pool.replace(m, &mut a, &synthesis, &gram, reg)? {
+                        replaced.push(m);
+                    }
                 }
             }
             dict.set_coefficients(a)?;
@@ -309,7 +324,7 @@ impl<T: Real> Learner<T> {
             let flow = observer.observe(&report);
             reports.push(report);
             if let Some(prev) = previous {
-                if prev - total_error <= self.params.tolerance * prev {
+                if (prev - total_error).abs() <= self.params.tolerance * prev {
                     stop = StopReason::Converged;
                     break;
                 }
@@ -401,6 +416,29 @@ impl<T: Real> Learner<T> {
             codes.push(code);
         }
         Ok((codes, synthesis, residuals))
+    }
+}
+
+/// Signals whose residuals can replace atoms, worst-represented first.
+struct Replacements<'a, T: Real, I> {
+    candidates: &'a mut I,
+    used: &'a mut [bool],
+    cache: &'a [Cached<T>],
+}
+
+impl<T: Real, I: Iterator<Item = usize>> Replacements<'_, T, I> {
+    /// Sets atom `m` to the normalised basis fit of the next candidate's residual; `false`
+    /// if no candidate has a residual left.
+    fn replace(&mut self, m: usize, a: &mut DMatrix<T>, synthesis: &[T], gram: &DMatrix<T>, reg: T) -> Result<bool> {
+        let n = a.nrows();
+        for i in self.candidates.by_ref() {
+            self.used[i] = true;
+            if let Some(atom) = residual_atom(&self.cache[i], &synthesis[i * n..(i + 1) * n], gram, reg)? {
+                a.set_column(m, &atom);
+                return Ok(true);
+            }
+        }
+        Ok(false)
     }
 }
 
