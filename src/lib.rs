@@ -19,8 +19,8 @@ pub use basis::{Basis, CosineBasis, DiskQuadrature, LegendreBasis, ZernikeBasis}
 pub use cloud::PointCloud;
 pub use dictionary::{ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
-pub use learn::{Fitted, Learner, LearnerParams, LearnerPursuit, TrainingSet};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation};
+pub use learn::{Fitted, Learner, LearnerParams, LearnerPursuit, TrainingSet};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use pursuit::{Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};
 pub use reconstruct::{Accumulator, Reconstruction, Weighting};

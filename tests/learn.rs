@@ -3,7 +3,9 @@
 
 mod common;
 
-use cloud_dictionary::learn::{Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, StopReason, TrainingSet};
+use cloud_dictionary::learn::{
+    Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, StopReason, TrainingSet,
+};
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::{Basis, ContinuousDictionary, CosineBasis, Error, OmpParams, Pursuit, ZernikeBasis};
 use nalgebra::{DMatrix, DVector, Point2};
@@ -39,7 +41,11 @@ fn planted_data<B: Basis<f64>>(
 
 /// Fraction of true atoms matched by a learned atom with |cosine| above `threshold` in the
 /// continuous inner product.
-fn recovered<B: Basis<f64>>(truth: &ContinuousDictionary<f64, B>, learned: &ContinuousDictionary<f64, B>, threshold: f64) -> f64 {
+fn recovered<B: Basis<f64>>(
+    truth: &ContinuousDictionary<f64, B>,
+    learned: &ContinuousDictionary<f64, B>,
+    threshold: f64,
+) -> f64 {
     let w = truth.gram();
     let (at, al) = (truth.coefficients(), learned.coefficients());
     let cross = at.transpose() * w * al;
@@ -78,13 +84,24 @@ fn surface_patches(count: usize, seed: u64) -> TrainingSet<f64> {
     let mut rng = Rng::new(seed);
     let mut data = TrainingSet::new();
     for _ in 0..count {
-        let (a, b, c, f) = (rng.uniform_in(-0.3, 0.3), rng.uniform_in(-0.3, 0.3), rng.uniform_in(-0.2, 0.2), rng.uniform_in(1.0, 4.0));
+        let (a, b, c, f) = (
+            rng.uniform_in(-0.3, 0.3),
+            rng.uniform_in(-0.3, 0.3),
+            rng.uniform_in(-0.2, 0.2),
+            rng.uniform_in(1.0, 4.0),
+        );
         let phase = rng.uniform_in(0.0, 6.0);
         let l = 60 + rng.below(60);
         let grid = common::disk_grid(&mut rng, l);
         let y = DVector::from_iterator(
             l,
-            grid.iter().map(|p| a * p.x * p.x + b * p.y * p.y + c * p.x * p.y + 0.05 * (f * p.x + phase).sin() + 0.01 * rng.normal()),
+            grid.iter().map(|p| {
+                a * p.x * p.x
+                    + b * p.y * p.y
+                    + c * p.x * p.y
+                    + 0.05 * (f * p.x + phase).sin()
+                    + 0.01 * rng.normal()
+            }),
         );
         data.push(grid, y).unwrap();
     }
@@ -100,7 +117,8 @@ fn representation_error_does_not_increase_across_sweeps() {
         errors.push(r.total_error);
         ControlFlow::Continue(())
     };
-    let fitted = Learner::new(params).unwrap().fit(CosineBasis::new(5).unwrap(), &data, &mut observer).unwrap();
+    let fitted =
+        Learner::new(params).unwrap().fit(CosineBasis::new(5).unwrap(), &data, &mut observer).unwrap();
     // OMP is greedy and duplicate atoms get replaced, so a sweep may lose a little; the
     // documented tolerance is 1% of the previous error.
     for w in errors.windows(2) {
@@ -113,12 +131,19 @@ fn representation_error_does_not_increase_across_sweeps() {
 /// Plain discrete K-SVD on one fixed grid, with the same structure (OMP coding, atom
 /// updates in sequence by alternating least squares, unit atoms, duplicates and unused
 /// atoms never met here): the reference for the continuous learner's special case.
-fn discrete_ksvd(d0: &DMatrix<f64>, y: &DMatrix<f64>, sparsity: usize, iterations: usize, rounds: usize) -> Vec<f64> {
+fn discrete_ksvd(
+    d0: &DMatrix<f64>,
+    y: &DMatrix<f64>,
+    sparsity: usize,
+    iterations: usize,
+    rounds: usize,
+) -> Vec<f64> {
     let omp = cloud_dictionary::Omp::new(OmpParams { sparsity, ..Default::default() }).unwrap();
     let mut d = d0.clone();
     let mut errors = Vec::new();
     for _ in 0..iterations {
-        let codes: Vec<_> = (0..y.ncols()).map(|i| omp.encode(&d, &y.column(i).into_owned()).unwrap()).collect();
+        let codes: Vec<_> =
+            (0..y.ncols()).map(|i| omp.encode(&d, &y.column(i).into_owned()).unwrap()).collect();
         let mut z = DMatrix::zeros(d.ncols(), y.ncols());
         for (i, c) in codes.iter().enumerate() {
             for (&m, &v) in c.support.iter().zip(&c.values) {
@@ -159,8 +184,9 @@ fn discrete_ksvd(d0: &DMatrix<f64>, y: &DMatrix<f64>, sparsity: usize, iteration
 fn on_a_fixed_grid_the_learner_is_discrete_ksvd() {
     // 8x8 pixel centres and the K = 8 cosines: Φ is the (invertible) 2-D DCT, so atoms
     // d_m = Φ a_m range over all of R^64 and continuous K-SVD must retrace discrete K-SVD.
-    let pixels: Vec<Point2<f64>> =
-        (0..64).map(|i| Point2::new((2 * (i % 8) + 1) as f64 / 8.0 - 1.0, (2 * (i / 8) + 1) as f64 / 8.0 - 1.0)).collect();
+    let pixels: Vec<Point2<f64>> = (0..64)
+        .map(|i| Point2::new((2 * (i % 8) + 1) as f64 / 8.0 - 1.0, (2 * (i / 8) + 1) as f64 / 8.0 - 1.0))
+        .collect();
     let basis = CosineBasis::new(8).unwrap();
     let truth = ContinuousDictionary::random(basis.clone(), 40, 9).unwrap();
     let d_truth = truth.sample(&pixels).unwrap();
@@ -207,7 +233,8 @@ fn on_a_fixed_grid_the_learner_is_discrete_ksvd() {
 #[test]
 fn learning_is_deterministic_and_independent_of_the_thread_count() {
     let data = surface_patches(600, 8);
-    let params = LearnerParams { max_iterations: 4, init: Initialization::Signals { seed: 3 }, ..Default::default() };
+    let params =
+        LearnerParams { max_iterations: 4, init: Initialization::Signals { seed: 3 }, ..Default::default() };
     let learner = Learner::new(params).unwrap();
     let a = learner.fit(ZernikeBasis::new(21).unwrap(), &data, &mut ()).unwrap();
     let b = learner.fit(ZernikeBasis::new(21).unwrap(), &data, &mut ()).unwrap();
@@ -229,7 +256,11 @@ fn the_observer_can_stop_learning_and_lasso_coding_works() {
     let fitted = Learner::new(params)
         .unwrap()
         .fit(CosineBasis::new(5).unwrap(), &data, &mut |r: &IterationReport<f64>| {
-            if r.iteration == 2 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+            if r.iteration == 2 {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
         })
         .unwrap();
     assert_eq!(fitted.stop, StopReason::Observer);
@@ -243,7 +274,9 @@ fn the_observer_can_stop_learning_and_lasso_coding_works() {
     let code = &fitted.codes[0];
     let residual = (y - &atoms * code.to_dense(25)).norm();
     assert!((residual - code.residual_norm).abs() < 1e-8);
-    let lasso = cloud_dictionary::Lasso::new(cloud_dictionary::LassoParams { lambda: 0.01, ..Default::default() }).unwrap();
+    let lasso =
+        cloud_dictionary::Lasso::new(cloud_dictionary::LassoParams { lambda: 0.01, ..Default::default() })
+            .unwrap();
     let direct = lasso.encode(&atoms, y).unwrap();
     assert!((direct.residual_norm - code.residual_norm).abs() < 1e-5);
 }
@@ -260,22 +293,46 @@ fn bad_input_gives_clear_errors() {
         Err(Error::TooFewSamples { signal: 0, found: 2, required: 4 })
     ));
     let mut data = TrainingSet::new();
-    assert!(matches!(data.push(vec![Point2::new(f64::NAN, 0.0)], DVector::from_vec(vec![1.0])), Err(Error::NonFinite { .. })));
-    assert!(matches!(data.push(vec![Point2::new(0.0, 0.0)], DVector::from_vec(vec![f64::INFINITY])), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        data.push(vec![Point2::new(f64::NAN, 0.0)], DVector::from_vec(vec![1.0])),
+        Err(Error::NonFinite { .. })
+    ));
+    assert!(matches!(
+        data.push(vec![Point2::new(0.0, 0.0)], DVector::from_vec(vec![f64::INFINITY])),
+        Err(Error::NonFinite { .. })
+    ));
     assert!(matches!(data.push(vec![], DVector::zeros(0)), Err(Error::Empty { .. })));
     let bad = |p: LearnerParams<f64>| Learner::new(p).is_err();
     assert!(bad(LearnerParams { n_atoms: 0, ..Default::default() }));
     assert!(bad(LearnerParams { max_iterations: 0, ..Default::default() }));
     assert!(bad(LearnerParams { tolerance: f64::NAN, ..Default::default() }));
     assert!(bad(LearnerParams { max_coherence: 0.0, ..Default::default() }));
-    assert!(bad(LearnerParams { pursuit: LearnerPursuit::Omp(OmpParams { sparsity: 0, ..Default::default() }), ..Default::default() }));
-    assert!(bad(LearnerParams { init: Initialization::Coefficients(DMatrix::from_element(9, 25, f64::NAN)), ..Default::default() }));
+    assert!(bad(LearnerParams {
+        pursuit: LearnerPursuit::Omp(OmpParams { sparsity: 0, ..Default::default() }),
+        ..Default::default()
+    }));
+    assert!(bad(LearnerParams {
+        init: Initialization::Coefficients(DMatrix::from_element(9, 25, f64::NAN)),
+        ..Default::default()
+    }));
     // Identity start with more atoms than functions; wrong initial shape.
     let data = surface_patches(50, 1);
-    let identity = Learner::new(LearnerParams { n_atoms: 10, init: Initialization::Identity, ..Default::default() }).unwrap();
+    let identity =
+        Learner::new(LearnerParams { n_atoms: 10, init: Initialization::Identity, ..Default::default() })
+            .unwrap();
     assert!(matches!(identity.fit(basis.clone(), &data, &mut ()), Err(Error::InvalidParameter { .. })));
-    let shaped = Learner::new(LearnerParams { n_atoms: 5, init: Initialization::Coefficients(DMatrix::zeros(9, 4)), ..Default::default() }).unwrap();
+    let shaped = Learner::new(LearnerParams {
+        n_atoms: 5,
+        init: Initialization::Coefficients(DMatrix::zeros(9, 4)),
+        ..Default::default()
+    })
+    .unwrap();
     assert!(matches!(shaped.fit(basis.clone(), &data, &mut ()), Err(Error::DimensionMismatch { .. })));
-    let zero = Learner::new(LearnerParams { n_atoms: 2, init: Initialization::Coefficients(DMatrix::zeros(9, 2)), ..Default::default() }).unwrap();
+    let zero = Learner::new(LearnerParams {
+        n_atoms: 2,
+        init: Initialization::Coefficients(DMatrix::zeros(9, 2)),
+        ..Default::default()
+    })
+    .unwrap();
     assert!(matches!(zero.fit(basis, &data, &mut ()), Err(Error::DegenerateAtom { .. })));
 }

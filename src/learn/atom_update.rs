@@ -4,12 +4,12 @@
 //! (`P_i = Φ_iᵀΦ_i`, `b_i = Φ_iᵀy_i`) and on `c_i = A z_i`, the basis coefficients of the
 //! signal's current synthesis, so no `Φ(G_i)` is rebuilt.
 
-use super::training::Cached;
+use super::training::Cache;
 use crate::error::Result;
 use crate::linalg::{dot, solve_spd};
 use crate::pursuit::SparseCode;
 use crate::{cst, Real};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector};
 
 /// `out = P v` for a column-major symmetric `N x N` matrix `p`.
 #[inline]
@@ -30,7 +30,7 @@ pub(crate) type Users = Vec<(usize, usize)>;
 
 /// The learner state an atom update touches.
 pub(crate) struct State<'a, T: Real> {
-    pub(crate) cache: &'a [Cached<T>],
+    pub(crate) cache: &'a Cache<T>,
     pub(crate) codes: &'a mut [SparseCode<T>],
     /// `c_i = A z_i`, `N` values per signal.
     pub(crate) synthesis: &'a mut [T],
@@ -56,55 +56,87 @@ pub(crate) fn update_atom<T: Real>(
     if users.is_empty() {
         return Ok(true);
     }
-    // Residual pieces without this atom, fixed during its update.
+    // Users grouped by grid (stable), so each run shares one P_g and its products are one
+    // matrix product.
+    let mut users = users.clone();
+    users.sort_by_key(|&(i, _)| state.cache.group[i]);
+    let runs: Vec<(usize, usize)> = {
+        let mut runs = Vec::new();
+        let mut start = 0;
+        for u in 1..=users.len() {
+            if u == users.len() || state.cache.group[users[u].0] != state.cache.group[users[start].0] {
+                runs.push((start, u));
+                start = u;
+            }
+        }
+        runs
+    };
+    let p_of_run =
+        |&(start, _): &(usize, usize)| DMatrixView::from_slice(state.cache.p_of(users[start].0), n, n);
+    // Residual pieces without this atom, fixed during its update: q_i = b_i − P_i c_minus_i.
     let mut c_minus = vec![T::zero(); users.len() * n];
     let mut q = vec![T::zero(); users.len() * n];
     let mut z: Vec<T> = Vec::with_capacity(users.len());
     for (u, &(i, slot)) in users.iter().enumerate() {
         let zi = state.codes[i].values[slot];
         z.push(zi);
-        let cm = &mut c_minus[u * n..(u + 1) * n];
         for k in 0..n {
-            cm[k] = state.synthesis[i * n + k] - a[k] * zi;
+            c_minus[u * n + k] = state.synthesis[i * n + k] - a[k] * zi;
         }
-        let qi = &mut q[u * n..(u + 1) * n];
-        p_times(&state.cache[i].p, cm, qi);
-        for k in 0..n {
-            qi[k] = state.cache[i].b[k] - qi[k];
+    }
+    for run in &runs {
+        let (start, end) = *run;
+        let cm = DMatrixView::from_slice(&c_minus[start * n..end * n], n, end - start);
+        let mut qv = DMatrixViewMut::from_slice(&mut q[start * n..end * n], n, end - start);
+        qv.gemm(-T::one(), &p_of_run(run), &cm, T::zero());
+        for (u, &(i, _)) in users[start..end].iter().enumerate() {
+            for (qk, bk) in q[(start + u) * n..(start + u + 1) * n].iter_mut().zip(&state.cache.b[i]) {
+                *qk += *bk;
+            }
         }
     }
     let old = a.clone();
     let mut current = a.clone();
-    let mut scratch = vec![T::zero(); n];
+    let mut pa = vec![T::zero(); n];
     for _ in 0..rounds.max(1) {
-        // a-step.
+        // a-step: (Σ_g (Σ_{i∈g} z_i²) P_g + μI) a = Σ z_i q_i + μ a_old.
         let mut h = DMatrix::<T>::zeros(n, n);
         let mut rhs = DVector::<T>::zeros(n);
-        for (u, &(i, _)) in users.iter().enumerate() {
-            let z2 = z[u] * z[u];
-            for (hv, pv) in h.as_mut_slice().iter_mut().zip(&state.cache[i].p) {
-                *hv += z2 * *pv;
-            }
-            for (r, qv) in rhs.iter_mut().zip(&q[u * n..(u + 1) * n]) {
-                *r += z[u] * *qv;
+        for run in &runs {
+            let (start, end) = *run;
+            let weight = z[start..end].iter().fold(T::zero(), |acc, &v| acc + v * v);
+            h += p_of_run(run) * weight;
+            for u in start..end {
+                for (r, qv) in rhs.iter_mut().zip(&q[u * n..(u + 1) * n]) {
+                    *r += z[u] * *qv;
+                }
             }
         }
         let trace = (0..n).fold(T::zero(), |acc, k| acc + h[(k, k)]);
-        let mu = regularization * trace / cst::<T>(n as f64) + (T::default_epsilon() * T::default_epsilon());
+        let mu = regularization * trace / cst::<T>(n as f64) + T::default_epsilon() * T::default_epsilon();
         for k in 0..n {
             h[(k, k)] += mu;
             rhs[k] += mu * old[k];
         }
         current = solve_spd(h, &rhs)?;
-        // z-step.
-        for (u, &(i, _)) in users.iter().enumerate() {
-            p_times(&state.cache[i].p, current.as_slice(), &mut scratch);
-            let denominator = dot(current.as_slice(), &scratch);
-            z[u] = if denominator > T::zero() { dot(current.as_slice(), &q[u * n..(u + 1) * n]) / denominator } else { T::zero() };
+        // z-step: z_i = aᵀ q_i / aᵀ P_g a.
+        for run in &runs {
+            let (start, end) = *run;
+            p_times(state.cache.p_of(users[start].0), current.as_slice(), &mut pa);
+            let denominator = dot(current.as_slice(), &pa);
+            for u in start..end {
+                z[u] = if denominator > T::zero() {
+                    dot(current.as_slice(), &q[u * n..(u + 1) * n]) / denominator
+                } else {
+                    T::zero()
+                };
+            }
         }
     }
     let norm = w_norm(state.gram, &current);
-    if !norm.is_finite() || norm <= cst::<T>(1e-12) * w_norm(state.gram, &old).max(T::default_epsilon() * T::default_epsilon()) {
+    if !norm.is_finite()
+        || norm <= cst::<T>(1e-12) * w_norm(state.gram, &old).max(T::default_epsilon() * T::default_epsilon())
+    {
         return Ok(false);
     }
     current /= norm;
@@ -123,18 +155,20 @@ pub(crate) fn update_atom<T: Real>(
 /// `(P_i + μI) a = b_i − P_i c_i`, normalised to unit continuous norm; `None` if the
 /// residual is numerically zero.
 pub(crate) fn residual_atom<T: Real>(
-    cached: &Cached<T>,
+    p: &[T],
+    b: &[T],
     synthesis: &[T],
     gram: &DMatrix<T>,
     regularization: T,
 ) -> Result<Option<DVector<T>>> {
     let n = synthesis.len();
     let mut pc = vec![T::zero(); n];
-    p_times(&cached.p, synthesis, &mut pc);
-    let rhs = DVector::from_iterator(n, cached.b.iter().zip(&pc).map(|(&b, &p)| b - p));
-    let mut h = DMatrix::from_column_slice(n, n, &cached.p);
+    p_times(p, synthesis, &mut pc);
+    let rhs = DVector::from_iterator(n, b.iter().zip(&pc).map(|(&b, &p)| b - p));
+    let mut h = DMatrix::from_column_slice(n, n, p);
     let trace = (0..n).fold(T::zero(), |acc, k| acc + h[(k, k)]);
-    let mu = regularization.max(cst(1e-8)) * trace / cst::<T>(n as f64) + (T::default_epsilon() * T::default_epsilon());
+    let mu = regularization.max(cst(1e-8)) * trace / cst::<T>(n as f64)
+        + (T::default_epsilon() * T::default_epsilon());
     for k in 0..n {
         h[(k, k)] += mu;
     }

@@ -3,10 +3,13 @@
 //! Wraps pursuit: each sweep sparse-codes every training signal against the current
 //! dictionary, then updates the atoms one after the other against the residuals without
 //! them. Training signals are reduced once to their normal-equation pieces
-//! (`P_i = Φ_iᵀΦ_i`, `b_i = Φ_iᵀy_i`, `‖y_i‖²`), so `Φ(G_i)` is built once per signal,
-//! and both coding and atom updates run in coefficient space: memory grows as
-//! `(N² + N + 2) · 8` bytes per signal for `f64` (10,000 signals: 52 MB for `N = 25`,
-//! 330 MB for `N = 64`) plus `N + 2L` per signal for codes and syntheses.
+//! (`P_g = Φ_gᵀΦ_g` per distinct grid, `b_i = Φ_gᵀy_i` and `‖y_i‖²` per signal), so
+//! `Φ(G)` is built once per grid, and both coding and atom updates run in coefficient
+//! space. Signals that share a grid (image patches) share `P_g`, and are coded through one
+//! coefficient-space Gram matrix `AᵀP_gA` per sweep. Memory, for `f64`: `8 N²` bytes per
+//! distinct grid plus `8 (2N + 2L + 2)` per signal (codes and syntheses included): 10,000
+//! patches with their own grids take about 52 MB at `N = 25` and 330 MB at `N = 64`;
+//! 20,000 image patches on one 8x8 grid about 21 MB at `N = 64`.
 
 mod atom_update;
 mod observer;
@@ -18,13 +21,13 @@ pub use training::TrainingSet;
 use crate::basis::Basis;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{Error, Result};
-use crate::pursuit::{for_each_block, Lasso, LassoParams, Omp, OmpParams, SparseCode, Workspace};
+use crate::pursuit::{for_each_block, Lasso, LassoParams, Omp, OmpParams, SharedGram, SparseCode, Workspace};
 use crate::rng::Rng;
 use crate::{cst, Real};
 use atom_update::{residual_atom, update_atom, State, Users};
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
-use training::Cached;
+use training::Cache;
 
 /// The sparse coder used while learning.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,10 +139,32 @@ enum Coder<T> {
 }
 
 impl<T: Real> Coder<T> {
-    fn encode(&self, a: &DMatrix<T>, cached: &Cached<T>, work: &mut Workspace<T>, code: &mut SparseCode<T>) {
-        match self {
-            Coder::Omp(omp) => omp.encode_normal(a, &cached.pieces(), work, code),
-            Coder::Lasso(lasso) => lasso.encode_normal(a, &cached.pieces(), work, code),
+    /// Codes signal `i`, through its grid's shared Gram matrix when there is one.
+    #[allow(clippy::too_many_arguments)]
+    fn encode(
+        &self,
+        a: &DMatrix<T>,
+        cache: &Cache<T>,
+        i: usize,
+        shared: Option<&SharedGram<T>>,
+        c0: &mut Vec<T>,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) {
+        let pieces = cache.pieces(i);
+        match (self, shared) {
+            (Coder::Omp(omp), None) => omp.encode_normal(a, &pieces, work, code),
+            (Coder::Lasso(lasso), None) => lasso.encode_normal(a, &pieces, work, code),
+            (coder, Some(shared)) => {
+                c0.clear();
+                c0.extend(a.column_iter().map(|col| crate::linalg::dot(col.as_slice(), pieces.b)));
+                match coder {
+                    Coder::Omp(omp) => {
+                        omp.encode_shared(shared, c0, pieces.energy, pieces.n_samples, work, code)
+                    }
+                    Coder::Lasso(lasso) => lasso.encode_shared(shared, c0, pieces.energy, work, code),
+                }
+            }
         }
     }
 }
@@ -210,7 +235,10 @@ impl<T: Real> Learner<T> {
         if !params.regularization.is_finite() || params.regularization < T::zero() {
             return invalid("regularization", "must be finite and >= 0");
         }
-        if !params.max_coherence.is_finite() || params.max_coherence <= T::zero() || params.max_coherence > T::one() {
+        if !params.max_coherence.is_finite()
+            || params.max_coherence <= T::zero()
+            || params.max_coherence > T::one()
+        {
             return invalid("max_coherence", "must be in (0, 1]");
         }
         if let Initialization::Coefficients(a) = &params.init {
@@ -259,7 +287,7 @@ impl<T: Real> Learner<T> {
         if let Some((signal, s)) = data.signals.iter().enumerate().find(|(_, s)| s.len() < required) {
             return Err(Error::TooFewSamples { signal, found: s.len(), required });
         }
-        let cache = build_cache(&basis, data)?;
+        let cache = Cache::build(&basis, data)?;
         let mut dict = self.initial_dictionary(basis, data, &cache)?;
         let n_samples = data.n_samples();
         let mut reports = Vec::new();
@@ -279,7 +307,9 @@ impl<T: Real> Learner<T> {
                 }
             }
             let mut worst: Vec<usize> = (0..cache.len()).collect();
-            worst.sort_by(|&x, &y| residuals[y].partial_cmp(&residuals[x]).unwrap_or(std::cmp::Ordering::Equal).then(x.cmp(&y)));
+            worst.sort_by(|&x, &y| {
+                residuals[y].partial_cmp(&residuals[x]).unwrap_or(std::cmp::Ordering::Equal).then(x.cmp(&y))
+            });
             // A signal serves at most once as a replacement over the whole run, so one
             // badly represented outlier cannot keep claiming atoms.
             let candidates: Vec<usize> = worst.into_iter().filter(|&i| !used_for_replacement[i]).collect();
@@ -287,16 +317,27 @@ impl<T: Real> Learner<T> {
             let mut replaced = Vec::new();
             let reg = self.params.regularization;
             for m in (0..a.ncols()).filter(|&m| users[m].is_empty()) {
-                let mut pool = Replacements { candidates: &mut candidates, used: &mut used_for_replacement, cache: &cache };
+                let mut pool = Replacements {
+                    candidates: &mut candidates,
+                    used: &mut used_for_replacement,
+                    cache: &cache,
+                };
                 if pool.replace(m, &mut a, &synthesis, &gram, reg)? {
                     replaced.push(m);
                 }
             }
             // Atom updates in sequence.
-            let mut state = State { cache: &cache, codes: &mut codes, synthesis: &mut synthesis, gram: &gram };
+            let mut state =
+                State { cache: &cache, codes: &mut codes, synthesis: &mut synthesis, gram: &gram };
             for (m, users_m) in users.iter().enumerate() {
                 let mut atom: DVector<T> = a.column(m).into_owned();
-                if update_atom(&mut atom, users_m, &mut state, self.params.atom_update_rounds, self.params.regularization)? {
+                if update_atom(
+                    &mut atom,
+                    users_m,
+                    &mut state,
+                    self.params.atom_update_rounds,
+                    self.params.regularization,
+                )? {
                     a.set_column(m, &atom);
                 }
             }
@@ -305,8 +346,13 @@ impl<T: Real> Learner<T> {
             if self.params.max_coherence < T::one() {
                 let wa = &gram * &a;
                 for m in 1..a.ncols() {
-                    let duplicate = (0..m).any(|k| a.column(k).dot(&wa.column(m)).abs() > self.params.max_coherence);
-                    let mut pool = Replacements { candidates: &mut candidates, used: &mut used_for_replacement, cache: &cache };
+                    let duplicate =
+                        (0..m).any(|k| a.column(k).dot(&wa.column(m)).abs() > self.params.max_coherence);
+                    let mut pool = Replacements {
+                        candidates: &mut candidates,
+                        used: &mut used_for_replacement,
+                        cache: &cache,
+                    };
                     if duplicate && pool.replace(m, &mut a, &synthesis, &gram, reg)? {
                         replaced.push(m);
                     }
@@ -345,7 +391,7 @@ impl<T: Real> Learner<T> {
         &self,
         basis: B,
         data: &TrainingSet<T>,
-        cache: &[Cached<T>],
+        cache: &Cache<T>,
     ) -> Result<ContinuousDictionary<T, B>> {
         let m = self.params.n_atoms;
         let mut dict = match &self.params.init {
@@ -353,13 +399,20 @@ impl<T: Real> Learner<T> {
             Initialization::Random { seed } => ContinuousDictionary::random(basis, m, *seed)?,
             Initialization::Coefficients(a) => {
                 if a.ncols() != m {
-                    return Err(Error::DimensionMismatch { what: "initial atoms vs n_atoms", expected: m, found: a.ncols() });
+                    return Err(Error::DimensionMismatch {
+                        what: "initial atoms vs n_atoms",
+                        expected: m,
+                        found: a.ncols(),
+                    });
                 }
                 ContinuousDictionary::new(basis, a.clone())?
             }
             Initialization::Signals { seed } => {
                 if m > data.n_signals() {
-                    return Err(Error::InvalidParameter { name: "n_atoms", reason: "exceeds the number of signals for a Signals start" });
+                    return Err(Error::InvalidParameter {
+                        name: "n_atoms",
+                        reason: "exceeds the number of signals for a Signals start",
+                    });
                 }
                 let n = basis.n_functions();
                 let mut order: Vec<usize> = (0..data.n_signals()).collect();
@@ -372,7 +425,13 @@ impl<T: Real> Learner<T> {
                     if filled == m {
                         break;
                     }
-                    if let Some(atom) = residual_atom(&cache[i], &zero, probe.gram(), self.params.regularization)? {
+                    if let Some(atom) = residual_atom(
+                        cache.p_of(i),
+                        &cache.b[i],
+                        &zero,
+                        probe.gram(),
+                        self.params.regularization,
+                    )? {
                         a.set_column(filled, &atom);
                         filled += 1;
                     }
@@ -391,14 +450,23 @@ impl<T: Real> Learner<T> {
     /// Codes every signal; returns the codes, the syntheses `c_i = A z_i` (flat, `N` per
     /// signal) and the squared residuals.
     #[allow(clippy::type_complexity)]
-    fn code_all(&self, a: &DMatrix<T>, cache: &[Cached<T>]) -> Result<(Vec<SparseCode<T>>, Vec<T>, Vec<T>)> {
+    fn code_all(&self, a: &DMatrix<T>, cache: &Cache<T>) -> Result<(Vec<SparseCode<T>>, Vec<T>, Vec<T>)> {
         let n = a.nrows();
+        // Grids shared by several signals get their coefficient-space Gram matrix once.
+        let shared: Vec<Option<SharedGram<T>>> = cache
+            .p
+            .iter()
+            .zip(&cache.grid_signals)
+            .map(|(p, &count)| if count > 1 { SharedGram::new(a, p).map(Some) } else { Ok(None) })
+            .collect::<Result<_>>()?;
         let coded = for_each_block(cache.len(), |range| {
             let mut work = Workspace::new();
+            let mut c0 = Vec::new();
             Ok(range
                 .map(|i| {
                     let mut code = SparseCode::new();
-                    self.coder.encode(a, &cache[i], &mut work, &mut code);
+                    let s = shared[cache.group[i]].as_ref();
+                    self.coder.encode(a, cache, i, s, &mut c0, &mut work, &mut code);
                     let mut c = vec![T::zero(); n];
                     for (&m, &z) in code.support.iter().zip(&code.values) {
                         crate::linalg::axpy(z, a.column(m).as_slice(), &mut c);
@@ -423,26 +491,29 @@ impl<T: Real> Learner<T> {
 struct Replacements<'a, T: Real, I> {
     candidates: &'a mut I,
     used: &'a mut [bool],
-    cache: &'a [Cached<T>],
+    cache: &'a Cache<T>,
 }
 
 impl<T: Real, I: Iterator<Item = usize>> Replacements<'_, T, I> {
     /// Sets atom `m` to the normalised basis fit of the next candidate's residual; `false`
     /// if no candidate has a residual left.
-    fn replace(&mut self, m: usize, a: &mut DMatrix<T>, synthesis: &[T], gram: &DMatrix<T>, reg: T) -> Result<bool> {
+    fn replace(
+        &mut self,
+        m: usize,
+        a: &mut DMatrix<T>,
+        synthesis: &[T],
+        gram: &DMatrix<T>,
+        reg: T,
+    ) -> Result<bool> {
         let n = a.nrows();
         for i in self.candidates.by_ref() {
             self.used[i] = true;
-            if let Some(atom) = residual_atom(&self.cache[i], &synthesis[i * n..(i + 1) * n], gram, reg)? {
+            let c = &synthesis[i * n..(i + 1) * n];
+            if let Some(atom) = residual_atom(self.cache.p_of(i), &self.cache.b[i], c, gram, reg)? {
                 a.set_column(m, &atom);
                 return Ok(true);
             }
         }
         Ok(false)
     }
-}
-
-/// `(P_i, b_i, ‖y_i‖²)` for every signal, in parallel under `parallel`.
-fn build_cache<T: Real, B: Basis<T>>(basis: &B, data: &TrainingSet<T>) -> Result<Vec<Cached<T>>> {
-    for_each_block(data.n_signals(), |range| range.map(|i| Cached::new(basis, &data.grids[i], &data.signals[i])).collect())
 }

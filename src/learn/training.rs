@@ -6,6 +6,7 @@ use crate::error::{check_finite, Error, Result};
 use crate::patch::Patch;
 use crate::Real;
 use nalgebra::{DMatrixView, DMatrixViewMut, DVector, Point2};
+use std::collections::HashMap;
 
 /// Training signals: grids `G_i` in the patch domain and the values `y_i` sampled there.
 ///
@@ -46,7 +47,11 @@ impl<T: Real> TrainingSet<T> {
     /// empty grid; [`Error::NonFinite`] for a non-finite coordinate or value.
     pub fn push(&mut self, grid: Vec<Point2<T>>, signal: DVector<T>) -> Result<()> {
         if grid.len() != signal.len() {
-            return Err(Error::DimensionMismatch { what: "signal vs grid length", expected: grid.len(), found: signal.len() });
+            return Err(Error::DimensionMismatch {
+                what: "signal vs grid length",
+                expected: grid.len(),
+                found: signal.len(),
+            });
         }
         if grid.is_empty() {
             return Err(Error::Empty { what: "training signal" });
@@ -79,28 +84,98 @@ impl<T: Real> TrainingSet<T> {
     }
 }
 
-/// The pieces of one signal the learner keeps: `P_i = Φ_iᵀΦ_i`, `b_i = Φ_iᵀ y_i`, `‖y_i‖²`.
-pub(crate) struct Cached<T> {
-    pub(crate) p: Vec<T>,
-    pub(crate) b: Vec<T>,
-    pub(crate) energy: T,
-    pub(crate) n_samples: usize,
+/// The pieces the learner keeps: per distinct grid `P_g = Φ_gᵀΦ_g`, per signal
+/// `b_i = Φ_gᵀ y_i` and `‖y_i‖²`. Signals sampled on the same grid (bitwise equal
+/// coordinates, e.g. image patches) share one `P_g`.
+pub(crate) struct Cache<T> {
+    /// `P_g` (`N x N`, column-major) per distinct grid.
+    pub(crate) p: Vec<Vec<T>>,
+    /// Samples and number of signals per distinct grid.
+    pub(crate) grid_samples: Vec<usize>,
+    pub(crate) grid_signals: Vec<usize>,
+    /// Grid of each signal.
+    pub(crate) group: Vec<usize>,
+    /// `b_i` per signal.
+    pub(crate) b: Vec<Vec<T>>,
+    /// `‖y_i‖²` per signal.
+    pub(crate) energy: Vec<T>,
 }
 
-impl<T: Real> Cached<T> {
-    /// Samples `Φ(G)` once and keeps only its normal-equation pieces.
-    pub(crate) fn new<B: Basis<T>>(basis: &B, grid: &[Point2<T>], signal: &DVector<T>) -> Result<Self> {
-        let (l, n) = (grid.len(), basis.n_functions());
-        let mut phi = vec![T::zero(); l * n];
-        basis.sample_into(grid, &mut phi)?;
-        let phi = DMatrixView::from_slice(&phi, l, n);
-        let mut p = vec![T::zero(); n * n];
-        DMatrixViewMut::from_slice(&mut p, n, n).gemm(T::one(), &phi.transpose(), &phi, T::zero());
-        let b = phi.tr_mul(signal).as_slice().to_vec();
-        Ok(Self { p, b, energy: signal.norm_squared(), n_samples: l })
+impl<T: Real> Cache<T> {
+    /// Samples `Φ(G)` once per distinct grid and keeps only the normal-equation pieces.
+    pub(crate) fn build<B: Basis<T>>(basis: &B, data: &TrainingSet<T>) -> Result<Self> {
+        let mut index: HashMap<Vec<u64>, usize> = HashMap::new();
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        let mut group = Vec::with_capacity(data.n_signals());
+        for grid in &data.grids {
+            let key: Vec<u64> = grid
+                .iter()
+                .flat_map(|p| [crate::to_f64(p.x).to_bits(), crate::to_f64(p.y).to_bits()])
+                .collect();
+            let next = members.len();
+            let g = *index.entry(key).or_insert(next);
+            if g == next {
+                members.push(Vec::new());
+            }
+            members[g].push(group.len());
+            group.push(g);
+        }
+        let n = basis.n_functions();
+        let pieces = crate::pursuit::for_each_block(members.len(), |range| {
+            range
+                .map(|g| {
+                    let grid = &data.grids[members[g][0]];
+                    let l = grid.len();
+                    let mut phi = vec![T::zero(); l * n];
+                    basis.sample_into(grid, &mut phi)?;
+                    let phi = DMatrixView::from_slice(&phi, l, n);
+                    let mut p = vec![T::zero(); n * n];
+                    DMatrixViewMut::from_slice(&mut p, n, n).gemm(
+                        T::one(),
+                        &phi.transpose(),
+                        &phi,
+                        T::zero(),
+                    );
+                    let b: Vec<Vec<T>> = members[g]
+                        .iter()
+                        .map(|&i| phi.tr_mul(&data.signals[i]).as_slice().to_vec())
+                        .collect();
+                    Ok((p, l, b))
+                })
+                .collect()
+        })?;
+        let mut b = vec![Vec::new(); data.n_signals()];
+        let mut p = Vec::with_capacity(members.len());
+        let mut grid_samples = Vec::with_capacity(members.len());
+        for ((pg, l, bs), m) in pieces.into_iter().zip(&members) {
+            for (&i, bi) in m.iter().zip(bs) {
+                b[i] = bi;
+            }
+            p.push(pg);
+            grid_samples.push(l);
+        }
+        let energy = data.signals.iter().map(|s| s.norm_squared()).collect();
+        Ok(Self { p, grid_samples, grid_signals: members.iter().map(Vec::len).collect(), group, b, energy })
     }
 
-    pub(crate) fn pieces(&self) -> crate::pursuit::NormalPieces<'_, T> {
-        crate::pursuit::NormalPieces { p: &self.p, b: &self.b, energy: self.energy, n_samples: self.n_samples }
+    /// Number of signals.
+    pub(crate) fn len(&self) -> usize {
+        self.b.len()
+    }
+
+    /// `P` of signal `i`'s grid.
+    pub(crate) fn p_of(&self, i: usize) -> &[T] {
+        &self.p[self.group[i]]
+    }
+
+    /// The normal-equation pieces of signal `i`.
+    pub(crate) fn pieces(&self, i: usize) -> crate::pursuit::NormalPieces<'_, T> {
+        let g = self.group[i];
+        crate::pursuit::NormalPieces {
+            p: &self.p[g],
+            b: &self.b[i],
+            energy: self.energy[i],
+            n_samples: self.grid_samples[g],
+        }
     }
 }

@@ -1,7 +1,8 @@
 //! LASSO by proximal gradient: ISTA and FISTA.
 
-use super::{normal_products, NormalPieces, 
-    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace,
+use super::{
+    check_atom_norms, check_batch, check_signal, for_each_block, normal_products, zeroed, NormalPieces,
+    Pursuit, SparseCode, Workspace,
 };
 use crate::error::{Error, Result};
 use crate::linalg::{dot, max_eigenvalue_symmetric};
@@ -177,6 +178,18 @@ impl<T: Real> Lasso<T> {
         let lipschitz = power_lipschitz(&gram, m, work);
         self.iterate(&gram, &c0, pieces.energy, lipschitz, None, work, code);
         (work.buffers[5], work.buffers[6], work.buffers[7], work.buffers[8]) = (gram, c0, norms2, pa);
+    }
+
+    /// Codes a signal with `c0 = Dᵀy` against a shared coefficient-space Gram matrix.
+    pub(crate) fn encode_shared(
+        &self,
+        shared: &super::SharedGram<T>,
+        c0: &[T],
+        energy: T,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) {
+        self.iterate(shared.gram.as_slice(), c0, energy, shared.lipschitz, None, work, code);
     }
 
     /// Proximal-gradient iterations on `(G, b, ‖y‖²)`.

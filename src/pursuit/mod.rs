@@ -232,9 +232,29 @@ pub(crate) fn normal_products<T: Real>(
     }
 }
 
+/// The coefficient-space Gram matrix `G = Aᵀ P A` of one grid shared by many signals
+/// (image patches), with its diagonal and a step bound for LASSO.
+pub(crate) struct SharedGram<T: Real> {
+    pub(crate) gram: DMatrix<T>,
+    pub(crate) norms2: Vec<T>,
+    pub(crate) lipschitz: T,
+}
+
+impl<T: Real> SharedGram<T> {
+    /// `G = Aᵀ P A` for the `N x N` matrix `p`.
+    pub(crate) fn new(coefficients: &DMatrix<T>, p: &[T]) -> Result<Self> {
+        let n = coefficients.nrows();
+        let pa = DMatrixView::from_slice(p, n, n) * coefficients;
+        let g = coefficients.transpose() * pa;
+        let gram = (&g + g.transpose()) * crate::cst::<T>(0.5);
+        let norms2 = gram.diagonal().iter().copied().collect();
+        let lipschitz = crate::linalg::max_eigenvalue_symmetric(&gram)? * crate::cst::<T>(1.000_001);
+        Ok(Self { gram, norms2, lipschitz })
+    }
+}
+
 /// Signals per parallel task in batch coding.
 pub(crate) const BATCH_BLOCK: usize = 256;
-
 
 /// Runs `job` on consecutive blocks of `0..n` (in parallel with the `parallel` feature) and
 /// concatenates the results in order.

@@ -1,8 +1,8 @@
 //! Orthogonal matching pursuit with progressive Cholesky updates.
 
 use super::{
-    normal_products, NormalPieces,
-    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, Pursuit, SparseCode, Workspace,
+    check_atom_norms, check_batch, check_signal, for_each_block, normal_products, zeroed, NormalPieces,
+    Pursuit, SparseCode, Workspace,
 };
 use crate::error::{Error, Result};
 use crate::linalg::{argmax_weighted_square, axpy, dot, norm2_and_dot};
@@ -185,6 +185,29 @@ impl<T: Real> Omp<T> {
         let mut gram = CoefficientSpace { coefficients, pa: &pa, storage };
         self.pursue(&c0, pieces.energy, &norms2, pieces.n_samples, &mut gram, work, code);
         (work.buffers[5], work.buffers[6], work.buffers[7], work.buffers[8]) = (gram.storage, c0, norms2, pa);
+    }
+}
+
+impl<T: Real> Omp<T> {
+    /// Codes a signal with `c0 = Dᵀy` against a shared coefficient-space Gram matrix.
+    pub(crate) fn encode_shared(
+        &self,
+        shared: &super::SharedGram<T>,
+        c0: &[T],
+        energy: T,
+        n_samples: usize,
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) {
+        self.pursue(
+            c0,
+            energy,
+            &shared.norms2,
+            n_samples,
+            &mut Precomputed { gram: &shared.gram },
+            work,
+            code,
+        );
     }
 }
 
