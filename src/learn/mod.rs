@@ -358,7 +358,6 @@ impl<T: Real> Learner<T> {
                     }
                 }
             }
-            dict.set_coefficients(a)?;
             let report = IterationReport {
                 iteration,
                 total_error,
@@ -366,7 +365,9 @@ impl<T: Real> Learner<T> {
                 mean_sparsity: codes.iter().map(|c| c.n_nonzero()).sum::<usize>() as f64 / codes.len() as f64,
                 replaced_atoms: replaced,
                 elapsed: start.elapsed(),
+                coefficients: a.clone(),
             };
+            dict.set_coefficients(a)?;
             let flow = observer.observe(&report);
             reports.push(report);
             if let Some(prev) = previous {

@@ -1,5 +1,6 @@
 //! Per-iteration reports of the learner and the observers that watch them.
 
+use nalgebra::DMatrix;
 use std::ops::ControlFlow;
 use std::time::Duration;
 
@@ -19,6 +20,9 @@ pub struct IterationReport<T> {
     pub replaced_atoms: Vec<usize>,
     /// Wall time since the start of `fit`.
     pub elapsed: Duration,
+    /// The coefficient matrix `A` after this sweep's atom update (so an observer can score
+    /// or keep intermediate dictionaries).
+    pub coefficients: DMatrix<T>,
 }
 
 /// Watches a learning run; returning `Break` stops it after the current sweep.
