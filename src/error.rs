@@ -56,6 +56,31 @@ pub enum Error {
         /// Samples required.
         required: usize,
     },
+    /// A saved dictionary was made over another basis family than the one asked for.
+    #[error("the file's basis is `{found}`, but a `{expected}` basis was asked for")]
+    BasisMismatch {
+        /// The family asked for.
+        expected: &'static str,
+        /// The family in the file.
+        found: &'static str,
+    },
+    /// A dictionary file could not be read or written.
+    #[error("i/o error ({kind:?}) on a dictionary file")]
+    Io {
+        /// The operating system's error kind.
+        kind: std::io::ErrorKind,
+    },
+    /// A dictionary file is not valid: malformed JSON, an unknown format tag or family, or
+    /// coefficients that do not fit the declared sizes.
+    #[error("malformed dictionary file at line {line}, column {column}: {reason}")]
+    Malformed {
+        /// Line of the problem (1-based; 0 when not tied to a position).
+        line: usize,
+        /// Column of the problem (1-based; 0 when not tied to a position).
+        column: usize,
+        /// What is wrong.
+        reason: &'static str,
+    },
     /// A dense factorization or eigen-solver failed.
     #[error("linear algebra failure in {what}")]
     LinearAlgebra {

@@ -11,11 +11,15 @@ pub mod frame;
 pub mod learn;
 mod linalg;
 pub mod patch;
+#[cfg(feature = "serde")]
+pub mod persist;
 pub mod pursuit;
 pub mod reconstruct;
 pub mod rng;
 
-pub use basis::{Basis, CosineBasis, DiskQuadrature, LegendreBasis, ZernikeBasis};
+pub use basis::{
+    Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,
+};
 pub use cloud::PointCloud;
 pub use dictionary::{ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};

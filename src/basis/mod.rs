@@ -123,6 +123,94 @@ pub trait Basis<T: Real>: Send + Sync {
     }
 }
 
+/// The parameters that identify one of the crate's families (what a saved dictionary
+/// records about its basis).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(tag = "family", rename_all = "lowercase"))]
+pub enum BasisDescriptor {
+    /// [`CosineBasis`] of this order `K`.
+    Cosine {
+        /// `K`.
+        order: usize,
+    },
+    /// [`LegendreBasis`] of this order `K`.
+    Legendre {
+        /// `K`.
+        order: usize,
+    },
+    /// [`ZernikeBasis`] with this many functions.
+    Zernike {
+        /// `N`.
+        n_functions: usize,
+    },
+}
+
+impl BasisDescriptor {
+    /// The family's name: `"cosine"`, `"legendre"` or `"zernike"`.
+    pub fn family(&self) -> &'static str {
+        match self {
+            BasisDescriptor::Cosine { .. } => "cosine",
+            BasisDescriptor::Legendre { .. } => "legendre",
+            BasisDescriptor::Zernike { .. } => "zernike",
+        }
+    }
+}
+
+/// A family that can be described by a [`BasisDescriptor`] and rebuilt from one (the
+/// crate's three families).
+pub trait KnownBasis: Sized {
+    /// The family's name, as in [`BasisDescriptor::family`].
+    const FAMILY: &'static str;
+    /// This family's descriptor.
+    fn descriptor(&self) -> BasisDescriptor;
+    /// Rebuilds the family from a descriptor.
+    ///
+    /// # Errors
+    /// [`Error::BasisMismatch`] if the descriptor names another family; the family's own
+    /// constructor errors for out-of-range parameters.
+    fn from_descriptor(descriptor: &BasisDescriptor) -> Result<Self>;
+}
+
+impl KnownBasis for CosineBasis {
+    const FAMILY: &'static str = "cosine";
+    fn descriptor(&self) -> BasisDescriptor {
+        BasisDescriptor::Cosine { order: self.order() }
+    }
+    fn from_descriptor(d: &BasisDescriptor) -> Result<Self> {
+        match d {
+            BasisDescriptor::Cosine { order } => Self::new(*order),
+            other => Err(Error::BasisMismatch { expected: Self::FAMILY, found: other.family() }),
+        }
+    }
+}
+
+impl KnownBasis for LegendreBasis {
+    const FAMILY: &'static str = "legendre";
+    fn descriptor(&self) -> BasisDescriptor {
+        BasisDescriptor::Legendre { order: self.order() }
+    }
+    fn from_descriptor(d: &BasisDescriptor) -> Result<Self> {
+        match d {
+            BasisDescriptor::Legendre { order } => Self::new(*order),
+            other => Err(Error::BasisMismatch { expected: Self::FAMILY, found: other.family() }),
+        }
+    }
+}
+
+impl KnownBasis for ZernikeBasis {
+    const FAMILY: &'static str = "zernike";
+    fn descriptor(&self) -> BasisDescriptor {
+        BasisDescriptor::Zernike { n_functions: Basis::<f64>::n_functions(self) }
+    }
+    fn from_descriptor(d: &BasisDescriptor) -> Result<Self> {
+        match d {
+            BasisDescriptor::Zernike { n_functions } => Self::new(*n_functions),
+            other => Err(Error::BasisMismatch { expected: Self::FAMILY, found: other.family() }),
+        }
+    }
+}
+
 /// A boxed family is a family, so the family can be chosen at run time
 /// (`Box<dyn Basis<T>>`).
 impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
