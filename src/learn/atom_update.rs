@@ -8,6 +8,7 @@ use super::training::Cache;
 use crate::error::Result;
 use crate::linalg::{dot, solve_spd};
 use crate::pursuit::SparseCode;
+
 use crate::{cst, Real};
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector};
 
@@ -60,77 +61,112 @@ pub(crate) fn update_atom<T: Real>(
     // matrix product.
     let mut users = users.clone();
     users.sort_by_key(|&(i, _)| state.cache.group[i]);
-    let runs: Vec<(usize, usize)> = {
-        let mut runs = Vec::new();
-        let mut start = 0;
-        for u in 1..=users.len() {
-            if u == users.len() || state.cache.group[users[u].0] != state.cache.group[users[start].0] {
-                runs.push((start, u));
-                start = u;
-            }
-        }
-        runs
-    };
-    let p_of_run =
-        |&(start, _): &(usize, usize)| DMatrixView::from_slice(state.cache.p_of(users[start].0), n, n);
-    // Residual pieces without this atom, fixed during its update: q_i = b_i − P_i c_minus_i.
-    let mut c_minus = vec![T::zero(); users.len() * n];
-    let mut q = vec![T::zero(); users.len() * n];
-    let mut z: Vec<T> = Vec::with_capacity(users.len());
-    for (u, &(i, slot)) in users.iter().enumerate() {
-        let zi = state.codes[i].values[slot];
-        z.push(zi);
-        for k in 0..n {
-            c_minus[u * n + k] = state.synthesis[i * n + k] - a[k] * zi;
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    let mut first = 0;
+    for u in 1..=users.len() {
+        if u == users.len() || state.cache.group[users[u].0] != state.cache.group[users[first].0] {
+            runs.push((first, u));
+            first = u;
         }
     }
-    for run in &runs {
-        let (start, end) = *run;
-        let cm = DMatrixView::from_slice(&c_minus[start * n..end * n], n, end - start);
-        let mut qv = DMatrixViewMut::from_slice(&mut q[start * n..end * n], n, end - start);
-        qv.gemm(-T::one(), &p_of_run(run), &cm, T::zero());
-        for (u, &(i, _)) in users[start..end].iter().enumerate() {
-            for (qk, bk) in q[(start + u) * n..(start + u + 1) * n].iter_mut().zip(&state.cache.b[i]) {
-                *qk += *bk;
-            }
-        }
-    }
-    let old = a.clone();
-    let mut current = a.clone();
-    let mut pa = vec![T::zero(); n];
-    for _ in 0..rounds.max(1) {
-        // a-step: (Σ_g (Σ_{i∈g} z_i²) P_g + μI) a = Σ z_i q_i + μ a_old.
-        let mut h = DMatrix::<T>::zeros(n, n);
-        let mut rhs = DVector::<T>::zeros(n);
-        for run in &runs {
-            let (start, end) = *run;
-            let weight = z[start..end].iter().fold(T::zero(), |acc, &v| acc + v * v);
-            h += p_of_run(run) * weight;
+    let cache = state.cache;
+    let p_of = |u: usize| cache.p_of(users[u].0);
+
+    // Pass 0, per block of runs (in parallel, fixed blocks): the residual pieces without this
+    // atom, c_minus_i = c_i − a z_i and q_i = b_i − P_i c_minus_i (fixed during the update),
+    // and the first a-step's normal equations.
+    let synthesis: &[T] = state.synthesis;
+    let codes: &[SparseCode<T>] = state.codes;
+    let blocks = crate::pursuit::for_each_block(runs.len(), |range| {
+        let (lo, hi) = (runs[range.start].0, runs[range.end - 1].1);
+        let mut part = Partial::new(n, hi - lo);
+        for &(start, end) in &runs[range] {
             for u in start..end {
-                for (r, qv) in rhs.iter_mut().zip(&q[u * n..(u + 1) * n]) {
-                    *r += z[u] * *qv;
+                let (i, slot) = users[u];
+                let zi = codes[i].values[slot];
+                part.z[u - lo] = zi;
+                for k in 0..n {
+                    part.c_minus[(u - lo) * n + k] = synthesis[i * n + k] - a[k] * zi;
                 }
             }
-        }
-        let trace = (0..n).fold(T::zero(), |acc, k| acc + h[(k, k)]);
-        let mu = regularization * trace / cst::<T>(n as f64) + T::default_epsilon() * T::default_epsilon();
-        for k in 0..n {
-            h[(k, k)] += mu;
-            rhs[k] += mu * old[k];
-        }
-        current = solve_spd(h, &rhs)?;
-        // z-step: z_i = aᵀ q_i / aᵀ P_g a.
-        for run in &runs {
-            let (start, end) = *run;
-            p_times(state.cache.p_of(users[start].0), current.as_slice(), &mut pa);
-            let denominator = dot(current.as_slice(), &pa);
-            for u in start..end {
-                z[u] = if denominator > T::zero() {
-                    dot(current.as_slice(), &q[u * n..(u + 1) * n]) / denominator
-                } else {
-                    T::zero()
-                };
+            let (cm, q) = (
+                &part.c_minus[(start - lo) * n..(end - lo) * n],
+                &mut part.q[(start - lo) * n..(end - lo) * n],
+            );
+            if end - start == 1 {
+                p_times(p_of(start), cm, q);
+            } else {
+                let cm = DMatrixView::from_slice(cm, n, end - start);
+                DMatrixViewMut::from_slice(q, n, end - start).gemm(
+                    T::one(),
+                    &DMatrixView::from_slice(p_of(start), n, n),
+                    &cm,
+                    T::zero(),
+                );
             }
+            for u in start..end {
+                for (qk, bk) in part.q[(u - lo) * n..(u - lo + 1) * n].iter_mut().zip(&cache.b[users[u].0]) {
+                    *qk = *bk - *qk;
+                }
+            }
+            let (zs, qs) = (&part.z[start - lo..end - lo], &part.q[(start - lo) * n..(end - lo) * n]);
+            add_terms(&mut part.h, &mut part.rhs, p_of(start), zs, qs);
+        }
+        Ok(vec![part])
+    })?;
+    let (mut h, mut rhs) = Partial::sum(&blocks, n);
+    let c_minus: Vec<T> = blocks.iter().flat_map(|b| b.c_minus.iter().copied()).collect();
+    let q: Vec<T> = blocks.iter().flat_map(|b| b.q.iter().copied()).collect();
+    let mut z: Vec<T> = blocks.iter().flat_map(|b| b.z.iter().copied()).collect();
+    drop(blocks);
+
+    let old = a.clone();
+    let mut current = a.clone();
+    let rounds = rounds.max(1);
+    for round in 0..rounds {
+        // a-step: (Σ_g (Σ_{i∈g} z_i²) P_g + μI) a = Σ z_i q_i + μ a_old.
+        let trace = (0..n).fold(T::zero(), |acc, k| acc + h[k * n + k]);
+        let mu = regularization * trace / cst::<T>(n as f64) + T::default_epsilon() * T::default_epsilon();
+        let mut system = DMatrix::from_column_slice(n, n, &h);
+        let mut right = DVector::from_column_slice(&rhs);
+        for k in 0..n {
+            system[(k, k)] += mu;
+            right[k] += mu * old[k];
+        }
+        current = solve_spd(system, &right)?;
+        // z-step, z_i = aᵀq_i / aᵀP_g a, with the next a-step's sums gathered in the same
+        // pass while P_g is in cache.
+        let accumulate = round + 1 < rounds;
+        let atom = current.as_slice();
+        let blocks = crate::pursuit::for_each_block(runs.len(), |range| {
+            let (lo, hi) = (runs[range.start].0, runs[range.end - 1].1);
+            let mut part = Partial::new(if accumulate { n } else { 0 }, hi - lo);
+            let mut pa = vec![T::zero(); n];
+            for &(start, end) in &runs[range] {
+                p_times(p_of(start), atom, &mut pa);
+                let denominator = dot(atom, &pa);
+                for u in start..end {
+                    part.z[u - lo] = if denominator > T::zero() {
+                        dot(atom, &q[u * n..(u + 1) * n]) / denominator
+                    } else {
+                        T::zero()
+                    };
+                }
+                if accumulate {
+                    add_terms(
+                        &mut part.h,
+                        &mut part.rhs,
+                        p_of(start),
+                        &part.z[start - lo..end - lo],
+                        &q[start * n..end * n],
+                    );
+                }
+            }
+            Ok(vec![part])
+        })?;
+        z = blocks.iter().flat_map(|b| b.z.iter().copied()).collect();
+        if accumulate {
+            (h, rhs) = Partial::sum(&blocks, n);
         }
     }
     let norm = w_norm(state.gram, &current);
@@ -149,6 +185,56 @@ pub(crate) fn update_atom<T: Real>(
     }
     *a = current;
     Ok(true)
+}
+
+/// Adds the normal-equation terms of users sharing `p`, with code values `z` and residual
+/// pieces `q` (`N` per user): `h += (Σ z²) P`, `rhs += Σ z q`.
+fn add_terms<T: Real>(h: &mut [T], rhs: &mut [T], p: &[T], z: &[T], q: &[T]) {
+    let n = rhs.len();
+    let weight = z.iter().fold(T::zero(), |acc, &v| acc + v * v);
+    crate::linalg::axpy(weight, p, h);
+    for (u, &zu) in z.iter().enumerate() {
+        crate::linalg::axpy(zu, &q[u * n..(u + 1) * n], rhs);
+    }
+}
+
+/// One block's share of an atom update: its users' residual pieces and code values, and
+/// its terms of the normal equations `H = Σ z_i² P_i`, `rhs = Σ z_i q_i`.
+struct Partial<T> {
+    c_minus: Vec<T>,
+    q: Vec<T>,
+    z: Vec<T>,
+    h: Vec<T>,
+    rhs: Vec<T>,
+}
+
+impl<T: Real> Partial<T> {
+    /// Room for `users` users; normal-equation terms of size `n` (0: none).
+    fn new(n: usize, users: usize) -> Self {
+        let width = if n == 0 { 0 } else { users * n };
+        Self {
+            c_minus: vec![T::zero(); width],
+            q: vec![T::zero(); width],
+            z: vec![T::zero(); users],
+            h: vec![T::zero(); n * n],
+            rhs: vec![T::zero(); n],
+        }
+    }
+
+    /// Adds normal-equation terms.
+    fn add(&mut self, h: &[T], rhs: &[T]) {
+        crate::linalg::axpy(T::one(), h, &mut self.h);
+        crate::linalg::axpy(T::one(), rhs, &mut self.rhs);
+    }
+
+    /// `(Σ h, Σ rhs)` over blocks, in block order (deterministic for any thread count).
+    fn sum(blocks: &[Self], n: usize) -> (Vec<T>, Vec<T>) {
+        let mut total = Self::new(n, 0);
+        for b in blocks {
+            total.add(&b.h, &b.rhs);
+        }
+        (total.h, total.rhs)
+    }
 }
 
 /// The basis coefficients of the least-squares fit of signal `i`'s residual,
