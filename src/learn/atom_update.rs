@@ -81,8 +81,7 @@ pub(crate) fn update_atom<T: Real>(
         let (lo, hi) = (runs[range.start].0, runs[range.end - 1].1);
         let mut part = Partial::new(n, hi - lo);
         for &(start, end) in &runs[range] {
-            for u in start..end {
-                let (i, slot) = users[u];
+            for (u, &(i, slot)) in users.iter().enumerate().take(end).skip(start) {
                 let zi = codes[i].values[slot];
                 part.z[u - lo] = zi;
                 for k in 0..n {
@@ -104,8 +103,8 @@ pub(crate) fn update_atom<T: Real>(
                     T::zero(),
                 );
             }
-            for u in start..end {
-                for (qk, bk) in part.q[(u - lo) * n..(u - lo + 1) * n].iter_mut().zip(&cache.b[users[u].0]) {
+            for (u, &(i, _)) in users.iter().enumerate().take(end).skip(start) {
+                for (qk, bk) in part.q[(u - lo) * n..(u - lo + 1) * n].iter_mut().zip(&cache.b[i]) {
                     *qk = *bk - *qk;
                 }
             }
