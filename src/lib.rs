@@ -10,6 +10,7 @@ mod error;
 pub mod frame;
 pub mod learn;
 mod linalg;
+pub mod metrics;
 pub mod patch;
 #[cfg(feature = "serde")]
 pub mod persist;
