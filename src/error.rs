@@ -64,20 +64,27 @@ pub enum Error {
         /// The family in the file.
         found: &'static str,
     },
-    /// A dictionary file could not be read or written.
-    #[error("i/o error ({kind:?}) on a dictionary file")]
+    /// A file could not be read or written.
+    #[error("i/o error ({kind:?})")]
     Io {
         /// The operating system's error kind.
         kind: std::io::ErrorKind,
     },
-    /// A dictionary file is not valid: malformed JSON, an unknown format tag or family, or
-    /// coefficients that do not fit the declared sizes.
-    #[error("malformed dictionary file at line {line}, column {column}: {reason}")]
+    /// A text file (dictionary JSON, PLY header or ASCII body, XYZ) is not valid.
+    #[error("malformed file at line {line}, column {column}: {reason}")]
     Malformed {
         /// Line of the problem (1-based; 0 when not tied to a position).
         line: usize,
         /// Column of the problem (1-based; 0 when not tied to a position).
         column: usize,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// A binary file is not valid (truncated, or a value out of range).
+    #[error("malformed binary file at byte {offset}: {reason}")]
+    MalformedBinary {
+        /// Byte offset of the problem.
+        offset: usize,
         /// What is wrong.
         reason: &'static str,
     },

@@ -9,6 +9,8 @@ pub mod dictionary;
 mod error;
 pub mod frame;
 pub mod learn;
+#[cfg(feature = "io")]
+pub mod io;
 mod linalg;
 pub mod metrics;
 pub mod patch;
