@@ -49,7 +49,12 @@ pub fn write(path: impl AsRef<Path>, points: &[Point3<f64>]) -> Result<()> {
     let bytes = match extension(path).as_deref() {
         Some("ply") => ply_bytes(points, PlyFormat::BinaryLittleEndian),
         Some("xyz") | Some("txt") => xyz_bytes(points),
-        _ => return Err(Error::InvalidParameter { name: "path", reason: "extension must be .ply, .xyz or .txt" }),
+        _ => {
+            return Err(Error::InvalidParameter {
+                name: "path",
+                reason: "extension must be .ply, .xyz or .txt",
+            })
+        }
     };
     let mut file = std::fs::File::create(path).map_err(|e| Error::Io { kind: e.kind() })?;
     file.write_all(&bytes).map_err(|e| Error::Io { kind: e.kind() })
@@ -73,7 +78,11 @@ pub fn xyz_bytes(points: &[Point3<f64>]) -> Vec<u8> {
 /// # Errors
 /// [`Error::Malformed`] for a line with fewer than three numbers or a non-finite value.
 pub fn parse_xyz(bytes: &[u8]) -> Result<Vec<Point3<f64>>> {
-    let text = std::str::from_utf8(bytes).map_err(|_| Error::Malformed { line: 0, column: 0, reason: "not UTF-8 text" })?;
+    let text = std::str::from_utf8(bytes).map_err(|_| Error::Malformed {
+        line: 0,
+        column: 0,
+        reason: "not UTF-8 text",
+    })?;
     let mut points = Vec::new();
     for (k, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -84,7 +93,11 @@ pub fn parse_xyz(bytes: &[u8]) -> Result<Vec<Point3<f64>>> {
         let mut fields = line.split(|c: char| c.is_whitespace() || c == ',').filter(|s| !s.is_empty());
         let mut xyz = [0.0; 3];
         for v in &mut xyz {
-            *v = fields.next().ok_or(bad("fewer than three numbers"))?.parse().map_err(|_| bad("not a number"))?;
+            *v = fields
+                .next()
+                .ok_or(bad("fewer than three numbers"))?
+                .parse()
+                .map_err(|_| bad("not a number"))?;
         }
         if xyz.iter().any(|v: &f64| !v.is_finite()) {
             return Err(bad("non-finite coordinate"));
@@ -233,7 +246,9 @@ pub fn parse_ply(bytes: &[u8]) -> Result<CloudFile> {
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
     loop {
-        let Some((n, line)) = next_line(&mut pos) else { return Err(bad(line_no, "header ends without `end_header`")) };
+        let Some((n, line)) = next_line(&mut pos) else {
+            return Err(bad(line_no, "header ends without `end_header`"));
+        };
         let words: Vec<&str> = line.split_whitespace().collect();
         match words.as_slice() {
             ["format", f, _] => {
@@ -310,9 +325,16 @@ pub fn parse_ply(bytes: &[u8]) -> Result<CloudFile> {
                         for _ in 0..len as usize {
                             values.push(body.scalar(*item)?);
                         }
-                        if is_face && (name == "vertex_indices" || name == "vertex_index") && values.len() >= 3 {
+                        if is_face
+                            && (name == "vertex_indices" || name == "vertex_index")
+                            && values.len() >= 3
+                        {
                             for t in 1..values.len() - 1 {
-                                out.triangles.push([values[0] as usize, values[t] as usize, values[t + 1] as usize]);
+                                out.triangles.push([
+                                    values[0] as usize,
+                                    values[t] as usize,
+                                    values[t + 1] as usize,
+                                ]);
                             }
                         }
                     }
@@ -367,7 +389,9 @@ impl Body<'_> {
     fn scalar(&mut self, kind: Scalar) -> Result<f64> {
         match self.format {
             PlyFormat::Ascii => {
-                while self.pos < self.bytes.len() && (self.bytes[self.pos] == b' ' || self.bytes[self.pos] == b'\t') {
+                while self.pos < self.bytes.len()
+                    && (self.bytes[self.pos] == b' ' || self.bytes[self.pos] == b'\t')
+                {
                     self.pos += 1;
                 }
                 let start = self.pos;
@@ -400,7 +424,9 @@ mod tests {
     use super::*;
 
     fn points() -> Vec<Point3<f64>> {
-        (0..20).map(|i| Point3::new(i as f64 * 0.1 + 1e-17, -(i as f64).sqrt(), 1.0 / (i as f64 + 3.0))).collect()
+        (0..20)
+            .map(|i| Point3::new(i as f64 * 0.1 + 1e-17, -(i as f64).sqrt(), 1.0 / (i as f64 + 3.0)))
+            .collect()
     }
 
     #[test]

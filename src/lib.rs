@@ -5,12 +5,13 @@
 
 pub mod basis;
 pub mod cloud;
+pub mod denoise;
 pub mod dictionary;
 mod error;
 pub mod frame;
-pub mod learn;
 #[cfg(feature = "io")]
 pub mod io;
+pub mod learn;
 mod linalg;
 pub mod metrics;
 pub mod patch;
@@ -24,6 +25,7 @@ pub use basis::{
     Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,
 };
 pub use cloud::PointCloud;
+pub use denoise::{DenoiseParams, DenoiseReport, Denoiser};
 pub use dictionary::{ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation};

@@ -24,7 +24,9 @@ pub fn nearest_squared_distances(from: &[Point3<f64>], to: &[Point3<f64>]) -> Re
     let tree = RTree::bulk_load(to.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>());
     Ok(from
         .iter()
-        .map(|p| tree.nearest_neighbor(&[p.x, p.y, p.z]).map_or(f64::INFINITY, |q| q.distance_2(&[p.x, p.y, p.z])))
+        .map(|p| {
+            tree.nearest_neighbor(&[p.x, p.y, p.z]).map_or(f64::INFINITY, |q| q.distance_2(&[p.x, p.y, p.z]))
+        })
         .collect())
 }
 
@@ -121,7 +123,10 @@ pub fn closest_point_on_triangle(p: &Vector3<f64>, [a, b, c]: &[Vector3<f64>; 3]
     let denominator = va + vb + vc;
     if denominator.abs() <= f64::MIN_POSITIVE {
         // A degenerate (zero-area) triangle: the nearest of its corners.
-        return *[a, b, c].into_iter().min_by(|x, y| (*x - p).norm_squared().total_cmp(&(*y - p).norm_squared())).unwrap_or(a);
+        return *[a, b, c]
+            .into_iter()
+            .min_by(|x, y| (*x - p).norm_squared().total_cmp(&(*y - p).norm_squared()))
+            .unwrap_or(a);
     }
     let (v, w) = (vb / denominator, vc / denominator);
     a + ab * v + ac * w
@@ -152,13 +157,22 @@ impl TriangleMesh {
         }
         check_finite("mesh vertices", vertices.iter().flat_map(|p| p.coords.iter()))?;
         if let Some(&bad) = triangles.iter().flatten().find(|&&i| i >= vertices.len()) {
-            return Err(Error::DimensionMismatch { what: "triangle index vs vertices", expected: vertices.len(), found: bad });
+            return Err(Error::DimensionMismatch {
+                what: "triangle index vs vertices",
+                expected: vertices.len(),
+                found: bad,
+            });
         }
         let items = triangles
             .iter()
             .enumerate()
             .map(|(k, t)| {
-                GeomWithData::new(Triangle { corners: [vertices[t[0]].coords, vertices[t[1]].coords, vertices[t[2]].coords] }, k)
+                GeomWithData::new(
+                    Triangle {
+                        corners: [vertices[t[0]].coords, vertices[t[1]].coords, vertices[t[2]].coords],
+                    },
+                    k,
+                )
             })
             .collect();
         Ok(Self { tree: RTree::bulk_load(items), n_triangles: triangles.len() })
@@ -251,7 +265,8 @@ mod tests {
     fn mesh_distances_match_brute_force_over_triangles() {
         let mut rng = Rng::new(3);
         let vertices = random_points(&mut rng, 30);
-        let triangles: Vec<[usize; 3]> = (0..40).map(|_| [rng.below(30), rng.below(30), rng.below(30)]).collect();
+        let triangles: Vec<[usize; 3]> =
+            (0..40).map(|_| [rng.below(30), rng.below(30), rng.below(30)]).collect();
         let mesh = TriangleMesh::new(&vertices, &triangles).unwrap();
         let points = random_points(&mut rng, 50);
         let fast = mesh.squared_distances(&points).unwrap();

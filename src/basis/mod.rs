@@ -211,6 +211,69 @@ impl KnownBasis for ZernikeBasis {
     }
 }
 
+/// One of the crate's families, chosen at run time (clonable and comparable, unlike
+/// `Box<dyn Basis<T>>`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyBasis {
+    /// Products of cosines.
+    Cosine(CosineBasis),
+    /// Tensor Legendre polynomials.
+    Legendre(LegendreBasis),
+    /// Zernike polynomials.
+    Zernike(ZernikeBasis),
+}
+
+impl AnyBasis {
+    /// The family a descriptor names.
+    ///
+    /// # Errors
+    /// The family's constructor errors for out-of-range parameters.
+    pub fn new(descriptor: BasisDescriptor) -> Result<Self> {
+        Ok(match descriptor {
+            BasisDescriptor::Cosine { order } => AnyBasis::Cosine(CosineBasis::new(order)?),
+            BasisDescriptor::Legendre { order } => AnyBasis::Legendre(LegendreBasis::new(order)?),
+            BasisDescriptor::Zernike { n_functions } => AnyBasis::Zernike(ZernikeBasis::new(n_functions)?),
+        })
+    }
+
+    fn inner<T: Real>(&self) -> &dyn Basis<T> {
+        match self {
+            AnyBasis::Cosine(b) => b,
+            AnyBasis::Legendre(b) => b,
+            AnyBasis::Zernike(b) => b,
+        }
+    }
+}
+
+impl<T: Real> Basis<T> for AnyBasis {
+    fn n_functions(&self) -> usize {
+        self.inner::<T>().n_functions()
+    }
+    fn eval_strided(&self, u: Point2<T>, out: &mut [T], stride: usize) {
+        self.inner::<T>().eval_strided(u, out, stride)
+    }
+    fn quadrature_degree(&self) -> usize {
+        self.inner::<T>().quadrature_degree()
+    }
+    fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
+        self.inner::<T>().sample_into(grid, out)
+    }
+}
+
+impl KnownBasis for AnyBasis {
+    const FAMILY: &'static str = "any";
+    fn descriptor(&self) -> BasisDescriptor {
+        match self {
+            AnyBasis::Cosine(b) => b.descriptor(),
+            AnyBasis::Legendre(b) => b.descriptor(),
+            AnyBasis::Zernike(b) => b.descriptor(),
+        }
+    }
+    fn from_descriptor(descriptor: &BasisDescriptor) -> Result<Self> {
+        Self::new(*descriptor)
+    }
+}
+
 /// A boxed family is a family, so the family can be chosen at run time
 /// (`Box<dyn Basis<T>>`).
 impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
