@@ -195,15 +195,9 @@ pub struct DenoiseReport {
 /// assert!(report.noise > 0.003 && report.noise < 0.03);
 /// # Ok::<(), cloud_dictionary::Error>(())
 /// ```
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Denoiser {
     params: DenoiseParams,
-}
-
-impl Default for Denoiser {
-    fn default() -> Self {
-        Self { params: DenoiseParams::default() }
-    }
 }
 
 impl Denoiser {
@@ -437,7 +431,7 @@ pub fn estimate_noise(cloud: &PointCloud<f64>, radius: f64, seed: u64) -> Result
     let extractor = PatchExtractor::new(PatchParams { min_points: 10, ..PatchParams::with_radius(radius) })?;
     let count = cloud.n_points().min(1000);
     let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
-    Rng::new(seed ^ 0x6e6f_6973_65).shuffle(&mut centres);
+    Rng::new(seed ^ 0x006e_6f69_7365).shuffle(&mut centres);
     centres.truncate(count);
     let patches = extractor.extract_at(cloud, &centres)?;
     let mut residuals = Vec::new();
