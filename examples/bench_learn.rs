@@ -22,7 +22,7 @@ use cloud_dictionary::learn::{
 use cloud_dictionary::{
     CentreStrategy, CosineBasis, Omp, OmpParams, PatchExtractor, PatchParams, PointCloud, Pursuit,
 };
-use nalgebra::{DMatrix, DVector, Point2, Point3};
+use nalgebra::{DMatrix, Point2};
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -108,32 +108,11 @@ fn china(init: Initialization<f64>, sweeps: usize, rounds: usize) {
     println!("peak memory {:.0} MB\n", peak_memory_mb());
 }
 
-fn read_ascii_ply(path: &PathBuf) -> Option<Vec<Point3<f64>>> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut lines = text.lines();
-    let mut vertices = 0usize;
-    for line in lines.by_ref() {
-        if let Some(rest) = line.strip_prefix("element vertex ") {
-            vertices = rest.trim().parse().ok()?;
-        }
-        if line.trim() == "end_header" {
-            break;
-        }
-    }
-    lines
-        .take(vertices)
-        .map(|l| {
-            let v: Vec<f64> = l.split_whitespace().take(3).filter_map(|x| x.parse().ok()).collect();
-            (v.len() == 3).then(|| Point3::new(v[0], v[1], v[2]))
-        })
-        .collect()
-}
-
 fn bunny(order: usize, n_atoms: usize) {
     let data_dir =
         PathBuf::from(std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into()));
     let path = data_dir.join("stanford-bunny/bun_zipper.ply");
-    let Some(points) = read_ascii_ply(&path) else {
+    let Some(points) = cloud_dictionary::io::read(&path).ok().map(|f| f.points) else {
         println!("(bunny not found at {}; set CLOUD_DICTIONARY_DATA)", path.display());
         return;
     };
@@ -177,7 +156,6 @@ fn bunny(order: usize, n_atoms: usize) {
         fitted.reports[0].rms_error,
         fitted.reports.last().unwrap().rms_error,
     );
-    let _ = DVector::<f64>::zeros(0);
 }
 
 fn main() {

@@ -16,29 +16,6 @@ use nalgebra::Point3;
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Vertex positions of an ASCII PLY file (enough for the bunny; the crate's own reader
-/// arrives with its I/O module).
-fn read_ascii_ply(path: &PathBuf) -> Option<Vec<Point3<f64>>> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut lines = text.lines();
-    let mut vertices = 0usize;
-    for line in lines.by_ref() {
-        if let Some(rest) = line.strip_prefix("element vertex ") {
-            vertices = rest.trim().parse().ok()?;
-        }
-        if line.trim() == "end_header" {
-            break;
-        }
-    }
-    lines
-        .take(vertices)
-        .map(|l| {
-            let v: Vec<f64> = l.split_whitespace().take(3).filter_map(|x| x.parse().ok()).collect();
-            (v.len() == 3).then(|| Point3::new(v[0], v[1], v[2]))
-        })
-        .collect()
-}
-
 /// `n` points on a sphere with bumps, Fibonacci-spiral sampled with jitter.
 fn bumpy_sphere(n: usize, seed: u64) -> Vec<Point3<f64>> {
     let mut rng = Rng::new(seed);
@@ -91,7 +68,7 @@ fn main() {
     println!("|---|---:|---:|---:|---:|---:|---:|");
     let data = std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into());
     let bunny = PathBuf::from(data).join("stanford-bunny/bun_zipper.ply");
-    match read_ascii_ply(&bunny) {
+    match cloud_dictionary::io::read(&bunny).ok().map(|f| f.points) {
         Some(points) => measure("Stanford bunny", points, 7),
         None => println!("(bunny not found at {}; set CLOUD_DICTIONARY_DATA)", bunny.display()),
     }

@@ -20,51 +20,12 @@ use cloud_dictionary::denoise::{
     DenoiseParams, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, Progress, RadiusChoice,
 };
 use cloud_dictionary::metrics::{chamfer, one_sided, TriangleMesh};
-use cloud_dictionary::rng::Rng;
+use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use cloud_dictionary::{io, PointCloud};
-use nalgebra::{Point3, Vector3};
+use nalgebra::Point3;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-/// Radius of the synthetic surface in direction `d` (unit vector).
-fn surface_radius(d: &Vector3<f64>) -> f64 {
-    1.0 + 0.05 * (7.0 * d.x).sin() * (5.0 * d.y).sin() * (6.0 * d.z).sin()
-        + 0.015 * (18.0 * (d.x + d.y)).sin()
-}
-
-/// The synthetic surface as a fine triangle mesh (latitude-longitude grid), the ground truth.
-fn surface_mesh(rings: usize, segments: usize) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
-    let mut vertices = Vec::new();
-    for i in 0..=rings {
-        let theta = std::f64::consts::PI * i as f64 / rings as f64;
-        for j in 0..segments {
-            let phi = std::f64::consts::TAU * j as f64 / segments as f64;
-            let d = Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
-            vertices.push(Point3::from(d * surface_radius(&d)));
-        }
-    }
-    let mut triangles = Vec::new();
-    for i in 0..rings {
-        for j in 0..segments {
-            let (a, b) = (i * segments + j, i * segments + (j + 1) % segments);
-            let (c, d) = (a + segments, b + segments);
-            triangles.push([a, c, b]);
-            triangles.push([b, c, d]);
-        }
-    }
-    (vertices, triangles)
-}
-
-/// `n` points uniform over directions, on the surface.
-fn surface_points(n: usize, rng: &mut Rng) -> Vec<Point3<f64>> {
-    (0..n)
-        .map(|_| {
-            let d = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
-            Point3::from(d * surface_radius(&d))
-        })
-        .collect()
-}
 
 struct Args {
     input: Option<PathBuf>,
@@ -170,11 +131,9 @@ fn write(
 fn run_default(args: &Args) -> cloud_dictionary::Result<()> {
     let (n, sigma, seed) = (30_000, 0.01, 7);
     println!("Synthetic bumpy sphere (radius ~1, ridges of wavelength ~0.35): {n} points, Gaussian noise σ = {sigma}, seed {seed}");
-    let mut rng = Rng::new(seed);
-    let clean = surface_points(n, &mut rng);
-    let noisy: Vec<Point3<f64>> =
-        clean.iter().map(|p| p + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * sigma).collect();
-    let (vertices, triangles) = surface_mesh(600, 1200);
+    let clean = BumpySphere.sample(n, seed);
+    let noisy = add_noise(&clean, sigma, seed + 1);
+    let (vertices, triangles) = BumpySphere.mesh(600, 1200);
     let mesh = TriangleMesh::new(&vertices, &triangles)?;
     let cloud = PointCloud::new(noisy.clone())?;
 

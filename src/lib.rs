@@ -20,6 +20,7 @@ pub mod persist;
 pub mod pursuit;
 pub mod reconstruct;
 pub mod rng;
+pub mod synthetic;
 
 pub use basis::{
     Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,
