@@ -23,6 +23,8 @@ use cloud_dictionary::metrics::{chamfer, one_sided, TriangleMesh};
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use cloud_dictionary::{io, PointCloud};
 use nalgebra::Point3;
+mod support;
+
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -167,6 +169,40 @@ fn run_default(args: &Args) -> cloud_dictionary::Result<()> {
         learned = Some(report);
     }
     let report = learned.expect("ran");
+    // Renders: noisy | denoised, coloured by distance to the true surface (same scale).
+    let noisy_d = mesh.squared_distances(&noisy)?;
+    let clean_d = mesh.squared_distances(&report.points)?;
+    let scale = 2.5 * sigma;
+    let colours = |d: &[f64]| d.iter().map(|v| support::colour(v.sqrt() / scale)).collect::<Vec<_>>();
+    let mut panels = support::Image::new(1640, 860, [255, 255, 255]);
+    for (k, yaw) in [0.6, 2.2].into_iter().enumerate() {
+        let view = support::View::framing(&clean, yaw, 0.35, nalgebra::Vector3::z(), 400);
+        panels.blit(&view.render(&noisy, &colours(&noisy_d), 2.4), 20, 20 + k * 410);
+        panels.blit(&view.render(&report.points, &colours(&clean_d), 2.4), 440, 20 + k * 410);
+    }
+    // Close-up of one region, same colouring.
+    let window = |p: &Point3<f64>| p.z > 0.55;
+    let (near_noisy, near_clean): (Vec<usize>, Vec<usize>) = (
+        (0..noisy.len()).filter(|&i| window(&noisy[i])).collect(),
+        (0..report.points.len()).filter(|&i| window(&report.points[i])).collect(),
+    );
+    let pick = |pts: &[Point3<f64>], idx: &[usize]| idx.iter().map(|&i| pts[i]).collect::<Vec<_>>();
+    let view = support::View::framing(
+        &pick(&clean, &(0..clean.len()).filter(|&i| window(&clean[i])).collect::<Vec<_>>()),
+        0.3,
+        1.2,
+        nalgebra::Vector3::z(),
+        390,
+    );
+    let sub = |d: &[f64], idx: &[usize]| {
+        idx.iter().map(|&i| support::colour(d[i].sqrt() / scale)).collect::<Vec<_>>()
+    };
+    panels.blit(&view.render(&pick(&noisy, &near_noisy), &sub(&noisy_d, &near_noisy), 2.2), 860, 20);
+    panels.blit(&view.render(&pick(&report.points, &near_clean), &sub(&clean_d, &near_clean), 2.2), 1240, 20);
+    panels.blit(&support::colour_bar(760, 24, support::colour), 860, 440);
+    let png = args.out.join("noisy_vs_denoised.png");
+    panels.save(&png).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    written.push(png);
     println!(
         "automatic parameters: radius {:.4} (~100 points per patch), estimated noise {:.5} (true {sigma})\n",
         report.radius, report.noise
@@ -178,6 +214,11 @@ fn run_default(args: &Args) -> cloud_dictionary::Result<()> {
         println!("| {label} | {p2s:.3} | {cd:.3} | {paper:.3} | {t} |");
     }
     println!("\n(squared distances x1e4; ground truth: a 1.44 M-triangle mesh of the analytic surface)");
+    println!(
+        "render: left column noisy, right column denoised (two views), top right a close-up of the cap z > 0.55;\n\
+         colour = distance to the true surface, from 0 (blue) to {:.3} = 2.5 σ (red), bar below the close-up",
+        2.5 * sigma
+    );
     println!("wrote:");
     for path in &written {
         println!("  {}", path.display());
