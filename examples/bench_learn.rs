@@ -3,7 +3,9 @@
 //! - `china`: the discrete special case, 8x8 image patches of `china.jpg` from
 //!   `../shared/bench/patches` (20,000 training, 2,000 held-out, mean removed). With `K = 8`
 //!   cosines at the pixel centres the basis is the 2-D DCT; 256 atoms, OMP with `L = 8`.
-//!   Prints held-out RMSE (grey levels) against learning time after every sweep.
+//!   Online learning (batches of 128, forgetting 16, 10 epochs; `ALGORITHM=ksvd` for 12
+//!   K-SVD sweeps). Prints held-out RMSE (grey levels) against learning time after every
+//!   epoch or sweep.
 //! - `bunny`: 10,000 patches (about 100 points each) of the Stanford bunny, 25 cosines,
 //!   25 atoms, `L = 4`, 20 sweeps (the paper's setting); `bunny-large`: 64 cosines, 128 atoms.
 //!   Prints seconds per sweep and the peak resident memory.
@@ -17,7 +19,7 @@
 //! `$CLOUD_DICTIONARY_DATA` (default `../shared/data`).
 
 use cloud_dictionary::learn::{
-    Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, TrainingSet,
+    Initialization, IterationReport, Learner, LearnerAlgorithm, LearnerParams, LearnerPursuit, TrainingSet,
 };
 use cloud_dictionary::{
     CentreStrategy, CosineBasis, Omp, OmpParams, PatchExtractor, PatchParams, PointCloud, Pursuit,
@@ -84,10 +86,15 @@ fn china(init: Initialization<f64>, sweeps: usize, rounds: usize) {
         tolerance: 0.0,
         atom_update_rounds: rounds,
         max_coherence: std::env::var("MAX_COHERENCE").ok().and_then(|r| r.parse().ok()).unwrap_or(0.95),
+        algorithm: if std::env::var("ALGORITHM").as_deref() == Ok("ksvd") {
+            LearnerAlgorithm::KSvd
+        } else {
+            LearnerAlgorithm::Online { batch_size: 128, forgetting: 16.0, seed: 0 }
+        },
         ..Default::default()
     };
     let learner = Learner::new(params).unwrap();
-    println!("## china 8x8: N = 64 (DCT), M = 256, L = 8, init {init:?}, {rounds} alternations per atom");
+    println!("## china 8x8: N = 64 (DCT), M = 256, L = 8, init {init:?}, {:?}", learner.params().algorithm);
     println!("| sweep | learning s | held-out RMSE | replaced atoms |");
     println!("|---:|---:|---:|---:|");
     // Held-out evaluation runs inside the observer; its time is taken out of the timeline.
@@ -162,8 +169,10 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let wants = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
     if wants("china") {
+        // K-SVD (ALGORITHM=ksvd): 12 sweeps; online (default): 10 epochs.
         let rounds = std::env::var("ROUNDS").ok().and_then(|r| r.parse().ok()).unwrap_or(2);
-        china(Initialization::Signals { seed: 0 }, 12, rounds);
+        let sweeps = if std::env::var("ALGORITHM").as_deref() == Ok("ksvd") { 12 } else { 10 };
+        china(Initialization::Signals { seed: 0 }, sweeps, rounds);
     }
     if wants("bunny") || wants("bunny-large") {
         println!("| setting | threads | median s/sweep | first sweep s (with cache) | total s | peak MB | RMS error (patch units) |");

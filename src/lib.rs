@@ -30,7 +30,7 @@ pub use denoise::{DenoiseParams, DenoiseReport, Denoiser};
 pub use dictionary::{ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation};
-pub use learn::{Fitted, Learner, LearnerParams, LearnerPursuit, TrainingSet};
+pub use learn::{Fitted, Learner, LearnerAlgorithm, LearnerParams, LearnerPursuit, TrainingSet};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use pursuit::{Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};
 pub use reconstruct::{Accumulator, Reconstruction, Weighting};

@@ -1,10 +1,11 @@
-//! The continuous K-SVD learner: planted-dictionary recovery on irregular grids, error
+//! The learner (continuous K-SVD and online): planted-dictionary recovery, error
 //! decrease, agreement with discrete K-SVD on a fixed grid, determinism and bad input.
 
 mod common;
 
 use cloud_dictionary::learn::{
-    Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, StopReason, TrainingSet,
+    Initialization, IterationReport, Learner, LearnerAlgorithm, LearnerParams, LearnerPursuit, StopReason,
+    TrainingSet,
 };
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::{Basis, ContinuousDictionary, CosineBasis, Error, OmpParams, Pursuit, ZernikeBasis};
@@ -213,6 +214,7 @@ fn on_a_fixed_grid_the_learner_is_discrete_ksvd() {
         atom_update_rounds: rounds,
         regularization: 0.0,
         max_coherence: 1.0,
+        algorithm: LearnerAlgorithm::KSvd,
     };
     let mut continuous = Vec::new();
     let fitted = Learner::new(params)
@@ -335,4 +337,61 @@ fn bad_input_gives_clear_errors() {
     })
     .unwrap();
     assert!(matches!(zero.fit(basis, &data, &mut ()), Err(Error::DegenerateAtom { .. })));
+}
+
+fn pixel_grid() -> Vec<Point2<f64>> {
+    (0..64)
+        .map(|i| Point2::new((2 * (i % 8) + 1) as f64 / 8.0 - 1.0, (2 * (i / 8) + 1) as f64 / 8.0 - 1.0))
+        .collect()
+}
+
+#[test]
+fn online_learning_recovers_a_planted_dictionary_on_a_shared_grid() {
+    let basis = CosineBasis::new(8).unwrap();
+    let truth = ContinuousDictionary::random(basis.clone(), 40, 21).unwrap();
+    let pixels = pixel_grid();
+    let atoms = truth.sample(&pixels).unwrap();
+    let mut rng = Rng::new(22);
+    let mut data = TrainingSet::new();
+    for _ in 0..4000 {
+        let mut y = DVector::from_fn(64, |_, _| 0.01 * rng.normal());
+        for (m, v) in common::planted_code(&mut rng, 40, 4) {
+            y += atoms.column(m) * v;
+        }
+        data.push(pixels.clone(), y).unwrap();
+    }
+    let params = LearnerParams {
+        n_atoms: 40,
+        init: Initialization::Signals { seed: 1 },
+        max_iterations: 15,
+        tolerance: 0.0,
+        algorithm: LearnerAlgorithm::Online { batch_size: 64, forgetting: 8.0, seed: 2 },
+        ..Default::default()
+    };
+    let learner = Learner::new(params).unwrap();
+    let fitted = learner.fit(basis.clone(), &data, &mut ()).unwrap();
+    let rate = recovered(&truth, &fitted.dictionary, 0.99);
+    assert!(rate >= 0.9, "recovered {:.0}% of the atoms", 100.0 * rate);
+    for norm in fitted.dictionary.atom_norms().iter() {
+        assert!((norm - 1.0).abs() < 1e-9);
+    }
+    // Seeded: the same run gives the same dictionary.
+    let again = learner.fit(basis, &data, &mut ()).unwrap();
+    assert_eq!(again.dictionary.coefficients(), fitted.dictionary.coefficients());
+}
+
+#[test]
+fn online_learning_needs_a_shared_grid() {
+    let data = surface_patches(100, 1);
+    let params = LearnerParams {
+        algorithm: LearnerAlgorithm::Online { batch_size: 16, forgetting: 1.0, seed: 0 },
+        ..Default::default()
+    };
+    let err = Learner::new(params).unwrap().fit(CosineBasis::new(5).unwrap(), &data, &mut ()).unwrap_err();
+    assert!(matches!(err, Error::InvalidParameter { name: "algorithm", .. }));
+    let bad = LearnerParams {
+        algorithm: LearnerAlgorithm::Online { batch_size: 0, forgetting: 1.0, seed: 0 },
+        ..Default::default()
+    };
+    assert!(Learner::new(bad).is_err());
 }

@@ -13,6 +13,7 @@
 
 mod atom_update;
 mod observer;
+mod online;
 mod training;
 
 pub use observer::{IterationReport, Observer};
@@ -36,6 +37,29 @@ pub enum LearnerPursuit<T> {
     Omp(OmpParams<T>),
     /// LASSO by ISTA/FISTA.
     Lasso(LassoParams<T>),
+}
+
+/// How the atoms are updated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LearnerAlgorithm<T> {
+    /// Continuous K-SVD: full sweeps over the data, atoms updated in sequence (the default;
+    /// any grids).
+    KSvd,
+    /// Online learning (Mairal, Bach, Ponce, Sapiro 2009) in coefficient space, for signals
+    /// that all share one grid (image patches, range images on a fixed raster): mini-batches
+    /// drawn with `seed` are coded, their statistics `C = Σ z zᵀ`, `E = Σ P⁻¹b zᵀ` are
+    /// accumulated with forgetting `β_t = (1 − 1/t)^forgetting`, and every atom takes one
+    /// block-coordinate step `a_j ← a_j + (E_j − A C_j)/C_jj`, then is projected onto the
+    /// unit ball of the continuous norm. `max_iterations` counts epochs (one epoch codes as
+    /// many signals as the set holds).
+    Online {
+        /// Signals per mini-batch.
+        batch_size: usize,
+        /// Exponent `ρ` of the forgetting factor (0: plain averaging of all batches).
+        forgetting: T,
+        /// Seed of the batch draws.
+        seed: u64,
+    },
 }
 
 /// The starting dictionary.
@@ -70,6 +94,7 @@ pub enum Initialization<T> {
 /// | `atom_update_rounds` | alternations of the `a_m` and `z_im` steps per atom | 2 | `1..` |
 /// | `regularization` | relative weight `μ` of the proximal term in the atom normal equations | 1e-6 | `[0, ∞)` |
 /// | `max_coherence` | an atom whose `|cos|` (continuous inner product) with an earlier atom exceeds this is replaced | 0.95 | `(0, 1]` |
+/// | `algorithm` | K-SVD sweeps, or online mini-batches on a shared grid | K-SVD | batch size `1..`, forgetting `≥ 0` |
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnerParams<T> {
     /// Number of atoms, `M`.
@@ -88,6 +113,8 @@ pub struct LearnerParams<T> {
     pub regularization: T,
     /// Coherence above which a duplicate atom is replaced (1: never).
     pub max_coherence: T,
+    /// K-SVD or online learning.
+    pub algorithm: LearnerAlgorithm<T>,
 }
 
 impl<T: Real> Default for LearnerParams<T> {
@@ -101,6 +128,7 @@ impl<T: Real> Default for LearnerParams<T> {
             atom_update_rounds: 2,
             regularization: cst(1e-6),
             max_coherence: cst(0.95),
+            algorithm: LearnerAlgorithm::KSvd,
         }
     }
 }
@@ -139,6 +167,10 @@ enum Coder<T> {
 }
 
 impl<T: Real> Coder<T> {
+    fn is_lasso(&self) -> bool {
+        matches!(self, Coder::Lasso(_))
+    }
+
     /// Codes signal `i`, through its grid's shared Gram matrix when there is one.
     #[allow(clippy::too_many_arguments)]
     fn encode(
@@ -241,6 +273,14 @@ impl<T: Real> Learner<T> {
         {
             return invalid("max_coherence", "must be in (0, 1]");
         }
+        if let LearnerAlgorithm::Online { batch_size, forgetting, .. } = params.algorithm {
+            if batch_size == 0 {
+                return invalid("batch_size", "must be at least 1");
+            }
+            if !forgetting.is_finite() || forgetting < T::zero() {
+                return invalid("forgetting", "must be finite and >= 0");
+            }
+        }
         if let Initialization::Coefficients(a) = &params.init {
             crate::error::check_finite("initial coefficients", a.iter())?;
         }
@@ -272,7 +312,8 @@ impl<T: Real> Learner<T> {
     /// with `M > N` or a `Signals` start with more atoms than signals;
     /// [`Error::DimensionMismatch`] for an initial matrix that is not `N x M`;
     /// [`Error::DegenerateAtom`] for an initial atom of zero norm; [`Error::LinearAlgebra`]
-    /// if an atom's normal equations cannot be solved.
+    /// if an atom's normal equations cannot be solved; [`Error::InvalidParameter`] for the
+    /// online algorithm on signals that do not share one grid.
     pub fn fit<B: Basis<T>>(
         &self,
         basis: B,
@@ -289,6 +330,13 @@ impl<T: Real> Learner<T> {
         }
         let cache = Cache::build(&basis, data)?;
         let mut dict = self.initial_dictionary(basis, data, &cache)?;
+        if let LearnerAlgorithm::Online { batch_size, forgetting, seed } = self.params.algorithm {
+            let (reports, stop) =
+                self.fit_online(&mut dict, &cache, (batch_size, forgetting, seed), start, observer)?;
+            let (codes, _, residuals) = self.code_all(dict.coefficients(), &cache)?;
+            let total_error = residuals.iter().fold(T::zero(), |a, &r| a + r);
+            return Ok(Fitted { dictionary: dict, codes, total_error, reports, stop });
+        }
         let n_samples = data.n_samples();
         let mut reports = Vec::new();
         let mut stop = StopReason::MaxIterations;
@@ -454,12 +502,19 @@ impl<T: Real> Learner<T> {
     fn code_all(&self, a: &DMatrix<T>, cache: &Cache<T>) -> Result<(Vec<SparseCode<T>>, Vec<T>, Vec<T>)> {
         let n = a.nrows();
         // Grids shared by several signals get their coefficient-space Gram matrix once.
-        let shared: Vec<Option<SharedGram<T>>> = cache
-            .p
-            .iter()
-            .zip(&cache.grid_signals)
-            .map(|(p, &count)| if count > 1 { SharedGram::new(a, p).map(Some) } else { Ok(None) })
-            .collect::<Result<_>>()?;
+        let shared: Vec<Option<SharedGram<T>>> =
+            cache
+                .p
+                .iter()
+                .zip(&cache.grid_signals)
+                .map(|(p, &count)| {
+                    if count > 1 {
+                        SharedGram::new(a, p, self.coder.is_lasso()).map(Some)
+                    } else {
+                        Ok(None)
+                    }
+                })
+                .collect::<Result<_>>()?;
         let coded = for_each_block(cache.len(), |range| {
             let mut work = Workspace::new();
             let mut c0 = Vec::new();

@@ -241,14 +241,18 @@ pub(crate) struct SharedGram<T: Real> {
 }
 
 impl<T: Real> SharedGram<T> {
-    /// `G = Aᵀ P A` for the `N x N` matrix `p`.
-    pub(crate) fn new(coefficients: &DMatrix<T>, p: &[T]) -> Result<Self> {
+    /// `G = Aᵀ P A` for the `N x N` matrix `p`; the LASSO step bound only if `lipschitz`.
+    pub(crate) fn new(coefficients: &DMatrix<T>, p: &[T], lipschitz: bool) -> Result<Self> {
         let n = coefficients.nrows();
         let pa = DMatrixView::from_slice(p, n, n) * coefficients;
         let g = coefficients.transpose() * pa;
         let gram = (&g + g.transpose()) * crate::cst::<T>(0.5);
         let norms2 = gram.diagonal().iter().copied().collect();
-        let lipschitz = crate::linalg::max_eigenvalue_symmetric(&gram)? * crate::cst::<T>(1.000_001);
+        let lipschitz = if lipschitz {
+            crate::linalg::max_eigenvalue_symmetric(&gram)? * crate::cst::<T>(1.000_001)
+        } else {
+            T::zero()
+        };
         Ok(Self { gram, norms2, lipschitz })
     }
 }
