@@ -6,6 +6,7 @@
 //! `docs/benchmarks.md`.
 
 use cloud_dictionary::rng::Rng;
+use cloud_dictionary::synthetic::{disk_points, planted_code};
 use cloud_dictionary::{
     ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
     Workspace,
@@ -14,23 +15,10 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::{DMatrix, Point2};
 use std::hint::black_box;
 
-fn disk_grid(rng: &mut Rng, n: usize) -> Vec<Point2<f64>> {
-    (0..n)
-        .map(|_| {
-            let r = rng.uniform().sqrt();
-            let t = rng.uniform_in(0.0, std::f64::consts::TAU);
-            Point2::new(r * t.cos(), r * t.sin())
-        })
-        .collect()
-}
-
 /// `count` signals, each a random 4- or 8-sparse combination of the columns of `atoms`.
 fn planted_signal(rng: &mut Rng, atoms: &DMatrix<f64>, sparsity: usize) -> Vec<f64> {
     let mut y = vec![0.0; atoms.nrows()];
-    let mut order: Vec<usize> = (0..atoms.ncols()).collect();
-    rng.shuffle(&mut order);
-    for &m in &order[..sparsity] {
-        let v = if rng.uniform() < 0.5 { -1.0 } else { 1.0 } * rng.uniform_in(1.0, 2.0);
+    for (m, v) in planted_code(rng, atoms.ncols(), sparsity) {
         for (yi, d) in y.iter_mut().zip(atoms.column(m).iter()) {
             *yi += v * d;
         }
@@ -45,7 +33,7 @@ fn paper_regime(c: &mut Criterion) {
     let grids: Vec<Vec<Point2<f64>>> = (0..count)
         .map(|_| {
             let l = 60 + rng.below(141);
-            disk_grid(&mut rng, l)
+            disk_points(&mut rng, l)
         })
         .collect();
     let atoms: Vec<DMatrix<f64>> = grids.iter().map(|g| dict.sample(g).unwrap()).collect();

@@ -4,23 +4,14 @@
 //! `cargo bench --bench sampling`; figures in `docs/benchmarks.md`.
 
 use cloud_dictionary::rng::Rng;
+use cloud_dictionary::synthetic::disk_points;
 use cloud_dictionary::{Basis, ContinuousDictionary, CosineBasis, GridSampler, LegendreBasis, ZernikeBasis};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Point2;
 use std::hint::black_box;
 
-fn disk_grid(rng: &mut Rng, n: usize) -> Vec<Point2<f64>> {
-    (0..n)
-        .map(|_| {
-            let r = rng.uniform().sqrt();
-            let t = rng.uniform_in(0.0, std::f64::consts::TAU);
-            Point2::new(r * t.cos(), r * t.sin())
-        })
-        .collect()
-}
-
 fn basis_values(c: &mut Criterion) {
-    let grid = disk_grid(&mut Rng::new(1), 100);
+    let grid = disk_points(&mut Rng::new(1), 100);
     let families: [(&str, Box<dyn Basis<f64>>); 3] = [
         ("cosine K=5", Box::new(CosineBasis::new(5).unwrap())),
         ("legendre K=5", Box::new(LegendreBasis::new(5).unwrap())),
@@ -40,7 +31,7 @@ fn basis_values(c: &mut Criterion) {
 fn sampled_atoms(c: &mut Criterion) {
     let mut group = c.benchmark_group("D(G) = phi(G) A");
     let paper = ContinuousDictionary::random(CosineBasis::new(5).unwrap(), 25, 2).unwrap();
-    let grid = disk_grid(&mut Rng::new(3), 100);
+    let grid = disk_points(&mut Rng::new(3), 100);
     let mut sampler = GridSampler::new();
     group.throughput(Throughput::Elements(1));
     group.bench_function("paper: l = 100, N = M = 25", |b| {

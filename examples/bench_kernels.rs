@@ -10,6 +10,7 @@
 //! ```
 
 use cloud_dictionary::rng::Rng;
+use cloud_dictionary::synthetic::{disk_points, planted_code};
 use cloud_dictionary::{
     ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
     Workspace,
@@ -30,26 +31,6 @@ fn median_seconds(runs: usize, mut f: impl FnMut()) -> f64 {
     times[runs / 2]
 }
 
-fn disk_grid(rng: &mut Rng, n: usize) -> Vec<Point2<f64>> {
-    (0..n)
-        .map(|_| {
-            let r = rng.uniform().sqrt();
-            let t = rng.uniform_in(0.0, std::f64::consts::TAU);
-            Point2::new(r * t.cos(), r * t.sin())
-        })
-        .collect()
-}
-
-/// Planted `sparsity`-sparse codes over `m` atoms: (support, values).
-fn planted(rng: &mut Rng, m: usize, sparsity: usize) -> Vec<(usize, f64)> {
-    let mut atoms: Vec<usize> = (0..m).collect();
-    rng.shuffle(&mut atoms);
-    atoms[..sparsity]
-        .iter()
-        .map(|&a| (a, if rng.uniform() < 0.5 { -1.0 } else { 1.0 } * rng.uniform_in(1.0, 2.0)))
-        .collect()
-}
-
 fn same_support(code: &SparseCode<f64>, truth: &[(usize, f64)]) -> bool {
     let mut a = code.support.clone();
     let mut b: Vec<usize> = truth.iter().map(|p| p.0).collect();
@@ -68,10 +49,10 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     let grids: Vec<Vec<Point2<f64>>> = (0..n_problems)
         .map(|_| {
             let l = 60 + rng.below(141);
-            disk_grid(&mut rng, l)
+            disk_points(&mut rng, l)
         })
         .collect();
-    let truths: Vec<Vec<(usize, f64)>> = (0..n_problems).map(|_| planted(&mut rng, 25, 4)).collect();
+    let truths: Vec<Vec<(usize, f64)>> = (0..n_problems).map(|_| planted_code(&mut rng, 25, 4)).collect();
     let mut sampler = GridSampler::new();
     let atoms: Vec<DMatrix<f64>> =
         grids.iter().map(|g| sampler.sample(&dict, g).unwrap().clone_owned()).collect();
@@ -161,7 +142,7 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
         let norm = c.norm();
         c /= norm;
     }
-    let truths: Vec<Vec<(usize, f64)>> = (0..count).map(|_| planted(&mut rng, m, sparsity)).collect();
+    let truths: Vec<Vec<(usize, f64)>> = (0..count).map(|_| planted_code(&mut rng, m, sparsity)).collect();
     let mut signals = DMatrix::zeros(n, count);
     for (j, t) in truths.iter().enumerate() {
         for &(a, v) in t {

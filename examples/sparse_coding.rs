@@ -10,6 +10,7 @@
 //! ```
 
 use cloud_dictionary::rng::Rng;
+use cloud_dictionary::synthetic::disk_points;
 use cloud_dictionary::{
     Basis, ContinuousDictionary, CosineBasis, Lasso, LassoParams, LegendreBasis, Omp, OmpParams, Pursuit,
     ZernikeBasis,
@@ -21,15 +22,6 @@ fn surface(seed: u64) -> impl Fn(Point2<f64>) -> f64 {
     let mut rng = Rng::new(seed);
     let (a, b, c) = (rng.uniform_in(-0.2, 0.2), rng.uniform_in(-0.2, 0.2), rng.uniform_in(0.5, 2.0));
     move |p: Point2<f64>| a * p.x + b * p.y + 0.1 * (c * p.x).sin() * (c * p.y).cos() + 0.05 * p.x * p.y
-}
-
-fn disk_points(rng: &mut Rng, n: usize) -> Vec<Point2<f64>> {
-    (0..n)
-        .map(|_| {
-            let (r, t) = (rng.uniform().sqrt(), rng.uniform_in(0.0, std::f64::consts::TAU));
-            Point2::new(r * t.cos(), r * t.sin())
-        })
-        .collect()
 }
 
 fn rms(a: &DVector<f64>, b: &DVector<f64>) -> f64 {

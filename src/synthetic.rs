@@ -1,8 +1,9 @@
-//! Synthetic surfaces with exact ground truth, generated in code with a seed: the crate's
-//! default input for examples, tests and benchmarks.
+//! Synthetic data generated in code with a seed: surfaces with exact ground truth (the
+//! crate's default input for examples, tests and benchmarks), random patch grids and
+//! planted sparse codes.
 
 use crate::rng::Rng;
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Point2, Point3, Vector3};
 
 /// A sphere with bumps and fine ridges: the radius in direction `d` (a unit vector) is
 /// `1 + 0.05 sin(7x) sin(5y) sin(6z) + 0.015 sin(18(x + y))`.
@@ -56,6 +57,32 @@ impl BumpySphere {
 pub fn add_noise(points: &[Point3<f64>], sigma: f64, seed: u64) -> Vec<Point3<f64>> {
     let mut rng = Rng::new(seed);
     points.iter().map(|p| p + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * sigma).collect()
+}
+
+/// `n` points uniform in the unit disk (radius `√u`, angle uniform), from `rng`.
+pub fn disk_points(rng: &mut Rng, n: usize) -> Vec<Point2<f64>> {
+    (0..n)
+        .map(|_| {
+            let r = rng.uniform().sqrt();
+            let t = rng.uniform_in(0.0, std::f64::consts::TAU);
+            Point2::new(r * t.cos(), r * t.sin())
+        })
+        .collect()
+}
+
+/// A random `sparsity`-sparse code over `n_atoms` atoms, from `rng`: distinct atoms,
+/// magnitudes uniform in `[1, 2]`, random signs, as `(atom, value)` pairs.
+pub fn planted_code(rng: &mut Rng, n_atoms: usize, sparsity: usize) -> Vec<(usize, f64)> {
+    let mut atoms: Vec<usize> = (0..n_atoms).collect();
+    rng.shuffle(&mut atoms);
+    atoms
+        .into_iter()
+        .take(sparsity)
+        .map(|a| {
+            let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+            (a, sign * rng.uniform_in(1.0, 2.0))
+        })
+        .collect()
 }
 
 #[cfg(test)]
