@@ -8,7 +8,8 @@
 //! for s in 0.01 0.02 0.03; do python3 ../shared/bench/metrics.py target/bench-quality/denoised_s$s.xyz --sigma $s; done
 //! ```
 
-use cloud_dictionary::{io, Denoiser, PointCloud};
+use cloud_dictionary::denoise::RadiusChoice;
+use cloud_dictionary::{io, DenoiseParams, Denoiser, PointCloud};
 use std::path::PathBuf;
 
 fn main() -> cloud_dictionary::Result<()> {
@@ -25,6 +26,15 @@ fn main() -> cloud_dictionary::Result<()> {
             }
         }
     }
+    // `POINTS_PER_PATCH` and `PASSES` override the defaults for exploration (the documented
+    // benchmark rows use the defaults).
+    let mut params = DenoiseParams::default();
+    if let Some(n) = std::env::var("POINTS_PER_PATCH").ok().and_then(|v| v.parse().ok()) {
+        params.radius = RadiusChoice::Automatic { points_per_patch: n };
+    }
+    if let Some(p) = std::env::var("PASSES").ok().and_then(|v| v.parse().ok()) {
+        params.passes = p;
+    }
     std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     println!("| input | points | radius | estimated noise | seconds (threads: {threads}) | output |");
@@ -39,7 +49,7 @@ fn main() -> cloud_dictionary::Result<()> {
             }
         };
         let cloud = PointCloud::new(points)?;
-        let report = Denoiser::default().denoise(&cloud)?;
+        let report = Denoiser::new(params.clone())?.denoise(&cloud)?;
         let output = out.join(format!("denoised_s{sigma}.xyz"));
         io::write(&output, &report.points)?;
         println!(
