@@ -8,7 +8,7 @@
 //! for s in 0.01 0.02 0.03; do python3 ../shared/bench/metrics.py target/bench-quality/denoised_s$s.xyz --sigma $s; done
 //! ```
 
-use cloud_dictionary::denoise::RadiusChoice;
+use cloud_dictionary::denoise::{DictionaryChoice, RadiusChoice};
 use cloud_dictionary::{io, DenoiseParams, Denoiser, PointCloud};
 use std::path::PathBuf;
 
@@ -26,14 +26,22 @@ fn main() -> cloud_dictionary::Result<()> {
             }
         }
     }
-    // `POINTS_PER_PATCH` and `PASSES` override the defaults for exploration (the documented
+    // `POINTS_PER_PATCH` (a number, or `cv` for cross-validation), `PASSES` and `DICTIONARY`
+    // (plane, axiomatic) override the defaults for exploration (the documented
     // benchmark rows use the defaults).
     let mut params = DenoiseParams::default();
-    if let Some(n) = std::env::var("POINTS_PER_PATCH").ok().and_then(|v| v.parse().ok()) {
-        params.radius = RadiusChoice::Automatic { points_per_patch: n };
+    match std::env::var("POINTS_PER_PATCH").as_deref() {
+        Ok("cv") => params.radius = RadiusChoice::CrossValidated,
+        Ok(n) => params.radius = RadiusChoice::PointsPerPatch(n.parse().unwrap_or(100)),
+        Err(_) => {}
     }
     if let Some(p) = std::env::var("PASSES").ok().and_then(|v| v.parse().ok()) {
         params.passes = p;
+    }
+    match std::env::var("DICTIONARY").as_deref() {
+        Ok("plane") => params.dictionary = DictionaryChoice::PlaneProjection,
+        Ok("axiomatic") => params.dictionary = DictionaryChoice::Axiomatic,
+        _ => {}
     }
     std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());

@@ -9,6 +9,7 @@ use crate::basis::{AnyBasis, BasisDescriptor};
 use crate::cloud::PointCloud;
 use crate::dictionary::{ContinuousDictionary, GridSampler};
 use crate::error::{Error, Result};
+use crate::frame::{fit_frame, split_local, NormalOrientation};
 use crate::learn::{Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, TrainingSet};
 use crate::patch::{CentreStrategy, Patch, PatchExtractor, PatchParams};
 use crate::pursuit::{Omp, OmpParams, Pursuit, SparseCode, Workspace};
@@ -24,14 +25,21 @@ pub type DynDictionary = ContinuousDictionary<f64, AnyBasis>;
 /// Where the patch radius comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RadiusChoice {
-    /// [`PointCloud::radius_for_points`] for this many points per patch.
-    Automatic {
-        /// Target points per patch.
-        points_per_patch: usize,
-    },
+    /// [`PointCloud::radius_for_points`] for this many points per patch (default 100).
+    PointsPerPatch(usize),
+    /// Chosen from the data by held-out prediction error ([`select_radius`]).
+    CrossValidated,
     /// A radius in the cloud's units.
     Fixed(f64),
 }
+
+/// Patch sizes (points per patch) that [`select_radius`] compares.
+pub const RADIUS_CANDIDATES: [usize; 8] = [16, 24, 36, 48, 64, 80, 100, 130];
+
+/// Smallest radius [`select_radius`] considers, in units of the noise level: a ball
+/// narrower than `±3σ` along the normal clips the noise distribution, which shrinks the
+/// apparent residuals and would make tiny patches win the cross-validation.
+pub const MIN_RADIUS_IN_SIGMAS: f64 = 3.0;
 
 /// Where the noise level comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,7 +71,7 @@ pub enum DictionaryChoice {
 /// | `basis` | basis family and size | cosines, `K = 5` (`N = 25`, the paper's) |
 /// | `n_atoms` | `M` | 25 |
 /// | `sparsity` | OMP's `L` | 4 |
-/// | `radius` | patch radius | automatic, 100 points per patch |
+/// | `radius` | patch radius | 100 points per patch |
 /// | `noise` | noise standard deviation | automatic |
 /// | `dictionary` | learned, axiomatic, plane projection or given | learned |
 /// | `training_patches` | patches the dictionary is learned on | 4000 |
@@ -106,7 +114,7 @@ impl Default for DenoiseParams {
             basis: BasisDescriptor::Cosine { order: 5 },
             n_atoms: 25,
             sparsity: 4,
-            radius: RadiusChoice::Automatic { points_per_patch: 100 },
+            radius: RadiusChoice::PointsPerPatch(100),
             noise: NoiseChoice::Automatic,
             dictionary: DictionaryChoice::Learned,
             training_patches: 4000,
@@ -226,7 +234,7 @@ impl Denoiser {
             RadiusChoice::Fixed(r) if !(r.is_finite() && r > 0.0) => {
                 return invalid("radius", "must be finite and > 0")
             }
-            RadiusChoice::Automatic { points_per_patch } if points_per_patch < 3 => {
+            RadiusChoice::PointsPerPatch(n) if n < 3 => {
                 return invalid("points_per_patch", "must be at least 3")
             }
             _ => {}
@@ -264,13 +272,22 @@ impl Denoiser {
     ) -> Result<DenoiseReport> {
         let p = &self.params;
         let start = Instant::now();
-        let radius = match p.radius {
+        // The noise is estimated at 100 points per patch (or the given radius), then the
+        // radius is chosen knowing it.
+        let probe = match p.radius {
             RadiusChoice::Fixed(r) => r,
-            RadiusChoice::Automatic { points_per_patch } => cloud.radius_for_points(points_per_patch)?,
+            RadiusChoice::PointsPerPatch(n) => cloud.radius_for_points(n)?,
+            RadiusChoice::CrossValidated => cloud.radius_for_points(100)?,
         };
         let noise = match p.noise {
             NoiseChoice::Fixed(s) => s,
-            NoiseChoice::Automatic => estimate_noise(cloud, radius, p.seed)?,
+            NoiseChoice::Automatic => estimate_noise(cloud, probe, p.seed)?,
+        };
+        let radius = match p.radius {
+            RadiusChoice::CrossValidated => {
+                select_radius(cloud, noise, AnyBasis::new(p.basis)?, p.n_atoms, p.sparsity, p.seed)?
+            }
+            _ => probe,
         };
         let estimate = start.elapsed();
         let learn_start = Instant::now();
@@ -413,6 +430,83 @@ fn code_patches(
         progress(Progress::Coding { pass, done: (k * 4096 + chunk.len()).min(total), total });
     }
     Ok(out)
+}
+
+/// Chooses the patch radius by two-fold cross-validation of the patch fits.
+///
+/// For each size in [`RADIUS_CANDIDATES`] (radius from [`PointCloud::radius_for_points`]),
+/// 300 patches around seeded random points are split into two halves (by point index
+/// parity); each half gets its own frame and is coded with OMP (the axiomatic dictionary of `n_atoms` functions of `basis`,
+/// sparsity `sparsity`, stopped at the noise level `noise`) and the continuous fit is
+/// evaluated at the *other* half's grid points — possible because atoms are functions, not
+/// vectors. The radius with the least mean squared prediction error (in cloud units) wins:
+/// small patches fit noise, large ones smooth away detail. Radii below
+/// [`MIN_RADIUS_IN_SIGMAS`] `· noise` are not considered (the largest candidate always is).
+///
+/// # Errors
+/// [`Error::Empty`] for a cloud too small to estimate a spacing or with no usable patch;
+/// the dictionary's and extractor's errors.
+pub fn select_radius(
+    cloud: &PointCloud<f64>,
+    noise: f64,
+    basis: AnyBasis,
+    n_atoms: usize,
+    sparsity: usize,
+    seed: u64,
+) -> Result<f64> {
+    let mut dictionary = ContinuousDictionary::identity(basis, n_atoms)?;
+    dictionary.normalize()?;
+    let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
+    Rng::new(seed ^ 0x7261_6469_7573).shuffle(&mut centres);
+    centres.truncate(300);
+    let mut best: Option<(f64, f64)> = None;
+    let smallest = MIN_RADIUS_IN_SIGMAS * noise;
+    for &n in &RADIUS_CANDIDATES {
+        let radius = cloud.radius_for_points(n)?;
+        if radius < smallest && n != RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1] {
+            continue;
+        }
+        let omp = Omp::new(OmpParams::denoising(sparsity, noise / radius))?;
+        let patches = PatchExtractor::new(PatchParams::with_radius(radius))?.extract_at(cloud, &centres)?;
+        let (mut error, mut count) = (0.0, 0usize);
+        let points = cloud.points();
+        for patch in &patches.patches {
+            for fold in 0..2 {
+                // The held-out half must not shape the frame either: refit it on the
+                // training half, or small patches would look better than they are.
+                let (train, test): (Vec<usize>, Vec<usize>) =
+                    patch.indices.iter().partition(|&&i| i % 2 == fold);
+                if train.len() < 6 || test.is_empty() {
+                    continue;
+                }
+                let centre = points[patch.centre];
+                let Ok(frame) = fit_frame(points, &train, &centre, radius, &NormalOrientation::Convex) else {
+                    continue;
+                };
+                let local = |idx: &[usize]| -> (Vec<nalgebra::Point2<f64>>, DVector<f64>) {
+                    let (grid, heights): (Vec<_>, Vec<_>) =
+                        idx.iter().map(|&i| split_local(&frame, &points[i])).unzip();
+                    (grid, DVector::from_vec(heights))
+                };
+                let (grid, signal) = local(&train);
+                let (held_out, truth) = local(&test);
+                let code = omp.encode(&dictionary.sample(&grid)?, &signal)?;
+                let predicted = dictionary.synthesize(&held_out, &code)?;
+                for (t, w) in truth.iter().zip(predicted.iter()) {
+                    error += ((t - w) * radius).powi(2);
+                    count += 1;
+                }
+            }
+        }
+        if count == 0 {
+            continue;
+        }
+        let score = error / count as f64;
+        if best.is_none_or(|(s, _)| score < s) {
+            best = Some((score, radius));
+        }
+    }
+    best.map(|(_, r)| r).ok_or(Error::Empty { what: "patches for radius selection" })
 }
 
 /// Estimates the noise standard deviation of a sampled surface, in the cloud's units.

@@ -23,7 +23,7 @@ pub mod rng;
 pub mod synthetic;
 
 pub use basis::{
-    Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,
+    AnyBasis, Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,
 };
 pub use cloud::PointCloud;
 pub use denoise::{DenoiseParams, DenoiseReport, Denoiser};

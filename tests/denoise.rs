@@ -97,3 +97,21 @@ fn the_stanford_bunny_parses() {
     assert_eq!(file.points.len(), 35_947);
     assert_eq!(file.triangles.len(), 69_451);
 }
+
+#[test]
+fn cross_validated_radius_grows_with_the_noise_and_respects_the_floor() {
+    use cloud_dictionary::denoise::{select_radius, MIN_RADIUS_IN_SIGMAS};
+    use cloud_dictionary::{AnyBasis, BasisDescriptor};
+    let clean = BumpySphere.sample(15_000, 11);
+    let basis = || AnyBasis::new(BasisDescriptor::Cosine { order: 5 }).unwrap();
+    let mut previous = 0.0;
+    for (sigma, seed) in [(0.005, 12), (0.02, 13), (0.04, 14)] {
+        let cloud = PointCloud::new(add_noise(&clean, sigma, seed)).unwrap();
+        let radius = select_radius(&cloud, sigma, basis(), 25, 4, 0).unwrap();
+        assert!(radius >= MIN_RADIUS_IN_SIGMAS * sigma, "σ = {sigma}: r = {radius}");
+        assert!(radius > previous, "σ = {sigma}: r = {radius} after {previous}");
+        previous = radius;
+    }
+    let tiny = PointCloud::new(clean[..5].to_vec()).unwrap();
+    assert!(select_radius(&tiny, 0.01, basis(), 25, 4, 0).is_err());
+}
