@@ -1,0 +1,128 @@
+//! Denoising a real range scan: `bun000.ply` from the Stanford repository (real scanner
+//! noise, open boundary, uneven density), with the crate's automatic defaults.
+//!
+//! The scan is moved into the reconstruction's frame with its `bun.conf` transform
+//! (`x_ref = R(qx, qy, qz, −qw) x + t`, see the data README), then denoised; the program
+//! reports the distance to `bun_zipper.ply` before and after (registration error plus
+//! scanner noise, so not an independent ground truth), the point count and the bounding
+//! box (the boundary must not shrink), and writes before/after PNG renders coloured by that
+//! distance into `--out DIR` (default `target/real-scan`).
+//!
+//! ```sh
+//! cargo run --release --example bench_real_scan [-- --out DIR]
+//! ```
+//!
+//! Data come from `$CLOUD_DICTIONARY_DATA` (default `../shared/data`).
+
+mod support;
+
+use cloud_dictionary::denoise::{DenoiseParams, RadiusChoice};
+use cloud_dictionary::metrics::TriangleMesh;
+use cloud_dictionary::{io, Denoiser, PointCloud};
+use nalgebra::{Point3, Quaternion, UnitQuaternion, Vector3};
+use std::path::PathBuf;
+
+/// The `bmesh NAME tx ty tz qx qy qz qw` transform of `name` in `bun.conf`.
+fn transform(conf: &str, name: &str) -> Option<(Vector3<f64>, UnitQuaternion<f64>)> {
+    conf.lines().find_map(|line| {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.len() == 9 && f[0] == "bmesh" && f[1] == name {
+            let v: Vec<f64> = f[2..].iter().filter_map(|x| x.parse().ok()).collect();
+            (v.len() == 7).then(|| {
+                let q = UnitQuaternion::from_quaternion(Quaternion::new(-v[6], v[3], v[4], v[5]));
+                (Vector3::new(v[0], v[1], v[2]), q)
+            })
+        } else {
+            None
+        }
+    })
+}
+
+fn bbox(points: &[Point3<f64>]) -> (Vector3<f64>, Vector3<f64>) {
+    points.iter().fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), p| {
+        (lo.inf(&p.coords), hi.sup(&p.coords))
+    })
+}
+
+fn main() -> cloud_dictionary::Result<()> {
+    let mut out = PathBuf::from("target/real-scan");
+    let mut args = std::env::args().skip(1);
+    while let Some(flag) = args.next() {
+        match (flag.as_str(), args.next()) {
+            ("--out", Some(v)) => out = PathBuf::from(v),
+            _ => {
+                eprintln!("usage: bench_real_scan [--out DIR]");
+                std::process::exit(2);
+            }
+        }
+    }
+    let dir =
+        PathBuf::from(std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into()))
+            .join("stanford-bunny");
+    let (Ok(scan), Ok(reference), Ok(conf)) = (
+        io::read(dir.join("bun000.ply")),
+        io::read(dir.join("bun_zipper.ply")),
+        std::fs::read_to_string(dir.join("bun.conf")),
+    ) else {
+        println!("(Stanford bunny files not found in {}; set CLOUD_DICTIONARY_DATA)", dir.display());
+        return Ok(());
+    };
+    let (t, q) = transform(&conf, "bun000.ply").unwrap_or((Vector3::zeros(), UnitQuaternion::identity()));
+    let points: Vec<Point3<f64>> = scan.points.iter().map(|p| q * p + t).collect();
+    let mesh = TriangleMesh::new(&reference.points, &reference.triangles)?;
+    let cloud = PointCloud::new(points.clone())?;
+    println!(
+        "bun000.ply: {} points; reference bun_zipper.ply: {} triangles\n",
+        points.len(),
+        mesh.n_triangles()
+    );
+    println!(
+        "| result | points | mean distance | RMS distance | bbox min | bbox max | seconds (2 threads) |"
+    );
+    println!("|---|---:|---:|---:|---|---|---:|");
+    let row =
+        |label: &str, pts: &[Point3<f64>], seconds: Option<f64>| -> cloud_dictionary::Result<Vec<f64>> {
+            let d2 = mesh.squared_distances(pts)?;
+            let mean = d2.iter().map(|v| v.sqrt()).sum::<f64>() / d2.len() as f64;
+            let rms = (d2.iter().sum::<f64>() / d2.len() as f64).sqrt();
+            let (lo, hi) = bbox(pts);
+            let s = seconds.map_or("-".into(), |s| format!("{s:.2}"));
+            println!(
+            "| {label} | {} | {mean:.3e} | {rms:.3e} | ({:.4}, {:.4}, {:.4}) | ({:.4}, {:.4}, {:.4}) | {s} |",
+            pts.len(),
+            lo.x,
+            lo.y,
+            lo.z,
+            hi.x,
+            hi.y,
+            hi.z
+        );
+            Ok(d2)
+        };
+    let before = row("scan", &points, None)?;
+    let mut results = Vec::new();
+    for (label, radius) in [
+        ("denoised (defaults)", DenoiseParams::default().radius),
+        ("denoised (cross-validated radius)", RadiusChoice::CrossValidated),
+    ] {
+        let report = Denoiser::new(DenoiseParams { radius, ..Default::default() })?.denoise(&cloud)?;
+        let d2 = row(label, &report.points, Some(report.timings.total.as_secs_f64()))?;
+        results.push((report, d2));
+    }
+    std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    let scale = 3.0 * (before.iter().sum::<f64>() / before.len() as f64).sqrt();
+    let colours = |d: &[f64]| d.iter().map(|v| support::colour(v.sqrt() / scale)).collect::<Vec<_>>();
+    let view = support::View::framing(&points, 0.0, 0.0, Vector3::y(), 520);
+    let mut image = support::Image::new(1080, 580, [255, 255, 255]);
+    image.blit(&view.render(&points, &colours(&before), 1.5), 15, 15);
+    image.blit(&view.render(&results[0].0.points, &colours(&results[0].1), 1.5), 545, 15);
+    image.blit(&support::colour_bar(1050, 20, support::colour), 15, 548);
+    let png = out.join("scan_before_after.png");
+    image.save(&png).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    io::write(out.join("bun000_denoised.ply"), &results[0].0.points)?;
+    println!("\nradius {:.5}, estimated noise {:.2e} (defaults)", results[0].0.radius, results[0].0.noise);
+    println!("render: left scan, right denoised (defaults); colour = distance to bun_zipper.ply, 0 (blue) to {scale:.2e} (red)");
+    println!("wrote {}", png.display());
+    println!("wrote {}", out.join("bun000_denoised.ply").display());
+    Ok(())
+}
