@@ -461,8 +461,10 @@ pub fn select_radius(
     centres.truncate(300);
     let mut best: Option<(f64, f64)> = None;
     let smallest = MIN_RADIUS_IN_SIGMAS * noise;
+    // radius_for_points(n) = d_8 √(n/8): estimate d_8 (10,000 k-NN queries) once.
+    let d8 = cloud.radius_for_points(8)?;
     for &n in &RADIUS_CANDIDATES {
-        let radius = cloud.radius_for_points(n)?;
+        let radius = d8 * (n as f64 / 8.0).sqrt();
         if radius < smallest && n != RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1] {
             continue;
         }

@@ -42,17 +42,7 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
     /// [`Error::DimensionMismatch`] if `A` does not have `N` rows; [`Error::Empty`] if it
     /// has no columns; [`Error::NonFinite`] if an entry is NaN or infinite.
     pub fn new(basis: B, coefficients: DMatrix<T>) -> Result<Self> {
-        if coefficients.nrows() != basis.n_functions() {
-            return Err(Error::DimensionMismatch {
-                what: "coefficient rows vs basis functions",
-                expected: basis.n_functions(),
-                found: coefficients.nrows(),
-            });
-        }
-        if coefficients.ncols() == 0 {
-            return Err(Error::Empty { what: "dictionary" });
-        }
-        check_finite("coefficients", coefficients.iter())?;
+        check_coefficients(basis.n_functions(), &coefficients)?;
         Ok(Self { basis, coefficients, gram: OnceLock::new() })
     }
 
@@ -117,18 +107,7 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
     /// # Errors
     /// As [`new`](Self::new).
     pub fn set_coefficients(&mut self, coefficients: DMatrix<T>) -> Result<()> {
-        let n = self.basis.n_functions();
-        if coefficients.nrows() != n {
-            return Err(Error::DimensionMismatch {
-                what: "coefficient rows vs basis functions",
-                expected: n,
-                found: coefficients.nrows(),
-            });
-        }
-        if coefficients.ncols() == 0 {
-            return Err(Error::Empty { what: "dictionary" });
-        }
-        check_finite("coefficients", coefficients.iter())?;
+        check_coefficients(self.basis.n_functions(), &coefficients)?;
         self.coefficients = coefficients;
         Ok(())
     }
@@ -246,6 +225,21 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
         }
         Ok(())
     }
+}
+
+/// `A` must be `N x M` with `M ≥ 1` and finite entries.
+fn check_coefficients<T: Real>(n_functions: usize, coefficients: &DMatrix<T>) -> Result<()> {
+    if coefficients.nrows() != n_functions {
+        return Err(Error::DimensionMismatch {
+            what: "coefficient rows vs basis functions",
+            expected: n_functions,
+            found: coefficients.nrows(),
+        });
+    }
+    if coefficients.ncols() == 0 {
+        return Err(Error::Empty { what: "dictionary" });
+    }
+    check_finite("coefficients", coefficients.iter())
 }
 
 /// Reusable buffers for sampling `Φ(G)` and `D(G)` patch after patch without allocating.

@@ -253,22 +253,27 @@ impl<T: Real> PatchExtractor<T> {
     /// As [`centres`](Self::centres) and [`extract_at`](Self::extract_at).
     pub fn extract(&self, cloud: &PointCloud<T>, strategy: &CentreStrategy) -> Result<PatchSet<T>> {
         let centres = self.centres(cloud, strategy)?;
-        let mut set = self.extract_at(cloud, &centres)?;
+        self.check_orientation(cloud)?;
+        let graph = self.graph(cloud);
+        let mut set = self.extract_with(cloud, graph.as_ref(), &centres);
         if let CentreStrategy::FarthestPointCover { .. } = strategy {
+            // One graph and one scratch serve the whole fix-up.
             let mut covered: Vec<bool> = set.coverage(cloud.n_points()).iter().map(|&c| c > 0).collect();
+            let mut scratch = Scratch::new(cloud.n_points());
             for i in 0..cloud.n_points() {
                 if covered[i] {
                     continue;
                 }
-                let extra = self.extract_at(cloud, &[i])?;
-                for patch in &extra.patches {
-                    for &j in &patch.indices {
-                        covered[j] = true;
-                    }
-                }
                 covered[i] = true;
-                set.patches.extend(extra.patches);
-                set.skipped.extend(extra.skipped);
+                match self.patch_at(cloud, graph.as_ref(), i, &mut scratch) {
+                    Ok(patch) => {
+                        for &j in &patch.indices {
+                            covered[j] = true;
+                        }
+                        set.patches.push(patch);
+                    }
+                    Err(skip) => set.skipped.push(skip),
+                }
             }
         }
         Ok(set)
@@ -286,21 +291,41 @@ impl<T: Real> PatchExtractor<T> {
         if let Some(&bad) = centres.iter().find(|&&i| i >= n) {
             return Err(Error::DimensionMismatch { what: "centre index vs points", expected: n, found: bad });
         }
+        self.check_orientation(cloud)?;
+        Ok(self.extract_with(cloud, self.graph(cloud).as_ref(), centres))
+    }
+
+    /// Per-point normals must match the cloud.
+    fn check_orientation(&self, cloud: &PointCloud<T>) -> Result<()> {
         if let NormalOrientation::Normals(normals) = &self.params.orientation {
-            if normals.len() != n {
+            if normals.len() != cloud.n_points() {
                 return Err(Error::DimensionMismatch {
                     what: "normals vs points",
-                    expected: n,
+                    expected: cloud.n_points(),
                     found: normals.len(),
                 });
             }
         }
-        let graph = match self.params.neighbourhood {
+        Ok(())
+    }
+
+    /// The k-NN graph of geodesic neighbourhoods (none for Euclidean balls).
+    fn graph(&self, cloud: &PointCloud<T>) -> Option<KnnGraph<T>> {
+        match self.params.neighbourhood {
             Neighbourhood::Geodesic { neighbours } => Some(KnnGraph::new(cloud, neighbours)),
             Neighbourhood::Euclidean => None,
-        };
-        let build =
-            |scratch: &mut Scratch<T>, &centre: &usize| self.patch_at(cloud, graph.as_ref(), centre, scratch);
+        }
+    }
+
+    /// The patches of validated centres, in parallel under `parallel`.
+    fn extract_with(
+        &self,
+        cloud: &PointCloud<T>,
+        graph: Option<&KnnGraph<T>>,
+        centres: &[usize],
+    ) -> PatchSet<T> {
+        let n = cloud.n_points();
+        let build = |scratch: &mut Scratch<T>, &centre: &usize| self.patch_at(cloud, graph, centre, scratch);
         #[cfg(feature = "parallel")]
         let results: Vec<std::result::Result<Patch<T>, SkippedPatch>> = {
             use rayon::prelude::*;
@@ -318,7 +343,7 @@ impl<T: Real> PatchExtractor<T> {
                 Err(skip) => set.skipped.push(skip),
             }
         }
-        Ok(set)
+        set
     }
 
     fn patch_at(

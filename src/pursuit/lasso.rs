@@ -147,8 +147,7 @@ impl<T: Real> Lasso<T> {
         for (j, column) in atoms.column_iter().enumerate() {
             b[j] = dot(column.as_slice(), signal);
         }
-        let diagonal: Vec<T> = Vec::new();
-        let checked = check_atom_norms(&atoms, &diagonal_of(&gram, m, diagonal));
+        let checked = check_atom_norms(&atoms, (0..m).map(|i| gram[i * m + i]));
         if checked.is_ok() {
             let lipschitz = power_lipschitz(&gram, m, work);
             self.iterate(&gram, &b, energy, lipschitz, warm, work, code);
@@ -266,13 +265,6 @@ impl<T: Real> Lasso<T> {
     }
 }
 
-/// Copies the diagonal of the `m x m` column-major `gram` into `out`.
-fn diagonal_of<T: Real>(gram: &[T], m: usize, mut out: Vec<T>) -> Vec<T> {
-    out.clear();
-    out.extend((0..m).map(|i| gram[i * m + i]));
-    out
-}
-
 /// `out = G v` for a column-major symmetric `G`.
 #[inline]
 fn gram_times<T: Real>(gram: &[T], v: &[T], out: &mut [T]) {
@@ -357,7 +349,7 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
         check_batch(atoms, signals)?;
         let atoms_t = atoms.transpose();
         let gram = &atoms_t * atoms;
-        check_atom_norms(&atoms.as_view(), &diagonal_of(gram.as_slice(), gram.nrows(), Vec::new()))?;
+        check_atom_norms(&atoms.as_view(), gram.diagonal().iter().copied())?;
         let lipschitz = max_eigenvalue_symmetric(&gram)? * cst::<T>(1.000_001);
         let problem = BlockProblem {
             atoms,

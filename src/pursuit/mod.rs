@@ -328,8 +328,11 @@ pub(crate) fn check_signal<T: Real>(atoms: &DMatrixView<'_, T>, signal: &[T]) ->
 }
 
 /// After computing the sampled squared atom norms: turns a non-finite one into an error.
-pub(crate) fn check_atom_norms<T: Real>(atoms: &DMatrixView<'_, T>, norms2: &[T]) -> Result<()> {
-    if norms2.iter().all(|x| x.is_finite()) {
+pub(crate) fn check_atom_norms<T: Real>(
+    atoms: &DMatrixView<'_, T>,
+    norms2: impl IntoIterator<Item = T>,
+) -> Result<()> {
+    if norms2.into_iter().all(|x| x.is_finite()) {
         return Ok(());
     }
     check_finite("atoms", atoms.iter())?;

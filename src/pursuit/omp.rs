@@ -343,7 +343,7 @@ impl<T: Real> Pursuit<T> for Omp<T> {
         for (m, column) in atoms.column_iter().enumerate() {
             (norms2[m], c0[m]) = norm2_and_dot(column.as_slice(), signal);
         }
-        let checked = check_atom_norms(&atoms, &norms2);
+        let checked = check_atom_norms(&atoms, norms2.iter().copied());
         if checked.is_ok() {
             let storage = std::mem::take(&mut work.buffers[5]);
             let mut gram = OnDemand { atoms, storage };
@@ -362,7 +362,7 @@ impl<T: Real> Pursuit<T> for Omp<T> {
         let atoms_t = atoms.transpose();
         let gram = &atoms_t * atoms;
         let norms2: Vec<T> = gram.diagonal().iter().copied().collect();
-        check_atom_norms(&atoms.as_view(), &norms2)?;
+        check_atom_norms(&atoms.as_view(), norms2.iter().copied())?;
         let n_samples = atoms.nrows();
         for_each_block(signals.ncols(), |range| {
             let block = signals.columns(range.start, range.len());
