@@ -8,8 +8,8 @@
 //! for s in 0.01 0.02 0.03; do python3 ../shared/bench/metrics.py target/bench-quality/denoised_s$s.xyz --sigma $s; done
 //! ```
 
-use cloud_dictionary::denoise::{DictionaryChoice, RadiusChoice};
-use cloud_dictionary::{io, DenoiseParams, Denoiser, PointCloud};
+use cloud_dictionary::denoise::{DictionaryChoice, RadiusChoice, StoppingRule};
+use cloud_dictionary::{io, DenoiseParams, Denoiser, Neighbourhood, PointCloud};
 use std::path::PathBuf;
 
 fn main() -> cloud_dictionary::Result<()> {
@@ -42,6 +42,23 @@ fn main() -> cloud_dictionary::Result<()> {
         Ok("plane") => params.dictionary = DictionaryChoice::PlaneProjection,
         Ok("axiomatic") => params.dictionary = DictionaryChoice::Axiomatic,
         _ => {}
+    }
+    if let Ok(rule) = std::env::var("STOP") {
+        let (kind, factor) = rule.split_once(':').unwrap_or((rule.as_str(), ""));
+        let factor: f64 = factor.parse().unwrap_or(2.0);
+        params.stopping = match kind {
+            "target" => StoppingRule::NoiseTarget(factor),
+            _ => StoppingRule::AtomPenalty(factor),
+        };
+    }
+    if let Some(l) = std::env::var("SPARSITY").ok().and_then(|v| v.parse().ok()) {
+        params.sparsity = l;
+    }
+    if let Some(m) = std::env::var("ATOMS").ok().and_then(|v| v.parse().ok()) {
+        params.n_atoms = m;
+    }
+    if let Some(k) = std::env::var("GEODESIC").ok().and_then(|v| v.parse().ok()) {
+        params.neighbourhood = Neighbourhood::Geodesic { neighbours: k };
     }
     std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());

@@ -11,7 +11,7 @@ use crate::dictionary::{ContinuousDictionary, GridSampler};
 use crate::error::{Error, Result};
 use crate::frame::{fit_frame, split_local, NormalOrientation};
 use crate::learn::{Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, TrainingSet};
-use crate::patch::{CentreStrategy, Patch, PatchExtractor, PatchParams};
+use crate::patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams};
 use crate::pursuit::{Omp, OmpParams, Pursuit, SparseCode, Workspace};
 use crate::reconstruct::{Accumulator, Weighting};
 use crate::rng::Rng;
@@ -64,6 +64,30 @@ pub enum DictionaryChoice {
     Given(DynDictionary),
 }
 
+/// When OMP stops adding atoms to a patch code (besides the sparsity `L`), in units of
+/// the noise variance `σ²`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StoppingRule {
+    /// Stop once the mean squared residual per point is at most `factor · σ²` (the paper's
+    /// reference code uses 1.1).
+    NoiseTarget(f64),
+    /// Keep an atom only if it lowers the squared residual of the patch by at least
+    /// `factor · σ²` (2 is Mallows' `C_p`).
+    AtomPenalty(f64),
+}
+
+impl StoppingRule {
+    /// The OMP parameters of this rule for sparsity `L` and noise `sigma` (patch units).
+    pub fn omp_params(self, sparsity: usize, sigma: f64) -> OmpParams<f64> {
+        match self {
+            Self::NoiseTarget(f) => {
+                OmpParams { sparsity, residual_tolerance: f * sigma * sigma, ..Default::default() }
+            }
+            Self::AtomPenalty(f) => OmpParams::penalized(sparsity, sigma, f),
+        }
+    }
+}
+
 /// Parameters of [`Denoiser`].
 ///
 /// | field | meaning | default |
@@ -71,11 +95,13 @@ pub enum DictionaryChoice {
 /// | `basis` | basis family and size | cosines, `K = 5` (`N = 25`, the paper's) |
 /// | `n_atoms` | `M` | 25 |
 /// | `sparsity` | OMP's `L` | 4 |
+/// | `stopping` | OMP's stopping rule | noise target `1.1σ²` |
 /// | `radius` | patch radius | 100 points per patch |
 /// | `noise` | noise standard deviation | automatic |
 /// | `dictionary` | learned, axiomatic, plane projection or given | learned |
 /// | `training_patches` | patches the dictionary is learned on | 4000 |
 /// | `learning_iterations` | K-SVD sweeps | 10 |
+/// | `neighbourhood` | Euclidean or geodesic patches | Euclidean |
 /// | `centres` | where the coded patches are | every point |
 /// | `weighting` | averaging weights | distance to centre |
 /// | `passes` | times the whole procedure runs, each on the previous output | 1 |
@@ -88,6 +114,8 @@ pub struct DenoiseParams {
     pub n_atoms: usize,
     /// Most atoms per patch, `L`.
     pub sparsity: usize,
+    /// When OMP stops before `L` atoms.
+    pub stopping: StoppingRule,
     /// Patch radius.
     pub radius: RadiusChoice,
     /// Noise level.
@@ -98,6 +126,8 @@ pub struct DenoiseParams {
     pub training_patches: usize,
     /// Learning sweeps.
     pub learning_iterations: usize,
+    /// Which points form a patch (learning and coding).
+    pub neighbourhood: Neighbourhood,
     /// Centres of the coded patches.
     pub centres: CentreStrategy,
     /// Averaging weights.
@@ -114,11 +144,13 @@ impl Default for DenoiseParams {
             basis: BasisDescriptor::Cosine { order: 5 },
             n_atoms: 25,
             sparsity: 4,
+            stopping: StoppingRule::NoiseTarget(1.1),
             radius: RadiusChoice::PointsPerPatch(100),
             noise: NoiseChoice::Automatic,
             dictionary: DictionaryChoice::Learned,
             training_patches: 4000,
             learning_iterations: 10,
+            neighbourhood: Neighbourhood::Euclidean,
             centres: CentreStrategy::Every,
             weighting: Weighting::DistanceToCentre,
             passes: 1,
@@ -214,8 +246,8 @@ impl Denoiser {
     /// # Errors
     /// [`Error::InvalidParameter`] for `n_atoms`, `sparsity`, `passes` or
     /// `learning_iterations` 0, `training_patches < n_atoms` when learning, a radius or noise
-    /// level that is not finite and positive (noise may be 0), fewer than 3 points per patch,
-    /// or an invalid basis size.
+    /// level that is not finite and positive (noise may be 0), a negative or non-finite
+    /// stopping factor, fewer than 3 points per patch, or an invalid basis size.
     pub fn new(params: DenoiseParams) -> Result<Self> {
         let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
         AnyBasis::new(params.basis)?;
@@ -238,6 +270,10 @@ impl Denoiser {
                 return invalid("points_per_patch", "must be at least 3")
             }
             _ => {}
+        }
+        let (StoppingRule::NoiseTarget(f) | StoppingRule::AtomPenalty(f)) = params.stopping;
+        if !(f.is_finite() && f >= 0.0) {
+            return invalid("stopping", "factor must be finite and >= 0");
         }
         if let NoiseChoice::Fixed(s) = params.noise {
             if !(s.is_finite() && s >= 0.0) {
@@ -285,7 +321,8 @@ impl Denoiser {
         };
         let radius = match p.radius {
             RadiusChoice::CrossValidated => {
-                select_radius(cloud, noise, AnyBasis::new(p.basis)?, p.n_atoms, p.sparsity, p.seed)?
+                let coding = (p.sparsity, p.stopping);
+                select_radius(cloud, noise, AnyBasis::new(p.basis)?, p.n_atoms, coding, p.seed)?
             }
             _ => probe,
         };
@@ -294,7 +331,7 @@ impl Denoiser {
         let dictionary = self.dictionary(cloud, radius, noise, progress)?;
         let learn = learn_start.elapsed();
         let code_start = Instant::now();
-        let extractor = PatchExtractor::new(PatchParams::with_radius(radius))?;
+        let extractor = self.extractor(radius)?;
         let mut current = cloud.clone();
         let mut report = None;
         for pass in 1..=p.passes {
@@ -307,8 +344,7 @@ impl Denoiser {
             let heights = code_patches(
                 &patches.patches,
                 dictionary.as_ref(),
-                p.sparsity,
-                sigma / radius,
+                p.stopping.omp_params(p.sparsity, sigma / radius),
                 pass,
                 progress,
             )?;
@@ -333,6 +369,13 @@ impl Denoiser {
         })
     }
 
+    fn extractor(&self, radius: f64) -> Result<PatchExtractor<f64>> {
+        PatchExtractor::new(PatchParams {
+            neighbourhood: self.params.neighbourhood,
+            ..PatchParams::with_radius(radius)
+        })
+    }
+
     fn dictionary(
         &self,
         cloud: &PointCloud<f64>,
@@ -350,14 +393,14 @@ impl Denoiser {
                 Ok(Some(d))
             }
             DictionaryChoice::Learned => {
-                let extractor = PatchExtractor::new(PatchParams::with_radius(radius))?;
+                let extractor = self.extractor(radius)?;
                 let count = p.training_patches.min(cloud.n_points());
                 let patches = extractor.extract(cloud, &CentreStrategy::Random { count, seed: p.seed })?;
                 let data = TrainingSet::from_patches(&patches.patches);
                 let sigma = noise / radius;
                 let params = LearnerParams {
                     n_atoms: p.n_atoms,
-                    pursuit: LearnerPursuit::Omp(OmpParams::denoising(p.sparsity, sigma)),
+                    pursuit: LearnerPursuit::Omp(p.stopping.omp_params(p.sparsity, sigma)),
                     init: Initialization::Random { seed: p.seed },
                     max_iterations: p.learning_iterations,
                     tolerance: 1e-4,
@@ -387,15 +430,14 @@ impl Denoiser {
 fn code_patches(
     patches: &[Patch<f64>],
     dictionary: Option<&DynDictionary>,
-    sparsity: usize,
-    sigma: f64,
+    omp: OmpParams<f64>,
     pass: usize,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Vec<Vec<f64>>> {
     let Some(dictionary) = dictionary else {
         return Ok(patches.iter().map(|p| vec![0.0; p.n_points()]).collect());
     };
-    let omp = Omp::new(OmpParams::denoising(sparsity, sigma))?;
+    let omp = Omp::new(omp)?;
     let total = patches.len();
     let mut out = Vec::with_capacity(total);
     // Chunks keep progress reports flowing; within a chunk patches run in parallel.
@@ -436,8 +478,8 @@ fn code_patches(
 ///
 /// For each size in [`RADIUS_CANDIDATES`] (radius from [`PointCloud::radius_for_points`]),
 /// 300 patches around seeded random points are split into two halves (by point index
-/// parity); each half gets its own frame and is coded with OMP (the axiomatic dictionary of `n_atoms` functions of `basis`,
-/// sparsity `sparsity`, stopped at the noise level `noise`) and the continuous fit is
+/// parity); each half gets its own frame and is coded with OMP (the axiomatic dictionary of
+/// `n_atoms` functions of `basis`, `coding = (L, rule)` at the noise level `noise`) and the continuous fit is
 /// evaluated at the *other* half's grid points — possible because atoms are functions, not
 /// vectors. The radius with the least mean squared prediction error (in cloud units) wins:
 /// small patches fit noise, large ones smooth away detail. Radii below
@@ -451,7 +493,7 @@ pub fn select_radius(
     noise: f64,
     basis: AnyBasis,
     n_atoms: usize,
-    sparsity: usize,
+    coding: (usize, StoppingRule),
     seed: u64,
 ) -> Result<f64> {
     let mut dictionary = ContinuousDictionary::identity(basis, n_atoms)?;
@@ -468,7 +510,7 @@ pub fn select_radius(
         if radius < smallest && n != RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1] {
             continue;
         }
-        let omp = Omp::new(OmpParams::denoising(sparsity, noise / radius))?;
+        let omp = Omp::new(coding.1.omp_params(coding.0, noise / radius))?;
         let patches = PatchExtractor::new(PatchParams::with_radius(radius))?.extract_at(cloud, &centres)?;
         let (mut error, mut count) = (0.0, 0usize);
         let points = cloud.points();

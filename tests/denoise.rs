@@ -1,6 +1,6 @@
 //! End-to-end denoising on the synthetic default, I/O round trips and bad inputs.
 
-use cloud_dictionary::denoise::{estimate_noise, DenoiseParams, Denoiser, DictionaryChoice};
+use cloud_dictionary::denoise::{estimate_noise, DenoiseParams, Denoiser, DictionaryChoice, StoppingRule};
 use cloud_dictionary::metrics::TriangleMesh;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use cloud_dictionary::{io, Error, PointCloud};
@@ -107,11 +107,12 @@ fn cross_validated_radius_grows_with_the_noise_and_respects_the_floor() {
     let mut previous = 0.0;
     for (sigma, seed) in [(0.005, 12), (0.02, 13), (0.04, 14)] {
         let cloud = PointCloud::new(add_noise(&clean, sigma, seed)).unwrap();
-        let radius = select_radius(&cloud, sigma, basis(), 25, 4, 0).unwrap();
+        let radius =
+            select_radius(&cloud, sigma, basis(), 25, (4, StoppingRule::NoiseTarget(1.1)), 0).unwrap();
         assert!(radius >= MIN_RADIUS_IN_SIGMAS * sigma, "σ = {sigma}: r = {radius}");
         assert!(radius > previous, "σ = {sigma}: r = {radius} after {previous}");
         previous = radius;
     }
     let tiny = PointCloud::new(clean[..5].to_vec()).unwrap();
-    assert!(select_radius(&tiny, 0.01, basis(), 25, 4, 0).is_err());
+    assert!(select_radius(&tiny, 0.01, basis(), 25, (4, StoppingRule::NoiseTarget(1.1)), 0).is_err());
 }

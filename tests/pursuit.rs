@@ -88,7 +88,7 @@ fn omp_stops_on_the_error_target() {
     for yi in y.iter_mut() {
         *yi += sigma * rng.normal();
     }
-    let params = OmpParams { sparsity: 25, residual_tolerance: 1.1 * sigma * sigma };
+    let params = OmpParams { sparsity: 25, residual_tolerance: 1.1 * sigma * sigma, ..Default::default() };
     let code = Omp::new(params).unwrap().encode(&atoms, &y).unwrap();
     let target = 120.0 * params.residual_tolerance;
     assert!(code.residual_norm.powi(2) <= target);

@@ -29,11 +29,15 @@ pub struct OmpParams<T> {
     /// once the mean squared residual per sample is at most this (≈ `1.1 σ²` for denoising
     /// with noise level `σ`). Default 0: only `sparsity` stops. Range `[0, ∞)`.
     pub residual_tolerance: T,
+    /// Stop before an atom that would lower `‖y − D z‖²` by less than this (a penalty per
+    /// atom, as in Mallows' `C_p`: `2σ²` adds an atom only if it lowers the expected
+    /// prediction error). Default 0: no penalty. Range `[0, ∞)`.
+    pub atom_penalty: T,
 }
 
 impl<T: Real> Default for OmpParams<T> {
     fn default() -> Self {
-        Self { sparsity: 4, residual_tolerance: T::zero() }
+        Self { sparsity: 4, residual_tolerance: T::zero(), atom_penalty: T::zero() }
     }
 }
 
@@ -41,7 +45,14 @@ impl<T: Real> OmpParams<T> {
     /// The reference code's denoising rule: at most `sparsity` atoms, stopping once
     /// `‖y − D z‖² ≤ 1.1 · l · σ²`.
     pub fn denoising(sparsity: usize, sigma: T) -> Self {
-        Self { sparsity, residual_tolerance: cst::<T>(1.1) * sigma * sigma }
+        Self { sparsity, residual_tolerance: cst::<T>(1.1) * sigma * sigma, atom_penalty: T::zero() }
+    }
+
+    /// A penalised rule: at most `sparsity` atoms, each kept only if it lowers
+    /// `‖y − D z‖²` by at least `penalty · σ²` (`penalty = 2` is Mallows' `C_p`; larger
+    /// values account for the choice among many atoms).
+    pub fn penalized(sparsity: usize, sigma: T, penalty: T) -> Self {
+        Self { sparsity, residual_tolerance: T::zero(), atom_penalty: penalty * sigma * sigma }
     }
 }
 
@@ -87,17 +98,17 @@ impl<T: Real> Omp<T> {
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for `sparsity == 0` or a negative or non-finite
-    /// `residual_tolerance`.
+    /// `residual_tolerance` or `atom_penalty`.
     pub fn new(params: OmpParams<T>) -> Result<Self> {
         if params.sparsity == 0 {
             return Err(Error::InvalidParameter { name: "sparsity", reason: "must be at least 1" });
         }
-        let tol = params.residual_tolerance;
-        if !tol.is_finite() || tol < T::zero() {
-            return Err(Error::InvalidParameter {
-                name: "residual_tolerance",
-                reason: "must be finite and >= 0",
-            });
+        for (name, value) in
+            [("residual_tolerance", params.residual_tolerance), ("atom_penalty", params.atom_penalty)]
+        {
+            if !value.is_finite() || value < T::zero() {
+                return Err(Error::InvalidParameter { name, reason: "must be finite and >= 0" });
+            }
         }
         Ok(Self { params })
     }
@@ -288,6 +299,10 @@ impl<T: Real> Omp<T> {
             if pivot2 <= norms2[j] * cst::<T>(DEPENDENT_PIVOT) {
                 continue;
             }
+            // Adding d_j lowers ‖r‖² by (d_jᵀ r)² / ‖P⊥ d_j‖² = c_j² / pivot².
+            if c[j] * c[j] < self.params.atom_penalty * pivot2 {
+                break;
+            }
             chol[k * max_atoms..k * max_atoms + k].copy_from_slice(&w[..k]);
             chol[k * max_atoms + k] = pivot2.sqrt();
             code.support.push(j);
@@ -403,9 +418,15 @@ mod tests {
 
     #[test]
     fn rejects_invalid_parameters_and_inputs() {
-        assert!(Omp::new(OmpParams { sparsity: 0, residual_tolerance: 0.0 }).is_err());
-        assert!(Omp::new(OmpParams { sparsity: 1, residual_tolerance: -1.0 }).is_err());
-        assert!(Omp::new(OmpParams { sparsity: 1, residual_tolerance: f64::NAN }).is_err());
+        assert!(Omp::<f64>::new(OmpParams { sparsity: 0, ..Default::default() }).is_err());
+        assert!(Omp::new(OmpParams { sparsity: 1, residual_tolerance: -1.0, ..Default::default() }).is_err());
+        assert!(
+            Omp::new(OmpParams { sparsity: 1, residual_tolerance: f64::NAN, ..Default::default() }).is_err()
+        );
+        assert!(Omp::new(OmpParams { sparsity: 1, atom_penalty: -1.0, ..Default::default() }).is_err());
+        assert!(
+            Omp::new(OmpParams { sparsity: 1, atom_penalty: f64::INFINITY, ..Default::default() }).is_err()
+        );
         let atoms = DMatrix::<f64>::identity(3, 3);
         let p = omp(2);
         assert!(matches!(p.encode(&atoms, &DVector::zeros(2)), Err(Error::DimensionMismatch { .. })));
@@ -451,13 +472,35 @@ mod tests {
         let atoms = DMatrix::<f64>::identity(4, 4);
         let y = DVector::from_vec(vec![4.0, 3.0, 0.2, 0.1]);
         // Target ‖r‖² ≤ 4 · 0.05 = 0.2: after two atoms ‖r‖² = 0.05.
-        let p = Omp::new(OmpParams { sparsity: 4, residual_tolerance: 0.05 }).unwrap();
+        let p = Omp::new(OmpParams { sparsity: 4, residual_tolerance: 0.05, ..Default::default() }).unwrap();
         let code = p.encode(&atoms, &y).unwrap();
         assert_eq!(code.support, vec![0, 1]);
         // A signal already under the target gets the empty code.
         let small = p.encode(&atoms, &DVector::from_vec(vec![0.1, 0.1, 0.1, 0.1])).unwrap();
         assert!(small.is_empty());
         assert_relative_eq!(small.residual_norm, 0.2, epsilon = 1e-15);
+    }
+
+    #[test]
+    fn stops_before_an_atom_worth_less_than_the_penalty() {
+        let atoms = DMatrix::<f64>::identity(4, 4);
+        let y = DVector::from_vec(vec![4.0, 3.0, 0.5, 0.1]);
+        // Gains 16, 9, 0.25, 0.01: a penalty of 0.2 keeps three atoms, 10 keeps one.
+        for (penalty, kept) in [(0.2, 3), (10.0, 1), (20.0, 0)] {
+            let p = Omp::new(OmpParams { sparsity: 4, atom_penalty: penalty, ..Default::default() }).unwrap();
+            let code = p.encode(&atoms, &y).unwrap();
+            assert_eq!(code.support.len(), kept, "penalty {penalty}");
+            let expected: f64 = y.iter().skip(kept).map(|v| v * v).sum();
+            assert_relative_eq!(code.residual_norm, expected.sqrt(), epsilon = 1e-12);
+        }
+        // Correlated atoms: the gain is the residual decrease c²/‖P⊥d‖² (here 1e-6), not the
+        // squared correlation (1e-10).
+        let atoms = DMatrix::from_column_slice(2, 2, &[1.0, 0.0, 1.0, 0.01]);
+        let y = DVector::from_vec(vec![1.0, 0.001]);
+        for (penalty, kept) in [(5e-7, 2), (2e-6, 1)] {
+            let p = Omp::new(OmpParams { sparsity: 2, atom_penalty: penalty, ..Default::default() }).unwrap();
+            assert_eq!(p.encode(&atoms, &y).unwrap().support.len(), kept, "penalty {penalty}");
+        }
     }
 
     #[test]
