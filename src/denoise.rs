@@ -13,9 +13,10 @@ use crate::frame::{fit_frame, split_local, NormalOrientation};
 use crate::learn::{Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, TrainingSet};
 use crate::patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams};
 use crate::pursuit::{Omp, OmpParams, Pursuit, SparseCode, Workspace};
-use crate::reconstruct::{Accumulator, Weighting};
+use crate::reconstruct::{Accumulator, Reconstruction, Weighting};
+use crate::tangential::{patch_mobility, relax_tangentially, RelaxParams};
 use crate::rng::Rng;
-use nalgebra::{DMatrix, DVector, Point3};
+use nalgebra::{DMatrix, DVector, Point2, Point3, Vector3};
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 
@@ -32,6 +33,9 @@ pub enum RadiusChoice {
     /// A radius in the cloud's units.
     Fixed(f64),
 }
+
+/// Robust re-weightings after the plain mean (see [`DenoiseParams::robust_scale`]).
+pub const ROBUST_ROUNDS: usize = 2;
 
 /// Patch sizes (points per patch) that [`select_radius`] compares.
 pub const RADIUS_CANDIDATES: [usize; 8] = [16, 24, 36, 48, 64, 80, 100, 130];
@@ -101,10 +105,14 @@ impl StoppingRule {
 /// | `dictionary` | learned, axiomatic, plane projection or given | learned |
 /// | `training_patches` | patches the dictionary is learned on | 4000 |
 /// | `learning_iterations` | K-SVD sweeps | 10 |
-/// | `neighbourhood` | Euclidean or geodesic patches | Euclidean |
+/// | `neighbourhood` | Euclidean or geodesic patches | geodesic, 6-NN graph |
 /// | `centres` | where the coded patches are | every point |
-/// | `weighting` | averaging weights | distance to centre |
-/// | `passes` | times the whole procedure runs, each on the previous output | 1 |
+/// | `weighting` | averaging weights within a patch | distance to centre |
+/// | `fit_weight_exponent` | `γ`: a patch counts `min(1, σ²/mse)^γ` | 4 |
+/// | `robust_scale` | robust averaging scale in units of `σ` (`None`: plain mean) | 1 |
+/// | `passes` | 1 + refinement passes (see [`Denoiser`]) | 2 |
+/// | `refine_radius` | patch radius of the refinement passes | cross-validated |
+/// | `tangential` | tangential relaxation after the last pass (`None`: off) | on, [`RelaxParams::default`] |
 /// | `seed` | every random choice | 0 |
 #[derive(Debug, Clone)]
 pub struct DenoiseParams {
@@ -130,10 +138,24 @@ pub struct DenoiseParams {
     pub neighbourhood: Neighbourhood,
     /// Centres of the coded patches.
     pub centres: CentreStrategy,
-    /// Averaging weights.
+    /// Averaging weights within a patch.
     pub weighting: Weighting,
-    /// Passes.
+    /// `γ`: the estimates of a patch with mean squared residual `mse` count
+    /// `min(1, σ²/mse)^γ` (0: all patches alike). Patches that fit badly — straddling two
+    /// sheets of a thin part, or a crease — hardly count.
+    pub fit_weight_exponent: f64,
+    /// Robust averaging: after the plain weighted mean, each estimate is re-weighted by
+    /// `exp(−(d / (scale·σ))²)`, `d` its distance to the current mean, twice
+    /// ([`Accumulator::with_reference`]). `None`: plain weighted mean.
+    pub robust_scale: Option<f64>,
+    /// Passes: the first codes patches of the input; each further pass takes neighbourhoods
+    /// and frames from the previous output and codes the input's points in them.
     pub passes: usize,
+    /// Patch radius of the passes after the first.
+    pub refine_radius: RadiusChoice,
+    /// Tangential relaxation of the final points, then re-projection onto the fitted patch
+    /// surfaces (`None`: only normal coordinates change).
+    pub tangential: Option<RelaxParams>,
     /// Seed of every random choice.
     pub seed: u64,
 }
@@ -150,10 +172,14 @@ impl Default for DenoiseParams {
             dictionary: DictionaryChoice::Learned,
             training_patches: 4000,
             learning_iterations: 10,
-            neighbourhood: Neighbourhood::Euclidean,
+            neighbourhood: Neighbourhood::Geodesic { neighbours: 6 },
             centres: CentreStrategy::Every,
             weighting: Weighting::DistanceToCentre,
-            passes: 1,
+            fit_weight_exponent: 4.0,
+            robust_scale: Some(1.0),
+            passes: 2,
+            refine_radius: RadiusChoice::CrossValidated,
+            tangential: Some(RelaxParams::default()),
             seed: 0,
         }
     }
@@ -204,8 +230,10 @@ pub struct DenoiseReport {
     pub coverage: Vec<u32>,
     /// Degenerate patches skipped in the last pass.
     pub skipped_patches: usize,
-    /// The patch radius used.
+    /// The patch radius of the first pass.
     pub radius: f64,
+    /// The patch radius of the later passes (`None` with one pass).
+    pub refine_radius: Option<f64>,
     /// The noise level used in the first pass.
     pub noise: f64,
     /// The dictionary used (`None` for plane projection).
@@ -247,7 +275,9 @@ impl Denoiser {
     /// [`Error::InvalidParameter`] for `n_atoms`, `sparsity`, `passes` or
     /// `learning_iterations` 0, `training_patches < n_atoms` when learning, a radius or noise
     /// level that is not finite and positive (noise may be 0), a negative or non-finite
-    /// stopping factor, fewer than 3 points per patch, or an invalid basis size.
+    /// stopping factor or fit-weight exponent, a robust scale that is not finite and
+    /// positive, fewer than 3 points per patch, invalid [`RelaxParams`], or an invalid
+    /// basis size.
     pub fn new(params: DenoiseParams) -> Result<Self> {
         let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
         AnyBasis::new(params.basis)?;
@@ -262,14 +292,25 @@ impl Denoiser {
         {
             return invalid("training_patches", "must be at least n_atoms");
         }
-        match params.radius {
-            RadiusChoice::Fixed(r) if !(r.is_finite() && r > 0.0) => {
-                return invalid("radius", "must be finite and > 0")
+        for radius in [params.radius, params.refine_radius] {
+            match radius {
+                RadiusChoice::Fixed(r) if !(r.is_finite() && r > 0.0) => {
+                    return invalid("radius", "must be finite and > 0")
+                }
+                RadiusChoice::PointsPerPatch(n) if n < 3 => {
+                    return invalid("points_per_patch", "must be at least 3")
+                }
+                _ => {}
             }
-            RadiusChoice::PointsPerPatch(n) if n < 3 => {
-                return invalid("points_per_patch", "must be at least 3")
-            }
-            _ => {}
+        }
+        if !(params.fit_weight_exponent.is_finite() && params.fit_weight_exponent >= 0.0) {
+            return invalid("fit_weight_exponent", "must be finite and >= 0");
+        }
+        if params.robust_scale.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+            return invalid("robust_scale", "must be finite and > 0");
+        }
+        if let Some(relax) = &params.tangential {
+            relax.validate()?;
         }
         let (StoppingRule::NoiseTarget(f) | StoppingRule::AtomPenalty(f)) = params.stopping;
         if !(f.is_finite() && f >= 0.0) {
@@ -331,42 +372,100 @@ impl Denoiser {
         let dictionary = self.dictionary(cloud, radius, noise, progress)?;
         let learn = learn_start.elapsed();
         let code_start = Instant::now();
-        let extractor = self.extractor(radius)?;
-        let mut current = cloud.clone();
-        let mut report = None;
-        for pass in 1..=p.passes {
-            let sigma = if pass == 1 || matches!(p.noise, NoiseChoice::Fixed(_)) {
-                noise
-            } else {
-                estimate_noise(&current, radius, p.seed)?
-            };
-            let patches = extractor.extract(&current, &p.centres)?;
-            let heights = code_patches(
-                &patches.patches,
-                dictionary.as_ref(),
-                p.stopping.omp_params(p.sparsity, sigma / radius),
-                pass,
-                progress,
-            )?;
-            let mut acc = Accumulator::new(current.n_points(), p.weighting);
-            for (patch, h) in patches.patches.iter().zip(&heights) {
-                acc.add_heights(patch, h)?;
+        let refine_radius = match (p.passes, p.refine_radius) {
+            (1, _) => None,
+            (_, RadiusChoice::CrossValidated) if p.radius == RadiusChoice::CrossValidated => Some(radius),
+            (_, RadiusChoice::CrossValidated) => {
+                let coding = (p.sparsity, p.stopping);
+                Some(select_radius(cloud, noise, AnyBasis::new(p.basis)?, p.n_atoms, coding, p.seed)?)
             }
-            let out = acc.finish(&current)?;
+            (_, RadiusChoice::PointsPerPatch(n)) => Some(cloud.radius_for_points(n)?),
+            (_, RadiusChoice::Fixed(r)) => Some(r),
+        };
+        let mut current = cloud.clone();
+        let mut last = None;
+        for pass in 1..=p.passes {
+            let r = if pass == 1 { radius } else { refine_radius.unwrap_or(radius) };
+            // Neighbourhoods and frames from the current estimate, signal from the input.
+            let mut patches = self.extractor(r)?.extract(&current, &p.centres)?;
+            if pass > 1 {
+                for patch in &mut patches.patches {
+                    *patch = patch.relocated(cloud.points())?;
+                }
+            }
+            let omp = p.stopping.omp_params(p.sparsity, noise / r);
+            let coded = code_patches(&patches.patches, dictionary.as_ref(), omp, pass, progress)?;
+            let weights = self.patch_weights(&coded, noise / r);
+            let out = self.aggregate(patches.patches.len(), noise, &current, None, |acc, k| {
+                acc.add_weighted_heights(&patches.patches[k], &coded[k].heights, weights[k])
+            })?;
             current = PointCloud::new(out.points.clone())?;
-            report = Some((out, patches.skipped.len()));
+            last = Some((patches, coded, weights, out));
         }
-        let (out, skipped) = report.expect("passes >= 1");
+        let (patches, coded, weights, mut out) = last.expect("passes >= 1");
+        if let Some(relax) = &p.tangential {
+            let moved = relax_points(cloud, &patches.patches, &out.points, relax)?;
+            let local = surface_points(&patches.patches, &coded, dictionary.as_ref(), &moved)?;
+            let fallback = PointCloud::new(moved.clone())?;
+            out = self.aggregate(patches.patches.len(), noise, &fallback, Some(moved), |acc, k| {
+                acc.add_weighted_local_points(&patches.patches[k], &local[k], weights[k])
+            })?;
+        }
         let code = code_start.elapsed();
         Ok(DenoiseReport {
             points: out.points,
             coverage: out.coverage,
-            skipped_patches: skipped,
+            skipped_patches: patches.skipped.len(),
             radius,
+            refine_radius,
             noise,
             dictionary,
             timings: Timings { estimate, learn, code, total: start.elapsed() },
         })
+    }
+
+    /// How much each patch counts: `min(1, σ²/mse)^γ`, floored at `1e-12` (all 1 for
+    /// `σ = 0` or `γ = 0`).
+    fn patch_weights(&self, coded: &[CodedPatch], sigma: f64) -> Vec<f64> {
+        let (s2, gamma) = (sigma * sigma, self.params.fit_weight_exponent);
+        coded
+            .iter()
+            .map(|c| if s2 > 0.0 && gamma > 0.0 { (s2 / c.mse.max(s2)).powf(gamma).max(1e-12) } else { 1.0 })
+            .collect()
+    }
+
+    /// The weighted mean of every patch's estimates (`add(acc, k)` adds patch `k`), then
+    /// [`ROBUST_ROUNDS`] robust re-weightings around the current mean (or around
+    /// `reference` first, if given); points without estimates keep `fallback`'s position.
+    fn aggregate(
+        &self,
+        n_patches: usize,
+        noise: f64,
+        fallback: &PointCloud<f64>,
+        reference: Option<Vec<Point3<f64>>>,
+        add: impl Fn(&mut Accumulator<f64>, usize) -> Result<()>,
+    ) -> Result<Reconstruction<f64>> {
+        let n = fallback.n_points();
+        let run = |reference: Option<(Vec<Point3<f64>>, f64)>| -> Result<Reconstruction<f64>> {
+            let mut acc = Accumulator::new(n, self.params.weighting);
+            if let Some((points, scale)) = reference {
+                acc = acc.with_reference(points, scale)?;
+            }
+            for k in 0..n_patches {
+                add(&mut acc, k)?;
+            }
+            acc.finish(fallback)
+        };
+        let scale = self.params.robust_scale.map(|s| s * noise).filter(|&s| s > 0.0);
+        let Some(scale) = scale else { return run(None) };
+        let mut out = match reference {
+            Some(points) => run(Some((points, scale)))?,
+            None => run(None)?,
+        };
+        for _ in 0..ROBUST_ROUNDS {
+            out = run(Some((out.points, scale)))?;
+        }
+        Ok(out)
     }
 
     fn extractor(&self, radius: f64) -> Result<PatchExtractor<f64>> {
@@ -425,53 +524,123 @@ impl Denoiser {
     }
 }
 
-/// Codes every patch and returns its new heights `ŵ(u_i)` (patch units); with no
-/// dictionary, heights 0 (projection onto the patch plane).
+/// A coded patch: its code, new heights `ŵ(u_i)` (patch units) and mean squared residual.
+struct CodedPatch {
+    code: SparseCode<f64>,
+    heights: Vec<f64>,
+    mse: f64,
+}
+
+/// Codes every patch; with no dictionary every code is empty (projection onto the patch
+/// plane, heights 0).
 fn code_patches(
     patches: &[Patch<f64>],
     dictionary: Option<&DynDictionary>,
     omp: OmpParams<f64>,
     pass: usize,
     progress: &mut dyn FnMut(Progress),
-) -> Result<Vec<Vec<f64>>> {
+) -> Result<Vec<CodedPatch>> {
     let Some(dictionary) = dictionary else {
-        return Ok(patches.iter().map(|p| vec![0.0; p.n_points()]).collect());
+        return Ok(patches
+            .iter()
+            .map(|p| CodedPatch {
+                code: SparseCode::new(),
+                heights: vec![0.0; p.n_points()],
+                mse: p.signal.norm_squared() / p.n_points() as f64,
+            })
+            .collect());
     };
     let omp = Omp::new(omp)?;
     let total = patches.len();
     let mut out = Vec::with_capacity(total);
     // Chunks keep progress reports flowing; within a chunk patches run in parallel.
     for (k, chunk) in patches.chunks(4096).enumerate() {
-        let job = |(sampler, work, code): &mut (GridSampler<f64>, Workspace<f64>, SparseCode<f64>),
-                   patch: &Patch<f64>| {
+        let job = |(sampler, work): &mut (GridSampler<f64>, Workspace<f64>), patch: &Patch<f64>| {
             let atoms = sampler.sample(dictionary, &patch.grid)?;
-            omp.encode_into(atoms, patch.signal.as_slice(), work, code)?;
+            let mut code = SparseCode::new();
+            omp.encode_into(atoms, patch.signal.as_slice(), work, &mut code)?;
             let atoms = sampler.atoms();
-            let mut h = vec![0.0; patch.n_points()];
+            let mut heights = vec![0.0; patch.n_points()];
             for (&m, &z) in code.support.iter().zip(&code.values) {
-                for (hi, d) in h.iter_mut().zip(atoms.column(m).iter()) {
+                for (hi, d) in heights.iter_mut().zip(atoms.column(m).iter()) {
                     *hi += z * d;
                 }
             }
-            Ok(h)
+            let mse = code.residual_norm * code.residual_norm / patch.n_points() as f64;
+            Ok(CodedPatch { code, heights, mse })
         };
-        let init = || (GridSampler::new(), Workspace::new(), SparseCode::new());
+        let init = || (GridSampler::new(), Workspace::new());
         #[cfg(feature = "parallel")]
-        let heights: Vec<Result<Vec<f64>>> = {
+        let coded: Vec<Result<CodedPatch>> = {
             use rayon::prelude::*;
             chunk.par_iter().map_init(init, job).collect()
         };
         #[cfg(not(feature = "parallel"))]
-        let heights: Vec<Result<Vec<f64>>> = {
+        let coded: Vec<Result<CodedPatch>> = {
             let mut state = init();
             chunk.iter().map(|p| job(&mut state, p)).collect()
         };
-        for h in heights {
-            out.push(h?);
+        for c in coded {
+            out.push(c?);
         }
         progress(Progress::Coding { pass, done: (k * 4096 + chunk.len()).min(total), total });
     }
     Ok(out)
+}
+
+/// Tangential relaxation of `points`, each moving in the tangent plane of the patch
+/// centred on it (points that centre no patch stay put), repulsion range from the input's
+/// point spacing.
+fn relax_points(
+    cloud: &PointCloud<f64>,
+    patches: &[Patch<f64>],
+    points: &[Point3<f64>],
+    relax: &RelaxParams,
+) -> Result<Vec<Point3<f64>>> {
+    let mut normals = vec![Vector3::zeros(); points.len()];
+    let mut mobility = vec![0.0; points.len()];
+    for patch in patches {
+        normals[patch.centre] = patch.frame.normal();
+        mobility[patch.centre] = patch_mobility(patch, relax.boundary_guard);
+    }
+    relax_tangentially(points, &normals, &mobility, cloud.mean_spacing(1)?, relax)
+}
+
+/// Each patch's fitted surface at the in-plane positions of the moved points: local points
+/// `(u', v', ŵ(u', v'))` — the continuous atoms are evaluated where the points now are.
+fn surface_points(
+    patches: &[Patch<f64>],
+    coded: &[CodedPatch],
+    dictionary: Option<&DynDictionary>,
+    moved: &[Point3<f64>],
+) -> Result<Vec<Vec<Point3<f64>>>> {
+    let job = |scratch: &mut Vec<f64>, (patch, c): (&Patch<f64>, &CodedPatch)| -> Result<Vec<Point3<f64>>> {
+        let grid: Vec<Point2<f64>> = patch
+            .indices
+            .iter()
+            .map(|&i| {
+                let l = patch.frame.to_local(&moved[i]);
+                Point2::new(l.x, l.y)
+            })
+            .collect();
+        let mut heights = vec![0.0; grid.len()];
+        if let Some(d) = dictionary.filter(|_| !c.code.is_empty()) {
+            scratch.resize(2 * d.n_functions(), 0.0);
+            d.synthesize_into(&grid, &c.code, scratch, &mut heights)?;
+        }
+        Ok(grid.iter().zip(heights).map(|(g, h)| Point3::new(g.x, g.y, h)).collect())
+    };
+    #[cfg(feature = "parallel")]
+    let local: Vec<Result<Vec<Point3<f64>>>> = {
+        use rayon::prelude::*;
+        patches.par_iter().zip(coded).map_init(Vec::new, job).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let local: Vec<Result<Vec<Point3<f64>>>> = {
+        let mut scratch = Vec::new();
+        patches.iter().zip(coded).map(|pc| job(&mut scratch, pc)).collect()
+    };
+    local.into_iter().collect()
 }
 
 /// Chooses the patch radius by two-fold cross-validation of the patch fits.

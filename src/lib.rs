@@ -21,6 +21,7 @@ pub mod pursuit;
 pub mod reconstruct;
 pub mod rng;
 pub mod synthetic;
+pub mod tangential;
 
 pub use basis::{
     AnyBasis, Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,

@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::frame::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
 use crate::rng::Rng;
 use crate::{cst, Real};
-use nalgebra::{DVector, Point2};
+use nalgebra::{DVector, Point2, Point3};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -107,6 +107,32 @@ impl<T: Real> Patch<T> {
     /// Number of points, `l`.
     pub fn n_points(&self) -> usize {
         self.indices.len()
+    }
+
+    /// The same points and frame orientation with the grid and signal taken from other
+    /// positions of the same points, `points[indices[k]]`: for example patches whose
+    /// neighbourhoods and normals come from a first estimate and whose signal is the
+    /// original noisy data (the denoiser's refinement passes). The origin moves along the
+    /// normal so that the plane passes through the new points' centroid again (signal of
+    /// mean 0, as after extraction); the grid may reach slightly beyond the unit disk.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `points` has no point for one of the indices.
+    pub fn relocated(&self, points: &[Point3<T>]) -> Result<Self> {
+        if let Some(&bad) = self.indices.iter().find(|&&i| i >= points.len()) {
+            return Err(Error::DimensionMismatch {
+                what: "patch point vs points",
+                expected: points.len(),
+                found: bad,
+            });
+        }
+        let (grid, mut heights): (Vec<_>, Vec<_>) =
+            self.indices.iter().map(|&i| split_local(&self.frame, &points[i])).unzip();
+        let mean = heights.iter().fold(T::zero(), |a, &h| a + h) / cst::<T>(heights.len().max(1) as f64);
+        heights.iter_mut().for_each(|h| *h -= mean);
+        let mut frame = self.frame;
+        frame.origin += self.frame.normal() * (mean * frame.radius);
+        Ok(Self { centre: self.centre, indices: self.indices.clone(), frame, grid, signal: DVector::from_vec(heights) })
     }
 }
 

@@ -56,6 +56,7 @@ pub struct Accumulator<T: Real> {
     weights: Vec<T>,
     counts: Vec<u32>,
     weighting: Weighting,
+    reference: Option<(Vec<Point3<T>>, T)>,
 }
 
 impl<T: Real> Accumulator<T> {
@@ -66,7 +67,34 @@ impl<T: Real> Accumulator<T> {
             weights: vec![T::zero(); n_points],
             counts: vec![0; n_points],
             weighting,
+            reference: None,
         }
+    }
+
+    /// Makes the average robust: every estimate of point `i` is also weighted by
+    /// `exp(−(|x − reference[i]| / scale)²)`, so estimates far from a first average (for
+    /// example from patches that straddle two sheets of a thin part) hardly count. The
+    /// factor is floored at `1e-30`, so the mean stays defined when all of a point's
+    /// estimates lie far from its reference.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `reference` does not have one point per accumulator
+    /// point; [`Error::InvalidParameter`] for a scale that is not finite and positive;
+    /// [`Error::NonFinite`] for a non-finite reference point.
+    pub fn with_reference(mut self, reference: Vec<Point3<T>>, scale: T) -> Result<Self> {
+        if reference.len() != self.sums.len() {
+            return Err(Error::DimensionMismatch {
+                what: "reference vs accumulator points",
+                expected: self.sums.len(),
+                found: reference.len(),
+            });
+        }
+        if !(scale.is_finite() && scale > T::zero()) {
+            return Err(Error::InvalidParameter { name: "scale", reason: "must be finite and > 0" });
+        }
+        check_finite("reference", reference.iter().flat_map(|p| p.coords.iter()))?;
+        self.reference = Some((reference, scale));
+        Ok(self)
     }
 
     /// Adds a patch estimate that replaces only the normal coordinate: `heights[k]` is the
@@ -77,11 +105,24 @@ impl<T: Real> Accumulator<T> {
     /// or the patch names a point outside the accumulator; [`Error::NonFinite`] for a
     /// non-finite height.
     pub fn add_heights(&mut self, patch: &Patch<T>, heights: &[T]) -> Result<()> {
+        self.add_weighted_heights(patch, heights, T::one())
+    }
+
+    /// [`add_heights`](Self::add_heights) with all of the patch's estimates counting
+    /// `weight` times (for example by how well the patch was fitted).
+    ///
+    /// # Errors
+    /// As [`add_heights`](Self::add_heights), and [`Error::InvalidParameter`] for a weight
+    /// that is not finite and positive.
+    pub fn add_weighted_heights(&mut self, patch: &Patch<T>, heights: &[T], weight: T) -> Result<()> {
         self.check(patch, heights.len())?;
         check_finite("heights", heights.iter())?;
+        if !(weight.is_finite() && weight > T::zero()) {
+            return Err(Error::InvalidParameter { name: "weight", reason: "must be finite and > 0" });
+        }
         for ((&i, uv), &h) in patch.indices.iter().zip(&patch.grid).zip(heights) {
             let world = patch.frame.to_world(&Point3::new(uv.x, uv.y, h));
-            self.accumulate(i, world, uv.coords.norm_squared());
+            self.accumulate(i, world, uv.coords.norm_squared(), weight);
         }
         Ok(())
     }
@@ -92,10 +133,22 @@ impl<T: Real> Accumulator<T> {
     /// # Errors
     /// As [`add_heights`](Self::add_heights).
     pub fn add_local_points(&mut self, patch: &Patch<T>, local: &[Point3<T>]) -> Result<()> {
+        self.add_weighted_local_points(patch, local, T::one())
+    }
+
+    /// [`add_local_points`](Self::add_local_points) with all of the patch's estimates
+    /// counting `weight` times. The distance-to-centre weights use the patch's grid.
+    ///
+    /// # Errors
+    /// As [`add_weighted_heights`](Self::add_weighted_heights).
+    pub fn add_weighted_local_points(&mut self, patch: &Patch<T>, local: &[Point3<T>], weight: T) -> Result<()> {
         self.check(patch, local.len())?;
         check_finite("local points", local.iter().flat_map(|p| p.coords.iter()))?;
+        if !(weight.is_finite() && weight > T::zero()) {
+            return Err(Error::InvalidParameter { name: "weight", reason: "must be finite and > 0" });
+        }
         for ((&i, uv), p) in patch.indices.iter().zip(&patch.grid).zip(local) {
-            self.accumulate(i, patch.frame.to_world(p), uv.coords.norm_squared());
+            self.accumulate(i, patch.frame.to_world(p), uv.coords.norm_squared(), weight);
         }
         Ok(())
     }
@@ -140,11 +193,17 @@ impl<T: Real> Accumulator<T> {
     }
 
     #[inline]
-    fn accumulate(&mut self, i: usize, world: Point3<T>, rho2: T) {
-        let w = match self.weighting {
-            Weighting::Uniform => T::one(),
-            Weighting::DistanceToCentre => (-cst::<T>(2.0) * rho2).exp(),
-        };
+    fn accumulate(&mut self, i: usize, world: Point3<T>, rho2: T, patch_weight: T) {
+        let mut w = patch_weight
+            * match self.weighting {
+                Weighting::Uniform => T::one(),
+                Weighting::DistanceToCentre => (-cst::<T>(2.0) * rho2).exp(),
+            };
+        if let Some((reference, scale)) = &self.reference {
+            // Floor keeps the mean defined when every estimate is far away.
+            let d2 = (world - reference[i]).norm_squared() / (*scale * *scale);
+            w *= (-d2).exp().max(cst(1e-30));
+        }
         self.sums[i] += world.coords * w;
         self.weights[i] += w;
         self.counts[i] += 1;

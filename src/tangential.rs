@@ -1,0 +1,232 @@
+//! Tangential relaxation: points slide along their surface toward an even spacing.
+//!
+//! A denoiser that corrects only the normal coordinate keeps the tangential noise: points
+//! clump and leave gaps although each lies on the surface, which costs Chamfer and
+//! coverage scores. A few steps of short-range repulsion in each point's tangent plane
+//! even the spacing out. Callers pass a mobility per point: points near an open boundary,
+//! where repulsion would push them outward off the surface, get a low one
+//! ([`patch_mobility`]). Moved points are off the surface by a second-order amount; the
+//! denoiser re-projects them onto its fitted patch surfaces afterwards.
+
+use crate::cloud::PointCloud;
+use crate::error::{check_finite, Error, Result};
+use crate::patch::Patch;
+use crate::{cst, Real};
+use nalgebra::{Point3, Vector3};
+
+/// Parameters of [`relax_tangentially`].
+///
+/// | field | meaning | default |
+/// |---|---|---|
+/// | `iterations` | relaxation steps | 2 |
+/// | `step` | fraction of the repulsion applied per step, `[0, 1]` | 0.3 |
+/// | `kernel_width` | repulsion range in units of the point spacing, `> 0` | 1 |
+/// | `neighbours` | neighbours that repel a point, `≥ 1` | 8 |
+/// | `boundary_guard` | mean patch offset at which a point stops moving ([`patch_mobility`]), `> 0` | 0.3 |
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelaxParams {
+    /// Relaxation steps.
+    pub iterations: usize,
+    /// Fraction of the repulsion displacement applied per step.
+    pub step: f64,
+    /// Width of the Gaussian repulsion kernel, in units of the point spacing.
+    pub kernel_width: f64,
+    /// Nearest neighbours that repel a point.
+    pub neighbours: usize,
+    /// Offset of a patch's mean grid point from its centre (patch units) at which the
+    /// centre point counts as on a boundary and stops moving.
+    pub boundary_guard: f64,
+}
+
+impl Default for RelaxParams {
+    fn default() -> Self {
+        Self { iterations: 2, step: 0.3, kernel_width: 1.0, neighbours: 8, boundary_guard: 0.3 }
+    }
+}
+
+impl RelaxParams {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a step outside `[0, 1]`, a kernel width or boundary
+    /// guard that is not finite and positive, or no neighbours.
+    pub fn validate(&self) -> Result<()> {
+        let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
+        if !(self.step.is_finite() && (0.0..=1.0).contains(&self.step)) {
+            return invalid("step", "must be in [0, 1]");
+        }
+        if !(self.kernel_width.is_finite() && self.kernel_width > 0.0) {
+            return invalid("kernel_width", "must be finite and > 0");
+        }
+        if !(self.boundary_guard.is_finite() && self.boundary_guard > 0.0) {
+            return invalid("boundary_guard", "must be finite and > 0");
+        }
+        if self.neighbours == 0 {
+            return invalid("neighbours", "must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// How freely the centre point of `patch` may move: `1 − |ḡ| / guard`, clamped to
+/// `[0, 1]`, with `ḡ` the mean grid point of the patch. Inside a surface the patch's points
+/// surround its centre and `ḡ ≈ 0`; at an open boundary they lie on one side (`|ḡ| ≈ 0.42`
+/// for a half disk), so the point stays where it is.
+pub fn patch_mobility<T: Real>(patch: &Patch<T>, guard: T) -> T {
+    let n = cst::<T>(patch.n_points().max(1) as f64);
+    let mean = patch.grid.iter().fold(nalgebra::Vector2::zeros(), |a, g| a + g.coords) / n;
+    (T::one() - mean.norm() / guard).max(T::zero()).min(T::one())
+}
+
+/// Moves every point within its tangent plane (normal `normals[i]`) away from its
+/// `neighbours` nearest points, weighted by `exp(−(d / (kernel_width · spacing))²)`, by
+/// `step · mobility[i]` of the weighted mean offset, `iterations` times. Every step moves
+/// all points from the previous positions (the result does not depend on the order or on
+/// threads).
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::tangential::{relax_tangentially, RelaxParams};
+/// use nalgebra::{Point3, Vector3};
+/// // A clump of three points on a line of evenly spaced points in the plane z = 0.
+/// let mut points: Vec<_> = (0..10).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect();
+/// points[5].x = 4.3;
+/// let normals = vec![Vector3::z(); 10];
+/// let relaxed = relax_tangentially(&points, &normals, &[1.0; 10], 1.0, &RelaxParams::default())?;
+/// assert!(relaxed[5].x > 4.3); // pushed away from its close neighbour at 4
+/// assert!(relaxed.iter().all(|p| p.z == 0.0)); // and never off the plane
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] unless `normals` and `mobility` have one entry per point;
+/// [`Error::Empty`] for no points; [`Error::NonFinite`] for non-finite points or normals;
+/// [`Error::InvalidParameter`] for a mobility outside `[0, 1]`, a spacing that is not
+/// finite and positive, or invalid [`RelaxParams`].
+pub fn relax_tangentially<T: Real>(
+    points: &[Point3<T>],
+    normals: &[Vector3<T>],
+    mobility: &[T],
+    spacing: T,
+    params: &RelaxParams,
+) -> Result<Vec<Point3<T>>> {
+    params.validate()?;
+    for (what, len) in [("normals vs points", normals.len()), ("mobility vs points", mobility.len())] {
+        if len != points.len() {
+            return Err(Error::DimensionMismatch { what, expected: points.len(), found: len });
+        }
+    }
+    check_finite("normals", normals.iter().flat_map(|n| n.iter()))?;
+    if mobility.iter().any(|&m| !(m >= T::zero() && m <= T::one())) {
+        return Err(Error::InvalidParameter { name: "mobility", reason: "must be in [0, 1]" });
+    }
+    if !(spacing.is_finite() && spacing > T::zero()) {
+        return Err(Error::InvalidParameter { name: "spacing", reason: "must be finite and > 0" });
+    }
+    let width = spacing * cst::<T>(params.kernel_width);
+    let step = cst::<T>(params.step);
+    let mut current = points.to_vec();
+    for _ in 0..params.iterations {
+        let cloud = PointCloud::new(current)?;
+        let pts = cloud.points();
+        let unit_normals: Vec<Vector3<T>> =
+            normals.iter().map(|n| n.try_normalize(T::default_epsilon()).unwrap_or_else(Vector3::zeros)).collect();
+        let moved = |i: usize| -> Point3<T> {
+            let p = pts[i];
+            if mobility[i] <= T::zero() {
+                return p;
+            }
+            let (mut offset, mut total) = (Vector3::zeros(), T::zero());
+            for (j, d) in cloud.nearest(&p, params.neighbours + 1) {
+                if j != i {
+                    let w = (-(d / width) * (d / width)).exp();
+                    offset += (pts[j] - p) * w;
+                    total += w;
+                }
+            }
+            if total <= T::zero() {
+                return p;
+            }
+            let n = unit_normals[i];
+            let away = -offset / total;
+            p + (away - n * away.dot(&n)) * (step * mobility[i])
+        };
+        #[cfg(feature = "parallel")]
+        let next: Vec<Point3<T>> = {
+            use rayon::prelude::*;
+            (0..pts.len()).into_par_iter().map(moved).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let next: Vec<Point3<T>> = (0..pts.len()).map(moved).collect();
+        current = next;
+    }
+    Ok(current)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::patch::{CentreStrategy, PatchExtractor, PatchParams};
+    use crate::rng::Rng;
+
+    #[test]
+    fn relaxation_evens_out_a_jittered_grid_and_stays_in_the_plane() {
+        let mut rng = Rng::new(3);
+        let points: Vec<Point3<f64>> = (0..900)
+            .map(|i| {
+                let (x, y) = ((i % 30) as f64, (i / 30) as f64);
+                Point3::new(x + 0.35 * rng.normal(), y + 0.35 * rng.normal(), 0.0)
+            })
+            .collect();
+        let nearest_spread = |pts: &[Point3<f64>]| {
+            let cloud = PointCloud::new(pts.to_vec()).unwrap();
+            let d: Vec<f64> = (0..pts.len()).map(|i| cloud.nearest(&pts[i], 2)[1].1).collect();
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            (d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt() / mean
+        };
+        let normals = vec![Vector3::z(); points.len()];
+        let params = RelaxParams { iterations: 5, ..Default::default() };
+        let relaxed = relax_tangentially(&points, &normals, &vec![1.0; 900], 1.0, &params).unwrap();
+        assert!(relaxed.iter().all(|p| p.z.abs() < 1e-15));
+        let (before, after) = (nearest_spread(&points), nearest_spread(&relaxed));
+        assert!(after < 0.8 * before, "relative spread of nearest distances {before} -> {after}");
+        // Mobility 0 pins every point.
+        let pinned = relax_tangentially(&points, &normals, &vec![0.0; 900], 1.0, &params).unwrap();
+        assert_eq!(pinned, points);
+    }
+
+    #[test]
+    fn boundary_points_get_low_mobility() {
+        let points: Vec<Point3<f64>> =
+            (0..400).map(|i| Point3::new((i % 20) as f64, (i / 20) as f64, 0.0)).collect();
+        let cloud = PointCloud::new(points).unwrap();
+        let set = PatchExtractor::new(PatchParams::with_radius(3.0))
+            .unwrap()
+            .extract(&cloud, &CentreStrategy::Given(vec![210, 200, 0]))
+            .unwrap();
+        let m: Vec<f64> = set.patches.iter().map(|p| patch_mobility(p, 0.3)).collect();
+        assert!(m[0] > 0.9, "interior {m:?}");
+        assert!(m[1] < 0.1 && m[2] < 0.1, "edge and corner {m:?}");
+    }
+
+    #[test]
+    fn invalid_inputs_are_errors() {
+        let points = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0)];
+        let normals = vec![Vector3::z(); 2];
+        let ok = RelaxParams::default();
+        assert!(relax_tangentially(&points, &normals[..1], &[1.0; 2], 1.0, &ok).is_err());
+        assert!(relax_tangentially(&points, &normals, &[1.0; 1], 1.0, &ok).is_err());
+        assert!(relax_tangentially(&points, &normals, &[1.5, 1.0], 1.0, &ok).is_err());
+        assert!(relax_tangentially(&points, &normals, &[1.0; 2], 0.0, &ok).is_err());
+        assert!(relax_tangentially(&points, &[Vector3::new(f64::NAN, 0.0, 1.0); 2], &[1.0; 2], 1.0, &ok).is_err());
+        assert!(relax_tangentially(&[], &[], &[], 1.0, &ok).is_err());
+        for bad in [
+            RelaxParams { step: 1.5, ..ok },
+            RelaxParams { kernel_width: 0.0, ..ok },
+            RelaxParams { neighbours: 0, ..ok },
+            RelaxParams { boundary_guard: f64::NAN, ..ok },
+        ] {
+            assert!(relax_tangentially(&points, &normals, &[1.0; 2], 1.0, &bad).is_err());
+        }
+    }
+}
