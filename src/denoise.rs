@@ -12,10 +12,10 @@ use crate::error::{Error, Result};
 use crate::frame::{fit_frame, split_local, NormalOrientation};
 use crate::learn::{Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, TrainingSet};
 use crate::patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams};
-use crate::pursuit::{Omp, OmpParams, Pursuit, SparseCode, Workspace};
+use crate::pursuit::{Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};
 use crate::reconstruct::{Accumulator, Reconstruction, Weighting};
-use crate::tangential::{patch_mobility, relax_tangentially, RelaxParams};
 use crate::rng::Rng;
+use crate::tangential::{patch_mobility, relax_tangentially, RelaxParams};
 use nalgebra::{DMatrix, DVector, Point2, Point3, Vector3};
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
@@ -33,6 +33,10 @@ pub enum RadiusChoice {
     /// A radius in the cloud's units.
     Fixed(f64),
 }
+
+/// Patches per block of the parallel averaging (fixed, so results do not depend on the
+/// number of threads).
+const AGGREGATION_BLOCK: usize = 4096;
 
 /// Robust re-weightings after the plain mean (see [`DenoiseParams::robust_scale`]).
 pub const ROBUST_ROUNDS: usize = 2;
@@ -92,6 +96,19 @@ impl StoppingRule {
     }
 }
 
+/// Which pursuit codes the patches (and the training patches when learning).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PatchPursuit {
+    /// OMP with [`DenoiseParams::sparsity`] and [`DenoiseParams::stopping`] (the default).
+    Omp,
+    /// LASSO by FISTA, `λ = lambda · σ` in patch units (`√(2 ln M) ≈ 2.5` for `M = 25` is
+    /// the universal threshold); sparsity and stopping rule are not used.
+    Lasso {
+        /// `λ` in units of the noise level.
+        lambda: f64,
+    },
+}
+
 /// Parameters of [`Denoiser`].
 ///
 /// | field | meaning | default |
@@ -100,12 +117,14 @@ impl StoppingRule {
 /// | `n_atoms` | `M` | 25 |
 /// | `sparsity` | OMP's `L` | 4 |
 /// | `stopping` | OMP's stopping rule | noise target `1.1σ²` |
+/// | `pursuit` | OMP or LASSO (FISTA) | OMP |
 /// | `radius` | patch radius | 100 points per patch |
 /// | `noise` | noise standard deviation | automatic |
 /// | `dictionary` | learned, axiomatic, plane projection or given | learned |
 /// | `training_patches` | patches the dictionary is learned on | 4000 |
 /// | `learning_iterations` | K-SVD sweeps | 10 |
 /// | `neighbourhood` | Euclidean or geodesic patches | geodesic, 6-NN graph |
+/// | `canonical_frames` | canonical patch frames (`false`: raw PCA axes) | `true` |
 /// | `centres` | where the coded patches are | every point |
 /// | `weighting` | averaging weights within a patch | distance to centre |
 /// | `fit_weight_exponent` | `γ`: a patch counts `min(1, σ²/mse)^γ` | 4 |
@@ -124,6 +143,8 @@ pub struct DenoiseParams {
     pub sparsity: usize,
     /// When OMP stops before `L` atoms.
     pub stopping: StoppingRule,
+    /// The pursuit.
+    pub pursuit: PatchPursuit,
     /// Patch radius.
     pub radius: RadiusChoice,
     /// Noise level.
@@ -136,6 +157,8 @@ pub struct DenoiseParams {
     pub learning_iterations: usize,
     /// Which points form a patch (learning and coding).
     pub neighbourhood: Neighbourhood,
+    /// Canonical patch frames ([`PatchParams::canonical`]).
+    pub canonical_frames: bool,
     /// Centres of the coded patches.
     pub centres: CentreStrategy,
     /// Averaging weights within a patch.
@@ -167,12 +190,14 @@ impl Default for DenoiseParams {
             n_atoms: 25,
             sparsity: 4,
             stopping: StoppingRule::NoiseTarget(1.1),
+            pursuit: PatchPursuit::Omp,
             radius: RadiusChoice::PointsPerPatch(100),
             noise: NoiseChoice::Automatic,
             dictionary: DictionaryChoice::Learned,
             training_patches: 4000,
             learning_iterations: 10,
             neighbourhood: Neighbourhood::Geodesic { neighbours: 6 },
+            canonical_frames: true,
             centres: CentreStrategy::Every,
             weighting: Weighting::DistanceToCentre,
             fit_weight_exponent: 4.0,
@@ -275,7 +300,7 @@ impl Denoiser {
     /// [`Error::InvalidParameter`] for `n_atoms`, `sparsity`, `passes` or
     /// `learning_iterations` 0, `training_patches < n_atoms` when learning, a radius or noise
     /// level that is not finite and positive (noise may be 0), a negative or non-finite
-    /// stopping factor or fit-weight exponent, a robust scale that is not finite and
+    /// stopping factor or fit-weight exponent, a LASSO `λ` that is not finite and positive, a robust scale that is not finite and
     /// positive, fewer than 3 points per patch, invalid [`RelaxParams`], or an invalid
     /// basis size.
     pub fn new(params: DenoiseParams) -> Result<Self> {
@@ -301,6 +326,11 @@ impl Denoiser {
                     return invalid("points_per_patch", "must be at least 3")
                 }
                 _ => {}
+            }
+        }
+        if let PatchPursuit::Lasso { lambda } = params.pursuit {
+            if !(lambda.is_finite() && lambda > 0.0) {
+                return invalid("lambda", "must be finite and > 0");
             }
         }
         if !(params.fit_weight_exponent.is_finite() && params.fit_weight_exponent >= 0.0) {
@@ -368,10 +398,15 @@ impl Denoiser {
             _ => probe,
         };
         let estimate = start.elapsed();
-        let learn_start = Instant::now();
-        let dictionary = self.dictionary(cloud, radius, noise, progress)?;
-        let learn = learn_start.elapsed();
         let code_start = Instant::now();
+        // The first pass's patches also provide the training set.
+        let mut first = Some(self.extractor(radius)?.extract(cloud, &p.centres)?);
+        let extract_first = code_start.elapsed();
+        let learn_start = Instant::now();
+        let dictionary =
+            self.dictionary(first.as_ref().map_or(&[][..], |f| &f.patches), radius, noise, progress)?;
+        let learn = learn_start.elapsed();
+        let code_start = Instant::now() - extract_first;
         let refine_radius = match (p.passes, p.refine_radius) {
             (1, _) => None,
             (_, RadiusChoice::CrossValidated) if p.radius == RadiusChoice::CrossValidated => Some(radius),
@@ -387,14 +422,18 @@ impl Denoiser {
         for pass in 1..=p.passes {
             let r = if pass == 1 { radius } else { refine_radius.unwrap_or(radius) };
             // Neighbourhoods and frames from the current estimate, signal from the input.
-            let mut patches = self.extractor(r)?.extract(&current, &p.centres)?;
+            let mut patches = match first.take() {
+                Some(patches) => patches,
+                None => self.extractor(r)?.extract(&current, &p.centres)?,
+            };
             if pass > 1 {
                 for patch in &mut patches.patches {
                     *patch = patch.relocated(cloud.points())?;
                 }
             }
-            let omp = p.stopping.omp_params(p.sparsity, noise / r);
-            let coded = code_patches(&patches.patches, dictionary.as_ref(), omp, pass, progress)?;
+            let pursuit = self.pursuit(noise / r)?;
+            let coded =
+                code_patches(&patches.patches, dictionary.as_ref(), pursuit.as_ref(), pass, progress)?;
             let weights = self.patch_weights(&coded, noise / r);
             let out = self.aggregate(patches.patches.len(), noise, &current, None, |acc, k| {
                 acc.add_weighted_heights(&patches.patches[k], &coded[k].heights, weights[k])
@@ -443,18 +482,39 @@ impl Denoiser {
         noise: f64,
         fallback: &PointCloud<f64>,
         reference: Option<Vec<Point3<f64>>>,
-        add: impl Fn(&mut Accumulator<f64>, usize) -> Result<()>,
+        add: impl Fn(&mut Accumulator<f64>, usize) -> Result<()> + Sync,
     ) -> Result<Reconstruction<f64>> {
         let n = fallback.n_points();
         let run = |reference: Option<(Vec<Point3<f64>>, f64)>| -> Result<Reconstruction<f64>> {
-            let mut acc = Accumulator::new(n, self.params.weighting);
+            let mut template = Accumulator::new(n, self.params.weighting);
             if let Some((points, scale)) = reference {
-                acc = acc.with_reference(points, scale)?;
+                template = template.with_reference(points, scale)?;
             }
-            for k in 0..n_patches {
-                add(&mut acc, k)?;
+            // Fixed blocks filled in parallel, merged in order: the same sums on any
+            // number of threads.
+            let blocks: Vec<std::ops::Range<usize>> = (0..n_patches)
+                .step_by(AGGREGATION_BLOCK)
+                .map(|s| s..(s + AGGREGATION_BLOCK).min(n_patches))
+                .collect();
+            let fill = |range: &std::ops::Range<usize>| -> Result<Accumulator<f64>> {
+                let mut acc = template.clone();
+                for k in range.clone() {
+                    add(&mut acc, k)?;
+                }
+                Ok(acc)
+            };
+            #[cfg(feature = "parallel")]
+            let filled: Vec<Result<Accumulator<f64>>> = {
+                use rayon::prelude::*;
+                blocks.par_iter().map(fill).collect()
+            };
+            #[cfg(not(feature = "parallel"))]
+            let filled: Vec<Result<Accumulator<f64>>> = blocks.iter().map(fill).collect();
+            let mut total = template;
+            for block in filled {
+                total.merge(&block?)?;
             }
-            acc.finish(fallback)
+            total.finish(fallback)
         };
         let scale = self.params.robust_scale.map(|s| s * noise).filter(|&s| s > 0.0);
         let Some(scale) = scale else { return run(None) };
@@ -468,16 +528,32 @@ impl Denoiser {
         Ok(out)
     }
 
+    /// The patch pursuit at noise level `sigma` (patch units).
+    fn pursuit(&self, sigma: f64) -> Result<Box<dyn Pursuit<f64> + Sync>> {
+        let p = &self.params;
+        Ok(match p.pursuit {
+            PatchPursuit::Omp => Box::new(Omp::new(p.stopping.omp_params(p.sparsity, sigma))?),
+            PatchPursuit::Lasso { lambda } => {
+                Box::new(Lasso::new(self.lasso_params(lambda, sigma.max(f64::MIN_POSITIVE)))?)
+            }
+        })
+    }
+
+    fn lasso_params(&self, lambda: f64, sigma: f64) -> LassoParams<f64> {
+        LassoParams { lambda: lambda * sigma, max_iterations: 200, tolerance: 1e-4, ..Default::default() }
+    }
+
     fn extractor(&self, radius: f64) -> Result<PatchExtractor<f64>> {
         PatchExtractor::new(PatchParams {
             neighbourhood: self.params.neighbourhood,
+            canonical: self.params.canonical_frames,
             ..PatchParams::with_radius(radius)
         })
     }
 
     fn dictionary(
         &self,
-        cloud: &PointCloud<f64>,
+        patches: &[Patch<f64>],
         radius: f64,
         noise: f64,
         progress: &mut dyn FnMut(Progress),
@@ -492,14 +568,21 @@ impl Denoiser {
                 Ok(Some(d))
             }
             DictionaryChoice::Learned => {
-                let extractor = self.extractor(radius)?;
-                let count = p.training_patches.min(cloud.n_points());
-                let patches = extractor.extract(cloud, &CentreStrategy::Random { count, seed: p.seed })?;
-                let data = TrainingSet::from_patches(&patches.patches);
+                let mut chosen: Vec<usize> = (0..patches.len()).collect();
+                Rng::new(p.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
+                chosen.truncate(p.training_patches);
+                chosen.sort_unstable();
+                let training: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
+                let data = TrainingSet::from_patches(&training);
                 let sigma = noise / radius;
                 let params = LearnerParams {
                     n_atoms: p.n_atoms,
-                    pursuit: LearnerPursuit::Omp(p.stopping.omp_params(p.sparsity, sigma)),
+                    pursuit: match p.pursuit {
+                        PatchPursuit::Omp => LearnerPursuit::Omp(p.stopping.omp_params(p.sparsity, sigma)),
+                        PatchPursuit::Lasso { lambda } => {
+                            LearnerPursuit::Lasso(self.lasso_params(lambda, sigma))
+                        }
+                    },
                     init: Initialization::Random { seed: p.seed },
                     max_iterations: p.learning_iterations,
                     tolerance: 1e-4,
@@ -536,7 +619,7 @@ struct CodedPatch {
 fn code_patches(
     patches: &[Patch<f64>],
     dictionary: Option<&DynDictionary>,
-    omp: OmpParams<f64>,
+    pursuit: &(dyn Pursuit<f64> + Sync),
     pass: usize,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Vec<CodedPatch>> {
@@ -550,7 +633,6 @@ fn code_patches(
             })
             .collect());
     };
-    let omp = Omp::new(omp)?;
     let total = patches.len();
     let mut out = Vec::with_capacity(total);
     // Chunks keep progress reports flowing; within a chunk patches run in parallel.
@@ -558,7 +640,7 @@ fn code_patches(
         let job = |(sampler, work): &mut (GridSampler<f64>, Workspace<f64>), patch: &Patch<f64>| {
             let atoms = sampler.sample(dictionary, &patch.grid)?;
             let mut code = SparseCode::new();
-            omp.encode_into(atoms, patch.signal.as_slice(), work, &mut code)?;
+            pursuit.encode_into(atoms, patch.signal.as_slice(), work, &mut code)?;
             let atoms = sampler.atoms();
             let mut heights = vec![0.0; patch.n_points()];
             for (&m, &z) in code.support.iter().zip(&code.values) {
@@ -693,7 +775,8 @@ pub fn select_radius(
                     continue;
                 }
                 let centre = points[patch.centre];
-                let Ok(frame) = fit_frame(points, &train, &centre, radius, &NormalOrientation::Convex) else {
+                let Ok(frame) = fit_frame(points, &train, &centre, radius, Some(&NormalOrientation::Convex))
+                else {
                     continue;
                 };
                 let local = |idx: &[usize]| -> (Vec<nalgebra::Point2<f64>>, DVector<f64>) {

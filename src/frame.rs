@@ -90,12 +90,15 @@ pub const ISOTROPY_TOLERANCE: f64 = 1e-3;
 ///    patch) no canonical in-plane direction exists and the solver's vector is kept.
 /// 3. Sign of `e1`: the third moment `Σ u_i³ ≥ 0`. Then `e2 = n × e1`.
 /// 4. Origin: the centre projected onto the plane through `μ`.
+///
+/// With `orientation` `None`, steps 1–3 keep the eigen-solver's axes as they come (no sign
+/// or in-plane rule: not invariant, for comparisons only).
 pub(crate) fn fit_frame<T: Real>(
     points: &[Point3<T>],
     indices: &[usize],
     centre: &Point3<T>,
     radius: T,
-    orientation: &NormalOrientation<T>,
+    orientation: Option<&NormalOrientation<T>>,
 ) -> Result<LocalFrame<T>, Degeneracy> {
     let count = cst::<T>(indices.len() as f64);
     let centroid = indices.iter().fold(Vector3::zeros(), |acc, &i| acc + points[i].coords) / count;
@@ -125,6 +128,11 @@ pub(crate) fn fit_frame<T: Real>(
     // The origin does not depend on the normal's sign.
     let offset = centre - centroid;
     let origin = centre - n * offset.dot(&n);
+    let Some(orientation) = orientation else {
+        let e2 = n.cross(&e1);
+        let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[e1, e2, n]));
+        return Ok(LocalFrame { origin, rotation, radius });
+    };
     let flip_normal = match orientation {
         NormalOrientation::Convex => {
             let bending = indices.iter().fold(T::zero(), |acc, &i| {
@@ -191,7 +199,7 @@ mod tests {
             })
             .collect();
         let indices: Vec<usize> = (0..40).collect();
-        let frame = fit_frame(&points, &indices, &points[17], 0.6, &NormalOrientation::Convex).unwrap();
+        let frame = fit_frame(&points, &indices, &points[17], 0.6, Some(&NormalOrientation::Convex)).unwrap();
         let r = frame.rotation.matrix();
         assert_relative_eq!(r.transpose() * r, Matrix3::identity(), epsilon = 1e-12);
         assert_relative_eq!(r.determinant(), 1.0, epsilon = 1e-12);
@@ -210,9 +218,9 @@ mod tests {
         let same = vec![Point3::new(1.0, 2.0, 3.0); 10];
         let idx: Vec<usize> = (0..10).collect();
         let o = NormalOrientation::Convex;
-        assert_eq!(fit_frame(&same, &idx, &same[0], 1.0, &o), Err(Degeneracy::ZeroSpread));
+        assert_eq!(fit_frame(&same, &idx, &same[0], 1.0, Some(&o)), Err(Degeneracy::ZeroSpread));
         let line: Vec<_> = (0..10).map(|i| Point3::new(i as f64, 2.0 * i as f64, 0.0)).collect();
-        assert_eq!(fit_frame(&line, &idx, &line[0], 1.0, &o), Err(Degeneracy::Collinear));
+        assert_eq!(fit_frame(&line, &idx, &line[0], 1.0, Some(&o)), Err(Degeneracy::Collinear));
     }
 
     #[test]
@@ -225,13 +233,15 @@ mod tests {
             })
             .collect();
         let idx: Vec<usize> = (0..60).collect();
-        let up = fit_frame(&points, &idx, &points[0], 0.5, &NormalOrientation::Convex).unwrap();
+        let up = fit_frame(&points, &idx, &points[0], 0.5, Some(&NormalOrientation::Convex)).unwrap();
         assert!(up.normal().z > 0.9);
         let down =
-            fit_frame(&points, &idx, &points[0], 0.5, &NormalOrientation::Toward(Point3::origin())).unwrap();
+            fit_frame(&points, &idx, &points[0], 0.5, Some(&NormalOrientation::Toward(Point3::origin())))
+                .unwrap();
         assert!(down.normal().z < -0.9);
         let normals: Vec<Vector3<f64>> = points.iter().map(|p| -p.coords).collect();
-        let given = fit_frame(&points, &idx, &points[0], 0.5, &NormalOrientation::Normals(normals)).unwrap();
+        let given =
+            fit_frame(&points, &idx, &points[0], 0.5, Some(&NormalOrientation::Normals(normals))).unwrap();
         assert!(given.normal().z < -0.9);
     }
 }

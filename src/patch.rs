@@ -64,6 +64,7 @@ pub enum CentreStrategy {
 /// | `neighbourhood` | Euclidean or geodesic ball | Euclidean | geodesic `neighbours ≥ 1` |
 /// | `min_points` | fewer points: the patch is skipped | 6 | `3..` |
 /// | `orientation` | rule for the normal's sign | convex side | normals: one per point, finite |
+/// | `canonical` | canonical frames (`false`: raw PCA axes) | `true` | - |
 #[derive(Debug, Clone, PartialEq)]
 pub struct PatchParams<T: Real> {
     /// Patch radius `r`.
@@ -74,6 +75,10 @@ pub struct PatchParams<T: Real> {
     pub min_points: usize,
     /// How the normal's sign is fixed.
     pub orientation: NormalOrientation<T>,
+    /// Canonical frames (the default); `false` keeps the PCA axes as the eigen-solver
+    /// returns them, with no sign or rotation rule and `orientation` ignored (not
+    /// invariant; for comparisons).
+    pub canonical: bool,
 }
 
 impl<T: Real> PatchParams<T> {
@@ -84,6 +89,7 @@ impl<T: Real> PatchParams<T> {
             neighbourhood: Neighbourhood::Euclidean,
             min_points: 6,
             orientation: NormalOrientation::Convex,
+            canonical: true,
         }
     }
 }
@@ -132,7 +138,13 @@ impl<T: Real> Patch<T> {
         heights.iter_mut().for_each(|h| *h -= mean);
         let mut frame = self.frame;
         frame.origin += self.frame.normal() * (mean * frame.radius);
-        Ok(Self { centre: self.centre, indices: self.indices.clone(), frame, grid, signal: DVector::from_vec(heights) })
+        Ok(Self {
+            centre: self.centre,
+            indices: self.indices.clone(),
+            frame,
+            grid,
+            signal: DVector::from_vec(heights),
+        })
     }
 }
 
@@ -382,11 +394,15 @@ impl<T: Real> PatchExtractor<T> {
         let points = cloud.points();
         let r = self.params.radius;
         let c = points[centre];
-        let mut indices = Vec::new();
-        cloud.within_into(&c, r, &mut indices);
-        if let Some(graph) = graph {
-            indices = graph.geodesic_ball(centre, &indices, r, scratch);
-        }
+        // A path no longer than r stays within the Euclidean ball: no ball query needed.
+        let indices = match graph {
+            Some(graph) => graph.geodesic_ball(centre, r, scratch),
+            None => {
+                let mut indices = Vec::new();
+                cloud.within_into(&c, r, &mut indices);
+                indices
+            }
+        };
         let skip = |reason| SkippedPatch { centre, reason };
         if indices.len() < self.params.min_points {
             return Err(skip(Degeneracy::TooFewPoints {
@@ -394,7 +410,8 @@ impl<T: Real> PatchExtractor<T> {
                 required: self.params.min_points,
             }));
         }
-        let frame = fit_frame(points, &indices, &c, r, &self.params.orientation).map_err(skip)?;
+        let orientation = self.params.canonical.then_some(&self.params.orientation);
+        let frame = fit_frame(points, &indices, &c, r, orientation).map_err(skip)?;
         let mut grid = Vec::with_capacity(indices.len());
         let mut signal = DVector::zeros(indices.len());
         for (k, &i) in indices.iter().enumerate() {
@@ -478,13 +495,20 @@ impl<T: Real> Ord for ByDistance<T> {
 
 /// Per-thread scratch of the geodesic search: distances indexed by point, reset after use.
 struct Scratch<T> {
+    /// Tentative graph distances, `∞` for points not reached yet.
     distance: Vec<T>,
-    in_ball: Vec<bool>,
+    /// Whether a point waits in `queue`.
+    queued: Vec<bool>,
+    queue: std::collections::VecDeque<usize>,
 }
 
 impl<T: Real> Scratch<T> {
     fn new(n: usize) -> Self {
-        Self { distance: vec![T::zero(); n], in_ball: vec![false; n] }
+        Self {
+            distance: vec![T::max_value().unwrap_or_else(|| cst(f64::MAX)); n],
+            queued: vec![false; n],
+            queue: std::collections::VecDeque::new(),
+        }
     }
 }
 
@@ -527,42 +551,38 @@ impl<T: Real> KnnGraph<T> {
         Self { offsets, targets }
     }
 
-    /// The points of `ball` (ascending) within graph distance `radius` of `centre`, paths
-    /// restricted to `ball`; ascending.
-    fn geodesic_ball(
-        &self,
-        centre: usize,
-        ball: &[usize],
-        radius: T,
-        scratch: &mut Scratch<T>,
-    ) -> Vec<usize> {
+    /// The points within graph distance `radius` of `centre`, ascending. Label-correcting
+    /// search with a FIFO queue: on these small, local searches it settles the same exact
+    /// distances as Dijkstra's algorithm without a priority queue.
+    fn geodesic_ball(&self, centre: usize, radius: T, scratch: &mut Scratch<T>) -> Vec<usize> {
         let infinity = T::max_value().unwrap_or_else(|| cst(f64::MAX));
-        for &i in ball {
-            scratch.in_ball[i] = true;
-            scratch.distance[i] = infinity;
-        }
-        let mut heap = BinaryHeap::new();
-        scratch.distance[centre] = T::zero();
-        heap.push(std::cmp::Reverse(ByDistance(T::zero(), centre)));
-        let mut reached = Vec::new();
-        while let Some(std::cmp::Reverse(ByDistance(d, i))) = heap.pop() {
-            if d > scratch.distance[i] {
-                continue;
-            }
-            reached.push(i);
+        let Scratch { distance, queued, queue } = scratch;
+        queue.clear();
+        distance[centre] = T::zero();
+        let mut reached = vec![centre];
+        queue.push_back(centre);
+        queued[centre] = true;
+        while let Some(i) = queue.pop_front() {
+            queued[i] = false;
+            let d = distance[i];
             for &(j, w) in &self.targets[self.offsets[i]..self.offsets[i + 1]] {
                 let nd = d + w;
-                if scratch.in_ball[j] && nd <= radius && nd < scratch.distance[j] {
-                    scratch.distance[j] = nd;
-                    heap.push(std::cmp::Reverse(ByDistance(nd, j)));
+                if nd <= radius && nd < distance[j] {
+                    if distance[j] == infinity {
+                        reached.push(j);
+                    }
+                    distance[j] = nd;
+                    if !queued[j] {
+                        queued[j] = true;
+                        queue.push_back(j);
+                    }
                 }
             }
         }
-        for &i in ball {
-            scratch.in_ball[i] = false;
+        for &i in &reached {
+            distance[i] = infinity;
         }
         reached.sort_unstable();
-        reached.dedup();
         reached
     }
 }

@@ -9,6 +9,7 @@ use crate::error::{check_finite, Error, Result};
 use crate::patch::Patch;
 use crate::{cst, Real};
 use nalgebra::{Point3, Vector3};
+use std::sync::Arc;
 
 /// How much each patch's estimate of a point counts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -56,7 +57,7 @@ pub struct Accumulator<T: Real> {
     weights: Vec<T>,
     counts: Vec<u32>,
     weighting: Weighting,
-    reference: Option<(Vec<Point3<T>>, T)>,
+    reference: Option<(Arc<Vec<Point3<T>>>, T)>,
 }
 
 impl<T: Real> Accumulator<T> {
@@ -93,7 +94,7 @@ impl<T: Real> Accumulator<T> {
             return Err(Error::InvalidParameter { name: "scale", reason: "must be finite and > 0" });
         }
         check_finite("reference", reference.iter().flat_map(|p| p.coords.iter()))?;
-        self.reference = Some((reference, scale));
+        self.reference = Some((Arc::new(reference), scale));
         Ok(self)
     }
 
@@ -141,7 +142,12 @@ impl<T: Real> Accumulator<T> {
     ///
     /// # Errors
     /// As [`add_weighted_heights`](Self::add_weighted_heights).
-    pub fn add_weighted_local_points(&mut self, patch: &Patch<T>, local: &[Point3<T>], weight: T) -> Result<()> {
+    pub fn add_weighted_local_points(
+        &mut self,
+        patch: &Patch<T>,
+        local: &[Point3<T>],
+        weight: T,
+    ) -> Result<()> {
         self.check(patch, local.len())?;
         check_finite("local points", local.iter().flat_map(|p| p.coords.iter()))?;
         if !(weight.is_finite() && weight > T::zero()) {
@@ -149,6 +155,35 @@ impl<T: Real> Accumulator<T> {
         }
         for ((&i, uv), p) in patch.indices.iter().zip(&patch.grid).zip(local) {
             self.accumulate(i, patch.frame.to_world(p), uv.coords.norm_squared(), weight);
+        }
+        Ok(())
+    }
+
+    /// Adds the estimates gathered by `other` (an accumulator with the same settings, for
+    /// example one per block of patches filled in parallel): merging blocks in a fixed
+    /// order gives the same result on any number of threads.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `other` has a different number of points;
+    /// [`Error::InvalidParameter`] if it uses another weighting.
+    pub fn merge(&mut self, other: &Self) -> Result<()> {
+        if other.sums.len() != self.sums.len() {
+            return Err(Error::DimensionMismatch {
+                what: "merged accumulator points",
+                expected: self.sums.len(),
+                found: other.sums.len(),
+            });
+        }
+        if other.weighting != self.weighting {
+            return Err(Error::InvalidParameter {
+                name: "weighting",
+                reason: "merged accumulators must agree",
+            });
+        }
+        for i in 0..self.sums.len() {
+            self.sums[i] += other.sums[i];
+            self.weights[i] += other.weights[i];
+            self.counts[i] += other.counts[i];
         }
         Ok(())
     }
