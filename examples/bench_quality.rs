@@ -13,6 +13,8 @@ use cloud_dictionary::tangential::RelaxParams;
 use cloud_dictionary::{
     io, BasisDescriptor, CentreStrategy, DenoiseParams, Denoiser, Neighbourhood, PointCloud,
 };
+use cloud_dictionary::metrics::{chamfer, TriangleMesh};
+use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use std::path::PathBuf;
 
 fn main() -> cloud_dictionary::Result<()> {
@@ -20,11 +22,14 @@ fn main() -> cloud_dictionary::Result<()> {
     let mut out = PathBuf::from("target/bench-quality");
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
+        if flag == "--synthetic" {
+            return synthetic(&params_from_env());
+        }
         match (flag.as_str(), args.next()) {
             ("--data", Some(v)) => data = PathBuf::from(v),
             ("--out", Some(v)) => out = PathBuf::from(v),
             _ => {
-                eprintln!("usage: bench_quality [--data DIR] [--out DIR]");
+                eprintln!("usage: bench_quality [--data DIR] [--out DIR] | --synthetic");
                 std::process::exit(2);
             }
         }
@@ -59,6 +64,27 @@ fn main() -> cloud_dictionary::Result<()> {
             t.learn.as_secs_f64(),
             t.code.as_secs_f64(),
             output.display()
+        );
+    }
+    Ok(())
+}
+
+/// The same configuration on the crate's synthetic surface (the input the defaults were
+/// tuned on), scored against its analytic mesh: `--synthetic`.
+fn synthetic(params: &DenoiseParams) -> cloud_dictionary::Result<()> {
+    let clean = BumpySphere.sample(30_000, 7);
+    let (vertices, triangles) = BumpySphere.mesh(600, 1200);
+    let mesh = TriangleMesh::new(&vertices, &triangles)?;
+    println!("| synthetic noise | point-to-surface | Chamfer | seconds |");
+    println!("|---|---:|---:|---:|");
+    for sigma in [0.01, 0.02, 0.03] {
+        let noisy = add_noise(&clean, sigma, 8);
+        let report = Denoiser::new(params.clone())?.denoise(&PointCloud::new(noisy)?)?;
+        println!(
+            "| {sigma} | {:.3} | {:.3} | {:.2} |",
+            mesh.mean_squared_distance(&report.points)? * 1e4,
+            chamfer(&report.points, &clean)? * 1e4,
+            report.timings.total.as_secs_f64()
         );
     }
     Ok(())
