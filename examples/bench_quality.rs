@@ -9,12 +9,12 @@
 //! ```
 
 use cloud_dictionary::denoise::{DictionaryChoice, PatchPursuit, RadiusChoice, StoppingRule};
+use cloud_dictionary::metrics::{chamfer, TriangleMesh};
+use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use cloud_dictionary::tangential::RelaxParams;
 use cloud_dictionary::{
     io, BasisDescriptor, CentreStrategy, DenoiseParams, Denoiser, Neighbourhood, PointCloud,
 };
-use cloud_dictionary::metrics::{chamfer, TriangleMesh};
-use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use std::path::PathBuf;
 
 fn main() -> cloud_dictionary::Result<()> {
@@ -37,8 +37,8 @@ fn main() -> cloud_dictionary::Result<()> {
     let params = params_from_env();
     std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
-    println!("| input | points | radius | refine radius | estimated noise | seconds (threads: {threads}) | estimate / learn / code | output |");
-    println!("|---|---:|---:|---:|---:|---:|---|---|");
+    println!("| input | points | radius | refine radius | estimated noise | seconds (threads: {threads}) | estimate / learn / code | atoms per patch (per pass) | output |");
+    println!("|---|---:|---:|---:|---:|---:|---|---:|---|");
     for sigma in ["0.01", "0.02", "0.03"] {
         let input = data.join(format!("inputs/noisy_s{sigma}.xyz"));
         let points = match io::read(&input) {
@@ -54,7 +54,7 @@ fn main() -> cloud_dictionary::Result<()> {
         io::write(&output, &report.points)?;
         let t = report.timings;
         println!(
-            "| noisy_s{sigma} | {} | {:.5} | {} | {:.5} | {:.2} | {:.2} / {:.2} / {:.2} | {} |",
+            "| noisy_s{sigma} | {} | {:.5} | {} | {:.5} | {:.2} | {:.2} / {:.2} / {:.2} | {} | {} |",
             cloud.n_points(),
             report.radius,
             report.refine_radius.map_or("-".into(), |r| format!("{r:.5}")),
@@ -63,6 +63,7 @@ fn main() -> cloud_dictionary::Result<()> {
             t.estimate.as_secs_f64(),
             t.learn.as_secs_f64(),
             t.code.as_secs_f64(),
+            atoms(&report.mean_code_sizes),
             output.display()
         );
     }
@@ -75,16 +76,17 @@ fn synthetic(params: &DenoiseParams) -> cloud_dictionary::Result<()> {
     let clean = BumpySphere.sample(30_000, 7);
     let (vertices, triangles) = BumpySphere.mesh(600, 1200);
     let mesh = TriangleMesh::new(&vertices, &triangles)?;
-    println!("| synthetic noise | point-to-surface | Chamfer | seconds |");
-    println!("|---|---:|---:|---:|");
+    println!("| synthetic noise | point-to-surface | Chamfer | seconds | atoms per patch (per pass) |");
+    println!("|---|---:|---:|---:|---:|");
     for sigma in [0.01, 0.02, 0.03] {
         let noisy = add_noise(&clean, sigma, 8);
         let report = Denoiser::new(params.clone())?.denoise(&PointCloud::new(noisy)?)?;
         println!(
-            "| {sigma} | {:.3} | {:.3} | {:.2} |",
+            "| {sigma} | {:.3} | {:.3} | {:.2} | {} |",
             mesh.mean_squared_distance(&report.points)? * 1e4,
             chamfer(&report.points, &clean)? * 1e4,
-            report.timings.total.as_secs_f64()
+            report.timings.total.as_secs_f64(),
+            atoms(&report.mean_code_sizes)
         );
     }
     Ok(())
@@ -213,4 +215,9 @@ fn params_from_env() -> DenoiseParams {
         };
     }
     p
+}
+
+/// Mean atoms per patch code, one figure per pass.
+fn atoms(sizes: &[f64]) -> String {
+    sizes.iter().map(|s| format!("{s:.2}")).collect::<Vec<_>>().join(" / ")
 }

@@ -203,8 +203,11 @@ fn run_default(args: &Args) -> cloud_dictionary::Result<()> {
     let png = args.out.join("noisy_vs_denoised.png");
     panels.save(&png).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
     written.push(png);
+    let refine = report
+        .refine_radius
+        .map_or(String::new(), |r| format!(", refinement radius {r:.4} (cross-validated)"));
     println!(
-        "automatic parameters: radius {:.4} (~100 points per patch), estimated noise {:.5} (true {sigma})\n",
+        "automatic parameters: radius {:.4} (~100 points per patch){refine}, estimated noise {:.5} (true {sigma})\n",
         report.radius, report.noise
     );
     println!("| result | point-to-surface | Chamfer | paper error | seconds |");

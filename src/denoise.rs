@@ -116,7 +116,7 @@ pub enum PatchPursuit {
 /// | `basis` | basis family and size | cosines, `K = 5` (`N = 25`, the paper's) |
 /// | `n_atoms` | `M` | 25 |
 /// | `sparsity` | OMP's `L` | 4 |
-/// | `stopping` | OMP's stopping rule | noise target `1.1σ²` |
+/// | `stopping` | OMP's stopping rule | `12σ²` per atom |
 /// | `pursuit` | OMP or LASSO (FISTA) | OMP |
 /// | `radius` | patch radius | 100 points per patch |
 /// | `noise` | noise standard deviation | automatic |
@@ -127,7 +127,7 @@ pub enum PatchPursuit {
 /// | `canonical_frames` | canonical patch frames (`false`: raw PCA axes) | `true` |
 /// | `centres` | where the coded patches are | every point |
 /// | `weighting` | averaging weights within a patch | distance to centre |
-/// | `fit_weight_exponent` | `γ`: a patch counts `min(1, σ²/mse)^γ` | 4 |
+/// | `fit_weight_exponent` | `γ`: a patch counts `min(1, σ²/mse)^γ` | 8 |
 /// | `robust_scale` | robust averaging scale in units of `σ` (`None`: plain mean) | 1 |
 /// | `passes` | 1 + refinement passes (see [`Denoiser`]) | 2 |
 /// | `refine_radius` | patch radius of the refinement passes | cross-validated |
@@ -189,7 +189,7 @@ impl Default for DenoiseParams {
             basis: BasisDescriptor::Cosine { order: 5 },
             n_atoms: 25,
             sparsity: 4,
-            stopping: StoppingRule::NoiseTarget(1.1),
+            stopping: StoppingRule::AtomPenalty(12.0),
             pursuit: PatchPursuit::Omp,
             radius: RadiusChoice::PointsPerPatch(100),
             noise: NoiseChoice::Automatic,
@@ -200,7 +200,7 @@ impl Default for DenoiseParams {
             canonical_frames: true,
             centres: CentreStrategy::Every,
             weighting: Weighting::DistanceToCentre,
-            fit_weight_exponent: 4.0,
+            fit_weight_exponent: 8.0,
             robust_scale: Some(1.0),
             passes: 2,
             refine_radius: RadiusChoice::CrossValidated,
@@ -255,6 +255,8 @@ pub struct DenoiseReport {
     pub coverage: Vec<u32>,
     /// Degenerate patches skipped in the last pass.
     pub skipped_patches: usize,
+    /// Mean number of atoms per patch code, per pass (0 for plane projection).
+    pub mean_code_sizes: Vec<f64>,
     /// The patch radius of the first pass.
     pub radius: f64,
     /// The patch radius of the later passes (`None` with one pass).
@@ -419,6 +421,7 @@ impl Denoiser {
         };
         let mut current = cloud.clone();
         let mut last = None;
+        let mut mean_code_sizes = Vec::with_capacity(p.passes);
         for pass in 1..=p.passes {
             let r = if pass == 1 { radius } else { refine_radius.unwrap_or(radius) };
             // Neighbourhoods and frames from the current estimate, signal from the input.
@@ -435,6 +438,8 @@ impl Denoiser {
             let coded =
                 code_patches(&patches.patches, dictionary.as_ref(), pursuit.as_ref(), pass, progress)?;
             let weights = self.patch_weights(&coded, noise / r);
+            let atoms: usize = coded.iter().map(|c| c.code.support.len()).sum();
+            mean_code_sizes.push(atoms as f64 / coded.len().max(1) as f64);
             let out = self.aggregate(patches.patches.len(), noise, &current, None, |acc, k| {
                 acc.add_weighted_heights(&patches.patches[k], &coded[k].heights, weights[k])
             })?;
@@ -455,6 +460,7 @@ impl Denoiser {
             points: out.points,
             coverage: out.coverage,
             skipped_patches: patches.skipped.len(),
+            mean_code_sizes,
             radius,
             refine_radius,
             noise,
