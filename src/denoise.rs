@@ -5,7 +5,7 @@
 //! (self-similarity, as in the paper's experiment), codes a patch around every point with
 //! OMP stopped at the noise level, and averages the reconstructions.
 
-use crate::basis::{AnyBasis, BasisDescriptor};
+use crate::basis::{AnyBasis, Basis, BasisDescriptor};
 use crate::cloud::PointCloud;
 use crate::dictionary::{ContinuousDictionary, GridSampler};
 use crate::error::{Error, Result};
@@ -736,7 +736,7 @@ fn surface_points(
 /// For each size in [`RADIUS_CANDIDATES`] (radius from [`PointCloud::radius_for_points`]),
 /// 300 patches around seeded random points are split into two halves (by point index
 /// parity); each half gets its own frame and is coded with OMP (the axiomatic dictionary of
-/// `n_atoms` functions of `basis`, `coding = (L, rule)` at the noise level `noise`) and the continuous fit is
+/// the first `n_atoms` functions of `basis`, all of them if `n_atoms` exceeds `N`, `coding = (L, rule)` at the noise level `noise`) and the continuous fit is
 /// evaluated at the *other* half's grid points — possible because atoms are functions, not
 /// vectors. The radius with the least mean squared prediction error (in cloud units) wins:
 /// small patches fit noise, large ones smooth away detail. Radii below
@@ -753,6 +753,7 @@ pub fn select_radius(
     coding: (usize, StoppingRule),
     seed: u64,
 ) -> Result<f64> {
+    let n_atoms = n_atoms.min(Basis::<f64>::n_functions(&basis));
     let mut dictionary = ContinuousDictionary::identity(basis, n_atoms)?;
     dictionary.normalize()?;
     let mut centres: Vec<usize> = (0..cloud.n_points()).collect();

@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""Runs the shared denoising benchmark and scores it with the benchmark's own scorer.
+
+    python3 benches/quality.py [--data ../shared/bench] [--ablations] [--write docs/benchmarks.md]
+
+For each configuration (the defaults, and with --ablations the rows of the ablation table:
+one override each, see the table in examples/bench_quality.rs) it runs
+`cargo run --release --example bench_quality` on the three noisy bunnies, scores every
+output with `metrics.py` (needs numpy and scipy) and prints a Markdown table: P2F, P2M
+(bidirectional), Chamfer (x1e4) and the run time on all threads. With --write the tables
+replace the text between the `<!-- quality:NAME:begin -->` / `<!-- quality:NAME:end -->`
+markers of the given file.
+"""
+import argparse
+import os
+import re
+import subprocess
+import sys
+
+ABLATIONS = [
+    ("defaults (learned, cosine N=25, M=25, L=4, OMP)", {}),
+    ("axiomatic cosines", {"DICTIONARY": "axiomatic"}),
+    ("PCA-plane projection (no dictionary)", {"DICTIONARY": "plane"}),
+    ("Legendre basis, N=25", {"BASIS": "legendre:5"}),
+    ("Zernike basis, N=25", {"BASIS": "zernike:25"}),
+    ("FISTA LASSO, lambda = 2.5 sigma", {"PURSUIT": "fista:2.5"}),
+    ("OMP stopped at the paper's 1.1 sigma^2 target", {"STOP": "target:1.1"}),
+    ("Euclidean patches", {"NEIGHBOURHOOD": "euclidean"}),
+    ("raw PCA frames", {"FRAMES": "raw"}),
+    ("farthest-point cover, 1 round", {"CENTRES": "fps:1"}),
+    ("farthest-point cover, 2 rounds", {"CENTRES": "fps:2"}),
+    ("normal-only update (no tangential step)", {"TANGENTIAL": "off"}),
+    ("1 pass", {"PASSES": "1"}),
+    ("3 passes", {"PASSES": "3"}),
+    ("no fit weights (gamma = 0)", {"FIT_WEIGHT": "0"}),
+    ("plain mean (no robust averaging)", {"ROBUST": "off"}),
+    ("M = 16", {"ATOMS": "16"}),
+    ("M = 36", {"ATOMS": "36"}),
+    ("L = 2", {"SPARSITY": "2"}),
+    ("L = 8", {"SPARSITY": "8"}),
+]
+
+LEVELS = ["0.01", "0.02", "0.03"]
+
+
+def run(data, out, overrides):
+    env = dict(os.environ, **overrides)
+    cmd = ["cargo", "run", "--quiet", "--release", "--example", "bench_quality", "--", "--data", data, "--out", out]
+    text = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    seconds = {}
+    for line in text.splitlines():
+        m = re.match(r"\| noisy_s(0\.0\d) \|", line)
+        if m:
+            seconds[m.group(1)] = float(line.split("|")[6])
+    return seconds
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default="../shared/bench")
+    ap.add_argument("--out", default="target/bench-quality")
+    ap.add_argument("--ablations", action="store_true")
+    ap.add_argument("--write", default=None)
+    args = ap.parse_args()
+    sys.path.insert(0, args.data)
+    import metrics  # the benchmark's scorer
+
+    gt = metrics.GroundTruth()
+    configs = ABLATIONS if args.ablations else ABLATIONS[:1]
+    rows = []
+    for name, overrides in configs:
+        out = os.path.join(args.out, re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-"))
+        seconds = run(args.data, out, overrides)
+        for level in LEVELS:
+            pts = metrics.load_points(os.path.join(out, f"denoised_s{level}.xyz"))
+            m = metrics.evaluate(pts, gt)
+            rows.append((name, level, m["p2f"] * 1e4, m["p2m_bidir"] * 1e4, m["cd"] * 1e4, seconds.get(level)))
+            print(f"{name:50s} {level}  P2F {rows[-1][2]:.3f}  P2M {rows[-1][3]:.3f}  CD {rows[-1][4]:.3f}  "
+                  f"{rows[-1][5]} s", file=sys.stderr)
+    header = "| configuration | noise | P2F | P2M | CD | seconds |\n|---|---|---:|---:|---:|---:|\n"
+    table = header + "".join(
+        f"| {n} | {float(l) * 100:.0f}% | {p2f:.3f} | {p2m:.3f} | {cd:.3f} | {s:.2f} |\n" for n, l, p2f, p2m, cd, s in rows
+    )
+    print(table)
+    if args.write:
+        key = "ablations" if args.ablations else "defaults"
+        text = open(args.write).read()
+        begin, end = f"<!-- quality:{key}:begin -->", f"<!-- quality:{key}:end -->"
+        if begin not in text or end not in text:
+            sys.exit(f"{args.write} has no {begin} ... {end} markers")
+        head, rest = text.split(begin, 1)
+        _, tail = rest.split(end, 1)
+        open(args.write, "w").write(head + begin + "\n" + table + end + tail)
+
+
+if __name__ == "__main__":
+    main()
