@@ -103,7 +103,7 @@ fn main() -> cloud_dictionary::Result<()> {
     let mut results = Vec::new();
     for (label, radius) in [
         ("denoised (defaults)", DenoiseParams::default().radius),
-        ("denoised (cross-validated radius)", RadiusChoice::CrossValidated),
+        ("denoised (cross-validated radius for both passes)", RadiusChoice::CrossValidated),
     ] {
         let report = Denoiser::new(DenoiseParams { radius, ..Default::default() })?.denoise(&cloud)?;
         let d2 = row(label, &report.points, Some(report.timings.total.as_secs_f64()))?;

@@ -390,7 +390,9 @@ impl Denoiser {
         };
         let noise = match p.noise {
             NoiseChoice::Fixed(s) => s,
-            NoiseChoice::Automatic => estimate_noise(cloud, probe, p.seed)?,
+            // Euclidean balls: geodesic ones shrink with the noise and clip it (measured on
+            // the bunny: 0.0103 / 0.0190 / 0.0258 for 0.01 / 0.02 / 0.03, worse scores).
+            NoiseChoice::Automatic => estimate_noise(cloud, probe, Neighbourhood::Euclidean, p.seed)?,
         };
         let radius = match p.radius {
             RadiusChoice::CrossValidated => {
@@ -814,7 +816,10 @@ pub fn select_radius(
 
 /// Estimates the noise standard deviation of a sampled surface, in the cloud's units.
 ///
-/// Around up to 1,000 centres drawn with `seed`, a quadratic height field
+/// Around up to 1,000 centres drawn with `seed`, in patches of radius `radius` formed by
+/// `neighbourhood` (geodesic patches do not mix the two sides of a thin part, whose
+/// distance would read as noise, but they shrink with the noise and clip it: the
+/// [`Denoiser`] uses Euclidean ones), a quadratic height field
 /// `w ≈ c₀ + c₁u + c₂v + c₃u² + c₄uv + c₅v²` is fitted by least squares in the patch frame;
 /// the residuals of all patches are pooled and `σ = 1.4826 · median |r| · √(l̄ / (l̄ − 6))`
 /// (the median absolute deviation of a Gaussian, corrected for the six fitted parameters).
@@ -824,8 +829,17 @@ pub fn select_radius(
 /// # Errors
 /// [`Error::InvalidParameter`] for a radius that is not finite and positive;
 /// [`Error::Empty`] if no patch has enough points for the fit.
-pub fn estimate_noise(cloud: &PointCloud<f64>, radius: f64, seed: u64) -> Result<f64> {
-    let extractor = PatchExtractor::new(PatchParams { min_points: 10, ..PatchParams::with_radius(radius) })?;
+pub fn estimate_noise(
+    cloud: &PointCloud<f64>,
+    radius: f64,
+    neighbourhood: Neighbourhood,
+    seed: u64,
+) -> Result<f64> {
+    let extractor = PatchExtractor::new(PatchParams {
+        min_points: 10,
+        neighbourhood,
+        ..PatchParams::with_radius(radius)
+    })?;
     let count = cloud.n_points().min(1000);
     let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
     Rng::new(seed ^ 0x006e_6f69_7365).shuffle(&mut centres);

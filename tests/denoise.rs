@@ -1,9 +1,11 @@
 //! End-to-end denoising on the synthetic default, I/O round trips and bad inputs.
 
-use cloud_dictionary::denoise::{estimate_noise, DenoiseParams, Denoiser, DictionaryChoice, StoppingRule};
+use cloud_dictionary::denoise::{
+    estimate_noise, DenoiseParams, Denoiser, DictionaryChoice, NoiseChoice, StoppingRule,
+};
 use cloud_dictionary::metrics::TriangleMesh;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
-use cloud_dictionary::{io, Error, PointCloud};
+use cloud_dictionary::{io, Error, Neighbourhood, PointCloud};
 use nalgebra::Point3;
 
 fn run(noisy: &[Point3<f64>], dictionary: DictionaryChoice) -> Vec<Point3<f64>> {
@@ -47,7 +49,7 @@ fn the_noise_estimate_tracks_the_true_level() {
     let mut previous = 0.0;
     for (sigma, tolerance) in [(0.005, 0.35), (0.01, 0.15), (0.02, 0.15)] {
         let noisy = PointCloud::new(add_noise(&clean, sigma, 9)).unwrap();
-        let estimate = estimate_noise(&noisy, radius, 0).unwrap();
+        let estimate = estimate_noise(&noisy, radius, Neighbourhood::Euclidean, 0).unwrap();
         assert!((estimate / sigma - 1.0).abs() < tolerance, "σ = {sigma}: estimated {estimate}");
         assert!(estimate > previous);
         previous = estimate;
@@ -81,6 +83,81 @@ fn files_round_trip_and_bad_inputs_are_errors() {
         ..Default::default()
     })
     .is_err());
+}
+
+#[test]
+fn invalid_denoising_parameters_are_errors() {
+    use cloud_dictionary::denoise::{PatchPursuit, RadiusChoice};
+    use cloud_dictionary::tangential::RelaxParams;
+    let bad = |p: DenoiseParams| matches!(Denoiser::new(p), Err(Error::InvalidParameter { .. }));
+    let d = DenoiseParams::default;
+    assert!(bad(DenoiseParams { refine_radius: RadiusChoice::PointsPerPatch(2), ..d() }));
+    assert!(bad(DenoiseParams { refine_radius: RadiusChoice::Fixed(f64::NAN), ..d() }));
+    assert!(bad(DenoiseParams { stopping: StoppingRule::AtomPenalty(-1.0), ..d() }));
+    assert!(bad(DenoiseParams { stopping: StoppingRule::NoiseTarget(f64::INFINITY), ..d() }));
+    assert!(bad(DenoiseParams { pursuit: PatchPursuit::Lasso { lambda: 0.0 }, ..d() }));
+    assert!(bad(DenoiseParams { fit_weight_exponent: -1.0, ..d() }));
+    assert!(bad(DenoiseParams { robust_scale: Some(0.0), ..d() }));
+    assert!(bad(DenoiseParams { tangential: Some(RelaxParams { step: 2.0, ..Default::default() }), ..d() }));
+    assert!(bad(DenoiseParams { passes: 0, ..d() }));
+    assert!(Denoiser::new(DenoiseParams { robust_scale: None, tangential: None, passes: 1, ..d() }).is_ok());
+}
+
+/// The averaging runs in fixed blocks merged in order, coding and extraction one patch per
+/// task: one thread and all threads give the same bits.
+#[test]
+fn denoising_does_not_depend_on_the_thread_count() {
+    let noisy = add_noise(&BumpySphere.sample(5000, 21), 0.01, 22);
+    let all = run(&noisy, DictionaryChoice::Learned);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let one = pool.install(|| run(&noisy, DictionaryChoice::Learned));
+    assert_eq!(all, one);
+}
+
+/// Two parallel sheets 8σ apart, closer than a patch radius: Euclidean patches straddle them
+/// and pull both toward the middle; the default geodesic patches keep them apart. (The
+/// noise is given: the automatic estimate, from Euclidean balls, reads the gap as noise
+/// here, 5.6σ.)
+#[test]
+fn geodesic_patches_keep_a_thin_part_apart() {
+    use cloud_dictionary::rng::Rng;
+    use cloud_dictionary::Neighbourhood;
+    let mut rng = Rng::new(5);
+    let (gap, sigma) = (0.08, 0.01);
+    let clean: Vec<Point3<f64>> = (0..8000)
+        .map(|i| {
+            let (x, y) = (rng.uniform_in(-1.0, 1.0), rng.uniform_in(-1.0, 1.0));
+            Point3::new(x, y, if i % 2 == 0 { 0.0 } else { gap })
+        })
+        .collect();
+    let noisy: Vec<Point3<f64>> = clean
+        .iter()
+        .map(|p| {
+            Point3::new(p.x + sigma * rng.normal(), p.y + sigma * rng.normal(), p.z + sigma * rng.normal())
+        })
+        .collect();
+    let cloud = PointCloud::new(noisy).unwrap();
+    let error = |neighbourhood| {
+        let params = DenoiseParams {
+            neighbourhood,
+            noise: NoiseChoice::Fixed(sigma),
+            training_patches: 1000,
+            learning_iterations: 3,
+            ..Default::default()
+        };
+        let out = Denoiser::new(params).unwrap().denoise(&cloud).unwrap().points;
+        // Squared distance to the nearer sheet, away from the open border.
+        let inner: Vec<f64> = out
+            .iter()
+            .filter(|p| p.x.abs() < 0.8 && p.y.abs() < 0.8)
+            .map(|p| p.z.abs().min((p.z - gap).abs()).powi(2))
+            .collect();
+        inner.iter().sum::<f64>() / inner.len() as f64
+    };
+    let (geodesic, euclidean) =
+        (error(Neighbourhood::Geodesic { neighbours: 6 }), error(Neighbourhood::Euclidean));
+    assert!(geodesic < 0.5 * euclidean, "geodesic {geodesic:e} vs Euclidean {euclidean:e}");
+    assert!(geodesic < 0.2 * sigma * sigma, "geodesic {geodesic:e}");
 }
 
 /// The Stanford bunny from the shared data folder parses with all its faces (skipped with a

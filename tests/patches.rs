@@ -291,3 +291,82 @@ fn extraction_is_identical_sequentially_and_in_parallel() {
         assert_eq!(&single.patches[0], patch);
     }
 }
+
+#[test]
+fn patch_weights_robust_references_and_merging() {
+    let cloud = PointCloud::new(surface_points(21, 400)).unwrap();
+    let next = cloud.nearest(&cloud.points()[0], 2)[1].0;
+    let set =
+        PatchExtractor::new(PatchParams::with_radius(0.3)).unwrap().extract_at(&cloud, &[0, next]).unwrap();
+    let (a, b) = (&set.patches[0], &set.patches[1]);
+    let shared = a.indices.iter().copied().find(|i| b.indices.contains(i)).expect("overlapping patches");
+    let lifted =
+        |p: &cloud_dictionary::Patch<f64>, dw: f64| -> Vec<f64> { p.signal.iter().map(|w| w + dw).collect() };
+    let estimate = |acc: Accumulator<f64>| acc.finish(&cloud).unwrap().points[shared];
+    let single = |p, dw| {
+        let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+        acc.add_heights(p, &lifted(p, dw)).unwrap();
+        estimate(acc)
+    };
+    let (ea, eb) = (single(a, 0.0), single(b, 0.5));
+    // A weight of 3 on patch a: the mean sits at 3/4 of the way from b's estimate to a's.
+    let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+    acc.add_weighted_heights(a, &lifted(a, 0.0), 3.0).unwrap();
+    acc.add_weighted_heights(b, &lifted(b, 0.5), 1.0).unwrap();
+    assert!((estimate(acc) - (ea * 0.75 + eb.coords * 0.25)).norm() < 1e-12);
+    // Around a reference at a's estimate, with a small scale, b's far estimate hardly counts.
+    let mut reference = cloud.points().to_vec();
+    reference[shared] = ea;
+    let mut robust =
+        Accumulator::new(cloud.n_points(), Weighting::Uniform).with_reference(reference, 0.01).unwrap();
+    robust.add_heights(a, &lifted(a, 0.0)).unwrap();
+    robust.add_heights(b, &lifted(b, 0.5)).unwrap();
+    assert!((estimate(robust) - ea).norm() < 1e-9);
+    // Merging two halves equals one accumulator with both patches.
+    let mut one = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre);
+    one.add_heights(a, &lifted(a, 0.0)).unwrap();
+    one.add_heights(b, &lifted(b, 0.5)).unwrap();
+    let mut left = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre);
+    left.add_heights(a, &lifted(a, 0.0)).unwrap();
+    let mut right = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre);
+    right.add_heights(b, &lifted(b, 0.5)).unwrap();
+    left.merge(&right).unwrap();
+    assert_eq!(left.finish(&cloud).unwrap(), one.finish(&cloud).unwrap());
+    // Errors.
+    let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+    for w in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            acc.add_weighted_heights(a, &lifted(a, 0.0), w),
+            Err(Error::InvalidParameter { .. })
+        ));
+    }
+    let fresh = || Accumulator::<f64>::new(cloud.n_points(), Weighting::Uniform);
+    assert!(fresh().with_reference(vec![Point3::origin(); 3], 1.0).is_err());
+    assert!(fresh().with_reference(cloud.points().to_vec(), 0.0).is_err());
+    assert!(fresh().merge(&Accumulator::new(3, Weighting::Uniform)).is_err());
+    assert!(fresh().merge(&Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre)).is_err());
+}
+
+#[test]
+fn relocated_patches_keep_points_and_normal_and_recentre_the_plane() {
+    let cloud = PointCloud::new(surface_points(23, 300)).unwrap();
+    let set = PatchExtractor::new(PatchParams::with_radius(0.3)).unwrap().extract_at(&cloud, &[5]).unwrap();
+    let patch = &set.patches[0];
+    // The same positions: the same patch (up to rounding of the re-centring).
+    let same = patch.relocated(cloud.points()).unwrap();
+    assert_eq!(same.indices, patch.indices);
+    for (a, b) in same.signal.iter().zip(patch.signal.iter()) {
+        assert_relative_eq!(*a, *b, epsilon = 1e-12);
+    }
+    // Every point lifted along the normal by 0.05: same grid and signal, origin moved by it.
+    let n = patch.frame.normal();
+    let lifted: Vec<Point3<f64>> = cloud.points().iter().map(|p| p + n * 0.05).collect();
+    let moved = patch.relocated(&lifted).unwrap();
+    assert_eq!(moved.frame.rotation, patch.frame.rotation);
+    assert!((moved.frame.origin - (patch.frame.origin + n * 0.05)).norm() < 1e-12);
+    for (a, b) in moved.grid.iter().zip(&patch.grid) {
+        assert!((a - b).norm() < 1e-12);
+    }
+    assert!(moved.signal.iter().sum::<f64>().abs() < 1e-10);
+    assert!(patch.relocated(&lifted[..3]).is_err());
+}
