@@ -3,12 +3,15 @@
 
     python3 benches/quality.py [--data ../shared/bench] [--ablations] [--write docs/benchmarks.md]
 
-For each configuration (the defaults, and with --ablations the rows of the ablation table:
-one override each, see the table in examples/bench_quality.rs) it runs
-`cargo run --release --example bench_quality` on the three noisy bunnies, scores every
-output with `metrics.py` (needs numpy and scipy) and prints a Markdown table: P2F, P2M
-(bidirectional), Chamfer (x1e4) and the run time on all threads. With --write the tables
-replace the text between the `<!-- quality:NAME:begin -->` / `<!-- quality:NAME:end -->`
+Without --ablations it runs the crate's defaults three times (scores are deterministic;
+seconds are the median of the three runs) and prints them side by side with the peers'
+rows of `../docs/targets.md` (next to the data folder). With --ablations it runs each row
+of the ablation table once (one override each, see the table in
+examples/bench_quality.rs). Each run is `cargo run --release --example bench_quality` on
+the three noisy bunnies, each output is scored with `metrics.py` (needs numpy and scipy):
+P2F, P2M (bidirectional), Chamfer (x1e4) and the run time. Run it with
+RAYON_NUM_THREADS=2 for the 2-core figures. With --write the table replaces the text
+between the `<!-- quality:defaults:begin -->` / `...:end -->` (or `quality:ablations`)
 markers of the given file.
 """
 import argparse
@@ -55,6 +58,24 @@ def run(data, out, overrides):
     return seconds
 
 
+def side_by_side(rows, targets_path):
+    """The crate's rows after each level's noisy-input row of the peers' table."""
+    peers = {level: [] for level in LEVELS}
+    for line in open(targets_path).read().splitlines():
+        m = re.match(r"\| (\d)% \| (.+)$", line)
+        if m and f"0.0{m.group(1)}" in peers:
+            peers[f"0.0{m.group(1)}"].append(line.replace("**", ""))
+    out = "| noise | method | P2F | P2M | CD | seconds (2 cores) |\n|---|---|---:|---:|---:|---:|\n"
+    for level in LEVELS:
+        pct = f"{float(level) * 100:.0f}%"
+        lines = peers[level]
+        out += "".join(l + "\n" for l in lines[:1])  # the noisy input
+        for _, l, p2f, p2m, cd, s in (r for r in rows if r[1] == level):
+            out += f"| {pct} | **cloud-dictionary, automatic defaults** | **{p2f:.3f}** | **{p2m:.3f}** | **{cd:.3f}** | {s:.2f} |\n"
+        out += "".join(l + "\n" for l in lines[1:])
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default="../shared/bench")
@@ -67,20 +88,26 @@ def main():
 
     gt = metrics.GroundTruth()
     configs = ABLATIONS if args.ablations else ABLATIONS[:1]
+    repeats = 1 if args.ablations else 3
     rows = []
     for name, overrides in configs:
         out = os.path.join(args.out, re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-"))
-        seconds = run(args.data, out, overrides)
+        runs = [run(args.data, out, overrides) for _ in range(repeats)]
         for level in LEVELS:
+            seconds = sorted(r[level] for r in runs)[len(runs) // 2]
             pts = metrics.load_points(os.path.join(out, f"denoised_s{level}.xyz"))
             m = metrics.evaluate(pts, gt)
-            rows.append((name, level, m["p2f"] * 1e4, m["p2m_bidir"] * 1e4, m["cd"] * 1e4, seconds.get(level)))
+            rows.append((name, level, m["p2f"] * 1e4, m["p2m_bidir"] * 1e4, m["cd"] * 1e4, seconds))
             print(f"{name:50s} {level}  P2F {rows[-1][2]:.3f}  P2M {rows[-1][3]:.3f}  CD {rows[-1][4]:.3f}  "
-                  f"{rows[-1][5]} s", file=sys.stderr)
-    header = "| configuration | noise | P2F | P2M | CD | seconds |\n|---|---|---:|---:|---:|---:|\n"
-    table = header + "".join(
-        f"| {n} | {float(l) * 100:.0f}% | {p2f:.3f} | {p2m:.3f} | {cd:.3f} | {s:.2f} |\n" for n, l, p2f, p2m, cd, s in rows
-    )
+                  f"{seconds} s", file=sys.stderr)
+    if args.ablations:
+        header = "| configuration | noise | P2F | P2M | CD | seconds |\n|---|---|---:|---:|---:|---:|\n"
+        table = header + "".join(
+            f"| {n} | {float(l) * 100:.0f}% | {p2f:.3f} | {p2m:.3f} | {cd:.3f} | {s:.2f} |\n"
+            for n, l, p2f, p2m, cd, s in rows
+        )
+    else:
+        table = side_by_side(rows, os.path.join(args.data, "..", "docs", "targets.md"))
     print(table)
     if args.write:
         key = "ablations" if args.ablations else "defaults"
