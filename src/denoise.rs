@@ -402,15 +402,15 @@ impl Denoiser {
             _ => probe,
         };
         let estimate = start.elapsed();
-        let code_start = Instant::now();
+        let extract_start = Instant::now();
         // The first pass's patches also provide the training set.
-        let mut first = Some(self.extractor(radius)?.extract(cloud, &p.centres)?);
-        let extract_first = code_start.elapsed();
+        let first_patches = self.extractor(radius)?.extract(cloud, &p.centres)?;
+        let extract_first = extract_start.elapsed();
         let learn_start = Instant::now();
-        let dictionary =
-            self.dictionary(first.as_ref().map_or(&[][..], |f| &f.patches), radius, noise, progress)?;
+        let dictionary = self.dictionary(&first_patches.patches, radius, noise, progress)?;
         let learn = learn_start.elapsed();
-        let code_start = Instant::now() - extract_first;
+        let mut first = Some(first_patches);
+        let code_start = Instant::now();
         let refine_radius = match (p.passes, p.refine_radius) {
             (1, _) => None,
             (_, RadiusChoice::CrossValidated) if p.radius == RadiusChoice::CrossValidated => Some(radius),
@@ -445,7 +445,9 @@ impl Denoiser {
             let out = self.aggregate(patches.patches.len(), noise, &current, None, |acc, k| {
                 acc.add_weighted_heights(&patches.patches[k], &coded[k].heights, weights[k])
             })?;
-            current = PointCloud::new(out.points.clone())?;
+            if pass < p.passes {
+                current = PointCloud::new(out.points.clone())?;
+            }
             last = Some((patches, coded, weights, out));
         }
         let (patches, coded, weights, mut out) = last.expect("passes >= 1");
@@ -457,7 +459,7 @@ impl Denoiser {
                 acc.add_weighted_local_points(&patches.patches[k], &local[k], weights[k])
             })?;
         }
-        let code = code_start.elapsed();
+        let code = extract_first + code_start.elapsed();
         Ok(DenoiseReport {
             points: out.points,
             coverage: out.coverage,

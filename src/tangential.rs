@@ -125,14 +125,14 @@ pub fn relax_tangentially<T: Real>(
     }
     let width = spacing * cst::<T>(params.kernel_width);
     let step = cst::<T>(params.step);
+    let unit_normals: Vec<Vector3<T>> = normals
+        .iter()
+        .map(|n| n.try_normalize(T::default_epsilon()).unwrap_or_else(Vector3::zeros))
+        .collect();
     let mut current = points.to_vec();
     for _ in 0..params.iterations {
         let cloud = PointCloud::new(current)?;
         let pts = cloud.points();
-        let unit_normals: Vec<Vector3<T>> = normals
-            .iter()
-            .map(|n| n.try_normalize(T::default_epsilon()).unwrap_or_else(Vector3::zeros))
-            .collect();
         let moved = |i: usize| -> Point3<T> {
             let p = pts[i];
             if mobility[i] <= T::zero() {
