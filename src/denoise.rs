@@ -1,9 +1,10 @@
 //! The denoising façade: the modules composed into one call with automatic defaults.
 //!
-//! `Denoiser::default().denoise(&cloud)` estimates the patch radius from the point spacing
-//! and the noise level from the data, learns a dictionary on the noisy cloud itself
-//! (self-similarity, as in the paper's experiment), codes a patch around every point with
-//! OMP stopped at the noise level, and averages the reconstructions.
+//! `Denoiser::default().denoise(&cloud)` estimates the noise level and the patch radii from
+//! the data, learns a dictionary on the noisy cloud itself (self-similarity, as in the
+//! paper's experiment), codes a geodesic patch around every point, averages the patch
+//! estimates with fit and robust weights, refines at a cross-validated radius in the first
+//! estimate's frames, and evens the points out along the surface (`docs/algorithm.md`).
 
 use crate::basis::{AnyBasis, Basis, BasisDescriptor};
 use crate::cloud::PointCloud;
@@ -302,9 +303,9 @@ impl Denoiser {
     /// [`Error::InvalidParameter`] for `n_atoms`, `sparsity`, `passes` or
     /// `learning_iterations` 0, `training_patches < n_atoms` when learning, a radius or noise
     /// level that is not finite and positive (noise may be 0), a negative or non-finite
-    /// stopping factor or fit-weight exponent, a LASSO `λ` that is not finite and positive, a robust scale that is not finite and
-    /// positive, fewer than 3 points per patch, invalid [`RelaxParams`], or an invalid
-    /// basis size.
+    /// stopping factor or fit-weight exponent, a LASSO `λ` or robust scale that is not
+    /// finite and positive, fewer than 3 points per patch, invalid [`RelaxParams`], or an
+    /// invalid basis size.
     pub fn new(params: DenoiseParams) -> Result<Self> {
         let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
         AnyBasis::new(params.basis)?;
@@ -395,10 +396,7 @@ impl Denoiser {
             NoiseChoice::Automatic => estimate_noise(cloud, probe, Neighbourhood::Euclidean, p.seed)?,
         };
         let radius = match p.radius {
-            RadiusChoice::CrossValidated => {
-                let coding = (p.sparsity, p.stopping);
-                select_radius(cloud, noise, AnyBasis::new(p.basis)?, p.n_atoms, coding, p.seed)?
-            }
+            RadiusChoice::CrossValidated => self.cross_validated_radius(cloud, noise)?,
             _ => probe,
         };
         let estimate = start.elapsed();
@@ -414,10 +412,7 @@ impl Denoiser {
         let refine_radius = match (p.passes, p.refine_radius) {
             (1, _) => None,
             (_, RadiusChoice::CrossValidated) if p.radius == RadiusChoice::CrossValidated => Some(radius),
-            (_, RadiusChoice::CrossValidated) => {
-                let coding = (p.sparsity, p.stopping);
-                Some(select_radius(cloud, noise, AnyBasis::new(p.basis)?, p.n_atoms, coding, p.seed)?)
-            }
+            (_, RadiusChoice::CrossValidated) => Some(self.cross_validated_radius(cloud, noise)?),
             (_, RadiusChoice::PointsPerPatch(n)) => Some(cloud.radius_for_points(n)?),
             (_, RadiusChoice::Fixed(r)) => Some(r),
         };
@@ -442,7 +437,7 @@ impl Denoiser {
             let weights = self.patch_weights(&coded, noise / r);
             let atoms: usize = coded.iter().map(|c| c.code.support.len()).sum();
             mean_code_sizes.push(atoms as f64 / coded.len().max(1) as f64);
-            let out = self.aggregate(patches.patches.len(), noise, &current, None, |acc, k| {
+            let out = self.aggregate(patches.patches.len(), noise, current.points(), None, |acc, k| {
                 acc.add_weighted_heights(&patches.patches[k], &coded[k].heights, weights[k])
             })?;
             if pass < p.passes {
@@ -454,8 +449,9 @@ impl Denoiser {
         if let Some(relax) = &p.tangential {
             let moved = relax_points(cloud, &patches.patches, &out.points, relax)?;
             let local = surface_points(&patches.patches, &coded, dictionary.as_ref(), &moved)?;
-            let fallback = PointCloud::new(moved.clone())?;
-            out = self.aggregate(patches.patches.len(), noise, &fallback, Some(moved), |acc, k| {
+            // The robust weights start around the moved points themselves.
+            let reference = Some(moved.clone());
+            out = self.aggregate(patches.patches.len(), noise, &moved, reference, |acc, k| {
                 acc.add_weighted_local_points(&patches.patches[k], &local[k], weights[k])
             })?;
         }
@@ -490,11 +486,11 @@ impl Denoiser {
         &self,
         n_patches: usize,
         noise: f64,
-        fallback: &PointCloud<f64>,
+        fallback: &[Point3<f64>],
         reference: Option<Vec<Point3<f64>>>,
         add: impl Fn(&mut Accumulator<f64>, usize) -> Result<()> + Sync,
     ) -> Result<Reconstruction<f64>> {
-        let n = fallback.n_points();
+        let n = fallback.len();
         let run = |reference: Option<(Vec<Point3<f64>>, f64)>| -> Result<Reconstruction<f64>> {
             let mut template = Accumulator::new(n, self.params.weighting);
             if let Some((points, scale)) = reference {
@@ -524,33 +520,43 @@ impl Denoiser {
             for block in filled {
                 total.merge(&block?)?;
             }
-            total.finish(fallback)
+            total.finish_with(fallback)
         };
         let scale = self.params.robust_scale.map(|s| s * noise).filter(|&s| s > 0.0);
         let Some(scale) = scale else { return run(None) };
-        let mut out = match reference {
-            Some(points) => run(Some((points, scale)))?,
-            None => run(None)?,
-        };
+        let mut out = run(reference.map(|points| (points, scale)))?;
         for _ in 0..ROBUST_ROUNDS {
             out = run(Some((out.points, scale)))?;
         }
         Ok(out)
     }
 
+    /// The pursuit parameters at noise level `sigma` (patch units), for coding and learning.
+    fn pursuit_params(&self, sigma: f64) -> LearnerPursuit<f64> {
+        let p = &self.params;
+        match p.pursuit {
+            PatchPursuit::Omp => LearnerPursuit::Omp(p.stopping.omp_params(p.sparsity, sigma)),
+            PatchPursuit::Lasso { lambda } => LearnerPursuit::Lasso(LassoParams {
+                lambda: lambda * sigma.max(f64::MIN_POSITIVE),
+                max_iterations: 200,
+                tolerance: 1e-4,
+                ..Default::default()
+            }),
+        }
+    }
+
     /// The patch pursuit at noise level `sigma` (patch units).
     fn pursuit(&self, sigma: f64) -> Result<Box<dyn Pursuit<f64> + Sync>> {
-        let p = &self.params;
-        Ok(match p.pursuit {
-            PatchPursuit::Omp => Box::new(Omp::new(p.stopping.omp_params(p.sparsity, sigma))?),
-            PatchPursuit::Lasso { lambda } => {
-                Box::new(Lasso::new(self.lasso_params(lambda, sigma.max(f64::MIN_POSITIVE)))?)
-            }
+        Ok(match self.pursuit_params(sigma) {
+            LearnerPursuit::Omp(params) => Box::new(Omp::new(params)?),
+            LearnerPursuit::Lasso(params) => Box::new(Lasso::new(params)?),
         })
     }
 
-    fn lasso_params(&self, lambda: f64, sigma: f64) -> LassoParams<f64> {
-        LassoParams { lambda: lambda * sigma, max_iterations: 200, tolerance: 1e-4, ..Default::default() }
+    /// [`select_radius`] with this denoiser's basis, atoms and coding rule.
+    fn cross_validated_radius(&self, cloud: &PointCloud<f64>, noise: f64) -> Result<f64> {
+        let p = &self.params;
+        select_radius(cloud, noise, AnyBasis::new(p.basis)?, p.n_atoms, (p.sparsity, p.stopping), p.seed)
     }
 
     fn extractor(&self, radius: f64) -> Result<PatchExtractor<f64>> {
@@ -587,12 +593,7 @@ impl Denoiser {
                 let sigma = noise / radius;
                 let params = LearnerParams {
                     n_atoms: p.n_atoms,
-                    pursuit: match p.pursuit {
-                        PatchPursuit::Omp => LearnerPursuit::Omp(p.stopping.omp_params(p.sparsity, sigma)),
-                        PatchPursuit::Lasso { lambda } => {
-                            LearnerPursuit::Lasso(self.lasso_params(lambda, sigma))
-                        }
-                    },
+                    pursuit: self.pursuit_params(sigma),
                     init: Initialization::Random { seed: p.seed },
                     max_iterations: p.learning_iterations,
                     tolerance: 1e-4,
@@ -740,7 +741,8 @@ fn surface_points(
 /// For each size in [`RADIUS_CANDIDATES`] (radius from [`PointCloud::radius_for_points`]),
 /// 300 patches around seeded random points are split into two halves (by point index
 /// parity); each half gets its own frame and is coded with OMP (the axiomatic dictionary of
-/// the first `n_atoms` functions of `basis`, all of them if `n_atoms` exceeds `N`, `coding = (L, rule)` at the noise level `noise`) and the continuous fit is
+/// the first `n_atoms` functions of `basis`, all of them if `n_atoms` exceeds `N`,
+/// `coding = (L, rule)` at the noise level `noise`) and the continuous fit is
 /// evaluated at the *other* half's grid points — possible because atoms are functions, not
 /// vectors. The radius with the least mean squared prediction error (in cloud units) wins:
 /// small patches fit noise, large ones smooth away detail. Radii below

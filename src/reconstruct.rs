@@ -118,9 +118,7 @@ impl<T: Real> Accumulator<T> {
     pub fn add_weighted_heights(&mut self, patch: &Patch<T>, heights: &[T], weight: T) -> Result<()> {
         self.check(patch, heights.len())?;
         check_finite("heights", heights.iter())?;
-        if !(weight.is_finite() && weight > T::zero()) {
-            return Err(Error::InvalidParameter { name: "weight", reason: "must be finite and > 0" });
-        }
+        check_weight(weight)?;
         for ((&i, uv), &h) in patch.indices.iter().zip(&patch.grid).zip(heights) {
             let world = patch.frame.to_world(&Point3::new(uv.x, uv.y, h));
             self.accumulate(i, world, uv.coords.norm_squared(), weight);
@@ -150,9 +148,7 @@ impl<T: Real> Accumulator<T> {
     ) -> Result<()> {
         self.check(patch, local.len())?;
         check_finite("local points", local.iter().flat_map(|p| p.coords.iter()))?;
-        if !(weight.is_finite() && weight > T::zero()) {
-            return Err(Error::InvalidParameter { name: "weight", reason: "must be finite and > 0" });
-        }
+        check_weight(weight)?;
         for ((&i, uv), p) in patch.indices.iter().zip(&patch.grid).zip(local) {
             self.accumulate(i, patch.frame.to_world(p), uv.coords.norm_squared(), weight);
         }
@@ -193,15 +189,23 @@ impl<T: Real> Accumulator<T> {
     /// # Errors
     /// [`Error::DimensionMismatch`] if `cloud` has a different number of points.
     pub fn finish(self, cloud: &PointCloud<T>) -> Result<Reconstruction<T>> {
-        if cloud.n_points() != self.sums.len() {
+        self.finish_with(cloud.points())
+    }
+
+    /// [`finish`](Self::finish) with the positions that points without estimates keep
+    /// given directly (no spatial index needed).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `fallback` has a different number of points.
+    pub fn finish_with(self, fallback: &[Point3<T>]) -> Result<Reconstruction<T>> {
+        if fallback.len() != self.sums.len() {
             return Err(Error::DimensionMismatch {
                 what: "cloud vs accumulator points",
                 expected: self.sums.len(),
-                found: cloud.n_points(),
+                found: fallback.len(),
             });
         }
-        let points = cloud
-            .points()
+        let points = fallback
             .iter()
             .zip(self.sums.iter().zip(&self.weights))
             .map(|(p, (s, &w))| if w > T::zero() { Point3::from(s / w) } else { *p })
@@ -242,5 +246,14 @@ impl<T: Real> Accumulator<T> {
         self.sums[i] += world.coords * w;
         self.weights[i] += w;
         self.counts[i] += 1;
+    }
+}
+
+/// A patch weight must be finite and positive.
+fn check_weight<T: Real>(weight: T) -> Result<()> {
+    if weight.is_finite() && weight > T::zero() {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter { name: "weight", reason: "must be finite and > 0" })
     }
 }
