@@ -1,0 +1,247 @@
+//! How much could *any* dictionary gain on the bunny benchmark? An oracle experiment at the
+//! refinement scale of the automatic defaults.
+//!
+//! For each noisy bunny of `../shared/bench/inputs` the program runs the defaults' first
+//! pass (`passes = 1`, no tangential step), chooses the refinement radius as the defaults
+//! do ([`select_radius`]), and rebuilds the refinement pass in its plainest form: geodesic
+//! patches around every point, neighbourhoods and frames from a *frame source*, signal from
+//! the noisy input ([`Patch::relocated`]), one estimate per patch averaged with
+//! `DistanceToCentre` weights (no fit weights, robust rounds or tangential step). Two frame
+//! sources:
+//! - the first pass's output (what the denoiser uses),
+//! - the clean cloud (an oracle: neighbourhoods and normals of the true surface),
+//!
+//! and four shape models inside each patch:
+//! - the plane (empty codes),
+//! - OMP codes over the axiomatic cosines, over the dictionary the first pass learned (on
+//!   its own patches, in frames of the noisy input, as the denoiser does), and over a
+//!   dictionary learned with the same settings on 4,000 of these very patches (in the
+//!   frames it is used in),
+//! - the oracle shape: the true surface over the patch plane (the smoothest
+//!   [`ORACLE_FUNCTIONS`] basis functions fitted to the *clean* points by least squares),
+//!   read at the input points' `(u, v)` and shifted to the input's mean height — what a
+//!   dictionary that knew each patch's shape and never fitted noise would return (patches
+//!   where the clean points fold over the plane keep the plane).
+//!
+//! The gap between the plane and the oracle shape is what a shape model could add at this
+//! scale; the gap between the two frame sources is what better frames would add; the gap
+//! between the codes and the oracle is what is lost estimating the shape from noisy points.
+//! Scores are the mean squared distance to the ground-truth mesh (P2F, x1e4).
+//!
+//! ```sh
+//! cargo run --release --example bench_ceiling -- [--data ../shared/bench] [--points N]
+//! ```
+//!
+//! `--points N` replaces the cross-validated refinement radius by
+//! [`PointCloud::radius_for_points`]`(N)` on the noisy input.
+//!
+//! The mesh's triangles come from `$CLOUD_DICTIONARY_DATA/stanford-bunny/bun_zipper.ply`
+//! (default `../shared/data`), its vertices from the benchmark's `clean.xyz` (the same
+//! vertices, normalised).
+
+use cloud_dictionary::denoise::{select_radius, DenoiseParams, DynDictionary};
+use cloud_dictionary::learn::{Initialization, IterationReport};
+use cloud_dictionary::metrics::TriangleMesh;
+use cloud_dictionary::{
+    io, Accumulator, AnyBasis, CentreStrategy, ContinuousDictionary, Denoiser, Error, GridSampler, Learner,
+    LearnerParams, LearnerPursuit, Omp, Patch, PatchExtractor, PatchParams, PointCloud, Pursuit, SparseCode,
+    TrainingSet, Weighting, Workspace,
+};
+use nalgebra::{DVector, Point2, Point3};
+use rayon::prelude::*;
+use std::ops::ControlFlow;
+use std::path::PathBuf;
+
+/// The oracle's model of the true surface in a patch: the smoothest basis functions
+/// (graded order; `k + j ≤ 3` for the cosines), fitted to the clean points.
+const ORACLE_FUNCTIONS: usize = 10;
+
+/// What a patch returns for its points.
+#[derive(Clone, Copy)]
+enum Shape<'a> {
+    Plane,
+    Codes(&'a DynDictionary, &'a Omp<f64>),
+    /// The smooth functions that model the true surface, and the clean points.
+    Oracle(&'a DynDictionary, &'a [Point3<f64>]),
+}
+
+fn main() -> cloud_dictionary::Result<()> {
+    let mut data = PathBuf::from("../shared/bench");
+    let mut points_per_patch: Option<usize> = None;
+    let mut args = std::env::args().skip(1);
+    while let Some(flag) = args.next() {
+        match (flag.as_str(), args.next()) {
+            ("--data", Some(v)) => data = PathBuf::from(v),
+            ("--points", Some(v)) if v.parse::<usize>().is_ok() => points_per_patch = v.parse().ok(),
+            _ => {
+                eprintln!("usage: bench_ceiling [--data DIR] [--points N]");
+                std::process::exit(2);
+            }
+        }
+    }
+    let shared = std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into());
+    let clean = io::read(data.join("inputs/clean.xyz"))?.points;
+    let zipper = io::read(PathBuf::from(shared).join("stanford-bunny/bun_zipper.ply"))?;
+    if zipper.points.len() != clean.len() {
+        return Err(Error::DimensionMismatch {
+            what: "clean.xyz vs bun_zipper.ply vertices",
+            expected: zipper.points.len(),
+            found: clean.len(),
+        });
+    }
+    let mesh = TriangleMesh::new(&clean, &zipper.triangles)?;
+    let defaults = DenoiseParams::default();
+    let first_pass = DenoiseParams { passes: 1, tangential: None, ..defaults.clone() };
+    let extractor = |radius| {
+        PatchExtractor::new(PatchParams {
+            neighbourhood: defaults.neighbourhood,
+            ..PatchParams::with_radius(radius)
+        })
+    };
+    println!("| noise | refinement points | frames from | plane | axiomatic | learned (first pass) | learned (these frames) | oracle shape | atoms per patch (codes) |");
+    println!("|---|---:|---|---:|---:|---:|---:|---:|---|");
+    for sigma in ["0.01", "0.02", "0.03"] {
+        let noisy = io::read(data.join(format!("inputs/noisy_s{sigma}.xyz")))?.points;
+        let cloud = PointCloud::new(noisy)?;
+        let report = Denoiser::new(first_pass.clone())?.denoise(&cloud)?;
+        let learned = report.dictionary.clone().ok_or(Error::Empty { what: "learned dictionary" })?;
+        let mut axiomatic = ContinuousDictionary::identity(AnyBasis::new(defaults.basis)?, defaults.n_atoms)?;
+        axiomatic.normalize()?;
+        let radius = match points_per_patch {
+            Some(n) => cloud.radius_for_points(n)?,
+            None => select_radius(
+                &cloud,
+                report.noise,
+                AnyBasis::new(defaults.basis)?,
+                defaults.n_atoms,
+                (defaults.sparsity, defaults.stopping),
+                defaults.seed,
+            )?,
+        };
+        let surface = ContinuousDictionary::identity(AnyBasis::new(defaults.basis)?, ORACLE_FUNCTIONS)?;
+        let omp = Omp::new(defaults.stopping.omp_params(defaults.sparsity, report.noise / radius))?;
+        for (source, frames) in [("first pass", report.points.clone()), ("clean (oracle)", clean.clone())] {
+            let patches: Vec<Patch<f64>> = extractor(radius)?
+                .extract(&PointCloud::new(frames)?, &CentreStrategy::Every)?
+                .patches
+                .iter()
+                .map(|p| p.relocated(cloud.points()))
+                .collect::<cloud_dictionary::Result<_>>()?;
+            let here = learn_on(&patches, &defaults, omp.params())?;
+            let mut scores = Vec::new();
+            let mut atoms = Vec::new();
+            for shape in [
+                Shape::Plane,
+                Shape::Codes(&axiomatic, &omp),
+                Shape::Codes(&learned, &omp),
+                Shape::Codes(&here, &omp),
+                Shape::Oracle(&surface, &clean),
+            ] {
+                let (points, mean_atoms) = reconstruct(&patches, cloud.points(), shape)?;
+                scores.push(mesh.mean_squared_distance(&points)? * 1e4);
+                if let Shape::Codes(..) = shape {
+                    atoms.push(format!("{mean_atoms:.2}"));
+                }
+            }
+            let points_per_patch =
+                patches.iter().map(|p| p.n_points()).sum::<usize>() as f64 / patches.len() as f64;
+            println!(
+                "| {sigma} | {points_per_patch:.0} | {source} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+                scores[0],
+                scores[1],
+                scores[2],
+                scores[3],
+                scores[4],
+                atoms.join(" / ")
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The denoiser's learning settings, on 4,000 seeded patches of `patches`.
+fn learn_on(
+    patches: &[Patch<f64>],
+    defaults: &DenoiseParams,
+    coding: &cloud_dictionary::OmpParams<f64>,
+) -> cloud_dictionary::Result<DynDictionary> {
+    let mut chosen: Vec<usize> = (0..patches.len()).collect();
+    cloud_dictionary::rng::Rng::new(defaults.seed).shuffle(&mut chosen);
+    chosen.truncate(defaults.training_patches);
+    let training: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
+    let params = LearnerParams {
+        n_atoms: defaults.n_atoms,
+        pursuit: LearnerPursuit::Omp(*coding),
+        init: Initialization::Random { seed: defaults.seed },
+        max_iterations: defaults.learning_iterations,
+        tolerance: 1e-4,
+        ..Default::default()
+    };
+    let fitted = Learner::new(params)?.fit(
+        AnyBasis::new(defaults.basis)?,
+        &TrainingSet::from_patches(&training),
+        &mut |_: &IterationReport<f64>| ControlFlow::Continue(()),
+    )?;
+    Ok(fitted.dictionary)
+}
+
+/// Every patch's estimate under `shape`, averaged with `DistanceToCentre` weights (points in
+/// no patch keep their input position), and the mean number of atoms per code.
+fn reconstruct(
+    patches: &[Patch<f64>],
+    input: &[Point3<f64>],
+    shape: Shape<'_>,
+) -> cloud_dictionary::Result<(Vec<Point3<f64>>, f64)> {
+    let estimate = |(sampler, work): &mut (GridSampler<f64>, Workspace<f64>),
+                    patch: &Patch<f64>|
+     -> cloud_dictionary::Result<(Vec<f64>, usize)> {
+        match shape {
+            Shape::Plane => Ok((vec![0.0; patch.n_points()], 0)),
+            Shape::Codes(dictionary, omp) => {
+                let mut code = SparseCode::new();
+                omp.encode_into(
+                    sampler.sample(dictionary, &patch.grid)?,
+                    patch.signal.as_slice(),
+                    work,
+                    &mut code,
+                )?;
+                Ok((dictionary.synthesize(&patch.grid, &code)?.as_slice().to_vec(), code.n_nonzero()))
+            }
+            Shape::Oracle(surface, clean) => {
+                // The true surface as a function over the patch plane: a least-squares fit
+                // of the smooth functions to the clean points, read at the input's (u, v).
+                let (grid, heights): (Vec<Point2<f64>>, Vec<f64>) = patch
+                    .indices
+                    .iter()
+                    .map(|&i| {
+                        let l = patch.frame.to_local(&clean[i]);
+                        (Point2::new(l.x, l.y), l.z)
+                    })
+                    .unzip();
+                let fit = surface
+                    .sample(&grid)?
+                    .svd(true, true)
+                    .solve(&DVector::from_vec(heights), 1e-12)
+                    .map_err(|_| Error::Empty { what: "oracle fit" })?;
+                let at_input = surface.sample(&patch.grid)? * fit;
+                // Where the clean points do not form a height field over this plane (a
+                // fold, a thin part), the fit extrapolates wildly: keep the plane there.
+                if at_input.amax() > 1.0 {
+                    return Ok((vec![0.0; patch.n_points()], 0));
+                }
+                let mean = at_input.mean();
+                Ok((at_input.iter().map(|h| h - mean).collect(), 0))
+            }
+        }
+    };
+    let estimates: Vec<(Vec<f64>, usize)> = patches
+        .par_iter()
+        .map_init(|| (GridSampler::new(), Workspace::new()), estimate)
+        .collect::<cloud_dictionary::Result<_>>()?;
+    let mut acc = Accumulator::new(input.len(), Weighting::DistanceToCentre);
+    for (patch, (heights, _)) in patches.iter().zip(&estimates) {
+        acc.add_heights(patch, heights)?;
+    }
+    let atoms = estimates.iter().map(|(_, n)| n).sum::<usize>() as f64 / estimates.len().max(1) as f64;
+    Ok((acc.finish_with(input)?.points, atoms))
+}
