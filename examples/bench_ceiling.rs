@@ -11,12 +11,12 @@
 //! - the first pass's output (what the denoiser uses),
 //! - the clean cloud (an oracle: neighbourhoods and normals of the true surface),
 //!
-//! and four shape models inside each patch:
+//! and five shape models inside each patch:
 //! - the plane (empty codes),
 //! - OMP codes over the axiomatic cosines, over the dictionary the first pass learned (on
 //!   its own patches, in frames of the noisy input, as the denoiser does), and over a
-//!   dictionary learned with the same settings on 4,000 of these very patches (in the
-//!   frames it is used in),
+//!   dictionary learned with the same settings ([`Denoiser::learn_dictionary`]) on these
+//!   very patches (in the frames it is used in),
 //! - the oracle shape: the true surface over the patch plane (the smoothest
 //!   [`ORACLE_FUNCTIONS`] basis functions fitted to the *clean* points by least squares),
 //!   read at the input points' `(u, v)` and shifted to the input's mean height — what a
@@ -40,16 +40,13 @@
 //! vertices, normalised).
 
 use cloud_dictionary::denoise::{select_radius, DenoiseParams, DynDictionary};
-use cloud_dictionary::learn::{Initialization, IterationReport};
 use cloud_dictionary::metrics::TriangleMesh;
 use cloud_dictionary::{
-    io, Accumulator, AnyBasis, CentreStrategy, ContinuousDictionary, Denoiser, Error, GridSampler, Learner,
-    LearnerParams, LearnerPursuit, Omp, Patch, PatchExtractor, PatchParams, PointCloud, Pursuit, SparseCode,
-    TrainingSet, Weighting, Workspace,
+    io, Accumulator, AnyBasis, CentreStrategy, ContinuousDictionary, Denoiser, Error, GridSampler, Omp,
+    Patch, PatchExtractor, PatchParams, PointCloud, Pursuit, SparseCode, Weighting, Workspace,
 };
 use nalgebra::{DVector, Point2, Point3};
 use rayon::prelude::*;
-use std::ops::ControlFlow;
 use std::path::PathBuf;
 
 /// The oracle's model of the true surface in a patch: the smoothest basis functions
@@ -92,6 +89,7 @@ fn main() -> cloud_dictionary::Result<()> {
     let mesh = TriangleMesh::new(&clean, &zipper.triangles)?;
     let defaults = DenoiseParams::default();
     let first_pass = DenoiseParams { passes: 1, tangential: None, ..defaults.clone() };
+    let learner = Denoiser::new(defaults.clone())?;
     let extractor = |radius| {
         PatchExtractor::new(PatchParams {
             neighbourhood: defaults.neighbourhood,
@@ -127,7 +125,7 @@ fn main() -> cloud_dictionary::Result<()> {
                 .iter()
                 .map(|p| p.relocated(cloud.points()))
                 .collect::<cloud_dictionary::Result<_>>()?;
-            let here = learn_on(&patches, &defaults, omp.params())?;
+            let here = learner.learn_dictionary(&patches, report.noise / radius)?;
             let mut scores = Vec::new();
             let mut atoms = Vec::new();
             for shape in [
@@ -157,32 +155,6 @@ fn main() -> cloud_dictionary::Result<()> {
         }
     }
     Ok(())
-}
-
-/// The denoiser's learning settings, on 4,000 seeded patches of `patches`.
-fn learn_on(
-    patches: &[Patch<f64>],
-    defaults: &DenoiseParams,
-    coding: &cloud_dictionary::OmpParams<f64>,
-) -> cloud_dictionary::Result<DynDictionary> {
-    let mut chosen: Vec<usize> = (0..patches.len()).collect();
-    cloud_dictionary::rng::Rng::new(defaults.seed).shuffle(&mut chosen);
-    chosen.truncate(defaults.training_patches);
-    let training: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
-    let params = LearnerParams {
-        n_atoms: defaults.n_atoms,
-        pursuit: LearnerPursuit::Omp(*coding),
-        init: Initialization::Random { seed: defaults.seed },
-        max_iterations: defaults.learning_iterations,
-        tolerance: 1e-4,
-        ..Default::default()
-    };
-    let fitted = Learner::new(params)?.fit(
-        AnyBasis::new(defaults.basis)?,
-        &TrainingSet::from_patches(&training),
-        &mut |_: &IterationReport<f64>| ControlFlow::Continue(()),
-    )?;
-    Ok(fitted.dictionary)
 }
 
 /// Every patch's estimate under `shape`, averaged with `DistanceToCentre` weights (points in

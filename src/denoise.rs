@@ -407,7 +407,6 @@ impl Denoiser {
         let learn_start = Instant::now();
         let dictionary = self.dictionary(&first_patches.patches, radius, noise, progress)?;
         let learn = learn_start.elapsed();
-        let mut first = Some(first_patches);
         let code_start = Instant::now();
         let refine_radius = match (p.passes, p.refine_radius) {
             (1, _) => None,
@@ -417,16 +416,14 @@ impl Denoiser {
             (_, RadiusChoice::Fixed(r)) => Some(r),
         };
         let mut current = cloud.clone();
+        let mut patches = first_patches;
         let mut last = None;
         let mut mean_code_sizes = Vec::with_capacity(p.passes);
         for pass in 1..=p.passes {
             let r = if pass == 1 { radius } else { refine_radius.unwrap_or(radius) };
-            // Neighbourhoods and frames from the current estimate, signal from the input.
-            let mut patches = match first.take() {
-                Some(patches) => patches,
-                None => self.extractor(r)?.extract(&current, &p.centres)?,
-            };
             if pass > 1 {
+                // Neighbourhoods and frames from the current estimate, signal from the input.
+                patches = self.extractor(r)?.extract(&current, &p.centres)?;
                 for patch in &mut patches.patches {
                     *patch = patch.relocated(cloud.points())?;
                 }
@@ -443,9 +440,9 @@ impl Denoiser {
             if pass < p.passes {
                 current = PointCloud::new(out.points.clone())?;
             }
-            last = Some((patches, coded, weights, out));
+            last = Some((coded, weights, out));
         }
-        let (patches, coded, weights, mut out) = last.expect("passes >= 1");
+        let (coded, weights, mut out) = last.expect("passes >= 1");
         if let Some(relax) = &p.tangential {
             let moved = relax_points(cloud, &patches.patches, &out.points, relax)?;
             let local = surface_points(&patches.patches, &coded, dictionary.as_ref(), &moved)?;
@@ -583,38 +580,53 @@ impl Denoiser {
                 d.normalize()?;
                 Ok(Some(d))
             }
-            DictionaryChoice::Learned => {
-                let mut chosen: Vec<usize> = (0..patches.len()).collect();
-                Rng::new(p.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
-                chosen.truncate(p.training_patches);
-                chosen.sort_unstable();
-                let training: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
-                let data = TrainingSet::from_patches(&training);
-                let sigma = noise / radius;
-                let params = LearnerParams {
-                    n_atoms: p.n_atoms,
-                    pursuit: self.pursuit_params(sigma),
-                    init: Initialization::Random { seed: p.seed },
-                    max_iterations: p.learning_iterations,
-                    tolerance: 1e-4,
-                    ..Default::default()
-                };
-                let total = p.learning_iterations;
-                let fitted = Learner::new(params)?.fit(
-                    AnyBasis::new(p.basis)?,
-                    &data,
-                    &mut |r: &IterationReport<f64>| {
-                        progress(Progress::Learning {
-                            iteration: r.iteration,
-                            total,
-                            rms_error: r.rms_error,
-                        });
-                        ControlFlow::Continue(())
-                    },
-                )?;
-                Ok(Some(fitted.dictionary))
-            }
+            DictionaryChoice::Learned => Ok(Some(self.learn(patches, noise / radius, progress)?)),
         }
+    }
+
+    /// Learns a dictionary on `patches` with this denoiser's settings — `training_patches`
+    /// of them drawn with the seed, `n_atoms` atoms over `basis`, `learning_iterations`
+    /// sweeps, the patch pursuit at noise `sigma` (patch units: the noise divided by the
+    /// patch radius) — as the first pass does with its own patches. Pass the result back
+    /// as [`DictionaryChoice::Given`], or use it on patches of another scale or frame.
+    ///
+    /// # Errors
+    /// The learner's errors, e.g. [`Error::Empty`] for no patches.
+    pub fn learn_dictionary(&self, patches: &[Patch<f64>], sigma: f64) -> Result<DynDictionary> {
+        self.learn(patches, sigma, &mut |_| {})
+    }
+
+    /// [`learn_dictionary`](Self::learn_dictionary), reporting each sweep to `progress`.
+    fn learn(
+        &self,
+        patches: &[Patch<f64>],
+        sigma: f64,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<DynDictionary> {
+        let p = &self.params;
+        let mut chosen: Vec<usize> = (0..patches.len()).collect();
+        Rng::new(p.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
+        chosen.truncate(p.training_patches);
+        chosen.sort_unstable();
+        let training: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
+        let params = LearnerParams {
+            n_atoms: p.n_atoms,
+            pursuit: self.pursuit_params(sigma),
+            init: Initialization::Random { seed: p.seed },
+            max_iterations: p.learning_iterations,
+            tolerance: 1e-4,
+            ..Default::default()
+        };
+        let total = p.learning_iterations;
+        let fitted = Learner::new(params)?.fit(
+            AnyBasis::new(p.basis)?,
+            &TrainingSet::from_patches(&training),
+            &mut |r: &IterationReport<f64>| {
+                progress(Progress::Learning { iteration: r.iteration, total, rms_error: r.rms_error });
+                ControlFlow::Continue(())
+            },
+        )?;
+        Ok(fitted.dictionary)
     }
 }
 

@@ -5,7 +5,7 @@ use cloud_dictionary::denoise::{
 };
 use cloud_dictionary::metrics::TriangleMesh;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
-use cloud_dictionary::{io, Error, Neighbourhood, PointCloud};
+use cloud_dictionary::{io, Error, Neighbourhood, PatchExtractor, PatchParams, PointCloud};
 use nalgebra::Point3;
 
 fn run(noisy: &[Point3<f64>], dictionary: DictionaryChoice) -> Vec<Point3<f64>> {
@@ -192,4 +192,24 @@ fn cross_validated_radius_grows_with_the_noise_and_respects_the_floor() {
     }
     let tiny = PointCloud::new(clean[..5].to_vec()).unwrap();
     assert!(select_radius(&tiny, 0.01, basis(), 25, (4, StoppingRule::NoiseTarget(1.1)), 0).is_err());
+}
+
+#[test]
+fn learn_dictionary_is_the_first_pass_learner() {
+    let clean = BumpySphere.sample(4_000, 3);
+    let cloud = PointCloud::new(add_noise(&clean, 0.01, 4)).unwrap();
+    let params =
+        DenoiseParams { passes: 1, tangential: None, training_patches: 500, ..DenoiseParams::default() };
+    let denoiser = Denoiser::new(params.clone()).unwrap();
+    let report = denoiser.denoise(&cloud).unwrap();
+    let patches = PatchExtractor::new(PatchParams {
+        neighbourhood: params.neighbourhood,
+        ..PatchParams::with_radius(report.radius)
+    })
+    .unwrap()
+    .extract(&cloud, &params.centres)
+    .unwrap();
+    let learned = denoiser.learn_dictionary(&patches.patches, report.noise / report.radius).unwrap();
+    assert_eq!(Some(learned.coefficients()), report.dictionary.as_ref().map(|d| d.coefficients()));
+    assert!(denoiser.learn_dictionary(&[], 0.1).is_err());
 }

@@ -1,7 +1,7 @@
 //! LASSO by proximal gradient: ISTA and FISTA.
 
 use super::{
-    check_atom_norms, check_batch, check_signal, for_each_block, normal_products, zeroed, NormalPieces,
+    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, NormalPieces, NormalProducts,
     Pursuit, SparseCode, Workspace,
 };
 use crate::error::{Error, Result};
@@ -167,16 +167,13 @@ impl<T: Real> Lasso<T> {
         code: &mut SparseCode<T>,
     ) {
         let m = coefficients.ncols();
-        let [.., gram, c0, norms2, pa, _] = &mut work.buffers;
-        let (mut gram, mut c0, mut norms2, mut pa) =
-            (std::mem::take(gram), std::mem::take(c0), std::mem::take(norms2), std::mem::take(pa));
-        normal_products(coefficients, pieces, &mut pa, &mut c0, &mut norms2);
-        zeroed(&mut gram, m * m);
-        let pa_view = DMatrixView::from_slice(&pa, coefficients.nrows(), m);
-        DMatrixViewMut::from_slice(&mut gram, m, m).gemm_tr(T::one(), coefficients, &pa_view, T::zero());
-        let lipschitz = power_lipschitz(&gram, m, work);
-        self.iterate(&gram, &c0, pieces.energy, lipschitz, None, work, code);
-        (work.buffers[5], work.buffers[6], work.buffers[7], work.buffers[8]) = (gram, c0, norms2, pa);
+        let mut products = NormalProducts::compute(coefficients, pieces, work);
+        let gram = zeroed(&mut products.spare, m * m);
+        let pa_view = DMatrixView::from_slice(&products.pa, coefficients.nrows(), m);
+        DMatrixViewMut::from_slice(gram, m, m).gemm_tr(T::one(), coefficients, &pa_view, T::zero());
+        let lipschitz = power_lipschitz(gram, m, work);
+        self.iterate(gram, &products.c0, pieces.energy, lipschitz, None, work, code);
+        products.restore(work);
     }
 
     /// Codes a signal with `c0 = Dᵀy` against a shared coefficient-space Gram matrix.

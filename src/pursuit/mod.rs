@@ -209,26 +209,50 @@ pub(crate) struct NormalPieces<'a, T> {
     pub(crate) n_samples: usize,
 }
 
-/// Computes `P A` into `pa` and, per atom, `Dᵀy = aᵀ b` into `c0` and `‖d_m‖² = aᵀ P a`
-/// into `norms2`.
-pub(crate) fn normal_products<T: Real>(
-    coefficients: &DMatrix<T>,
-    pieces: &NormalPieces<'_, T>,
-    pa: &mut Vec<T>,
-    c0: &mut Vec<T>,
-    norms2: &mut Vec<T>,
-) {
-    let (n, m) = coefficients.shape();
-    zeroed(pa, n * m);
-    zeroed(c0, m);
-    zeroed(norms2, m);
-    let p = DMatrixView::from_slice(pieces.p, n, n);
-    let mut pa_view = nalgebra::DMatrixViewMut::from_slice(pa, n, m);
-    pa_view.gemm(T::one(), &p, coefficients, T::zero());
-    for (j, a) in coefficients.column_iter().enumerate() {
-        let a = a.as_slice();
-        c0[j] = crate::linalg::dot(a, pieces.b);
-        norms2[j] = crate::linalg::dot(a, &pa[j * n..(j + 1) * n]);
+/// The per-signal products a solver needs from [`NormalPieces`] against `D = Φ A`:
+/// `P A` (`pa`), `Dᵀy = aᵀ b` (`c0`) and `‖d_m‖² = aᵀ P a` (`norms2`), in buffers 6–8
+/// borrowed from a [`Workspace`], with buffer 5 lent as `spare` for the solver's Gram
+/// storage. [`restore`](Self::restore) hands all four back.
+pub(crate) struct NormalProducts<T> {
+    pub(crate) spare: Vec<T>,
+    pub(crate) c0: Vec<T>,
+    pub(crate) norms2: Vec<T>,
+    pub(crate) pa: Vec<T>,
+}
+
+impl<T: Real> NormalProducts<T> {
+    /// Computes the products of `pieces` for `coefficients` in `work`'s buffers.
+    pub(crate) fn compute(
+        coefficients: &DMatrix<T>,
+        pieces: &NormalPieces<'_, T>,
+        work: &mut Workspace<T>,
+    ) -> Self {
+        let [.., spare, c0, norms2, pa, _] = &mut work.buffers;
+        let mut out = Self {
+            spare: std::mem::take(spare),
+            c0: std::mem::take(c0),
+            norms2: std::mem::take(norms2),
+            pa: std::mem::take(pa),
+        };
+        let (n, m) = coefficients.shape();
+        zeroed(&mut out.pa, n * m);
+        zeroed(&mut out.c0, m);
+        zeroed(&mut out.norms2, m);
+        let p = DMatrixView::from_slice(pieces.p, n, n);
+        let mut pa_view = nalgebra::DMatrixViewMut::from_slice(&mut out.pa, n, m);
+        pa_view.gemm(T::one(), &p, coefficients, T::zero());
+        for (j, a) in coefficients.column_iter().enumerate() {
+            let a = a.as_slice();
+            out.c0[j] = crate::linalg::dot(a, pieces.b);
+            out.norms2[j] = crate::linalg::dot(a, &out.pa[j * n..(j + 1) * n]);
+        }
+        out
+    }
+
+    /// Returns the buffers to the workspace they came from.
+    pub(crate) fn restore(self, work: &mut Workspace<T>) {
+        let [.., spare, c0, norms2, pa, _] = &mut work.buffers;
+        (*spare, *c0, *norms2, *pa) = (self.spare, self.c0, self.norms2, self.pa);
     }
 }
 

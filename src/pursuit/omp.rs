@@ -1,7 +1,7 @@
 //! Orthogonal matching pursuit with progressive Cholesky updates.
 
 use super::{
-    check_atom_norms, check_batch, check_signal, for_each_block, normal_products, zeroed, NormalPieces,
+    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, NormalPieces, NormalProducts,
     Pursuit, SparseCode, Workspace,
 };
 use crate::error::{Error, Result};
@@ -189,13 +189,12 @@ impl<T: Real> Omp<T> {
         work: &mut Workspace<T>,
         code: &mut SparseCode<T>,
     ) {
-        let [.., storage, c0, norms2, pa, _] = &mut work.buffers;
-        let (storage, mut c0, mut norms2, mut pa) =
-            (std::mem::take(storage), std::mem::take(c0), std::mem::take(norms2), std::mem::take(pa));
-        normal_products(coefficients, pieces, &mut pa, &mut c0, &mut norms2);
-        let mut gram = CoefficientSpace { coefficients, pa: &pa, storage };
-        self.pursue(&c0, pieces.energy, &norms2, pieces.n_samples, &mut gram, work, code);
-        (work.buffers[5], work.buffers[6], work.buffers[7], work.buffers[8]) = (gram.storage, c0, norms2, pa);
+        let mut products = NormalProducts::compute(coefficients, pieces, work);
+        let storage = std::mem::take(&mut products.spare);
+        let mut gram = CoefficientSpace { coefficients, pa: &products.pa, storage };
+        self.pursue(&products.c0, pieces.energy, &products.norms2, pieces.n_samples, &mut gram, work, code);
+        products.spare = gram.storage;
+        products.restore(work);
     }
 }
 
