@@ -100,7 +100,7 @@ pub enum Error {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// Returns [`Error::NonFinite`] naming the first non-finite entry of `values`.
-pub(crate) fn check_finite<'a, T: crate::Real>(
+pub(crate) fn check_finite<'a, T: crate::scalar::Real>(
     what: &'static str,
     values: impl IntoIterator<Item = &'a T>,
 ) -> Result<()> {

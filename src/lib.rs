@@ -2,55 +2,44 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 #![deny(clippy::float_cmp)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
-pub mod basis;
-pub mod cloud;
-pub mod denoise;
-pub mod dictionary;
+// The modules in the order of the data flow (docs/design.md): each uses only those above
+// it. `tests/architecture.rs` checks the order.
+mod scalar;
 mod error;
-pub mod frame;
-#[cfg(feature = "io")]
-pub mod io;
-pub mod learn;
+mod support;
 mod linalg;
-pub mod metrics;
-pub mod patch;
-#[cfg(feature = "serde")]
-pub mod persist;
+pub mod geometry;
+pub mod basis;
+mod code;
+pub mod dictionary;
 pub mod pursuit;
-pub mod reconstruct;
-pub mod rng;
-pub mod synthetic;
-pub mod tangential;
+pub mod learn;
+pub mod denoise;
+mod tools;
 
-pub use basis::{
-    AnyBasis, Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,
+pub use basis::{AnyBasis, Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis};
+pub use code::SparseCode;
+pub use denoise::{
+    DenoiseParams, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, PatchPursuit, Progress, RadiusChoice,
+    StoppingRule,
 };
-pub use cloud::PointCloud;
-pub use denoise::{DenoiseParams, DenoiseReport, Denoiser};
-pub use dictionary::{ContinuousDictionary, GridSampler};
+pub use dictionary::{BasisDictionary, ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
-pub use frame::{Degeneracy, LocalFrame, NormalOrientation};
-pub use learn::{Fitted, Learner, LearnerAlgorithm, LearnerParams, LearnerPursuit, TrainingSet};
-pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
-pub use pursuit::{Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};
-pub use reconstruct::{Accumulator, Reconstruction, Weighting};
-
-/// The one scalar bound of the crate: a real field that is `Copy` (`f32` or `f64`).
-///
-/// Every type is generic over it; tests, docs and benchmarks use `f64`.
-pub trait Real: nalgebra::RealField + Copy {}
-
-impl<T: nalgebra::RealField + Copy> Real for T {}
-
-/// Converts an `f64` constant into the scalar type.
-#[inline]
-pub(crate) fn cst<T: Real>(x: f64) -> T {
-    T::from_subset(&x)
-}
-
-/// Converts a scalar into `f64` for error reports.
-#[inline]
-pub(crate) fn to_f64<T: Real>(x: T) -> f64 {
-    x.to_subset().unwrap_or(f64::NAN)
-}
+pub use geometry::{
+    Accumulator, CentreStrategy, Degeneracy, LocalFrame, Neighbourhood, NormalOrientation, Patch, PatchExtractor,
+    PatchParams, PatchSet, PointCloud, Reconstruction, RobustMean, SkippedPatch, Spacing, Weighting,
+};
+pub use learn::{Fitted, KSvd, KSvdParams, Learner, LearnerParams, OnlineLearner, OnlineParams, TrainingSet};
+/// The linear-algebra crate of the public API (`DMatrix`, `DVector`, `Point2`, `Point3`):
+/// use this re-export to get the version the crate was built with.
+pub use nalgebra;
+pub use pursuit::{Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, Scratch, Workspace};
+pub use scalar::Real;
+pub use support::rng;
+#[cfg(feature = "io")]
+pub use tools::io;
+#[cfg(feature = "serde")]
+pub use tools::persist;
+pub use tools::{metrics, synthetic};

@@ -2,7 +2,7 @@
 //! knows about the `lapack` feature.
 
 use crate::error::{Error, Result};
-use crate::Real;
+use crate::scalar::Real;
 use nalgebra::{DMatrix, DVector};
 
 /// `Σ a_i b_i` with four accumulators, so the compiler vectorises it.
@@ -94,9 +94,9 @@ pub(crate) fn max_eigenvalue_symmetric<T: Real>(m: &DMatrix<T>) -> Result<T> {
     let failure = Error::LinearAlgebra { what: "symmetric eigenvalues" };
     #[cfg(feature = "lapack")]
     {
-        let m64: DMatrix<f64> = m.map(crate::to_f64);
+        let m64: DMatrix<f64> = m.map(crate::scalar::to_f64);
         let values = nalgebra_lapack::SymmetricEigen::try_new(m64).ok_or(failure)?.eigenvalues;
-        Ok(crate::cst(values.max()))
+        Ok(crate::scalar::cst(values.max()))
     }
     #[cfg(not(feature = "lapack"))]
     {
@@ -114,9 +114,9 @@ pub(crate) fn solve_spd<T: Real>(h: DMatrix<T>, rhs: &DVector<T>) -> Result<DVec
     let failure = Error::LinearAlgebra { what: "Cholesky solve (matrix not positive definite)" };
     #[cfg(feature = "lapack")]
     {
-        let chol = nalgebra_lapack::Cholesky::new(h.map(crate::to_f64)).ok_or(failure.clone())?;
-        let x = chol.solve(&rhs.map(crate::to_f64)).ok_or(failure)?;
-        Ok(x.map(crate::cst::<T>))
+        let chol = nalgebra_lapack::Cholesky::new(h.map(crate::scalar::to_f64)).ok_or(failure.clone())?;
+        let x = chol.solve(&rhs.map(crate::scalar::to_f64)).ok_or(failure)?;
+        Ok(x.map(crate::scalar::cst::<T>))
     }
     #[cfg(not(feature = "lapack"))]
     {
@@ -134,9 +134,9 @@ pub(crate) fn inverse_sqrt_spd<T: Real>(m: &DMatrix<T>) -> Result<DMatrix<T>> {
     let failure = Error::LinearAlgebra { what: "inverse square root (matrix not positive definite)" };
     #[cfg(feature = "lapack")]
     let (values, vectors) = {
-        let m64: DMatrix<f64> = m.map(crate::to_f64);
+        let m64: DMatrix<f64> = m.map(crate::scalar::to_f64);
         let eigen = nalgebra_lapack::SymmetricEigen::try_new(m64).ok_or(failure.clone())?;
-        (eigen.eigenvalues.map(crate::cst::<T>), eigen.eigenvectors.map(crate::cst::<T>))
+        (eigen.eigenvalues.map(crate::scalar::cst::<T>), eigen.eigenvectors.map(crate::scalar::cst::<T>))
     };
     #[cfg(not(feature = "lapack"))]
     let (values, vectors) = {
@@ -144,7 +144,7 @@ pub(crate) fn inverse_sqrt_spd<T: Real>(m: &DMatrix<T>) -> Result<DMatrix<T>> {
         (eigen.eigenvalues, eigen.eigenvectors)
     };
     let largest = values.max();
-    if !largest.is_finite() || largest <= T::zero() || values.min() <= largest * crate::cst::<T>(1e-13) {
+    if !largest.is_finite() || largest <= T::zero() || values.min() <= largest * crate::scalar::cst::<T>(1e-13) {
         return Err(failure);
     }
     let scaled =

@@ -1,7 +1,10 @@
-//! Pictures for the examples: a small software renderer for point clouds (orthographic
+//! Shared pieces of the example programs: the denoiser's parameters as flags
+//! ([`flags`]), and pictures: a small software renderer for point clouds (orthographic
 //! projection, z-buffer, round splats, colour by a value) and raster helpers, written as
 //! PNG with the `png` crate.
 #![allow(dead_code)]
+
+pub mod flags;
 
 use nalgebra::{Point3, Rotation3, Vector3};
 use std::path::Path;

@@ -3,7 +3,7 @@
 use super::tensor::{sin_small, sin_taylor, GradedPairs, Tables, MAX_ORDER};
 use super::{check_sample_args, Basis};
 use crate::error::Result;
-use crate::Real;
+use crate::scalar::Real;
 use nalgebra::Point2;
 
 /// Products of cosines, `phi_{k,j}(u, v) = cos(π k s(u)) · cos(π j s(v))`, `k, j = 0..K-1`.

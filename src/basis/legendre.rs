@@ -3,7 +3,7 @@
 use super::tensor::{GradedPairs, Tables, MAX_ORDER};
 use super::{check_sample_args, Basis};
 use crate::error::Result;
-use crate::{cst, Real};
+use crate::scalar::{cst, Real};
 use nalgebra::Point2;
 
 /// Tensor Legendre polynomials, `phi_{k,j}(u, v) = p_k(u) · p_j(v)`, `k, j = 0..K-1`.

@@ -18,7 +18,7 @@ pub use quadrature::DiskQuadrature;
 pub use zernike::ZernikeBasis;
 
 use crate::error::{check_finite, Error, Result};
-use crate::Real;
+use crate::scalar::Real;
 use nalgebra::{DMatrix, Point2};
 
 /// A finite family of functions `phi_1..phi_N` on the patch domain (the unit disk).

@@ -1,7 +1,7 @@
 //! Quadrature on the unit disk, for Gram matrices and continuous norms.
 
 use super::Basis;
-use crate::{cst, Real};
+use crate::scalar::{cst, Real};
 use nalgebra::{DMatrix, Point2};
 
 /// Gauss–Legendre nodes and weights on `[-1, 1]`, computed in `f64` by Newton's method.

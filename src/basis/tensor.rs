@@ -2,7 +2,7 @@
 //! products `f_k(u) g_j(v)` listed in graded order.
 
 use crate::error::{Error, Result};
-use crate::Real;
+use crate::scalar::Real;
 use nalgebra::Point2;
 
 /// Largest `K` a tensor family accepts (so `N <= 1024`); 1-D tables live on the stack.
@@ -36,7 +36,7 @@ pub(crate) fn sin_taylor<T: Real>(x: T) -> T {
     let x2 = x * x;
     let mut acc = T::one();
     for factor in SIN_FACTORS {
-        acc = T::one() - x2 * acc * crate::cst::<T>(factor);
+        acc = T::one() - x2 * acc * crate::scalar::cst::<T>(factor);
     }
     x * acc
 }

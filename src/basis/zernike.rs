@@ -2,7 +2,7 @@
 
 use super::Basis;
 use crate::error::{Error, Result};
-use crate::{cst, Real};
+use crate::scalar::{cst, Real};
 use nalgebra::Point2;
 
 /// Highest radial order accepted (`N ≤ 861`); the powers `(u + iv)^m` live on the stack.

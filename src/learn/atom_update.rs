@@ -7,9 +7,10 @@
 use super::training::Cache;
 use crate::error::Result;
 use crate::linalg::{dot, solve_spd};
-use crate::pursuit::SparseCode;
+use crate::code::SparseCode;
+use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
 
-use crate::{cst, Real};
+use crate::scalar::{cst, Real};
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector};
 
 /// `out = P v` for a column-major symmetric `N x N` matrix `p`.
@@ -53,119 +54,22 @@ pub(crate) fn update_atom<T: Real>(
     rounds: usize,
     regularization: T,
 ) -> Result<bool> {
-    let n = a.len();
     if users.is_empty() {
         return Ok(true);
     }
-    // Users grouped by grid (stable), so each run shares one P_g and its products are one
-    // matrix product.
-    let mut users = users.clone();
-    users.sort_by_key(|&(i, _)| state.cache.group[i]);
-    let mut runs: Vec<(usize, usize)> = Vec::new();
-    let mut first = 0;
-    for u in 1..=users.len() {
-        if u == users.len() || state.cache.group[users[u].0] != state.cache.group[users[first].0] {
-            runs.push((first, u));
-            first = u;
-        }
-    }
-    let cache = state.cache;
-    let p_of = |u: usize| cache.p_of(users[u].0);
-
-    // Pass 0, per block of runs (in parallel, fixed blocks): the residual pieces without this
-    // atom, c_minus_i = c_i − a z_i and q_i = b_i − P_i c_minus_i (fixed during the update),
-    // and the first a-step's normal equations.
-    let synthesis: &[T] = state.synthesis;
-    let codes: &[SparseCode<T>] = state.codes;
-    let blocks = crate::pursuit::for_each_block(runs.len(), |range| {
-        let (lo, hi) = (runs[range.start].0, runs[range.end - 1].1);
-        let mut part = Partial::new(n, hi - lo);
-        for &(start, end) in &runs[range] {
-            for (u, &(i, slot)) in users.iter().enumerate().take(end).skip(start) {
-                let zi = codes[i].values[slot];
-                part.z[u - lo] = zi;
-                for k in 0..n {
-                    part.c_minus[(u - lo) * n + k] = synthesis[i * n + k] - a[k] * zi;
-                }
-            }
-            let (cm, q) = (
-                &part.c_minus[(start - lo) * n..(end - lo) * n],
-                &mut part.q[(start - lo) * n..(end - lo) * n],
-            );
-            if end - start == 1 {
-                p_times(p_of(start), cm, q);
-            } else {
-                let cm = DMatrixView::from_slice(cm, n, end - start);
-                DMatrixViewMut::from_slice(q, n, end - start).gemm(
-                    T::one(),
-                    &DMatrixView::from_slice(p_of(start), n, n),
-                    &cm,
-                    T::zero(),
-                );
-            }
-            for (u, &(i, _)) in users.iter().enumerate().take(end).skip(start) {
-                for (qk, bk) in part.q[(u - lo) * n..(u - lo + 1) * n].iter_mut().zip(&cache.b[i]) {
-                    *qk = *bk - *qk;
-                }
-            }
-            let (zs, qs) = (&part.z[start - lo..end - lo], &part.q[(start - lo) * n..(end - lo) * n]);
-            add_terms(&mut part.h, &mut part.rhs, p_of(start), zs, qs);
-        }
-        Ok(vec![part])
-    })?;
-    let (mut h, mut rhs) = Partial::sum(&blocks, n);
-    let c_minus: Vec<T> = blocks.iter().flat_map(|b| b.c_minus.iter().copied()).collect();
-    let q: Vec<T> = blocks.iter().flat_map(|b| b.q.iter().copied()).collect();
-    let mut z: Vec<T> = blocks.iter().flat_map(|b| b.z.iter().copied()).collect();
-    drop(blocks);
-
+    let update = AtomUpdate::new(users, state.cache);
+    let Pieces { c_minus, q, mut z, sums: (mut h, mut rhs) } = update.residual_pieces(a, state)?;
     let old = a.clone();
     let mut current = a.clone();
     let rounds = rounds.max(1);
     for round in 0..rounds {
-        // a-step: (Σ_g (Σ_{i∈g} z_i²) P_g + μI) a = Σ z_i q_i + μ a_old.
-        let trace = (0..n).fold(T::zero(), |acc, k| acc + h[k * n + k]);
-        let mu = regularization * trace / cst::<T>(n as f64) + T::default_epsilon() * T::default_epsilon();
-        let mut system = DMatrix::from_column_slice(n, n, &h);
-        let mut right = DVector::from_column_slice(&rhs);
-        for k in 0..n {
-            system[(k, k)] += mu;
-            right[k] += mu * old[k];
-        }
-        current = solve_spd(system, &right)?;
-        // z-step, z_i = aᵀq_i / aᵀP_g a, with the next a-step's sums gathered in the same
-        // pass while P_g is in cache.
+        current = update.atom_step(&h, &rhs, &old, regularization)?;
+        // The z-step gathers the next a-step's sums while P_g is in cache.
         let accumulate = round + 1 < rounds;
-        let atom = current.as_slice();
-        let blocks = crate::pursuit::for_each_block(runs.len(), |range| {
-            let (lo, hi) = (runs[range.start].0, runs[range.end - 1].1);
-            let mut part = Partial::new(if accumulate { n } else { 0 }, hi - lo);
-            let mut pa = vec![T::zero(); n];
-            for &(start, end) in &runs[range] {
-                p_times(p_of(start), atom, &mut pa);
-                let denominator = dot(atom, &pa);
-                for u in start..end {
-                    part.z[u - lo] = if denominator > T::zero() {
-                        dot(atom, &q[u * n..(u + 1) * n]) / denominator
-                    } else {
-                        T::zero()
-                    };
-                }
-                if accumulate {
-                    add_terms(
-                        &mut part.h,
-                        &mut part.rhs,
-                        p_of(start),
-                        &part.z[start - lo..end - lo],
-                        &q[start * n..end * n],
-                    );
-                }
-            }
-            Ok(vec![part])
-        })?;
-        z = blocks.iter().flat_map(|b| b.z.iter().copied()).collect();
-        if accumulate {
-            (h, rhs) = Partial::sum(&blocks, n);
+        let (next_z, sums) = update.code_step(&current, &q, accumulate)?;
+        z = next_z;
+        if let Some(sums) = sums {
+            (h, rhs) = sums;
         }
     }
     let norm = w_norm(state.gram, &current);
@@ -175,7 +79,8 @@ pub(crate) fn update_atom<T: Real>(
         return Ok(false);
     }
     current /= norm;
-    for (u, &(i, slot)) in users.iter().enumerate() {
+    let n = a.len();
+    for (u, &(i, slot)) in update.users.iter().enumerate() {
         let zi = z[u] * norm;
         state.codes[i].values[slot] = zi;
         for k in 0..n {
@@ -184,6 +89,139 @@ pub(crate) fn update_atom<T: Real>(
     }
     *a = current;
     Ok(true)
+}
+
+/// The users of one atom, grouped by grid (stable), so each run of users shares one `P_g`
+/// and its products are one matrix product.
+struct AtomUpdate<'a, T> {
+    users: Vec<(usize, usize)>,
+    /// `[start, end)` of each run in `users`.
+    runs: Vec<(usize, usize)>,
+    cache: &'a Cache<T>,
+}
+
+/// The normal equations of the a-step, `H = Σ z_i² P_i` and `rhs = Σ z_i q_i`.
+type Sums<T> = (Vec<T>, Vec<T>);
+
+/// The residual pieces of every user (`N` values each, in user order), their code values
+/// and the first a-step's sums.
+struct Pieces<T> {
+    c_minus: Vec<T>,
+    q: Vec<T>,
+    z: Vec<T>,
+    sums: Sums<T>,
+}
+
+impl<'a, T: Real> AtomUpdate<'a, T> {
+    fn new(users: &Users, cache: &'a Cache<T>) -> Self {
+        let mut users = users.clone();
+        users.sort_by_key(|&(i, _)| cache.group[i]);
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        let mut first = 0;
+        for u in 1..=users.len() {
+            if u == users.len() || cache.group[users[u].0] != cache.group[users[first].0] {
+                runs.push((first, u));
+                first = u;
+            }
+        }
+        Self { users, runs, cache }
+    }
+
+    /// `P` of user `u`'s grid.
+    fn p_of(&self, u: usize) -> &[T] {
+        self.cache.p_of(self.users[u].0)
+    }
+
+    /// Per block of runs (in parallel, fixed blocks): the residual pieces without this atom,
+    /// `c_minus_i = c_i − a z_i` and `q_i = b_i − P_i c_minus_i` (fixed during the update),
+    /// the code values, and the first a-step's sums.
+    fn residual_pieces(&self, a: &DVector<T>, state: &State<'_, T>) -> Result<Pieces<T>> {
+        let n = a.len();
+        let (synthesis, codes): (&[T], &[SparseCode<T>]) = (state.synthesis, state.codes);
+        let blocks = try_concat_blocks(self.runs.len(), SIGNAL_BLOCK, |range| {
+            let (lo, hi) = (self.runs[range.start].0, self.runs[range.end - 1].1);
+            let mut part = Partial::new(n, hi - lo);
+            for &(start, end) in &self.runs[range] {
+                for (u, &(i, slot)) in self.users.iter().enumerate().take(end).skip(start) {
+                    let zi = codes[i].values[slot];
+                    part.z[u - lo] = zi;
+                    for k in 0..n {
+                        part.c_minus[(u - lo) * n + k] = synthesis[i * n + k] - a[k] * zi;
+                    }
+                }
+                let cm = &part.c_minus[(start - lo) * n..(end - lo) * n];
+                let q = &mut part.q[(start - lo) * n..(end - lo) * n];
+                p_times_columns(self.p_of(start), cm, q, n);
+                for (u, &(i, _)) in self.users.iter().enumerate().take(end).skip(start) {
+                    for (qk, bk) in part.q[(u - lo) * n..(u - lo + 1) * n].iter_mut().zip(&self.cache.b[i]) {
+                        *qk = *bk - *qk;
+                    }
+                }
+                let (zs, qs) = (&part.z[start - lo..end - lo], &part.q[(start - lo) * n..(end - lo) * n]);
+                add_terms(&mut part.h, &mut part.rhs, self.p_of(start), zs, qs);
+            }
+            Ok(vec![part])
+        })?;
+        let sums = Partial::sum(&blocks, n);
+        let c_minus: Vec<T> = blocks.iter().flat_map(|b| b.c_minus.iter().copied()).collect();
+        let q: Vec<T> = blocks.iter().flat_map(|b| b.q.iter().copied()).collect();
+        let z: Vec<T> = blocks.iter().flat_map(|b| b.z.iter().copied()).collect();
+        Ok(Pieces { c_minus, q, z, sums })
+    }
+
+    /// The a-step: `(H + μI) a = rhs + μ a_old`.
+    fn atom_step(&self, h: &[T], rhs: &[T], old: &DVector<T>, regularization: T) -> Result<DVector<T>> {
+        let n = old.len();
+        let trace = (0..n).fold(T::zero(), |acc, k| acc + h[k * n + k]);
+        let mu = regularization * trace / cst::<T>(n as f64) + T::default_epsilon() * T::default_epsilon();
+        let mut system = DMatrix::from_column_slice(n, n, h);
+        let mut right = DVector::from_column_slice(rhs);
+        for k in 0..n {
+            system[(k, k)] += mu;
+            right[k] += mu * old[k];
+        }
+        solve_spd(system, &right)
+    }
+
+    /// The z-step, `z_i = aᵀq_i / aᵀP_g a`, and (if `accumulate`) the next a-step's sums.
+    fn code_step(&self, atom: &DVector<T>, q: &[T], accumulate: bool) -> Result<(Vec<T>, Option<Sums<T>>)> {
+        let n = atom.len();
+        let atom = atom.as_slice();
+        let blocks = try_concat_blocks(self.runs.len(), SIGNAL_BLOCK, |range| {
+            let (lo, hi) = (self.runs[range.start].0, self.runs[range.end - 1].1);
+            let mut part = Partial::new(if accumulate { n } else { 0 }, hi - lo);
+            let mut pa = vec![T::zero(); n];
+            for &(start, end) in &self.runs[range] {
+                p_times(self.p_of(start), atom, &mut pa);
+                let denominator = dot(atom, &pa);
+                for u in start..end {
+                    part.z[u - lo] = if denominator > T::zero() {
+                        dot(atom, &q[u * n..(u + 1) * n]) / denominator
+                    } else {
+                        T::zero()
+                    };
+                }
+                if accumulate {
+                    let (zs, qs) = (&part.z[start - lo..end - lo], &q[start * n..end * n]);
+                    add_terms(&mut part.h, &mut part.rhs, self.p_of(start), zs, qs);
+                }
+            }
+            Ok(vec![part])
+        })?;
+        let z = blocks.iter().flat_map(|b| b.z.iter().copied()).collect();
+        Ok((z, accumulate.then(|| Partial::sum(&blocks, n))))
+    }
+}
+
+/// `q = P C` for the `n x k` column block `c` (one matrix product when `k > 1`).
+fn p_times_columns<T: Real>(p: &[T], c: &[T], q: &mut [T], n: usize) {
+    let k = c.len() / n.max(1);
+    if k == 1 {
+        p_times(p, c, q);
+    } else {
+        let c = DMatrixView::from_slice(c, n, k);
+        DMatrixViewMut::from_slice(q, n, k).gemm(T::one(), &DMatrixView::from_slice(p, n, n), &c, T::zero());
+    }
 }
 
 /// Adds the normal-equation terms of users sharing `p`, with code values `z` and residual

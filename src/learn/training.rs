@@ -1,11 +1,14 @@
 //! Training signals `(G_i, y_i)` of different sizes, and the per-signal pieces the learner
 //! caches.
 
-use crate::basis::Basis;
+use crate::basis::{check_grid, Basis};
 use crate::error::{check_finite, Error, Result};
-use crate::patch::Patch;
-use crate::Real;
-use nalgebra::{DMatrixView, DMatrixViewMut, DVector, Point2};
+use crate::linalg::max_eigenvalue_symmetric;
+use crate::scalar::cst;
+use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
+use crate::geometry::Patch;
+use crate::scalar::Real;
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector, Point2};
 use std::collections::HashMap;
 
 /// Training signals: grids `G_i` in the patch domain and the values `y_i` sampled there.
@@ -32,12 +35,16 @@ impl<T: Real> TrainingSet<T> {
         Self { grids: Vec::new(), signals: Vec::new() }
     }
 
-    /// The grids and signals of patches (copied).
-    pub fn from_patches(patches: &[Patch<T>]) -> Self {
-        Self {
-            grids: patches.iter().map(|p| p.grid.clone()).collect(),
-            signals: patches.iter().map(|p| p.signal.clone()).collect(),
+    /// The grids and signals of patches (copied), checked as [`push`](Self::push) does.
+    ///
+    /// # Errors
+    /// As [`push`](Self::push), for the first bad patch.
+    pub fn from_patches(patches: &[Patch<T>]) -> Result<Self> {
+        let mut set = Self { grids: Vec::with_capacity(patches.len()), signals: Vec::with_capacity(patches.len()) };
+        for patch in patches {
+            set.push(patch.grid.clone(), patch.signal.clone())?;
         }
+        Ok(set)
     }
 
     /// Adds one signal.
@@ -56,7 +63,7 @@ impl<T: Real> TrainingSet<T> {
         if grid.is_empty() {
             return Err(Error::Empty { what: "training signal" });
         }
-        crate::basis::check_grid(&grid)?;
+        check_grid(&grid)?;
         check_finite("training signal", signal.iter())?;
         self.grids.push(grid);
         self.signals.push(signal);
@@ -110,7 +117,7 @@ impl<T: Real> Cache<T> {
         for grid in &data.grids {
             let key: Vec<u64> = grid
                 .iter()
-                .flat_map(|p| [crate::to_f64(p.x).to_bits(), crate::to_f64(p.y).to_bits()])
+                .flat_map(|p| [crate::scalar::to_f64(p.x).to_bits(), crate::scalar::to_f64(p.y).to_bits()])
                 .collect();
             let next = members.len();
             let g = *index.entry(key).or_insert(next);
@@ -121,7 +128,7 @@ impl<T: Real> Cache<T> {
             group.push(g);
         }
         let n = basis.n_functions();
-        let pieces = crate::pursuit::for_each_block(members.len(), |range| {
+        let pieces = try_concat_blocks(members.len(), SIGNAL_BLOCK, |range| {
             range
                 .map(|g| {
                     let grid = &data.grids[members[g][0]];
@@ -163,19 +170,38 @@ impl<T: Real> Cache<T> {
         self.b.len()
     }
 
+    /// `Σ_i l_i` over the signals.
+    pub(crate) fn n_samples(&self) -> usize {
+        self.group.iter().map(|&g| self.grid_samples[g]).sum()
+    }
+
     /// `P` of signal `i`'s grid.
     pub(crate) fn p_of(&self, i: usize) -> &[T] {
         &self.p[self.group[i]]
     }
+}
 
-    /// The normal-equation pieces of signal `i`.
-    pub(crate) fn pieces(&self, i: usize) -> crate::pursuit::NormalPieces<'_, T> {
-        let g = self.group[i];
-        crate::pursuit::NormalPieces {
-            p: &self.p[g],
-            b: &self.b[i],
-            energy: self.energy[i],
-            n_samples: self.grid_samples[g],
-        }
+/// The coefficient-space Gram matrix `G = Aᵀ P A` of one grid shared by many signals
+/// (image patches), with its diagonal and, for solvers that use one, a step bound.
+pub(crate) struct SharedGram<T: Real> {
+    pub(crate) gram: DMatrix<T>,
+    pub(crate) norms2: Vec<T>,
+    pub(crate) spectral_bound: Option<T>,
+}
+
+impl<T: Real> SharedGram<T> {
+    /// `G = Aᵀ P A` for the `N x N` matrix `p`; `λ_max(G)` (times `1 + 1e-6`) only if
+    /// `spectral_bound`.
+    pub(crate) fn new(coefficients: &DMatrix<T>, p: &[T], spectral_bound: bool) -> Result<Self> {
+        let n = coefficients.nrows();
+        let pa = DMatrixView::from_slice(p, n, n) * coefficients;
+        let g = coefficients.transpose() * pa;
+        let gram = (&g + g.transpose()) * cst::<T>(0.5);
+        let norms2 = gram.diagonal().iter().copied().collect();
+        let spectral_bound = match spectral_bound {
+            true => Some(max_eigenvalue_symmetric(&gram)? * cst::<T>(1.000_001)),
+            false => None,
+        };
+        Ok(Self { gram, norms2, spectral_bound })
     }
 }

@@ -1,13 +1,14 @@
 //! LASSO by proximal gradient: ISTA and FISTA.
 
-use super::{
-    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, NormalPieces, NormalProducts,
-    Pursuit, SparseCode, Workspace,
-};
+use super::normal::check_atom_norms;
+use super::scratch::LassoScratch;
+use super::{check_batch, zeroed, NormalEquations, Pursuit, Scratch, Workspace};
+use crate::code::SparseCode;
 use crate::error::{Error, Result};
+use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
 use crate::linalg::{dot, max_eigenvalue_symmetric};
-use crate::{cst, Real};
-use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
+use crate::scalar::{cst, Real};
+use nalgebra::{DMatrix, DMatrixView};
 
 /// Which proximal-gradient method [`Lasso`] runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -124,89 +125,45 @@ impl<T: Real> Lasso<T> {
         code: &mut SparseCode<T>,
     ) -> Result<()> {
         warm.check_against(atoms.ncols())?;
-        self.encode_from(atoms, signal, Some(warm), work, code)
+        let problem = work.problem.from_atoms(atoms, signal)?;
+        self.solve(&problem, Some(warm), &mut work.scratch, code);
+        Ok(())
     }
 
-    fn encode_from(
+    /// `G` from the problem (or one product), the step bound (the problem's, or a power
+    /// iteration), then the iterations.
+    fn solve(
         &self,
-        atoms: DMatrixView<'_, T>,
-        signal: &[T],
+        problem: &NormalEquations<'_, T>,
         warm: Option<&SparseCode<T>>,
-        work: &mut Workspace<T>,
-        code: &mut SparseCode<T>,
-    ) -> Result<()> {
-        let energy = check_signal(&atoms, signal)?;
-        let m = atoms.ncols();
-        let [.., gram, b, _, _] = &mut work.buffers;
-        let mut gram = std::mem::take(gram);
-        let mut b = std::mem::take(b);
-        zeroed(&mut gram, m * m);
-        zeroed(&mut b, m);
-        let mut g = DMatrixViewMut::from_slice(&mut gram, m, m);
-        g.gemm_tr(T::one(), &atoms, &atoms, T::zero());
-        for (j, column) in atoms.column_iter().enumerate() {
-            b[j] = dot(column.as_slice(), signal);
-        }
-        let checked = check_atom_norms(&atoms, (0..m).map(|i| gram[i * m + i]));
-        if checked.is_ok() {
-            let lipschitz = power_lipschitz(&gram, m, work);
-            self.iterate(&gram, &b, energy, lipschitz, warm, work, code);
-        }
-        work.buffers[6] = gram;
-        work.buffers[7] = b;
-        checked
-    }
-
-    /// Codes a signal from its normal-equation pieces against `D = Φ A` (see
-    /// [`NormalPieces`]); inputs are trusted (the learner validated them).
-    pub(crate) fn encode_normal(
-        &self,
-        coefficients: &DMatrix<T>,
-        pieces: &NormalPieces<'_, T>,
-        work: &mut Workspace<T>,
+        scratch: &mut Scratch<T>,
         code: &mut SparseCode<T>,
     ) {
-        let m = coefficients.ncols();
-        let mut products = NormalProducts::compute(coefficients, pieces, work);
-        let gram = zeroed(&mut products.spare, m * m);
-        let pa_view = DMatrixView::from_slice(&products.pa, coefficients.nrows(), m);
-        DMatrixViewMut::from_slice(gram, m, m).gemm_tr(T::one(), coefficients, &pa_view, T::zero());
-        let lipschitz = power_lipschitz(gram, m, work);
-        self.iterate(gram, &products.c0, pieces.energy, lipschitz, None, work, code);
-        products.restore(work);
-    }
-
-    /// Codes a signal with `c0 = Dᵀy` against a shared coefficient-space Gram matrix.
-    pub(crate) fn encode_shared(
-        &self,
-        shared: &super::SharedGram<T>,
-        c0: &[T],
-        energy: T,
-        work: &mut Workspace<T>,
-        code: &mut SparseCode<T>,
-    ) {
-        self.iterate(shared.gram.as_slice(), c0, energy, shared.lipschitz, None, work, code);
+        let LassoScratch { z, z_previous, x, gradient, power, gram } = &mut scratch.lasso;
+        let gram = problem.gram_matrix(gram);
+        let m = problem.n_atoms();
+        let lipschitz = problem.spectral_bound().unwrap_or_else(|| power_lipschitz(gram, m, power));
+        let iterates = Iterates {
+            z: zeroed(z, m),
+            z_previous: zeroed(z_previous, m),
+            x: zeroed(x, m),
+            gradient: zeroed(gradient, m),
+        };
+        let b = problem.correlations();
+        self.iterate(Problem { gram, b, energy: problem.energy(), lipschitz }, warm, iterates, code);
     }
 
     /// Proximal-gradient iterations on `(G, b, ‖y‖²)`.
-    #[allow(clippy::too_many_arguments)]
     fn iterate(
         &self,
-        gram: &[T],
-        b: &[T],
-        energy: T,
-        lipschitz: T,
+        problem: Problem<'_, T>,
         warm: Option<&SparseCode<T>>,
-        work: &mut Workspace<T>,
+        Iterates { z, z_previous, x, gradient }: Iterates<'_, T>,
         code: &mut SparseCode<T>,
     ) {
+        let Problem { gram, b, energy, lipschitz } = problem;
         let m = b.len();
         let lambda = self.params.lambda;
-        let [z, z_prev, x, grad, ..] = &mut work.buffers;
-        let z = zeroed(z, m);
-        let z_prev = zeroed(z_prev, m);
-        let x = zeroed(x, m);
-        let grad = zeroed(grad, m);
         if let Some(warm) = warm {
             for (&a, &v) in warm.support.iter().zip(&warm.values) {
                 z[a] = v;
@@ -225,10 +182,10 @@ impl<T: Real> Lasso<T> {
         let fista = self.params.algorithm == LassoAlgorithm::Fista;
         let mut t = T::one();
         for iteration in 1..=self.params.max_iterations {
-            gram_times(gram, x, grad);
-            z_prev.copy_from_slice(z);
+            gram_times(gram, x, gradient);
+            z_previous.copy_from_slice(z);
             for i in 0..m {
-                let v = x[i] - (grad[i] - b[i]) * step;
+                let v = x[i] - (gradient[i] - b[i]) * step;
                 z[i] = soft_threshold(v, threshold);
             }
             let check = !fista || iteration % FISTA_GAP_EVERY == 0 || iteration == self.params.max_iterations;
@@ -236,22 +193,22 @@ impl<T: Real> Lasso<T> {
                 let t_next = (T::one() + (T::one() + cst::<T>(4.0) * t * t).sqrt()) * cst::<T>(0.5);
                 let momentum = (t - T::one()) / t_next;
                 for i in 0..m {
-                    x[i] = z[i] + momentum * (z[i] - z_prev[i]);
+                    x[i] = z[i] + momentum * (z[i] - z_previous[i]);
                 }
                 t = t_next;
             } else {
                 x.copy_from_slice(z);
             }
             if check {
-                gram_times(gram, z, grad);
-                let (primal, gap) = duality_gap(b, energy, lambda, z, grad);
+                gram_times(gram, z, gradient);
+                let (primal, gap) = duality_gap(b, energy, lambda, z, gradient);
                 if gap <= self.params.tolerance * primal || primal <= T::zero() {
                     break;
                 }
             }
         }
-        gram_times(gram, z, grad);
-        let residual2 = (energy - cst::<T>(2.0) * dot(b, z) + dot(z, grad)).max(T::zero());
+        gram_times(gram, z, gradient);
+        let residual2 = (energy - cst::<T>(2.0) * dot(b, z) + dot(z, gradient)).max(T::zero());
         for (i, &v) in z.iter().enumerate() {
             if v != T::zero() {
                 code.support.push(i);
@@ -260,6 +217,23 @@ impl<T: Real> Lasso<T> {
         }
         code.residual_norm = residual2.sqrt();
     }
+}
+
+/// One LASSO problem in coefficient space, with its step bound.
+#[derive(Clone, Copy)]
+struct Problem<'a, T> {
+    gram: &'a [T],
+    b: &'a [T],
+    energy: T,
+    lipschitz: T,
+}
+
+/// The iterates of one problem, `M` values each.
+struct Iterates<'a, T> {
+    z: &'a mut [T],
+    z_previous: &'a mut [T],
+    x: &'a mut [T],
+    gradient: &'a mut [T],
 }
 
 /// `out = G v` for a column-major symmetric `G`.
@@ -297,8 +271,7 @@ fn duality_gap<T: Real>(b: &[T], energy: T, lambda: T, z: &[T], gz: &[T]) -> (T,
 }
 
 /// Upper bound on `λ_max(G)` by power iteration (see [`Lasso`]).
-fn power_lipschitz<T: Real>(gram: &[T], m: usize, work: &mut Workspace<T>) -> T {
-    let [.., v, w, _, _, _, _, _] = &mut work.buffers;
+fn power_lipschitz<T: Real>(gram: &[T], m: usize, (v, w): &mut (Vec<T>, Vec<T>)) -> T {
     let v = zeroed(v, m);
     let w = zeroed(w, m);
     let trace = (0..m).fold(T::zero(), |a, i| a + gram[i * m + i]);
@@ -328,14 +301,19 @@ fn power_lipschitz<T: Real>(gram: &[T], m: usize, work: &mut Workspace<T>) -> T 
 }
 
 impl<T: Real> Pursuit<T> for Lasso<T> {
-    fn encode_into(
+    fn encode_normal(
         &self,
-        atoms: DMatrixView<'_, T>,
-        signal: &[T],
-        work: &mut Workspace<T>,
+        problem: &NormalEquations<'_, T>,
+        scratch: &mut Scratch<T>,
         code: &mut SparseCode<T>,
     ) -> Result<()> {
-        self.encode_from(atoms, signal, None, work, code)
+        self.solve(problem, None, scratch, code);
+        Ok(())
+    }
+
+    /// The step bound `1/L` comes from the problem when it has one.
+    fn uses_spectral_bound(&self) -> bool {
+        true
     }
 
     /// `G = DᵀD` and its exact largest eigenvalue once; then the iterations run on blocks
@@ -354,7 +332,7 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
             gram: &gram,
             factored: 2 * atoms.nrows() < atoms.ncols(),
         };
-        for_each_block(signals.ncols(), |range| {
+        try_concat_blocks(signals.ncols(), SIGNAL_BLOCK, |range| {
             Ok(self.iterate_block(&problem, signals.columns(range.start, range.len()), lipschitz))
         })
     }

@@ -1,13 +1,11 @@
 //! Orthogonal matching pursuit with progressive Cholesky updates.
 
-use super::{
-    check_atom_norms, check_batch, check_signal, for_each_block, zeroed, NormalPieces, NormalProducts,
-    Pursuit, SparseCode, Workspace,
-};
+use super::scratch::OmpScratch;
+use super::{zeroed, Gram, NormalEquations, Pursuit, Scratch};
+use crate::code::SparseCode;
 use crate::error::{Error, Result};
-use crate::linalg::{argmax_weighted_square, axpy, dot, norm2_and_dot};
-use crate::{cst, Real};
-use nalgebra::{DMatrix, DMatrixView};
+use crate::linalg::{argmax_weighted_square, axpy};
+use crate::scalar::{cst, Real};
 
 /// An atom whose sampled norm is below this fraction of the largest sampled norm of the
 /// same matrix is never selected: the patch does not "see" it (for example a function that
@@ -119,182 +117,73 @@ impl<T: Real> Omp<T> {
     }
 }
 
-/// Where the pursuit gets Gram columns `Dᵀ d_j` from.
-trait GramColumns<T> {
+/// Gram columns `Dᵀd_j` of the chosen atoms: read from a full `DᵀD`, or computed on
+/// demand into the scratch (slot `k` holds the column of the `k`-th chosen atom).
+struct Columns<'p, 's, T: Real> {
+    problem: &'p NormalEquations<'p, T>,
+    storage: &'s mut Vec<T>,
+}
+
+impl<T: Real> Columns<'_, '_, T> {
     /// Makes the Gram column of atom `j` available as `slot`.
-    fn load(&mut self, slot: usize, j: usize);
+    fn load(&mut self, slot: usize, j: usize) {
+        let m = self.problem.n_atoms();
+        if let Gram::Full(_) = self.problem.gram() {
+            return;
+        }
+        if self.storage.len() < (slot + 1) * m {
+            self.storage.resize((slot + 1) * m, T::zero());
+        }
+        self.problem.gram_column_into(j, &mut self.storage[slot * m..(slot + 1) * m]);
+    }
+
     /// The Gram column last loaded into `slot` (for atom `j`).
-    fn column(&self, slot: usize, j: usize) -> &[T];
-}
-
-/// Computes Gram columns from the sampled atoms, `l·M` per column, into its own storage.
-struct OnDemand<'a, T: Real> {
-    atoms: DMatrixView<'a, T>,
-    storage: Vec<T>,
-}
-
-impl<T: Real> GramColumns<T> for OnDemand<'_, T> {
-    fn load(&mut self, slot: usize, j: usize) {
-        let m = self.atoms.ncols();
-        if self.storage.len() < (slot + 1) * m {
-            self.storage.resize((slot + 1) * m, T::zero());
-        }
-        let dj = self.atoms.column(j);
-        let out = &mut self.storage[slot * m..(slot + 1) * m];
-        for (k, value) in out.iter_mut().enumerate() {
-            *value = dot(self.atoms.column(k).as_slice(), dj.as_slice());
-        }
-    }
-
     #[inline]
-    fn column(&self, slot: usize, _j: usize) -> &[T] {
-        let m = self.atoms.ncols();
-        &self.storage[slot * m..(slot + 1) * m]
-    }
-}
-
-/// Gram columns in coefficient space: `Dᵀ d_j = Aᵀ (P A)_j`.
-struct CoefficientSpace<'a, T: Real> {
-    coefficients: &'a DMatrix<T>,
-    pa: &'a [T],
-    storage: Vec<T>,
-}
-
-impl<T: Real> GramColumns<T> for CoefficientSpace<'_, T> {
-    fn load(&mut self, slot: usize, j: usize) {
-        let (n, m) = self.coefficients.shape();
-        if self.storage.len() < (slot + 1) * m {
-            self.storage.resize((slot + 1) * m, T::zero());
-        }
-        let paj = &self.pa[j * n..(j + 1) * n];
-        for (k, a) in self.coefficients.column_iter().enumerate() {
-            self.storage[slot * m + k] = dot(a.as_slice(), paj);
+    fn column(&self, slot: usize, j: usize) -> &[T] {
+        let m = self.problem.n_atoms();
+        match self.problem.gram() {
+            Gram::Full(g) => &g[j * m..(j + 1) * m],
+            _ => &self.storage[slot * m..(slot + 1) * m],
         }
     }
-
-    #[inline]
-    fn column(&self, slot: usize, _j: usize) -> &[T] {
-        let m = self.coefficients.ncols();
-        &self.storage[slot * m..(slot + 1) * m]
-    }
 }
 
-impl<T: Real> Omp<T> {
-    /// Codes a signal from its normal-equation pieces against `D = Φ A` (see
-    /// [`NormalPieces`]); inputs are trusted (the learner validated them).
-    pub(crate) fn encode_normal(
+impl<T: Real> Pursuit<T> for Omp<T> {
+    /// The pursuit proper: selection by the largest normalised correlation, a Cholesky
+    /// factor of `G_II` grown by one row per atom, `c = Dᵀy − G_{:,I} z_I`.
+    fn encode_normal(
         &self,
-        coefficients: &DMatrix<T>,
-        pieces: &NormalPieces<'_, T>,
-        work: &mut Workspace<T>,
+        problem: &NormalEquations<'_, T>,
+        scratch: &mut Scratch<T>,
         code: &mut SparseCode<T>,
-    ) {
-        let mut products = NormalProducts::compute(coefficients, pieces, work);
-        let storage = std::mem::take(&mut products.spare);
-        let mut gram = CoefficientSpace { coefficients, pa: &products.pa, storage };
-        self.pursue(&products.c0, pieces.energy, &products.norms2, pieces.n_samples, &mut gram, work, code);
-        products.spare = gram.storage;
-        products.restore(work);
-    }
-}
-
-impl<T: Real> Omp<T> {
-    /// Codes a signal with `c0 = Dᵀy` against a shared coefficient-space Gram matrix.
-    pub(crate) fn encode_shared(
-        &self,
-        shared: &super::SharedGram<T>,
-        c0: &[T],
-        energy: T,
-        n_samples: usize,
-        work: &mut Workspace<T>,
-        code: &mut SparseCode<T>,
-    ) {
-        self.pursue(
-            c0,
-            energy,
-            &shared.norms2,
-            n_samples,
-            &mut Precomputed { gram: &shared.gram },
-            work,
-            code,
-        );
-    }
-}
-
-/// Reads Gram columns from a precomputed `DᵀD`.
-struct Precomputed<'a, T> {
-    gram: &'a DMatrix<T>,
-}
-
-impl<T: Real> GramColumns<T> for Precomputed<'_, T> {
-    fn load(&mut self, _slot: usize, _j: usize) {}
-
-    #[inline]
-    fn column(&self, _slot: usize, j: usize) -> &[T] {
-        let m = self.gram.nrows();
-        &self.gram.as_slice()[j * m..(j + 1) * m]
-    }
-}
-
-impl<T: Real> Omp<T> {
-    /// The pursuit proper, on coefficient-space inputs: `c0 = Dᵀy`, `‖y‖²`, the squared
-    /// sampled atom norms and a source of Gram columns.
-    #[allow(clippy::too_many_arguments)]
-    fn pursue(
-        &self,
-        c0: &[T],
-        energy: T,
-        norms2: &[T],
-        n_samples: usize,
-        gram: &mut impl GramColumns<T>,
-        work: &mut Workspace<T>,
-        code: &mut SparseCode<T>,
-    ) {
-        let m_atoms = c0.len();
+    ) -> Result<()> {
+        let (c0, norms2, energy) = (problem.correlations(), problem.atom_norms2(), problem.energy());
+        let n_samples = problem.n_samples();
         code.clear();
         code.residual_norm = energy.sqrt();
         let target = cst::<T>(n_samples as f64) * self.params.residual_tolerance;
-        let max_atoms = self.params.sparsity.min(m_atoms).min(n_samples);
+        let max_atoms = self.params.sparsity.min(c0.len()).min(n_samples);
         if energy <= target || max_atoms == 0 {
-            return;
+            return Ok(());
         }
-        let [chol, z, w, weights, c, ..] = &mut work.buffers;
-        let c = zeroed(c, m_atoms);
+        let OmpScratch { cholesky, z, row, weights, correlations, columns } = &mut scratch.omp;
+        let c = zeroed(correlations, c0.len());
         c.copy_from_slice(c0);
-        let chol = zeroed(chol, max_atoms * max_atoms);
+        let factor = &mut Cholesky { values: zeroed(cholesky, max_atoms * max_atoms), stride: max_atoms };
         let z = zeroed(z, max_atoms);
-        let w = zeroed(w, max_atoms);
-        // Selection weights 1/‖d_m‖², 0 for atoms that may not be chosen (negligible,
-        // already chosen, or dependent on the chosen ones).
-        let largest = norms2.iter().fold(T::zero(), |a, &b| a.max(b));
-        let floor = largest * cst::<T>(NEGLIGIBLE_ATOM_NORM * NEGLIGIBLE_ATOM_NORM);
-        let weights = zeroed(weights, m_atoms);
-        for (wm, &n2) in weights.iter_mut().zip(norms2) {
-            if n2 > floor && n2 > T::zero() {
-                *wm = T::one() / n2;
-            }
-        }
+        let row = zeroed(row, max_atoms);
+        let weights = selection_weights(norms2, weights);
+        let mut gram = Columns { problem, storage: columns };
         let progress_floor = energy * cst::<T>(1e-28);
         let mut residual = energy;
-        let mut k = 0;
-        while k < max_atoms {
-            // Selection: the largest normalised correlation c_m² / ‖d_m‖².
+        while code.support.len() < max_atoms {
             let Some(j) = argmax_weighted_square(c, weights, progress_floor) else {
                 break;
             };
             weights[j] = T::zero();
+            let k = code.support.len();
             gram.load(k, j);
-            let column = gram.column(k, j);
-            // Grow the Cholesky factor of G_II by one row: L w = G_{I,j}, pivot² = g_jj − wᵀw.
-            let mut pivot2 = norms2[j];
-            for (i, &atom) in code.support.iter().enumerate() {
-                let mut s = column[atom];
-                for p in 0..i {
-                    s -= chol[i * max_atoms + p] * w[p];
-                }
-                w[i] = s / chol[i * max_atoms + i];
-                pivot2 -= w[i] * w[i];
-            }
+            let pivot2 = factor.new_row(gram.column(k, j), &code.support, norms2[j], row);
             if pivot2 <= norms2[j] * cst::<T>(DEPENDENT_PIVOT) {
                 continue;
             }
@@ -302,30 +191,14 @@ impl<T: Real> Omp<T> {
             if c[j] * c[j] < self.params.atom_penalty * pivot2 {
                 break;
             }
-            chol[k * max_atoms..k * max_atoms + k].copy_from_slice(&w[..k]);
-            chol[k * max_atoms + k] = pivot2.sqrt();
+            factor.push_row(k, row, pivot2);
             code.support.push(j);
-            k += 1;
-            // Solve L Lᵀ z = c0_I.
-            for i in 0..k {
-                let mut s = c0[code.support[i]];
-                for p in 0..i {
-                    s -= chol[i * max_atoms + p] * z[p];
-                }
-                z[i] = s / chol[i * max_atoms + i];
-            }
-            for i in (0..k).rev() {
-                let mut s = z[i];
-                for p in (i + 1)..k {
-                    s -= chol[p * max_atoms + i] * z[p];
-                }
-                z[i] = s / chol[i * max_atoms + i];
-            }
+            factor.solve(&code.support, c0, z);
             // ‖y − D_I z‖² = ‖y‖² − c0_Iᵀ z at the least-squares solution.
-            let explained: T =
+            let explained =
                 code.support.iter().zip(z.iter()).map(|(&a, &zi)| c0[a] * zi).fold(T::zero(), |a, b| a + b);
             residual = (energy - explained).max(T::zero());
-            if residual <= target || k == max_atoms {
+            if residual <= target || code.support.len() == max_atoms {
                 break;
             }
             // c = c0 − G_{:,I} z_I.
@@ -336,72 +209,80 @@ impl<T: Real> Omp<T> {
         }
         code.values.extend_from_slice(&z[..code.support.len()]);
         code.residual_norm = residual.sqrt();
+        Ok(())
+    }
+
+    /// `L`: a training signal needs at least as many samples as atoms it may use.
+    fn min_samples(&self) -> usize {
+        self.params.sparsity
     }
 }
 
-impl<T: Real> Pursuit<T> for Omp<T> {
-    fn encode_into(
-        &self,
-        atoms: DMatrixView<'_, T>,
-        signal: &[T],
-        work: &mut Workspace<T>,
-        code: &mut SparseCode<T>,
-    ) -> Result<()> {
-        let energy = check_signal(&atoms, signal)?;
-        let m_atoms = atoms.ncols();
-        let [.., c0, norms2, _, _] = &mut work.buffers;
-        let mut c0 = std::mem::take(c0);
-        let mut norms2 = std::mem::take(norms2);
-        zeroed(&mut c0, m_atoms);
-        zeroed(&mut norms2, m_atoms);
-        for (m, column) in atoms.column_iter().enumerate() {
-            (norms2[m], c0[m]) = norm2_and_dot(column.as_slice(), signal);
+/// Selection weights `1/‖d_m‖²`, 0 for atoms that may not be chosen (negligible norm; the
+/// pursuit zeroes chosen and dependent ones as it goes).
+fn selection_weights<'w, T: Real>(norms2: &[T], weights: &'w mut Vec<T>) -> &'w mut [T] {
+    let largest = norms2.iter().fold(T::zero(), |a, &b| a.max(b));
+    let floor = largest * cst::<T>(NEGLIGIBLE_ATOM_NORM * NEGLIGIBLE_ATOM_NORM);
+    let weights = zeroed(weights, norms2.len());
+    for (wm, &n2) in weights.iter_mut().zip(norms2) {
+        if n2 > floor && n2 > T::zero() {
+            *wm = T::one() / n2;
         }
-        let checked = check_atom_norms(&atoms, norms2.iter().copied());
-        if checked.is_ok() {
-            let storage = std::mem::take(&mut work.buffers[5]);
-            let mut gram = OnDemand { atoms, storage };
-            self.pursue(&c0, energy, &norms2, signal.len(), &mut gram, work, code);
-            work.buffers[5] = gram.storage;
-        }
-        work.buffers[6] = c0;
-        work.buffers[7] = norms2;
-        checked
+    }
+    weights
+}
+
+/// The lower Cholesky factor `L` of `G_II`, row by row in a `stride x stride` buffer.
+struct Cholesky<'a, T> {
+    values: &'a mut [T],
+    stride: usize,
+}
+
+impl<T: Real> Cholesky<'_, T> {
+    #[inline]
+    fn at(&self, i: usize, p: usize) -> T {
+        self.values[i * self.stride + p]
     }
 
-    /// Batch-OMP: `G = DᵀD` once, `DᵀY` by blocked matrix products, then the pursuit per
-    /// signal on those precomputed pieces.
-    fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
-        check_batch(atoms, signals)?;
-        let atoms_t = atoms.transpose();
-        let gram = &atoms_t * atoms;
-        let norms2: Vec<T> = gram.diagonal().iter().copied().collect();
-        check_atom_norms(&atoms.as_view(), norms2.iter().copied())?;
-        let n_samples = atoms.nrows();
-        for_each_block(signals.ncols(), |range| {
-            let block = signals.columns(range.start, range.len());
-            let correlations = &atoms_t * block;
-            let mut work = Workspace::new();
-            let mut source = Precomputed { gram: &gram };
-            Ok(range
-                .enumerate()
-                .map(|(b, i)| {
-                    let y = signals.column(i);
-                    let energy = y.norm_squared();
-                    let mut code = SparseCode::new();
-                    self.pursue(
-                        correlations.column(b).as_slice(),
-                        energy,
-                        &norms2,
-                        n_samples,
-                        &mut source,
-                        &mut work,
-                        &mut code,
-                    );
-                    code
-                })
-                .collect())
-        })
+    /// The next row for a candidate with Gram column `column` and squared norm `g_jj`:
+    /// solves `L w = G_{I,j}` into `row` and returns the pivot² `g_jj − wᵀw`.
+    fn new_row(&self, column: &[T], support: &[usize], g_jj: T, row: &mut [T]) -> T {
+        let mut pivot2 = g_jj;
+        for (i, &atom) in support.iter().enumerate() {
+            let mut s = column[atom];
+            for p in 0..i {
+                s -= self.at(i, p) * row[p];
+            }
+            row[i] = s / self.at(i, i);
+            pivot2 -= row[i] * row[i];
+        }
+        pivot2
+    }
+
+    /// Appends row `k`: `row[..k]` and the pivot `√pivot2`.
+    fn push_row(&mut self, k: usize, row: &[T], pivot2: T) {
+        let start = k * self.stride;
+        self.values[start..start + k].copy_from_slice(&row[..k]);
+        self.values[start + k] = pivot2.sqrt();
+    }
+
+    /// Solves `L Lᵀ z = c0_I` for the `k = support.len()` rows in use.
+    fn solve(&self, support: &[usize], c0: &[T], z: &mut [T]) {
+        let k = support.len();
+        for i in 0..k {
+            let mut s = c0[support[i]];
+            for p in 0..i {
+                s -= self.at(i, p) * z[p];
+            }
+            z[i] = s / self.at(i, i);
+        }
+        for i in (0..k).rev() {
+            let mut s = z[i];
+            for p in (i + 1)..k {
+                s -= self.at(p, i) * z[p];
+            }
+            z[i] = s / self.at(i, i);
+        }
     }
 }
 

@@ -213,7 +213,7 @@ impl TriangleMesh {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::Rng;
+    use crate::support::rng::Rng;
 
     fn random_points(rng: &mut Rng, n: usize) -> Vec<Point3<f64>> {
         (0..n).map(|_| Point3::new(rng.normal(), rng.normal(), rng.normal())).collect()

@@ -6,11 +6,12 @@
 //! displacements `w`, divided by the radius too, so patches of clouds in any unit look
 //! alike to a dictionary).
 
-use crate::cloud::PointCloud;
+use crate::geometry::PointCloud;
 use crate::error::{Error, Result};
-use crate::frame::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
-use crate::rng::Rng;
-use crate::{cst, Real};
+use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
+use crate::support::rng::Rng;
+use crate::scalar::{cst, Real};
+use crate::support::parallel::{map_indices, map_with};
 use nalgebra::{DVector, Point2, Point3};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -364,16 +365,7 @@ impl<T: Real> PatchExtractor<T> {
     ) -> PatchSet<T> {
         let n = cloud.n_points();
         let build = |scratch: &mut Scratch<T>, &centre: &usize| self.patch_at(cloud, graph, centre, scratch);
-        #[cfg(feature = "parallel")]
-        let results: Vec<std::result::Result<Patch<T>, SkippedPatch>> = {
-            use rayon::prelude::*;
-            centres.par_iter().map_init(|| Scratch::new(n), build).collect()
-        };
-        #[cfg(not(feature = "parallel"))]
-        let results: Vec<std::result::Result<Patch<T>, SkippedPatch>> = {
-            let mut scratch = Scratch::new(n);
-            centres.iter().map(|c| build(&mut scratch, c)).collect()
-        };
+        let results = map_with(centres, || Scratch::new(n), build);
         let mut set = PatchSet { patches: Vec::with_capacity(results.len()), skipped: Vec::new() };
         for result in results {
             match result {
@@ -524,13 +516,7 @@ impl<T: Real> KnnGraph<T> {
         let neighbours = |i: usize| -> Vec<(usize, T)> {
             cloud.nearest(&cloud.points()[i], k + 1).into_iter().filter(|&(j, _)| j != i).take(k).collect()
         };
-        #[cfg(feature = "parallel")]
-        let lists: Vec<Vec<(usize, T)>> = {
-            use rayon::prelude::*;
-            (0..n).into_par_iter().map(neighbours).collect()
-        };
-        #[cfg(not(feature = "parallel"))]
-        let lists: Vec<Vec<(usize, T)>> = (0..n).map(neighbours).collect();
+        let lists = map_indices(n, neighbours);
         let mut edges: Vec<(usize, usize, T)> = Vec::with_capacity(2 * n * k);
         for (i, list) in lists.iter().enumerate() {
             for &(j, d) in list {

@@ -2,7 +2,7 @@
 //! crate's default input for examples, tests and benchmarks), random patch grids and
 //! planted sparse codes.
 
-use crate::rng::Rng;
+use crate::support::rng::Rng;
 use nalgebra::{Point2, Point3, Vector3};
 
 /// A sphere with bumps and fine ridges: the radius in direction `d` (a unit vector) is
@@ -94,7 +94,7 @@ mod tests {
         let s = BumpySphere;
         let points = s.sample(500, 1);
         let (v, t) = s.mesh(300, 600);
-        let mesh = crate::metrics::TriangleMesh::new(&v, &t).unwrap();
+        let mesh = crate::tools::metrics::TriangleMesh::new(&v, &t).unwrap();
         assert!(mesh.mean_squared_distance(&points).unwrap() < 1e-7);
         let noisy = add_noise(&points, 0.01, 2);
         let mean2 = points.iter().zip(&noisy).map(|(a, b)| (a - b).norm_squared()).sum::<f64>() / 500.0;

@@ -6,8 +6,8 @@
 //! behind the radius helper.
 
 use crate::error::{Error, Result};
-use crate::rng::Rng;
-use crate::{cst, to_f64, Real};
+use crate::support::rng::Rng;
+use crate::scalar::{cst, to_f64, Real};
 use nalgebra::Point3;
 use rstar::primitives::GeomWithData;
 use rstar::RTree;
@@ -118,7 +118,19 @@ impl<T: Real> PointCloud<T> {
     /// [`Error::InvalidParameter`] for `k == 0`; [`Error::Empty`] if the cloud has fewer
     /// than `k + 1` points or all sampled points coincide with their neighbours.
     pub fn mean_spacing(&self, k: usize) -> Result<T> {
-        Ok(cst(self.spacing_stats(k)?.0))
+        Ok(cst(self.spacing_stats(k)?.mean_kth))
+    }
+
+    /// The spacing statistics the pipeline needs, from one pass of 8-nearest-neighbour
+    /// queries over the sample of [`mean_spacing`](Self::mean_spacing): the mean distance
+    /// to the nearest other point (`mean_spacing(1)`) and the radius helper of
+    /// [`radius_for_points`](Self::radius_for_points).
+    ///
+    /// # Errors
+    /// [`Error::Empty`] if the cloud has fewer than 9 points or no spread.
+    pub fn spacing(&self) -> Result<Spacing<T>> {
+        let stats = self.spacing_stats(RADIUS_NEIGHBOURS)?;
+        Ok(Spacing { mean_nearest: cst(stats.mean_nearest), median_kth: stats.median_kth })
     }
 
     /// A patch radius at which a patch holds about `points_per_patch` points, assuming a
@@ -133,13 +145,11 @@ impl<T: Real> PointCloud<T> {
         if points_per_patch < 3 {
             return Err(Error::InvalidParameter { name: "points_per_patch", reason: "must be at least 3" });
         }
-        let k = 8;
-        let (_, median_kth) = self.spacing_stats(k)?;
-        Ok(cst(median_kth * (points_per_patch as f64 / k as f64).sqrt()))
+        self.spacing()?.radius_for_points(points_per_patch)
     }
 
-    /// `(mean distance to the k nearest others, median distance to the k-th)`.
-    fn spacing_stats(&self, k: usize) -> Result<(f64, f64)> {
+    /// Distances to the `k` nearest others over the spacing sample.
+    fn spacing_stats(&self, k: usize) -> Result<SpacingStats> {
         if k == 0 {
             return Err(Error::InvalidParameter { name: "k", reason: "must be at least 1" });
         }
@@ -152,7 +162,7 @@ impl<T: Real> PointCloud<T> {
             let mut rng = Rng::new(0x5eed);
             (0..10_000).map(|_| rng.below(self.n_points())).collect()
         };
-        let mut mean = 0.0;
+        let (mut mean, mut nearest) = (0.0, 0.0);
         let mut kth = Vec::with_capacity(sample.len());
         for &i in &sample {
             let p = &self.points[i];
@@ -165,15 +175,58 @@ impl<T: Real> PointCloud<T> {
                 .map(|(_, d2)| d2.sqrt())
                 .collect();
             mean += distances.iter().sum::<f64>() / k as f64;
+            nearest += distances[0];
             kth.push(distances[k - 1]);
         }
         mean /= sample.len() as f64;
+        nearest /= sample.len() as f64;
         kth.sort_by(f64::total_cmp);
         let median = kth[kth.len() / 2];
         if median.is_nan() || mean.is_nan() || median <= 0.0 || mean <= 0.0 {
             return Err(Error::Empty { what: "point cloud spread (all neighbours coincide)" });
         }
-        Ok((mean, median))
+        Ok(SpacingStats { mean_kth: mean, median_kth: median, mean_nearest: nearest })
+    }
+}
+
+/// `k` of the radius helper: patch radii scale from the median distance to the 8th
+/// nearest neighbour.
+const RADIUS_NEIGHBOURS: usize = 8;
+
+/// What one pass of spacing queries measures.
+struct SpacingStats {
+    mean_kth: f64,
+    median_kth: f64,
+    mean_nearest: f64,
+}
+
+/// A cloud's point spacing, measured once ([`PointCloud::spacing`]) and shared by every
+/// stage that needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spacing<T> {
+    mean_nearest: T,
+    median_kth: f64,
+}
+
+impl<T: Real> Spacing<T> {
+    /// Mean distance from a point to its nearest other point (0 if every sampled point has
+    /// a duplicate).
+    pub fn mean_nearest(&self) -> T {
+        self.mean_nearest
+    }
+
+    /// The radius at which a patch holds about `points_per_patch` points on a locally
+    /// uniform sampling: `r = d_8 √(points_per_patch / 8)`, `d_8` the median distance to the
+    /// 8th nearest neighbour.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] if `points_per_patch < 3`.
+    pub fn radius_for_points(&self, points_per_patch: usize) -> Result<T> {
+        if points_per_patch < 3 {
+            return Err(Error::InvalidParameter { name: "points_per_patch", reason: "must be at least 3" });
+        }
+        let k = RADIUS_NEIGHBOURS as f64;
+        Ok(cst(self.median_kth * (points_per_patch as f64 / k).sqrt()))
     }
 }
 

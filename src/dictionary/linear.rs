@@ -1,14 +1,12 @@
-//! The continuous dictionary: atoms `d_m = Φ a_m`, sampled at any grid as `D(G) = Φ(G) A`.
-//!
-//! Sits between the basis families and pursuit: it turns a patch's sample locations into
-//! the matrix of sampled atoms that a [`Pursuit`](crate::Pursuit) codes against, and turns
-//! a code back into the continuous signal `ŵ(u) = Σ_m d_m(u) z_m` at any points.
+//! The linear continuous dictionary over a basis: atoms `d_m = Φ a_m`, sampled at any grid
+//! as `D(G) = Φ(G) A`.
 
-use crate::basis::{check_grid, Basis};
+use crate::basis::Basis;
 use crate::error::{check_finite, Error, Result};
-use crate::pursuit::SparseCode;
-use crate::rng::Rng;
-use crate::{cst, to_f64, Real};
+use crate::code::SparseCode;
+use super::{check_synthesis, ContinuousDictionary};
+use crate::support::rng::Rng;
+use crate::scalar::{cst, to_f64, Real};
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector, Point2};
 use std::sync::OnceLock;
 
@@ -20,22 +18,22 @@ use std::sync::OnceLock;
 ///
 /// # Example
 /// ```
-/// use cloud_dictionary::{ContinuousDictionary, CosineBasis};
+/// use cloud_dictionary::{BasisDictionary, ContinuousDictionary, CosineBasis};
 /// use nalgebra::Point2;
-/// let dict = ContinuousDictionary::identity(CosineBasis::new(5)?, 25)?;
+/// let dict = BasisDictionary::identity(CosineBasis::new(5)?, 25)?;
 /// let grid = [Point2::new(0.1, 0.2), Point2::new(-0.5, 0.4), Point2::new(0.0, -0.9)];
 /// let atoms = dict.sample(&grid)?; // D(G), 3 x 25
 /// assert_eq!(atoms.shape(), (3, 25));
 /// # Ok::<(), cloud_dictionary::Error>(())
 /// ```
 #[derive(Debug, Clone)]
-pub struct ContinuousDictionary<T: Real, B> {
+pub struct BasisDictionary<T: Real, B> {
     basis: B,
     coefficients: DMatrix<T>,
     gram: OnceLock<DMatrix<T>>,
 }
 
-impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
+impl<T: Real, B: Basis<T>> BasisDictionary<T, B> {
     /// A dictionary from a basis and its `N x M` coefficient matrix `A`.
     ///
     /// # Errors
@@ -117,11 +115,6 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
         (self.basis, self.coefficients)
     }
 
-    /// Number of atoms, `M`.
-    pub fn n_atoms(&self) -> usize {
-        self.coefficients.ncols()
-    }
-
     /// Number of basis functions, `N`.
     pub fn n_functions(&self) -> usize {
         self.coefficients.nrows()
@@ -130,17 +123,6 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
     /// The basis Gram matrix on the unit disk, `W` (computed once, then cached).
     pub fn gram(&self) -> &DMatrix<T> {
         self.gram.get_or_init(|| self.basis.gram())
-    }
-
-    /// Continuous atom norms `‖d_m‖ = √(a_mᵀ W a_m)`, one per atom.
-    pub fn atom_norms(&self) -> DVector<T> {
-        let wa = self.gram() * &self.coefficients;
-        DVector::from_iterator(
-            self.n_atoms(),
-            wa.column_iter()
-                .zip(self.coefficients.column_iter())
-                .map(|(w, a)| w.dot(&a).max(T::zero()).sqrt()),
-        )
     }
 
     /// Scales every atom to unit continuous norm.
@@ -160,60 +142,41 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
         }
         Ok(())
     }
+}
 
-    /// `D(G) = Φ(G) A`: one row per grid point, one column per atom.
-    ///
-    /// # Errors
-    /// [`Error::NonFinite`] if a grid coordinate is NaN or infinite.
-    pub fn sample(&self, grid: &[Point2<T>]) -> Result<DMatrix<T>> {
-        let phi = self.basis.sample(grid)?;
-        Ok(phi * &self.coefficients)
+/// `D(G) = Φ(G) A`, synthesis through the basis coefficients `A z`, and the exact
+/// continuous norms `√(a_mᵀ W a_m)`.
+impl<T: Real, B: Basis<T>> ContinuousDictionary<T> for BasisDictionary<T, B> {
+    fn n_atoms(&self) -> usize {
+        self.coefficients.ncols()
     }
 
-    /// `ŵ(u) = Σ_m d_m(u) z_m` at every point of `grid` (any points, not only the samples
-    /// the code was computed on).
-    ///
-    /// # Errors
-    /// [`Error::DimensionMismatch`] if the code names an atom `>= M` or its support and
-    /// values differ in length; [`Error::NonFinite`] for a non-finite grid point.
-    pub fn synthesize(&self, grid: &[Point2<T>], code: &SparseCode<T>) -> Result<DVector<T>> {
-        let mut out = DVector::zeros(grid.len());
-        let mut scratch = vec![T::zero(); 2 * self.n_functions()];
-        self.synthesize_into(grid, code, &mut scratch, out.as_mut_slice())?;
-        Ok(out)
+    /// `Φ(G)` into `scratch`, then one matrix product.
+    fn sample_unchecked(&self, grid: &[Point2<T>], out: &mut [T], scratch: &mut Vec<T>) {
+        let (l, n, m) = (grid.len(), self.n_functions(), self.n_atoms());
+        scratch.resize(l * n, T::zero());
+        // The grid is finite (the trait's contract), so sampling cannot fail.
+        let sampled = self.basis.sample_into(grid, &mut scratch[..l * n]);
+        debug_assert!(sampled.is_ok());
+        let phi = DMatrixView::from_slice(&scratch[..l * n], l, n);
+        DMatrixViewMut::from_slice(out, l, m).gemm(T::one(), &phi, &self.coefficients, T::zero());
     }
 
-    /// [`synthesize`](Self::synthesize) into `out`, using `scratch` (at least `2N` long)
-    /// instead of allocating.
-    ///
-    /// # Errors
-    /// As [`synthesize`](Self::synthesize), and [`Error::DimensionMismatch`] if
-    /// `out.len() != grid.len()` or `scratch` is shorter than `2N`.
-    pub fn synthesize_into(
+    fn quadrature_degree(&self) -> usize {
+        self.basis.quadrature_degree()
+    }
+
+    /// `c = A z` (only the support), then `ŵ(u) = Φ(u) c` point by point.
+    fn synthesize_into(
         &self,
         grid: &[Point2<T>],
         code: &SparseCode<T>,
-        scratch: &mut [T],
+        scratch: &mut Vec<T>,
         out: &mut [T],
     ) -> Result<()> {
+        check_synthesis(self.n_atoms(), grid, code, out)?;
         let n = self.n_functions();
-        if out.len() != grid.len() {
-            return Err(Error::DimensionMismatch {
-                what: "synthesis output",
-                expected: grid.len(),
-                found: out.len(),
-            });
-        }
-        if scratch.len() < 2 * n {
-            return Err(Error::DimensionMismatch {
-                what: "synthesis scratch",
-                expected: 2 * n,
-                found: scratch.len(),
-            });
-        }
-        code.check_against(self.n_atoms())?;
-        check_grid(grid)?;
-        // Coefficients of the synthesized function in the basis: c = A z (only the support).
+        scratch.resize(2 * n, T::zero());
         let (coeffs, phi) = scratch[..2 * n].split_at_mut(n);
         coeffs.fill(T::zero());
         for (&m, &z) in code.support.iter().zip(&code.values) {
@@ -224,6 +187,17 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T, B> {
             *value = crate::linalg::dot(phi, coeffs);
         }
         Ok(())
+    }
+
+    /// Exact: `√(a_mᵀ W a_m)` with the cached Gram matrix `W`.
+    fn atom_norms(&self) -> DVector<T> {
+        let wa = self.gram() * &self.coefficients;
+        DVector::from_iterator(
+            self.n_atoms(),
+            wa.column_iter()
+                .zip(self.coefficients.column_iter())
+                .map(|(w, a)| w.dot(&a).max(T::zero()).sqrt()),
+        )
     }
 }
 
@@ -242,69 +216,6 @@ fn check_coefficients<T: Real>(n_functions: usize, coefficients: &DMatrix<T>) ->
     check_finite("coefficients", coefficients.iter())
 }
 
-/// Reusable buffers for sampling `Φ(G)` and `D(G)` patch after patch without allocating.
-///
-/// Buffers grow to the largest patch seen and are then reused.
-///
-/// # Example
-/// ```
-/// use cloud_dictionary::{ContinuousDictionary, GridSampler, LegendreBasis};
-/// use nalgebra::Point2;
-/// let dict = ContinuousDictionary::identity(LegendreBasis::new(3)?, 9)?;
-/// let mut sampler = GridSampler::new();
-/// for l in 1..5 {
-///     let grid: Vec<_> = (0..l).map(|i| Point2::new(0.1 * i as f64, -0.2)).collect();
-///     let atoms = sampler.sample(&dict, &grid)?;
-///     assert_eq!(atoms.shape(), (l, 9));
-/// }
-/// # Ok::<(), cloud_dictionary::Error>(())
-/// ```
-#[derive(Debug, Clone, Default)]
-pub struct GridSampler<T> {
-    phi: Vec<T>,
-    atoms: Vec<T>,
-    rows: usize,
-    n_functions: usize,
-    n_atoms: usize,
-}
-
-impl<T: Real> GridSampler<T> {
-    /// Empty buffers.
-    pub fn new() -> Self {
-        Self { phi: Vec::new(), atoms: Vec::new(), rows: 0, n_functions: 0, n_atoms: 0 }
-    }
-
-    /// Samples `Φ(G)` and `D(G) = Φ(G) A` into the buffers and returns a view of `D(G)`.
-    ///
-    /// # Errors
-    /// [`Error::NonFinite`] if a grid coordinate is NaN or infinite.
-    pub fn sample<B: Basis<T>>(
-        &mut self,
-        dict: &ContinuousDictionary<T, B>,
-        grid: &[Point2<T>],
-    ) -> Result<DMatrixView<'_, T>> {
-        let (l, n, m) = (grid.len(), dict.n_functions(), dict.n_atoms());
-        self.phi.resize(l * n, T::zero());
-        self.atoms.resize(l * m, T::zero());
-        dict.basis.sample_into(grid, &mut self.phi)?;
-        (self.rows, self.n_functions, self.n_atoms) = (l, n, m);
-        let phi = DMatrixView::from_slice(&self.phi, l, n);
-        let mut atoms = DMatrixViewMut::from_slice(&mut self.atoms, l, m);
-        atoms.gemm(T::one(), &phi, &dict.coefficients, T::zero());
-        Ok(DMatrixView::from_slice(&self.atoms, l, m))
-    }
-
-    /// `Φ(G)` of the last [`sample`](Self::sample) call.
-    pub fn basis_values(&self) -> DMatrixView<'_, T> {
-        DMatrixView::from_slice(&self.phi[..self.rows * self.n_functions], self.rows, self.n_functions)
-    }
-
-    /// `D(G)` of the last [`sample`](Self::sample) call.
-    pub fn atoms(&self) -> DMatrixView<'_, T> {
-        DMatrixView::from_slice(&self.atoms[..self.rows * self.n_atoms], self.rows, self.n_atoms)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -315,30 +226,30 @@ mod tests {
     fn constructors_validate_their_input() {
         let b = CosineBasis::new(3).unwrap();
         assert!(matches!(
-            ContinuousDictionary::new(b.clone(), DMatrix::<f64>::zeros(8, 4)),
+            BasisDictionary::new(b.clone(), DMatrix::<f64>::zeros(8, 4)),
             Err(Error::DimensionMismatch { expected: 9, found: 8, .. })
         ));
         assert!(matches!(
-            ContinuousDictionary::new(b.clone(), DMatrix::<f64>::zeros(9, 0)),
+            BasisDictionary::new(b.clone(), DMatrix::<f64>::zeros(9, 0)),
             Err(Error::Empty { .. })
         ));
         let mut a = DMatrix::<f64>::zeros(9, 2);
         a[(3, 1)] = f64::INFINITY;
         assert!(matches!(
-            ContinuousDictionary::new(b.clone(), a),
+            BasisDictionary::new(b.clone(), a),
             Err(Error::NonFinite { what: "coefficients", index: 12 })
         ));
-        assert!(ContinuousDictionary::<f64, _>::identity(b.clone(), 10).is_err());
-        assert!(ContinuousDictionary::<f64, _>::identity(b.clone(), 0).is_err());
-        assert!(ContinuousDictionary::<f64, _>::random(b, 0, 1).is_err());
+        assert!(BasisDictionary::<f64, _>::identity(b.clone(), 10).is_err());
+        assert!(BasisDictionary::<f64, _>::identity(b.clone(), 0).is_err());
+        assert!(BasisDictionary::<f64, _>::random(b, 0, 1).is_err());
     }
 
     #[test]
     fn random_dictionaries_are_seeded_and_unit_norm() {
         let b = ZernikeBasis::new(15).unwrap();
-        let d1 = ContinuousDictionary::<f64, _>::random(b.clone(), 20, 42).unwrap();
-        let d2 = ContinuousDictionary::<f64, _>::random(b.clone(), 20, 42).unwrap();
-        let d3 = ContinuousDictionary::<f64, _>::random(b, 20, 43).unwrap();
+        let d1 = BasisDictionary::<f64, _>::random(b.clone(), 20, 42).unwrap();
+        let d2 = BasisDictionary::<f64, _>::random(b.clone(), 20, 42).unwrap();
+        let d3 = BasisDictionary::<f64, _>::random(b, 20, 43).unwrap();
         assert_eq!(d1.coefficients(), d2.coefficients());
         assert_ne!(d1.coefficients(), d3.coefficients());
         for norm in d1.atom_norms().iter() {
@@ -348,7 +259,7 @@ mod tests {
 
     #[test]
     fn orthonormal_atoms_have_identity_continuous_gram() {
-        let dict = ContinuousDictionary::<f64, _>::orthonormal(CosineBasis::new(4).unwrap()).unwrap();
+        let dict = BasisDictionary::<f64, _>::orthonormal(CosineBasis::new(4).unwrap()).unwrap();
         let a = dict.coefficients();
         let inner = a.transpose() * dict.gram() * a;
         assert_relative_eq!(inner, DMatrix::identity(16, 16), epsilon = 1e-10);
@@ -359,14 +270,14 @@ mod tests {
         let b = CosineBasis::new(2).unwrap();
         let mut a = DMatrix::<f64>::identity(4, 3);
         a[(2, 2)] = 0.0;
-        let mut d = ContinuousDictionary::new(b, a.clone()).unwrap();
+        let mut d = BasisDictionary::new(b, a.clone()).unwrap();
         assert!(matches!(d.normalize(), Err(Error::DegenerateAtom { atom: 2, .. })));
         assert_eq!(d.coefficients(), &a);
     }
 
     #[test]
     fn sampler_agrees_with_sample_and_synthesis_with_the_dense_product() {
-        let dict = ContinuousDictionary::<f64, _>::random(CosineBasis::new(4).unwrap(), 10, 7).unwrap();
+        let dict = BasisDictionary::<f64, _>::random(CosineBasis::new(4).unwrap(), 10, 7).unwrap();
         let grid: Vec<_> =
             (0..13).map(|i| Point2::new(0.07 * i as f64 - 0.4, 0.3 - 0.05 * i as f64)).collect();
         let dense = dict.sample(&grid).unwrap();

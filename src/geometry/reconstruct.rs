@@ -4,10 +4,11 @@
 //! whole local points); the [`Accumulator`] maps them through the patch frame and every
 //! point ends as the weighted mean of its estimates.
 
-use crate::cloud::PointCloud;
+use crate::geometry::PointCloud;
 use crate::error::{check_finite, Error, Result};
-use crate::patch::Patch;
-use crate::{cst, Real};
+use crate::geometry::Patch;
+use crate::scalar::{cst, Real};
+use crate::support::parallel::{map_blocks, PATCH_BLOCK};
 use nalgebra::{Point3, Vector3};
 use std::sync::Arc;
 
@@ -246,6 +247,90 @@ impl<T: Real> Accumulator<T> {
         self.sums[i] += world.coords * w;
         self.weights[i] += w;
         self.counts[i] += 1;
+    }
+}
+
+/// The robust weighted mean of patch estimates: a plain weighted mean, then `rounds`
+/// re-weightings around the previous mean ([`Accumulator::with_reference`], scale
+/// `scale`); `scale: None` keeps the plain mean.
+///
+/// Patches are added in fixed blocks of 4,096 filled in parallel and merged in block
+/// order, so the sums, and the result, are the same on any number of threads.
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::geometry::{CentreStrategy, PatchExtractor, PatchParams, RobustMean, Weighting};
+/// use cloud_dictionary::PointCloud;
+/// use nalgebra::Point3;
+/// let points: Vec<_> = (0..100).map(|i| Point3::new((i % 10) as f64, (i / 10) as f64, 0.0)).collect();
+/// let cloud = PointCloud::new(points)?;
+/// let set = PatchExtractor::new(PatchParams::with_radius(2.0))?.extract(&cloud, &CentreStrategy::Every)?;
+/// let mean = RobustMean { weighting: Weighting::Uniform, scale: Some(0.5), rounds: 2 };
+/// let out = mean.average(set.patches.len(), cloud.points(), None, |acc, k| {
+///     let patch = &set.patches[k];
+///     acc.add_heights(patch, patch.signal.as_slice())
+/// })?;
+/// assert!(out.points.iter().zip(cloud.points()).all(|(a, b)| (a - b).norm() < 1e-12));
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustMean<T> {
+    /// Weights within a patch.
+    pub weighting: Weighting,
+    /// Scale of the robust weights, in the cloud's units (`None`: plain mean).
+    pub scale: Option<T>,
+    /// Re-weightings after the plain mean.
+    pub rounds: usize,
+}
+
+impl<T: Real> RobustMean<T> {
+    /// Averages the estimates of `n_patches` patches, `add(acc, k)` adding patch `k`'s;
+    /// the first round is weighted around `reference` if given (otherwise plain); points
+    /// without estimates keep `fallback`'s position.
+    ///
+    /// # Errors
+    /// `add`'s errors; [`Error::DimensionMismatch`] if `reference` does not have one point
+    /// per `fallback` point; [`Error::InvalidParameter`] for a scale that is not finite and
+    /// positive.
+    pub fn average(
+        &self,
+        n_patches: usize,
+        fallback: &[Point3<T>],
+        reference: Option<Vec<Point3<T>>>,
+        add: impl Fn(&mut Accumulator<T>, usize) -> Result<()> + Sync,
+    ) -> Result<Reconstruction<T>> {
+        let Some(scale) = self.scale else { return self.round(n_patches, fallback, None, &add) };
+        let mut out = self.round(n_patches, fallback, reference.map(|r| (r, scale)), &add)?;
+        for _ in 0..self.rounds {
+            out = self.round(n_patches, fallback, Some((out.points, scale)), &add)?;
+        }
+        Ok(out)
+    }
+
+    /// One weighted mean, robust around `reference` if given.
+    fn round(
+        &self,
+        n_patches: usize,
+        fallback: &[Point3<T>],
+        reference: Option<(Vec<Point3<T>>, T)>,
+        add: &(impl Fn(&mut Accumulator<T>, usize) -> Result<()> + Sync),
+    ) -> Result<Reconstruction<T>> {
+        let mut template = Accumulator::new(fallback.len(), self.weighting);
+        if let Some((points, scale)) = reference {
+            template = template.with_reference(points, scale)?;
+        }
+        let filled = map_blocks(n_patches, PATCH_BLOCK, |range| -> Result<Accumulator<T>> {
+            let mut acc = template.clone();
+            for k in range {
+                add(&mut acc, k)?;
+            }
+            Ok(acc)
+        });
+        let mut total = template;
+        for block in filled {
+            total.merge(&block?)?;
+        }
+        total.finish_with(fallback)
     }
 }
 

@@ -4,7 +4,7 @@
 //! Sits between patch extraction (which gathers the points) and the dictionary (which
 //! sees the 2-D grid `G` and the heights `w`).
 
-use crate::{cst, Real};
+use crate::scalar::{cst, Real};
 use nalgebra::{Matrix3, Point2, Point3, Rotation3, Vector3};
 
 /// How the sign of a patch normal is fixed.

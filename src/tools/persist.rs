@@ -18,9 +18,9 @@
 //! the basis type asked for), the family's parameters and the sizes.
 
 use crate::basis::{Basis, BasisDescriptor, KnownBasis};
-use crate::dictionary::ContinuousDictionary;
+use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::{Error, Result};
-use crate::{cst, to_f64, Real};
+use crate::scalar::{cst, to_f64, Real};
 use nalgebra::DMatrix;
 use std::path::Path;
 
@@ -36,17 +36,17 @@ struct File {
     coefficients: Vec<f64>,
 }
 
-impl<T: Real, B: Basis<T> + KnownBasis> ContinuousDictionary<T, B> {
+impl<T: Real, B: Basis<T> + KnownBasis> BasisDictionary<T, B> {
     /// The dictionary as a JSON document (see the [module docs](crate::persist)).
     ///
     /// # Example
     /// ```
     /// use cloud_dictionary::{ContinuousDictionary, CosineBasis, LegendreBasis, Error};
-    /// let dict = ContinuousDictionary::<f64, _>::random(CosineBasis::new(4)?, 6, 1)?;
+    /// let dict = BasisDictionary::<f64, _>::random(CosineBasis::new(4)?, 6, 1)?;
     /// let json = dict.to_json();
-    /// let back = ContinuousDictionary::<f64, CosineBasis>::from_json(&json)?;
+    /// let back = BasisDictionary::<f64, CosineBasis>::from_json(&json)?;
     /// assert_eq!(back.coefficients(), dict.coefficients());
-    /// let wrong = ContinuousDictionary::<f64, LegendreBasis>::from_json(&json);
+    /// let wrong = BasisDictionary::<f64, LegendreBasis>::from_json(&json);
     /// assert!(matches!(wrong, Err(Error::BasisMismatch { .. })));
     /// # Ok::<(), cloud_dictionary::Error>(())
     /// ```
@@ -66,7 +66,7 @@ impl<T: Real, B: Basis<T> + KnownBasis> ContinuousDictionary<T, B> {
     /// # Errors
     /// [`Error::Malformed`] for invalid JSON (with its line and column), a wrong format tag,
     /// or sizes that do not match; [`Error::BasisMismatch`] if the file's family is not
-    /// `B`'s; the basis constructor's and [`ContinuousDictionary::new`]'s errors.
+    /// `B`'s; the basis constructor's and [`BasisDictionary::new`]'s errors.
     pub fn from_json(json: &str) -> Result<Self> {
         let file: File = serde_json::from_str(json).map_err(|e| Error::Malformed {
             line: e.line(),
@@ -117,10 +117,10 @@ mod tests {
 
     #[test]
     fn round_trip_through_a_file() {
-        let dict = ContinuousDictionary::<f64, _>::random(ZernikeBasis::new(15).unwrap(), 9, 4).unwrap();
+        let dict = BasisDictionary::<f64, _>::random(ZernikeBasis::new(15).unwrap(), 9, 4).unwrap();
         let path = std::env::temp_dir().join(format!("cloud-dictionary-test-{}.json", std::process::id()));
         dict.save(&path).unwrap();
-        let back = ContinuousDictionary::<f64, ZernikeBasis>::load(&path).unwrap();
+        let back = BasisDictionary::<f64, ZernikeBasis>::load(&path).unwrap();
         std::fs::remove_file(&path).ok();
         assert_eq!(back.coefficients(), dict.coefficients());
         assert_eq!(back.basis(), dict.basis());
@@ -128,9 +128,9 @@ mod tests {
 
     #[test]
     fn malformed_files_are_reported() {
-        let dict = ContinuousDictionary::<f64, _>::identity(CosineBasis::new(2).unwrap(), 3).unwrap();
+        let dict = BasisDictionary::<f64, _>::identity(CosineBasis::new(2).unwrap(), 3).unwrap();
         let json = dict.to_json();
-        let load = |s: &str| ContinuousDictionary::<f64, CosineBasis>::from_json(s);
+        let load = |s: &str| BasisDictionary::<f64, CosineBasis>::from_json(s);
         assert!(matches!(load("{ not json"), Err(Error::Malformed { line: 1, .. })));
         assert!(matches!(load(&json.replace("cloud-dictionary/1", "other/9")), Err(Error::Malformed { .. })));
         assert!(matches!(
@@ -143,11 +143,11 @@ mod tests {
             Err(Error::InvalidParameter { .. })
         ));
         assert!(matches!(
-            ContinuousDictionary::<f64, ZernikeBasis>::from_json(&json),
+            BasisDictionary::<f64, ZernikeBasis>::from_json(&json),
             Err(Error::BasisMismatch { expected: "zernike", found: "cosine" })
         ));
         assert!(matches!(
-            ContinuousDictionary::<f64, CosineBasis>::load("/nonexistent/dictionary.json"),
+            BasisDictionary::<f64, CosineBasis>::load("/nonexistent/dictionary.json"),
             Err(Error::Io { .. })
         ));
     }

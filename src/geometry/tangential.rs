@@ -8,10 +8,11 @@
 //! ([`patch_mobility`]). Moved points are off the surface by a second-order amount; the
 //! denoiser re-projects them onto its fitted patch surfaces afterwards.
 
-use crate::cloud::PointCloud;
+use crate::geometry::PointCloud;
 use crate::error::{check_finite, Error, Result};
-use crate::patch::Patch;
-use crate::{cst, Real};
+use crate::geometry::Patch;
+use crate::scalar::{cst, Real};
+use crate::support::parallel::map_indices;
 use nalgebra::{Point3, Vector3};
 
 /// Parameters of [`relax_tangentially`].
@@ -153,23 +154,42 @@ pub fn relax_tangentially<T: Real>(
             let away = -offset / total;
             p + (away - n * away.dot(&n)) * (step * mobility[i])
         };
-        #[cfg(feature = "parallel")]
-        let next: Vec<Point3<T>> = {
-            use rayon::prelude::*;
-            (0..pts.len()).into_par_iter().map(moved).collect()
-        };
-        #[cfg(not(feature = "parallel"))]
-        let next: Vec<Point3<T>> = (0..pts.len()).map(moved).collect();
-        current = next;
+        current = map_indices(pts.len(), moved);
     }
     Ok(current)
+}
+
+/// [`relax_tangentially`] of `points` (one per cloud point), each point moving in the
+/// tangent plane of the patch centred on it with that patch's [`patch_mobility`]; points
+/// that centre no patch stay put.
+///
+/// # Errors
+/// As [`relax_tangentially`], and [`Error::DimensionMismatch`] for a patch centre outside
+/// `points`.
+pub fn relax_along_patches<T: Real>(
+    points: &[Point3<T>],
+    patches: &[Patch<T>],
+    spacing: T,
+    params: &RelaxParams,
+) -> Result<Vec<Point3<T>>> {
+    let mut normals = vec![Vector3::zeros(); points.len()];
+    let mut mobility = vec![T::zero(); points.len()];
+    for patch in patches {
+        if patch.centre >= points.len() {
+            let (expected, found) = (points.len(), patch.centre);
+            return Err(Error::DimensionMismatch { what: "patch centre vs points", expected, found });
+        }
+        normals[patch.centre] = patch.frame.normal();
+        mobility[patch.centre] = patch_mobility(patch, cst(params.boundary_guard));
+    }
+    relax_tangentially(points, &normals, &mobility, spacing, params)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::patch::{CentreStrategy, PatchExtractor, PatchParams};
-    use crate::rng::Rng;
+    use crate::geometry::{CentreStrategy, PatchExtractor, PatchParams};
+    use crate::support::rng::Rng;
 
     #[test]
     fn relaxation_evens_out_a_jittered_grid_and_stays_in_the_plane() {

@@ -1,0 +1,203 @@
+//! The estimates a run fixes before coding: the input's spacing, its noise level and the
+//! patch radii.
+
+use super::params::{DenoiseParams, NoiseChoice, PatchPursuit, RadiusChoice};
+use super::units::NoiseLevel;
+use crate::basis::AnyBasis;
+use crate::dictionary::{BasisDictionary, ContinuousDictionary};
+use crate::error::{Error, Result};
+use crate::geometry::{fit_frame, split_local, Neighbourhood, NormalOrientation, Patch, PatchExtractor};
+use crate::geometry::{PatchParams, PointCloud, Spacing};
+use crate::pursuit::Pursuit;
+use crate::support::rng::Rng;
+use nalgebra::{DMatrix, DVector, Point2};
+
+/// Patch sizes (points per patch) the radius cross-validation compares.
+const RADIUS_CANDIDATES: [usize; 8] = [16, 24, 36, 48, 64, 80, 100, 130];
+
+/// Smallest radius the cross-validation considers, in units of the noise level: a ball
+/// narrower than `±3σ` along the normal clips the noise distribution, which shrinks the
+/// apparent residuals and would make tiny patches win.
+const MIN_RADIUS_IN_SIGMAS: f64 = 3.0;
+
+/// Patches the cross-validation scores per candidate radius.
+const RADIUS_PATCHES: usize = 300;
+
+/// Centres the noise estimate fits.
+const NOISE_PATCHES: usize = 1000;
+
+/// Points per patch of the noise estimate when the radius is not fixed.
+const NOISE_POINTS_PER_PATCH: usize = 100;
+
+/// What a run fixes before coding.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Estimates {
+    /// The input's point spacing (radii, relaxation range).
+    pub(crate) spacing: Spacing<f64>,
+    /// The noise level.
+    pub(crate) noise: NoiseLevel,
+    /// The first pass's patch radius.
+    pub(crate) radius: f64,
+    /// The later passes' patch radius (`None` with one pass).
+    pub(crate) refine_radius: Option<f64>,
+}
+
+impl Estimates {
+    /// The spacing, then the noise at the first pass's radius (100 points per patch when
+    /// that is cross-validated), then the cross-validated radii knowing the noise.
+    pub(crate) fn measure(params: &DenoiseParams, cloud: &PointCloud<f64>) -> Result<Self> {
+        let spacing = cloud.spacing()?;
+        let probe = match params.radius {
+            RadiusChoice::Fixed(r) => r,
+            RadiusChoice::PointsPerPatch(n) => spacing.radius_for_points(n)?,
+            RadiusChoice::CrossValidated => spacing.radius_for_points(NOISE_POINTS_PER_PATCH)?,
+        };
+        let noise = NoiseLevel::in_cloud_units(match params.noise {
+            NoiseChoice::Fixed(s) => s,
+            // Euclidean balls: geodesic ones shrink with the noise and clip it (measured on
+            // the bunny: 0.0103 / 0.0190 / 0.0258 for 0.01 / 0.02 / 0.03, worse scores).
+            NoiseChoice::Automatic => estimate_noise(cloud, probe, Neighbourhood::Euclidean, params.seed)?,
+        });
+        let validated = RadiusSelection::new(params)?;
+        let radius = match params.radius {
+            RadiusChoice::CrossValidated => validated.select(cloud, &spacing, noise)?,
+            RadiusChoice::PointsPerPatch(_) | RadiusChoice::Fixed(_) => probe,
+        };
+        let refine_radius = match (params.passes, params.refine_radius) {
+            (1, _) => None,
+            (_, RadiusChoice::CrossValidated) if params.radius == RadiusChoice::CrossValidated => Some(radius),
+            (_, RadiusChoice::CrossValidated) => Some(validated.select(cloud, &spacing, noise)?),
+            (_, RadiusChoice::PointsPerPatch(n)) => Some(spacing.radius_for_points(n)?),
+            (_, RadiusChoice::Fixed(r)) => Some(r),
+        };
+        Ok(Self { spacing, noise, radius, refine_radius })
+    }
+}
+
+/// The radius cross-validation of a parameter set: the axiomatic dictionary of its basis
+/// (at most `n_atoms` functions), its pursuit and seed.
+pub(crate) struct RadiusSelection<'a> {
+    dictionary: BasisDictionary<f64, AnyBasis>,
+    pursuit: &'a PatchPursuit,
+    seed: u64,
+}
+
+impl<'a> RadiusSelection<'a> {
+    pub(crate) fn new(params: &'a DenoiseParams) -> Result<Self> {
+        let basis = AnyBasis::new(params.basis)?;
+        let n_atoms = params.n_atoms.min(crate::basis::Basis::<f64>::n_functions(&basis));
+        let mut dictionary = BasisDictionary::identity(basis, n_atoms)?;
+        dictionary.normalize()?;
+        Ok(Self { dictionary, pursuit: &params.pursuit, seed: params.seed })
+    }
+
+    /// The candidate radius with the least held-out prediction error (see
+    /// [`Denoiser::select_radius`](super::Denoiser::select_radius)).
+    pub(crate) fn select(&self, cloud: &PointCloud<f64>, spacing: &Spacing<f64>, noise: NoiseLevel) -> Result<f64> {
+        let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
+        Rng::new(self.seed ^ 0x7261_6469_7573).shuffle(&mut centres);
+        centres.truncate(RADIUS_PATCHES);
+        let smallest = noise.times(MIN_RADIUS_IN_SIGMAS);
+        let largest = RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1];
+        let mut best: Option<(f64, f64)> = None;
+        for &n in &RADIUS_CANDIDATES {
+            let radius = spacing.radius_for_points(n)?;
+            if radius < smallest && n != largest {
+                continue;
+            }
+            let pursuit = self.pursuit.for_patches(noise, radius)?;
+            let patches = PatchExtractor::new(PatchParams::with_radius(radius))?.extract_at(cloud, &centres)?;
+            let Some(score) = self.held_out_error(cloud.points(), &patches.patches, pursuit.as_ref(), radius)?
+            else {
+                continue;
+            };
+            if best.is_none_or(|(s, _)| score < s) {
+                best = Some((score, radius));
+            }
+        }
+        best.map(|(_, r)| r).ok_or(Error::Empty { what: "patches for radius selection" })
+    }
+
+    /// Mean squared prediction error (cloud units) of two-fold fits over `patches`: each
+    /// half (by point index parity) gets its own frame and code, scored at the other half.
+    fn held_out_error(
+        &self,
+        points: &[nalgebra::Point3<f64>],
+        patches: &[Patch<f64>],
+        pursuit: &dyn Pursuit<f64>,
+        radius: f64,
+    ) -> Result<Option<f64>> {
+        let (mut error, mut count) = (0.0, 0usize);
+        for patch in patches {
+            for fold in 0..2 {
+                // The held-out half must not shape the frame either: refit it on the
+                // training half, or small patches would look better than they are.
+                let (train, test): (Vec<usize>, Vec<usize>) = patch.indices.iter().partition(|&&i| i % 2 == fold);
+                if train.len() < 6 || test.is_empty() {
+                    continue;
+                }
+                let centre = points[patch.centre];
+                let Ok(frame) = fit_frame(points, &train, &centre, radius, Some(&NormalOrientation::Convex)) else {
+                    continue;
+                };
+                let local = |idx: &[usize]| -> (Vec<Point2<f64>>, DVector<f64>) {
+                    let (grid, heights): (Vec<_>, Vec<_>) = idx.iter().map(|&i| split_local(&frame, &points[i])).unzip();
+                    (grid, DVector::from_vec(heights))
+                };
+                let (grid, signal) = local(&train);
+                let (held_out, truth) = local(&test);
+                let code = pursuit.encode(&self.dictionary.sample(&grid)?, &signal)?;
+                let predicted = self.dictionary.synthesize(&held_out, &code)?;
+                for (t, w) in truth.iter().zip(predicted.iter()) {
+                    error += ((t - w) * radius).powi(2);
+                    count += 1;
+                }
+            }
+        }
+        Ok((count > 0).then(|| error / count as f64))
+    }
+}
+
+/// Estimates the noise standard deviation of a sampled surface, in the cloud's units.
+///
+/// Around up to 1,000 centres drawn with `seed`, in patches of radius `radius` formed by
+/// `neighbourhood` (geodesic patches do not mix the two sides of a thin part, whose
+/// distance would read as noise, but they shrink with the noise and clip it: the
+/// [`Denoiser`](super::Denoiser) uses Euclidean ones), a quadratic height field
+/// `w ≈ c₀ + c₁u + c₂v + c₃u² + c₄uv + c₅v²` is fitted by least squares in the patch frame;
+/// the residuals of all patches are pooled and `σ = 1.4826 · median |r| · √(l̄ / (l̄ − 6))`
+/// (the median absolute deviation of a Gaussian, corrected for the six fitted parameters).
+/// Robust to outliers and to the few patches that straddle sharp features; it overestimates
+/// on surfaces with strong detail at the patch scale.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for a radius that is not finite and positive;
+/// [`Error::Empty`] if no patch has enough points for the fit.
+pub fn estimate_noise(cloud: &PointCloud<f64>, radius: f64, neighbourhood: Neighbourhood, seed: u64) -> Result<f64> {
+    let extractor = PatchExtractor::new(PatchParams { min_points: 10, neighbourhood, ..PatchParams::with_radius(radius) })?;
+    let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
+    Rng::new(seed ^ 0x006e_6f69_7365).shuffle(&mut centres);
+    centres.truncate(cloud.n_points().min(NOISE_PATCHES));
+    let patches = extractor.extract_at(cloud, &centres)?;
+    let mut residuals = Vec::new();
+    let mut samples = 0usize;
+    for patch in &patches.patches {
+        let l = patch.n_points();
+        let design = DMatrix::from_fn(l, 6, |i, j| {
+            let g = patch.grid[i];
+            [1.0, g.x, g.y, g.x * g.x, g.x * g.y, g.y * g.y][j]
+        });
+        let Some(fit) = (design.transpose() * &design).cholesky() else { continue };
+        let coefficients: DVector<f64> = fit.solve(&(design.transpose() * &patch.signal));
+        let r = &patch.signal - &design * coefficients;
+        residuals.extend(r.iter().map(|v| (v * radius).abs()));
+        samples += l;
+    }
+    if residuals.is_empty() {
+        return Err(Error::Empty { what: "patches with enough points to estimate the noise" });
+    }
+    let mean_l = samples as f64 / patches.patches.len() as f64;
+    residuals.sort_by(f64::total_cmp);
+    let median = residuals[residuals.len() / 2];
+    Ok(1.4826 * median * (mean_l / (mean_l - 6.0)).sqrt())
+}

@@ -1,0 +1,364 @@
+//! The denoising façade: the stages composed into one call with automatic defaults.
+//!
+//! `Denoiser::default().denoise(&cloud)` estimates the spacing, the noise level and the
+//! patch radii from the data ([`estimate`](self) stage), learns a dictionary on the noisy
+//! cloud itself (self-similarity, as in the paper's experiment), codes a geodesic patch
+//! around every point (`coding`), averages the patch estimates with fit and robust
+//! weights ([`RobustMean`]), refines at a cross-validated radius in the first estimate's
+//! frames, and evens the points out along the surface ([`relax_along_patches`]), then
+//! re-projects them onto the continuous patch fits (`docs/algorithm.md`).
+
+mod coding;
+mod estimate;
+mod params;
+mod units;
+
+pub use estimate::estimate_noise;
+pub use params::{
+    DenoiseParams, DictionaryChoice, DynDictionary, NoiseChoice, PatchPursuit, PursuitRule, RadiusChoice,
+    StoppingRule,
+};
+
+use crate::basis::AnyBasis;
+use crate::dictionary::{BasisDictionary, ContinuousDictionary};
+use crate::error::Result;
+use crate::geometry::{relax_along_patches, Patch, PatchExtractor, PatchParams, PatchSet, PointCloud};
+use crate::geometry::{Reconstruction, RobustMean};
+use crate::learn::{IterationReport, KSvd, KSvdParams, Learner, LearnerParams, Initialization};
+use crate::support::rng::Rng;
+use coding::{code_patches, fit_weights, mean_code_size, surface_points, CodedPatch};
+use estimate::{Estimates, RadiusSelection};
+use nalgebra::Point3;
+use std::ops::ControlFlow;
+use std::time::{Duration, Instant};
+use units::NoiseLevel;
+
+/// Robust re-weightings after the plain mean (see [`DenoiseParams::robust_scale`]).
+const ROBUST_ROUNDS: usize = 2;
+
+/// What a long operation reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum Progress {
+    /// A learning sweep finished.
+    Learning {
+        /// Sweep number.
+        iteration: usize,
+        /// Sweeps in all.
+        total: usize,
+        /// RMS representation error (patch units).
+        rms_error: f64,
+    },
+    /// Patches coded so far in this pass.
+    Coding {
+        /// Pass number, from 1.
+        pass: usize,
+        /// Patches done.
+        done: usize,
+        /// Patches in all.
+        total: usize,
+    },
+}
+
+/// Wall times of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[non_exhaustive]
+pub struct Timings {
+    /// Spacing, noise and radius estimation.
+    pub estimate: Duration,
+    /// Dictionary learning.
+    pub learn: Duration,
+    /// Patch extraction, coding, averaging and relaxation, all passes.
+    pub code: Duration,
+    /// Everything.
+    pub total: Duration,
+}
+
+/// The result of [`Denoiser::denoise`].
+#[derive(Debug, Clone)]
+#[non_exhaustive]
+pub struct DenoiseReport {
+    /// Denoised positions, in input order.
+    pub points: Vec<Point3<f64>>,
+    /// Patch estimates per point in the last pass (0: the point kept its position).
+    pub coverage: Vec<u32>,
+    /// Degenerate patches skipped in the last pass.
+    pub skipped_patches: usize,
+    /// Mean number of atoms per patch code, per pass (0 for plane projection).
+    pub mean_code_sizes: Vec<f64>,
+    /// The patch radius of the first pass.
+    pub radius: f64,
+    /// The patch radius of the later passes (`None` with one pass).
+    pub refine_radius: Option<f64>,
+    /// The noise level used, in the cloud's units.
+    pub noise: f64,
+    /// The dictionary used (`None` for plane projection).
+    pub dictionary: Option<DynDictionary>,
+    /// Wall times.
+    pub timings: Timings,
+}
+
+/// Denoises point clouds with continuous dictionaries (see the [module docs](self)).
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::{rng::Rng, DenoiseParams, Denoiser, PointCloud};
+/// use nalgebra::Point3;
+/// let mut rng = Rng::new(1);
+/// let points: Vec<_> = (0..3000)
+///     .map(|_| {
+///         let (x, y) = (rng.uniform_in(-1.0, 1.0), rng.uniform_in(-1.0, 1.0));
+///         Point3::new(x, y, 0.2 * (2.0 * x).sin() + 0.01 * rng.normal())
+///     })
+///     .collect();
+/// let cloud = PointCloud::new(points)?;
+/// let params = DenoiseParams { training_patches: 500, learning_iterations: 3, ..Default::default() };
+/// let report = Denoiser::new(params)?.denoise(&cloud)?;
+/// assert_eq!(report.points.len(), 3000);
+/// assert!(report.noise > 0.003 && report.noise < 0.03);
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+#[derive(Debug, Clone, Default)]
+pub struct Denoiser {
+    params: DenoiseParams,
+}
+
+/// What a pass codes with: the patch radius, the noise level and the dictionary (`None`:
+/// plane projection).
+#[derive(Clone, Copy)]
+struct Coding<'a> {
+    radius: f64,
+    noise: NoiseLevel,
+    dictionary: Option<&'a dyn ContinuousDictionary<f64>>,
+}
+
+/// One pass's patches, codes, patch weights and averaged points.
+struct Pass {
+    patches: PatchSet<f64>,
+    coded: Vec<CodedPatch>,
+    weights: Vec<f64>,
+    out: Reconstruction<f64>,
+}
+
+impl Denoiser {
+    /// A denoiser with validated parameters.
+    ///
+    /// # Errors
+    /// As [`DenoiseParams::validate`].
+    pub fn new(params: DenoiseParams) -> Result<Self> {
+        params.validate()?;
+        Ok(Self { params })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &DenoiseParams {
+        &self.params
+    }
+
+    /// Denoises `cloud`.
+    ///
+    /// # Errors
+    /// [`Error::Empty`](crate::Error::Empty) for a cloud too small to estimate a spacing
+    /// (fewer than 9 points) or to learn from; the learner's and extractor's errors.
+    pub fn denoise(&self, cloud: &PointCloud<f64>) -> Result<DenoiseReport> {
+        self.denoise_with_progress(cloud, &mut |_| {})
+    }
+
+    /// [`denoise`](Self::denoise), reporting progress to `progress`.
+    ///
+    /// # Errors
+    /// As [`denoise`](Self::denoise).
+    pub fn denoise_with_progress(
+        &self,
+        cloud: &PointCloud<f64>,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<DenoiseReport> {
+        let start = Instant::now();
+        let estimates = Estimates::measure(&self.params, cloud)?;
+        let estimate = start.elapsed();
+        let extract_start = Instant::now();
+        // The first pass's patches also provide the training set.
+        let first = self.extractor(estimates.radius)?.extract(cloud, &self.params.centres)?;
+        let extract_first = extract_start.elapsed();
+        let learn_start = Instant::now();
+        let dictionary = self.dictionary(&first.patches, &estimates, progress)?;
+        let learn = learn_start.elapsed();
+        let code_start = Instant::now();
+        let atoms = dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>);
+        let (last, mean_code_sizes) = self.passes(cloud, &estimates, first, atoms, progress)?;
+        let points = match &self.params.tangential {
+            Some(relax) => self.relax(&last, &estimates, atoms, relax)?,
+            None => last.out,
+        };
+        let code = extract_first + code_start.elapsed();
+        Ok(DenoiseReport {
+            points: points.points,
+            coverage: points.coverage,
+            skipped_patches: last.patches.skipped.len(),
+            mean_code_sizes,
+            radius: estimates.radius,
+            refine_radius: estimates.refine_radius,
+            noise: estimates.noise.cloud(),
+            dictionary,
+            timings: Timings { estimate, learn, code, total: start.elapsed() },
+        })
+    }
+
+    /// Every pass: the first codes `first`; each later one takes neighbourhoods and frames
+    /// from the previous output and the signal from the input. Returns the last pass and
+    /// the mean code size of each.
+    fn passes(
+        &self,
+        cloud: &PointCloud<f64>,
+        estimates: &Estimates,
+        first: PatchSet<f64>,
+        dictionary: Option<&dyn ContinuousDictionary<f64>>,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<(Pass, Vec<f64>)> {
+        let coding = Coding { radius: estimates.radius, noise: estimates.noise, dictionary };
+        let mut pass = self.pass(1, first, cloud.points(), coding, progress)?;
+        let mut sizes = vec![mean_code_size(&pass.coded)];
+        let radius = estimates.refine_radius.unwrap_or(estimates.radius);
+        for number in 2..=self.params.passes {
+            let current = PointCloud::new(pass.out.points)?;
+            let mut patches = self.extractor(radius)?.extract(&current, &self.params.centres)?;
+            for patch in &mut patches.patches {
+                *patch = patch.relocated(cloud.points())?;
+            }
+            pass = self.pass(number, patches, current.points(), Coding { radius, ..coding }, progress)?;
+            sizes.push(mean_code_size(&pass.coded));
+        }
+        Ok((pass, sizes))
+    }
+
+    /// Codes `patches` and averages their estimates (points in no patch keep `fallback`).
+    fn pass(
+        &self,
+        number: usize,
+        patches: PatchSet<f64>,
+        fallback: &[Point3<f64>],
+        Coding { radius, noise, dictionary }: Coding<'_>,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<Pass> {
+        let pursuit = self.params.pursuit.for_patches(noise, radius)?;
+        let coded = code_patches(&patches.patches, dictionary, pursuit.as_ref(), number, progress)?;
+        let weights = fit_weights(&coded, noise, radius, self.params.fit_weight_exponent);
+        let out = self.robust_mean(noise).average(patches.patches.len(), fallback, None, |acc, k| {
+            acc.add_weighted_heights(&patches.patches[k], &coded[k].heights, weights[k])
+        })?;
+        Ok(Pass { patches, coded, weights, out })
+    }
+
+    /// Tangential relaxation of the last pass's points, re-projected onto its continuous
+    /// patch fits and averaged again (robust weights start around the moved points).
+    fn relax(
+        &self,
+        last: &Pass,
+        estimates: &Estimates,
+        dictionary: Option<&dyn ContinuousDictionary<f64>>,
+        relax: &crate::geometry::RelaxParams,
+    ) -> Result<Reconstruction<f64>> {
+        let patches = &last.patches.patches;
+        let moved = relax_along_patches(&last.out.points, patches, estimates.spacing.mean_nearest(), relax)?;
+        let local = surface_points(patches, &last.coded, dictionary, &moved)?;
+        self.robust_mean(estimates.noise).average(patches.len(), &moved, Some(moved.clone()), |acc, k| {
+            acc.add_weighted_local_points(&patches[k], &local[k], last.weights[k])
+        })
+    }
+
+    /// The averaging of [`DenoiseParams::weighting`] and [`DenoiseParams::robust_scale`].
+    fn robust_mean(&self, noise: NoiseLevel) -> RobustMean<f64> {
+        let scale = self.params.robust_scale.map(|s| noise.times(s)).filter(|&s| s > 0.0);
+        RobustMean { weighting: self.params.weighting, scale, rounds: ROBUST_ROUNDS }
+    }
+
+    fn extractor(&self, radius: f64) -> Result<PatchExtractor<f64>> {
+        PatchExtractor::new(PatchParams {
+            neighbourhood: self.params.neighbourhood,
+            canonical: self.params.canonical_frames,
+            ..PatchParams::with_radius(radius)
+        })
+    }
+
+    /// The dictionary of [`DenoiseParams::dictionary`] (learned on `patches`).
+    fn dictionary(
+        &self,
+        patches: &[Patch<f64>],
+        estimates: &Estimates,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<Option<DynDictionary>> {
+        let p = &self.params;
+        match &p.dictionary {
+            DictionaryChoice::PlaneProjection => Ok(None),
+            DictionaryChoice::Given(d) => Ok(Some(d.clone())),
+            DictionaryChoice::Axiomatic => {
+                let mut d = BasisDictionary::identity(AnyBasis::new(p.basis)?, p.n_atoms)?;
+                d.normalize()?;
+                Ok(Some(d))
+            }
+            DictionaryChoice::Learned => {
+                let sigma = estimates.noise.in_patch_units(estimates.radius);
+                Ok(Some(self.learn(patches, sigma, progress)?))
+            }
+        }
+    }
+
+    /// Chooses the patch radius by two-fold cross-validation of the patch fits, as the
+    /// first pass does for [`RadiusChoice::CrossValidated`] (and the refinement passes by
+    /// default), at noise level `noise` (cloud units).
+    ///
+    /// For each of 8 patch sizes from 16 to 130 points per patch (radius from
+    /// [`Spacing::radius_for_points`](crate::geometry::Spacing::radius_for_points)), 300
+    /// patches around points drawn with the seed are split into two halves (by point index
+    /// parity); each half gets its own frame and is coded with this denoiser's pursuit
+    /// against the axiomatic dictionary of the first `n_atoms` basis functions (all of them
+    /// if `n_atoms` exceeds `N`), and the continuous fit is evaluated at the *other* half's
+    /// grid points — possible because atoms are functions, not vectors. The radius with the
+    /// least mean squared prediction error (in cloud units) wins: small patches fit noise,
+    /// large ones smooth away detail. Radii below `3 · noise` are not considered (a ball
+    /// narrower than `±3σ` clips the noise and would make tiny patches win); the largest
+    /// candidate always is.
+    ///
+    /// # Errors
+    /// [`Error::Empty`](crate::Error::Empty) for a cloud too small to estimate a spacing or
+    /// with no usable patch; the dictionary's and extractor's errors.
+    pub fn select_radius(&self, cloud: &PointCloud<f64>, noise: f64) -> Result<f64> {
+        RadiusSelection::new(&self.params)?.select(cloud, &cloud.spacing()?, NoiseLevel::in_cloud_units(noise))
+    }
+
+    /// Learns a dictionary on `patches` with this denoiser's settings — `training_patches`
+    /// of them drawn with the seed, `n_atoms` atoms over `basis`, `learning_iterations`
+    /// K-SVD sweeps, the patch pursuit at noise `sigma` (patch units: the noise divided by
+    /// the patch radius) — as the first pass does with its own patches. Pass the result
+    /// back as [`DictionaryChoice::Given`], or use it on patches of another scale or frame.
+    ///
+    /// # Errors
+    /// The learner's errors, e.g. [`Error::Empty`](crate::Error::Empty) for no patches.
+    pub fn learn_dictionary(&self, patches: &[Patch<f64>], sigma: f64) -> Result<DynDictionary> {
+        self.learn(patches, sigma, &mut |_| {})
+    }
+
+    /// [`learn_dictionary`](Self::learn_dictionary), reporting each sweep to `progress`.
+    fn learn(&self, patches: &[Patch<f64>], sigma: f64, progress: &mut dyn FnMut(Progress)) -> Result<DynDictionary> {
+        let p = &self.params;
+        let mut chosen: Vec<usize> = (0..patches.len()).collect();
+        Rng::new(p.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
+        chosen.truncate(p.training_patches);
+        chosen.sort_unstable();
+        let training: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
+        let learning = LearnerParams {
+            n_atoms: p.n_atoms,
+            init: Initialization::Random { seed: p.seed },
+            max_iterations: p.learning_iterations,
+            tolerance: 1e-4,
+            ..Default::default()
+        };
+        let learner = KSvd::new(KSvdParams { learning, ..Default::default() }, p.pursuit.at_noise(sigma)?)?;
+        let total = p.learning_iterations;
+        let fitted = learner.fit_patches(AnyBasis::new(p.basis)?, &training, &mut |r: &IterationReport<f64>| {
+            progress(Progress::Learning { iteration: r.iteration, total, rms_error: r.rms_error });
+            ControlFlow::Continue(())
+        })?;
+        Ok(fitted.dictionary)
+    }
+}

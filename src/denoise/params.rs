@@ -1,0 +1,294 @@
+//! The façade's parameters, their choices and their validation.
+
+use super::units::NoiseLevel;
+use crate::basis::{AnyBasis, BasisDescriptor};
+use crate::dictionary::BasisDictionary;
+use crate::error::{Error, Result};
+use crate::geometry::{CentreStrategy, Neighbourhood, RelaxParams, Weighting};
+use crate::pursuit::{Lasso, LassoParams, Omp, OmpParams, Pursuit};
+use std::fmt::Debug;
+use std::sync::Arc;
+
+/// A dictionary over a basis chosen at run time.
+pub type DynDictionary = BasisDictionary<f64, AnyBasis>;
+
+/// Where the patch radius comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RadiusChoice {
+    /// [`Spacing::radius_for_points`](crate::geometry::Spacing::radius_for_points) for this
+    /// many points per patch (default 100).
+    PointsPerPatch(usize),
+    /// Chosen from the data by held-out prediction error ([`Denoiser::select_radius`](super::Denoiser::select_radius)).
+    CrossValidated,
+    /// A radius in the cloud's units.
+    Fixed(f64),
+}
+
+/// Where the noise level comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NoiseChoice {
+    /// [`estimate_noise`](super::estimate_noise) on the input.
+    Automatic,
+    /// A known standard deviation, in the cloud's units.
+    Fixed(f64),
+}
+
+/// Which dictionary codes the patches.
+#[derive(Debug, Clone)]
+pub enum DictionaryChoice {
+    /// Learned on the noisy cloud itself (the default).
+    Learned,
+    /// The first `n_atoms` basis functions, no learning.
+    Axiomatic,
+    /// No coding: every point is projected onto its patches' PCA planes (the classical
+    /// baseline).
+    PlaneProjection,
+    /// A given dictionary (for example learned on another cloud); its basis is used.
+    Given(DynDictionary),
+}
+
+/// When OMP stops adding atoms to a patch code (besides the sparsity `L`), in units of
+/// the noise variance `σ²`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StoppingRule {
+    /// Stop once the mean squared residual per point is at most `factor · σ²` (the paper's
+    /// reference code uses 1.1).
+    NoiseTarget(f64),
+    /// Keep an atom only if it lowers the squared residual of the patch by at least
+    /// `factor · σ²` (2 is Mallows' `C_p`).
+    AtomPenalty(f64),
+}
+
+impl StoppingRule {
+    /// The OMP parameters of this rule for sparsity `L` and noise `sigma` (patch units).
+    pub fn omp_params(self, sparsity: usize, sigma: f64) -> OmpParams<f64> {
+        match self {
+            Self::NoiseTarget(f) => {
+                OmpParams { sparsity, residual_tolerance: f * sigma * sigma, ..Default::default() }
+            }
+            Self::AtomPenalty(f) => OmpParams::penalized(sparsity, sigma, f),
+        }
+    }
+
+    /// The factor, in units of `σ²`.
+    fn factor(self) -> f64 {
+        let (Self::NoiseTarget(f) | Self::AtomPenalty(f)) = self;
+        f
+    }
+}
+
+/// A pursuit whose parameters follow the noise level of the patches it codes: the
+/// façade asks for one per pass (patch radii differ between passes, so does `σ / r`).
+pub trait PursuitRule: Debug + Send + Sync {
+    /// The pursuit for patches with noise level `sigma`, in patch units (the noise divided
+    /// by the patch radius).
+    ///
+    /// # Errors
+    /// The solver's parameter errors.
+    fn at_noise(&self, sigma: f64) -> Result<Box<dyn Pursuit<f64>>>;
+}
+
+/// Which pursuit codes the patches (and the training patches when learning).
+#[derive(Debug, Clone)]
+pub enum PatchPursuit {
+    /// OMP with at most `sparsity` atoms, stopping by `stopping` (the default: `L = 4`,
+    /// `12σ²` per atom).
+    Omp {
+        /// Most atoms per patch, `L`.
+        sparsity: usize,
+        /// When OMP stops before `L` atoms.
+        stopping: StoppingRule,
+    },
+    /// LASSO by FISTA, `λ = lambda · σ` in patch units (`√(2 ln M) ≈ 2.5` for `M = 25` is
+    /// the universal threshold), 200 iterations at most, duality-gap tolerance `1e-4`.
+    Lasso {
+        /// `λ` in units of the noise level.
+        lambda: f64,
+    },
+    /// A rule of the user's.
+    Custom(Arc<dyn PursuitRule>),
+}
+
+impl Default for PatchPursuit {
+    fn default() -> Self {
+        Self::Omp { sparsity: 4, stopping: StoppingRule::AtomPenalty(12.0) }
+    }
+}
+
+impl PursuitRule for PatchPursuit {
+    fn at_noise(&self, sigma: f64) -> Result<Box<dyn Pursuit<f64>>> {
+        Ok(match self {
+            Self::Omp { sparsity, stopping } => Box::new(Omp::new(stopping.omp_params(*sparsity, sigma))?),
+            Self::Lasso { lambda } => Box::new(Lasso::new(LassoParams {
+                lambda: lambda * sigma.max(f64::MIN_POSITIVE),
+                max_iterations: 200,
+                tolerance: 1e-4,
+                ..Default::default()
+            })?),
+            Self::Custom(rule) => rule.at_noise(sigma)?,
+        })
+    }
+}
+
+impl PatchPursuit {
+    /// The pursuit for patches of radius `radius` at noise level `noise`.
+    pub(crate) fn for_patches(&self, noise: NoiseLevel, radius: f64) -> Result<Box<dyn Pursuit<f64>>> {
+        self.at_noise(noise.in_patch_units(radius))
+    }
+}
+
+/// Parameters of [`Denoiser`](super::Denoiser).
+///
+/// | field | meaning | default |
+/// |---|---|---|
+/// | `basis` | basis family and size | cosines, `K = 5` (`N = 25`, the paper's) |
+/// | `n_atoms` | `M` | 25 |
+/// | `pursuit` | OMP (`L`, stopping rule), LASSO (FISTA) or a rule of the user's | OMP, `L = 4`, `12σ²` per atom |
+/// | `radius` | patch radius | 100 points per patch |
+/// | `noise` | noise standard deviation | automatic |
+/// | `dictionary` | learned, axiomatic, plane projection or given | learned |
+/// | `training_patches` | patches the dictionary is learned on | 4000 |
+/// | `learning_iterations` | K-SVD sweeps | 10 |
+/// | `neighbourhood` | Euclidean or geodesic patches | geodesic, 6-NN graph |
+/// | `canonical_frames` | canonical patch frames (`false`: raw PCA axes) | `true` |
+/// | `centres` | where the coded patches are | every point |
+/// | `weighting` | averaging weights within a patch | distance to centre |
+/// | `fit_weight_exponent` | `γ`: a patch counts `min(1, σ²/mse)^γ` | 8 |
+/// | `robust_scale` | robust averaging scale in units of `σ` (`None`: plain mean) | 1 |
+/// | `passes` | 1 + refinement passes (see [`Denoiser`](super::Denoiser)) | 2 |
+/// | `refine_radius` | patch radius of the refinement passes | cross-validated |
+/// | `tangential` | tangential relaxation after the last pass (`None`: off) | on, [`RelaxParams::default`] |
+/// | `seed` | every random choice | 0 |
+///
+/// Build it with struct update syntax from [`Default`]
+/// (`DenoiseParams { passes: 1, ..Default::default() }`), so code keeps compiling when
+/// fields are added; [`Denoiser::new`](super::Denoiser::new) validates it.
+#[derive(Debug, Clone)]
+pub struct DenoiseParams {
+    /// Basis family and size.
+    pub basis: BasisDescriptor,
+    /// Number of atoms, `M`.
+    pub n_atoms: usize,
+    /// The pursuit, for coding and learning.
+    pub pursuit: PatchPursuit,
+    /// Patch radius.
+    pub radius: RadiusChoice,
+    /// Noise level.
+    pub noise: NoiseChoice,
+    /// Dictionary.
+    pub dictionary: DictionaryChoice,
+    /// Training patches for learning.
+    pub training_patches: usize,
+    /// Learning sweeps.
+    pub learning_iterations: usize,
+    /// Which points form a patch (learning and coding).
+    pub neighbourhood: Neighbourhood,
+    /// Canonical patch frames ([`PatchParams::canonical`](crate::geometry::PatchParams::canonical)).
+    pub canonical_frames: bool,
+    /// Centres of the coded patches.
+    pub centres: CentreStrategy,
+    /// Averaging weights within a patch.
+    pub weighting: Weighting,
+    /// `γ`: the estimates of a patch with mean squared residual `mse` count
+    /// `min(1, σ²/mse)^γ` (0: all patches alike). Patches that fit badly — straddling two
+    /// sheets of a thin part, or a crease — hardly count.
+    pub fit_weight_exponent: f64,
+    /// Robust averaging: after the plain weighted mean, each estimate is re-weighted by
+    /// `exp(−(d / (scale·σ))²)`, `d` its distance to the current mean, twice
+    /// ([`RobustMean`](crate::geometry::RobustMean)). `None`: plain weighted mean.
+    pub robust_scale: Option<f64>,
+    /// Passes: the first codes patches of the input; each further pass takes neighbourhoods
+    /// and frames from the previous output and codes the input's points in them.
+    pub passes: usize,
+    /// Patch radius of the passes after the first.
+    pub refine_radius: RadiusChoice,
+    /// Tangential relaxation of the final points, then re-projection onto the fitted patch
+    /// surfaces (`None`: only normal coordinates change).
+    pub tangential: Option<RelaxParams>,
+    /// Seed of every random choice.
+    pub seed: u64,
+}
+
+impl Default for DenoiseParams {
+    fn default() -> Self {
+        Self {
+            basis: BasisDescriptor::Cosine { order: 5 },
+            n_atoms: 25,
+            pursuit: PatchPursuit::default(),
+            radius: RadiusChoice::PointsPerPatch(100),
+            noise: NoiseChoice::Automatic,
+            dictionary: DictionaryChoice::Learned,
+            training_patches: 4000,
+            learning_iterations: 10,
+            neighbourhood: Neighbourhood::Geodesic { neighbours: 6 },
+            canonical_frames: true,
+            centres: CentreStrategy::Every,
+            weighting: Weighting::DistanceToCentre,
+            fit_weight_exponent: 8.0,
+            robust_scale: Some(1.0),
+            passes: 2,
+            refine_radius: RadiusChoice::CrossValidated,
+            tangential: Some(RelaxParams::default()),
+            seed: 0,
+        }
+    }
+}
+
+impl DenoiseParams {
+    /// Checks every field against its range (what [`Denoiser::new`](super::Denoiser::new) runs).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `n_atoms`, `passes` or `learning_iterations` 0, an
+    /// OMP sparsity of 0, `training_patches < n_atoms` when learning, a radius or noise
+    /// level that is not finite and positive (noise may be 0), a negative or non-finite
+    /// stopping factor or fit-weight exponent, a LASSO `λ` or robust scale that is not
+    /// finite and positive, fewer than 3 points per patch, invalid [`RelaxParams`], or an
+    /// invalid basis size.
+    pub fn validate(&self) -> Result<()> {
+        let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
+        AnyBasis::new(self.basis)?;
+        if self.n_atoms == 0 || self.passes == 0 || self.learning_iterations == 0 {
+            return invalid("n_atoms/passes/learning_iterations", "must be at least 1");
+        }
+        if matches!(self.dictionary, DictionaryChoice::Learned) && self.training_patches < self.n_atoms {
+            return invalid("training_patches", "must be at least n_atoms");
+        }
+        for radius in [self.radius, self.refine_radius] {
+            match radius {
+                RadiusChoice::Fixed(r) if !(r.is_finite() && r > 0.0) => return invalid("radius", "must be finite and > 0"),
+                RadiusChoice::PointsPerPatch(n) if n < 3 => return invalid("points_per_patch", "must be at least 3"),
+                _ => {}
+            }
+        }
+        self.validate_pursuit()?;
+        if !(self.fit_weight_exponent.is_finite() && self.fit_weight_exponent >= 0.0) {
+            return invalid("fit_weight_exponent", "must be finite and >= 0");
+        }
+        if self.robust_scale.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+            return invalid("robust_scale", "must be finite and > 0");
+        }
+        if let Some(relax) = &self.tangential {
+            relax.validate()?;
+        }
+        if let NoiseChoice::Fixed(s) = self.noise {
+            if !(s.is_finite() && s >= 0.0) {
+                return invalid("noise", "must be finite and >= 0");
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_pursuit(&self) -> Result<()> {
+        let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
+        match &self.pursuit {
+            PatchPursuit::Omp { sparsity: 0, .. } => invalid("sparsity", "must be at least 1"),
+            PatchPursuit::Omp { stopping, .. } if !(stopping.factor().is_finite() && stopping.factor() >= 0.0) => {
+                invalid("stopping", "factor must be finite and >= 0")
+            }
+            PatchPursuit::Lasso { lambda } if !(lambda.is_finite() && *lambda > 0.0) => {
+                invalid("lambda", "must be finite and > 0")
+            }
+            _ => Ok(()),
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! The geometry stages: the cloud and its index, local frames, patch extraction (the
+//! first stages of the flow), and the two stages that bring patch estimates back to the
+//! cloud, averaged reconstruction and tangential relaxation (the last ones).
+//!
+//! These modules know nothing of bases, dictionaries or pursuit: a patch is points, a
+//! frame, a grid `G` and a signal `y`; an estimate is a height (or a local point) per
+//! patch point.
+
+mod cloud;
+mod frame;
+mod patch;
+mod reconstruct;
+mod tangential;
+
+pub use cloud::{PointCloud, Spacing};
+pub(crate) use frame::{fit_frame, split_local};
+pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
+pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
+pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
+pub use tangential::{patch_mobility, relax_along_patches, relax_tangentially, RelaxParams};

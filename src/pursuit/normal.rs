@@ -1,0 +1,326 @@
+//! Coding problems in coefficient space: a signal known through its normal equations.
+//!
+//! Every solver works from `DᵀD`, `Dᵀy` and `‖y‖²`, never from `D(G)` and `y` themselves,
+//! so the same solver codes a patch (from its sampled atoms) and a training signal the
+//! learner knows only through `Φᵀy` and `ΦᵀΦ` (with `D = Φ A`: `Dᵀy = Aᵀ Φᵀy`,
+//! `DᵀD = Aᵀ (ΦᵀΦ) A`).
+
+use crate::error::{check_finite, Error, Result};
+use crate::linalg::{dot, norm2_and_dot};
+use crate::scalar::Real;
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
+
+/// Where the Gram matrix `DᵀD` of a coding problem comes from (`M x M`, symmetric).
+#[derive(Debug, Clone, Copy)]
+pub enum Gram<'a, T: Real> {
+    /// `DᵀD` in full, column-major (`M²` values), for example computed once for a batch.
+    Full(&'a [T]),
+    /// The sampled atoms `D` (`l x M`): columns `Dᵀd_j` are computed on demand (`l·M` each).
+    Atoms(DMatrixView<'a, T>),
+    /// `D = Φ A` known through `A` (`N x M`) and `P A = ΦᵀΦ A` (`N x M`, column-major):
+    /// columns `Dᵀd_j = Aᵀ (P A)_j` are computed on demand (`N·M` each).
+    Factored {
+        /// `A`.
+        coefficients: &'a DMatrix<T>,
+        /// `P A`, column-major.
+        pa: &'a [T],
+    },
+}
+
+impl<T: Real> Gram<'_, T> {
+    /// Writes column `j` of `DᵀD` into `out` (`M` values; `j < M`).
+    fn column_into(&self, j: usize, out: &mut [T]) {
+        match self {
+            Gram::Full(g) => {
+                let m = out.len();
+                out.copy_from_slice(&g[j * m..(j + 1) * m]);
+            }
+            Gram::Atoms(d) => {
+                let dj = d.column(j);
+                for (k, value) in out.iter_mut().enumerate() {
+                    *value = dot(d.column(k).as_slice(), dj.as_slice());
+                }
+            }
+            Gram::Factored { coefficients, pa } => {
+                let n = coefficients.nrows();
+                let paj = &pa[j * n..(j + 1) * n];
+                for (k, a) in coefficients.column_iter().enumerate() {
+                    out[k] = dot(a.as_slice(), paj);
+                }
+            }
+        }
+    }
+
+    /// The whole of `DᵀD` for `m` atoms, column-major: borrowed for [`Gram::Full`],
+    /// computed into `buffer` otherwise (one matrix product).
+    fn full<'s>(&'s self, m: usize, buffer: &'s mut Vec<T>) -> &'s [T] {
+        let mut product = |left: DMatrixView<'_, T>, right: DMatrixView<'_, T>| {
+            buffer.clear();
+            buffer.resize(m * m, T::zero());
+            DMatrixViewMut::from_slice(buffer, m, m).gemm_tr(T::one(), &left, &right, T::zero());
+        };
+        match self {
+            Gram::Full(g) => return g,
+            Gram::Atoms(d) => product(*d, *d),
+            Gram::Factored { coefficients, pa } => {
+                product(coefficients.as_view(), DMatrixView::from_slice(pa, coefficients.nrows(), m))
+            }
+        }
+        buffer
+    }
+}
+
+/// One signal's coding problem in coefficient space: `min_z ‖y − D z‖²` (plus a solver's
+/// penalty) known through `DᵀD` ([`Gram`]), `Dᵀy`, the squared sampled atom norms
+/// `‖d_m‖²` (the diagonal of `DᵀD`), `‖y‖²` and the number of samples `l`.
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::pursuit::{Gram, NormalEquations};
+/// use cloud_dictionary::{Omp, OmpParams, Pursuit, Scratch, SparseCode};
+/// // D = I (2 x 2), y = (3, 0.5): DᵀD = I, Dᵀy = y.
+/// let gram = [1.0, 0.0, 0.0, 1.0];
+/// let problem = NormalEquations::new(Gram::Full(&gram), &[3.0, 0.5], &[1.0, 1.0], 9.25, 2)?;
+/// let mut code = SparseCode::new();
+/// let omp = Omp::new(OmpParams { sparsity: 1, ..Default::default() })?;
+/// omp.encode_normal(&problem, &mut Scratch::new(), &mut code)?;
+/// assert_eq!(code.support, vec![0]);
+/// assert!((code.residual_norm - 0.5).abs() < 1e-12);
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct NormalEquations<'a, T: Real> {
+    gram: Gram<'a, T>,
+    correlations: &'a [T],
+    norms2: &'a [T],
+    energy: T,
+    n_samples: usize,
+    spectral_bound: Option<T>,
+}
+
+impl<'a, T: Real> NormalEquations<'a, T> {
+    /// A checked problem from its pieces: `correlations = Dᵀy` and `norms2 = diag(DᵀD)`
+    /// (`M` values each), `energy = ‖y‖²`, `n_samples = l`.
+    ///
+    /// # Errors
+    /// [`Error::Empty`] for `M = 0` or `l = 0`; [`Error::DimensionMismatch`] if the pieces
+    /// disagree on `M` (a full Gram matrix must have `M²` values, a factored one `N·M`);
+    /// [`Error::NonFinite`] for a non-finite correlation, norm or energy.
+    pub fn new(
+        gram: Gram<'a, T>,
+        correlations: &'a [T],
+        norms2: &'a [T],
+        energy: T,
+        n_samples: usize,
+    ) -> Result<Self> {
+        let m = correlations.len();
+        if m == 0 {
+            return Err(Error::Empty { what: "atoms" });
+        }
+        if n_samples == 0 {
+            return Err(Error::Empty { what: "signal" });
+        }
+        let gram_size = match &gram {
+            Gram::Full(g) => ("gram matrix entries", m * m, g.len()),
+            Gram::Atoms(d) => ("sampled atoms vs correlations", m, d.ncols()),
+            Gram::Factored { coefficients, pa } if pa.len() != coefficients.len() => {
+                ("P A entries", coefficients.len(), pa.len())
+            }
+            Gram::Factored { coefficients, .. } => ("coefficient columns vs correlations", m, coefficients.ncols()),
+        };
+        for (what, expected, found) in [gram_size, ("atom norms vs correlations", m, norms2.len())] {
+            if found != expected {
+                return Err(Error::DimensionMismatch { what, expected, found });
+            }
+        }
+        check_finite("correlations", correlations.iter())?;
+        check_finite("atom norms", norms2.iter())?;
+        check_finite("signal energy", [energy].iter())?;
+        Ok(Self::new_unchecked(gram, correlations, norms2, energy, n_samples))
+    }
+
+    /// A problem whose pieces the crate built itself (consistent by construction).
+    pub(crate) fn new_unchecked(
+        gram: Gram<'a, T>,
+        correlations: &'a [T],
+        norms2: &'a [T],
+        energy: T,
+        n_samples: usize,
+    ) -> Self {
+        Self { gram, correlations, norms2, energy, n_samples, spectral_bound: None }
+    }
+
+    /// The same problem with a known upper bound on `λ_max(DᵀD)` (proximal solvers use it
+    /// as their step bound instead of estimating one).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a bound that is not finite and `>= 0`.
+    pub fn with_spectral_bound(mut self, bound: T) -> Result<Self> {
+        if !(bound.is_finite() && bound >= T::zero()) {
+            return Err(Error::InvalidParameter { name: "spectral_bound", reason: "must be finite and >= 0" });
+        }
+        self.spectral_bound = Some(bound);
+        Ok(self)
+    }
+
+    /// `DᵀD`.
+    pub fn gram(&self) -> &Gram<'a, T> {
+        &self.gram
+    }
+
+    /// `Dᵀy`.
+    pub fn correlations(&self) -> &'a [T] {
+        self.correlations
+    }
+
+    /// `‖d_m‖²`, the diagonal of `DᵀD`.
+    pub fn atom_norms2(&self) -> &'a [T] {
+        self.norms2
+    }
+
+    /// `‖y‖²`.
+    pub fn energy(&self) -> T {
+        self.energy
+    }
+
+    /// Number of samples `l`.
+    pub fn n_samples(&self) -> usize {
+        self.n_samples
+    }
+
+    /// Number of atoms, `M`.
+    pub fn n_atoms(&self) -> usize {
+        self.correlations.len()
+    }
+
+    /// Column `j` of `DᵀD` into `out` (`M` values).
+    ///
+    /// # Panics
+    /// If `j >= M` or `out.len() != M`.
+    pub fn gram_column_into(&self, j: usize, out: &mut [T]) {
+        assert!(j < self.n_atoms() && out.len() == self.n_atoms(), "Gram column out of range");
+        self.gram.column_into(j, out)
+    }
+
+    /// The whole of `DᵀD`, column-major (`M²` values): borrowed when the problem holds it,
+    /// computed into `buffer` otherwise (one matrix product).
+    pub fn gram_matrix<'s>(&'s self, buffer: &'s mut Vec<T>) -> &'s [T] {
+        self.gram.full(self.n_atoms(), buffer)
+    }
+
+    /// The known bound on `λ_max(DᵀD)`, if any.
+    pub fn spectral_bound(&self) -> Option<T> {
+        self.spectral_bound
+    }
+}
+
+/// The buffers behind the problems the crate builds: `Dᵀy`, `‖d_m‖²` and `P A`.
+#[derive(Debug, Clone)]
+pub(crate) struct ProblemBuffers<T> {
+    correlations: Vec<T>,
+    norms2: Vec<T>,
+    pa: Vec<T>,
+}
+
+impl<T> ProblemBuffers<T> {
+    /// Empty buffers.
+    pub(crate) fn new() -> Self {
+        Self { correlations: Vec::new(), norms2: Vec::new(), pa: Vec::new() }
+    }
+}
+
+impl<T: Real> ProblemBuffers<T> {
+    /// The problem of coding `signal` against sampled atoms, after the shape and
+    /// finiteness checks of [`Pursuit::encode_into`](crate::Pursuit::encode_into).
+    pub(crate) fn from_atoms<'a>(
+        &'a mut self,
+        atoms: DMatrixView<'a, T>,
+        signal: &[T],
+    ) -> Result<NormalEquations<'a, T>> {
+        let energy = check_signal(&atoms, signal)?;
+        let m = atoms.ncols();
+        zeroed(&mut self.correlations, m);
+        zeroed(&mut self.norms2, m);
+        for (k, column) in atoms.column_iter().enumerate() {
+            (self.norms2[k], self.correlations[k]) = norm2_and_dot(column.as_slice(), signal);
+        }
+        check_atom_norms(&atoms, self.norms2.iter().copied())?;
+        Ok(NormalEquations::new_unchecked(Gram::Atoms(atoms), &self.correlations, &self.norms2, energy, signal.len()))
+    }
+
+    /// The problem of a signal known through `p = ΦᵀΦ` (`N x N`), `b = Φᵀy`, `‖y‖²` and
+    /// `l`, against `D = Φ A`: `P A` by one product, then `Dᵀy = Aᵀb` and `‖d_m‖² = a_mᵀ(P A)_m`.
+    pub(crate) fn in_basis<'a>(
+        &'a mut self,
+        coefficients: &'a DMatrix<T>,
+        p: &[T],
+        b: &[T],
+        energy: T,
+        n_samples: usize,
+    ) -> NormalEquations<'a, T> {
+        let (n, m) = coefficients.shape();
+        zeroed(&mut self.pa, n * m);
+        zeroed(&mut self.correlations, m);
+        zeroed(&mut self.norms2, m);
+        let p = DMatrixView::from_slice(p, n, n);
+        DMatrixViewMut::from_slice(&mut self.pa, n, m).gemm(T::one(), &p, coefficients, T::zero());
+        for (j, a) in coefficients.column_iter().enumerate() {
+            let a = a.as_slice();
+            self.correlations[j] = dot(a, b);
+            self.norms2[j] = dot(a, &self.pa[j * n..(j + 1) * n]);
+        }
+        let gram = Gram::Factored { coefficients, pa: &self.pa };
+        NormalEquations::new_unchecked(gram, &self.correlations, &self.norms2, energy, n_samples)
+    }
+}
+
+/// Sets `buffer` to `len` zeros, reusing its allocation.
+pub(crate) fn zeroed<T: Real>(buffer: &mut Vec<T>, len: usize) -> &mut [T] {
+    buffer.clear();
+    buffer.resize(len, T::zero());
+    buffer
+}
+
+/// Shape checks of a single signal against sampled atoms; returns `‖y‖²`.
+pub(crate) fn check_signal<T: Real>(atoms: &DMatrixView<'_, T>, signal: &[T]) -> Result<T> {
+    check_shapes(atoms.nrows(), atoms.ncols(), signal.len())?;
+    let energy = dot(signal, signal);
+    if !energy.is_finite() {
+        check_finite("signal", signal.iter())?;
+        return Err(Error::InvalidParameter { name: "signal", reason: "values too large: the energy overflows" });
+    }
+    Ok(energy)
+}
+
+/// Shape and finiteness checks of a batch of signals (columns) against sampled atoms.
+pub(crate) fn check_batch<T: Real>(atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<()> {
+    check_shapes(atoms.nrows(), atoms.ncols(), signals.nrows())?;
+    check_finite("atoms", atoms.iter())?;
+    check_finite("signals", signals.iter())
+}
+
+/// `l` samples per signal and at least one atom; the signal length must be `l`.
+fn check_shapes(rows: usize, cols: usize, signal_len: usize) -> Result<()> {
+    if signal_len != rows {
+        return Err(Error::DimensionMismatch { what: "signal length vs atom rows", expected: rows, found: signal_len });
+    }
+    if cols == 0 {
+        return Err(Error::Empty { what: "atoms" });
+    }
+    if rows == 0 {
+        return Err(Error::Empty { what: "signal" });
+    }
+    Ok(())
+}
+
+/// After computing the sampled squared atom norms: turns a non-finite one into an error.
+pub(crate) fn check_atom_norms<T: Real>(
+    atoms: &DMatrixView<'_, T>,
+    norms2: impl IntoIterator<Item = T>,
+) -> Result<()> {
+    if norms2.into_iter().all(|x| x.is_finite()) {
+        return Ok(());
+    }
+    check_finite("atoms", atoms.iter())?;
+    Err(Error::InvalidParameter { name: "atoms", reason: "values too large: an atom's norm overflows" })
+}

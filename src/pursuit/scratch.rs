@@ -1,0 +1,117 @@
+//! Named scratch buffers: what each solver reuses between calls.
+
+use super::normal::ProblemBuffers;
+
+/// Everything [`Pursuit::encode_into`](super::Pursuit::encode_into) reuses between calls:
+/// the buffers of the coding problem it builds from `D(G)` and `y`, and the solver's
+/// [`Scratch`]. Opaque: create one per thread and pass it to every call.
+#[derive(Debug, Clone)]
+pub struct Workspace<T> {
+    pub(crate) problem: ProblemBuffers<T>,
+    pub(crate) scratch: Scratch<T>,
+}
+
+impl<T> Workspace<T> {
+    /// Empty buffers; they grow to the largest problem seen.
+    pub fn new() -> Self {
+        Self { problem: ProblemBuffers::new(), scratch: Scratch::new() }
+    }
+
+    /// The solver scratch, for calling [`Pursuit::encode_normal`](super::Pursuit::encode_normal)
+    /// directly.
+    pub fn scratch(&mut self) -> &mut Scratch<T> {
+        &mut self.scratch
+    }
+}
+
+/// A solver's buffers, reused between [`Pursuit::encode_normal`](super::Pursuit::encode_normal)
+/// calls. Opaque, with named buffers per solver of the crate and one free buffer
+/// ([`buffer`](Self::buffer)) for solvers outside it.
+#[derive(Debug, Clone)]
+pub struct Scratch<T> {
+    pub(crate) omp: OmpScratch<T>,
+    pub(crate) lasso: LassoScratch<T>,
+    free: Vec<T>,
+}
+
+impl<T> Scratch<T> {
+    /// Empty buffers; they grow to the largest problem seen.
+    pub fn new() -> Self {
+        Self { omp: OmpScratch::default(), lasso: LassoScratch::default(), free: Vec::new() }
+    }
+
+    /// A buffer of the caller's own (for solvers outside the crate).
+    pub fn buffer(&mut self) -> &mut Vec<T> {
+        &mut self.free
+    }
+}
+
+/// [`Omp`](super::Omp)'s buffers.
+#[derive(Debug, Clone)]
+pub(crate) struct OmpScratch<T> {
+    /// The Cholesky factor of `G_II`, row by row, `L x L`.
+    pub(crate) cholesky: Vec<T>,
+    /// The least-squares code on the support.
+    pub(crate) z: Vec<T>,
+    /// The new row of the Cholesky factor.
+    pub(crate) row: Vec<T>,
+    /// Selection weights `1/‖d_m‖²` (0: not selectable).
+    pub(crate) weights: Vec<T>,
+    /// Current correlations `Dᵀr`.
+    pub(crate) correlations: Vec<T>,
+    /// Gram columns of the chosen atoms, `M` each.
+    pub(crate) columns: Vec<T>,
+}
+
+/// [`Lasso`](super::Lasso)'s buffers.
+#[derive(Debug, Clone)]
+pub(crate) struct LassoScratch<T> {
+    /// The current and previous iterates, the extrapolated point, the gradient.
+    pub(crate) z: Vec<T>,
+    pub(crate) z_previous: Vec<T>,
+    pub(crate) x: Vec<T>,
+    pub(crate) gradient: Vec<T>,
+    /// The power iteration's vectors.
+    pub(crate) power: (Vec<T>, Vec<T>),
+    /// `DᵀD`, when the problem does not hold it in full.
+    pub(crate) gram: Vec<T>,
+}
+
+// Derived `Default` would require `T: Default`.
+impl<T> Default for Workspace<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<T> Default for Scratch<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<T> Default for OmpScratch<T> {
+    fn default() -> Self {
+        Self {
+            cholesky: Vec::new(),
+            z: Vec::new(),
+            row: Vec::new(),
+            weights: Vec::new(),
+            correlations: Vec::new(),
+            columns: Vec::new(),
+        }
+    }
+}
+
+impl<T> Default for LassoScratch<T> {
+    fn default() -> Self {
+        Self {
+            z: Vec::new(),
+            z_previous: Vec::new(),
+            x: Vec::new(),
+            gradient: Vec::new(),
+            power: (Vec::new(), Vec::new()),
+            gram: Vec::new(),
+        }
+    }
+}
