@@ -5,8 +5,8 @@
 //! `cargo bench --bench denoise` (prefix `RAYON_NUM_THREADS=2` for two threads); the
 //! bunny benchmark's figures come from `examples/bench_quality.rs`.
 
+use cloud_dictionary::geometry::{relax_tangentially, RelaxParams};
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
-use cloud_dictionary::tangential::{relax_tangentially, RelaxParams};
 use cloud_dictionary::{CentreStrategy, Denoiser, Neighbourhood, PatchExtractor, PatchParams, PointCloud};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;

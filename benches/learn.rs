@@ -5,9 +5,9 @@
 //! `cargo bench --bench learn` (prefix `RAYON_NUM_THREADS=1` for one thread); the bunny and
 //! image-patch figures come from `examples/bench_learn.rs`.
 
-use cloud_dictionary::learn::{Learner, LearnerParams, TrainingSet};
+use cloud_dictionary::learn::{KSvd, KSvdParams, Learner, LearnerParams, TrainingSet};
 use cloud_dictionary::rng::Rng;
-use cloud_dictionary::CosineBasis;
+use cloud_dictionary::{CosineBasis, Omp, OmpParams};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::{DVector, Point2};
 use std::hint::black_box;
@@ -35,8 +35,9 @@ fn patches(count: usize) -> TrainingSet<f64> {
 
 fn sweeps(c: &mut Criterion) {
     let data = patches(2000);
-    let learner =
-        Learner::new(LearnerParams { max_iterations: 3, tolerance: 0.0, ..Default::default() }).unwrap();
+    let learning = LearnerParams { max_iterations: 3, tolerance: 0.0, ..Default::default() };
+    let omp = Omp::new(OmpParams::default()).unwrap();
+    let learner = KSvd::new(KSvdParams { learning, ..Default::default() }, omp).unwrap();
     let mut group = c.benchmark_group("continuous K-SVD, 2000 patches, N = M = 25, L = 4");
     group.throughput(Throughput::Elements(3 * 2000));
     group.bench_function("3 sweeps", |b| {

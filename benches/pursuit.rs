@@ -8,8 +8,8 @@
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::synthetic::{disk_points, planted_code};
 use cloud_dictionary::{
-    ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
-    Workspace,
+    BasisDictionary, ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams,
+    Pursuit, SparseCode, Workspace,
 };
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::{DMatrix, Point2};
@@ -28,7 +28,7 @@ fn planted_signal(rng: &mut Rng, atoms: &DMatrix<f64>, sparsity: usize) -> Vec<f
 
 fn paper_regime(c: &mut Criterion) {
     let count = 1000;
-    let dict = ContinuousDictionary::random(CosineBasis::new(5).unwrap(), 25, 1).unwrap();
+    let dict = BasisDictionary::random(CosineBasis::new(5).unwrap(), 25, 1).unwrap();
     let mut rng = Rng::new(2);
     let grids: Vec<Vec<Point2<f64>>> = (0..count)
         .map(|_| {

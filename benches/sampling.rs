@@ -5,7 +5,9 @@
 
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::synthetic::disk_points;
-use cloud_dictionary::{Basis, ContinuousDictionary, CosineBasis, GridSampler, LegendreBasis, ZernikeBasis};
+use cloud_dictionary::{
+    Basis, BasisDictionary, ContinuousDictionary, CosineBasis, GridSampler, LegendreBasis, ZernikeBasis,
+};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Point2;
 use std::hint::black_box;
@@ -30,7 +32,7 @@ fn basis_values(c: &mut Criterion) {
 
 fn sampled_atoms(c: &mut Criterion) {
     let mut group = c.benchmark_group("D(G) = phi(G) A");
-    let paper = ContinuousDictionary::random(CosineBasis::new(5).unwrap(), 25, 2).unwrap();
+    let paper = BasisDictionary::random(CosineBasis::new(5).unwrap(), 25, 2).unwrap();
     let grid = disk_points(&mut Rng::new(3), 100);
     let mut sampler = GridSampler::new();
     group.throughput(Throughput::Elements(1));
@@ -39,7 +41,7 @@ fn sampled_atoms(c: &mut Criterion) {
             black_box(sampler.sample(&paper, black_box(&grid)).unwrap());
         })
     });
-    let standard = ContinuousDictionary::random(CosineBasis::new(8).unwrap(), 256, 4).unwrap();
+    let standard = BasisDictionary::random(CosineBasis::new(8).unwrap(), 256, 4).unwrap();
     let pixels: Vec<Point2<f64>> = (0..64)
         .map(|i| Point2::new((2 * (i % 8) + 1) as f64 / 8.0 - 1.0, (2 * (i / 8) + 1) as f64 / 8.0 - 1.0))
         .collect();

@@ -3,7 +3,7 @@
 //!
 //! For each noisy bunny of `../shared/bench/inputs` the program runs the defaults' first
 //! pass (`passes = 1`, no tangential step), chooses the refinement radius as the defaults
-//! do ([`select_radius`]), and rebuilds the refinement pass in its plainest form: geodesic
+//! do ([`Denoiser::select_radius`]), and rebuilds the refinement pass in its plainest form: geodesic
 //! patches around every point, neighbourhoods and frames from a *frame source*, signal from
 //! the noisy input ([`Patch::relocated`]), one estimate per patch averaged with
 //! `DistanceToCentre` weights (no fit weights, robust rounds or tangential step). Two frame
@@ -39,11 +39,11 @@
 //! (default `../shared/data`), its vertices from the benchmark's `clean.xyz` (the same
 //! vertices, normalised).
 
-use cloud_dictionary::denoise::{select_radius, DenoiseParams, DynDictionary};
+use cloud_dictionary::denoise::{DenoiseParams, DynDictionary, PursuitRule};
 use cloud_dictionary::metrics::TriangleMesh;
 use cloud_dictionary::{
-    io, Accumulator, AnyBasis, CentreStrategy, ContinuousDictionary, Denoiser, Error, GridSampler, Omp,
-    Patch, PatchExtractor, PatchParams, PointCloud, Pursuit, SparseCode, Weighting, Workspace,
+    io, Accumulator, AnyBasis, BasisDictionary, CentreStrategy, ContinuousDictionary, Denoiser, Error,
+    GridSampler, Patch, PatchExtractor, PatchParams, PointCloud, Pursuit, SparseCode, Weighting, Workspace,
 };
 use nalgebra::{DVector, Point2, Point3};
 use rayon::prelude::*;
@@ -57,28 +57,29 @@ const ORACLE_FUNCTIONS: usize = 10;
 #[derive(Clone, Copy)]
 enum Shape<'a> {
     Plane,
-    Codes(&'a DynDictionary, &'a Omp<f64>),
+    Codes(&'a DynDictionary, &'a dyn Pursuit<f64>),
     /// The smooth functions that model the true surface, and the clean points.
     Oracle(&'a DynDictionary, &'a [Point3<f64>]),
 }
 
+/// The oracle experiment at the refinement scale on the shared bunny benchmark.
+#[derive(clap::Parser)]
+struct Args {
+    /// The benchmark folder (with `inputs/clean.xyz` and `inputs/noisy_s0.0N.xyz`).
+    #[arg(long, default_value = "../shared/bench")]
+    data: PathBuf,
+    /// The data folder (with `stanford-bunny/bun_zipper.ply`, for the mesh's triangles).
+    #[arg(long, default_value = "../shared/data")]
+    meshes: PathBuf,
+    /// Points per refinement patch instead of the cross-validated radius.
+    #[arg(long)]
+    points: Option<usize>,
+}
+
 fn main() -> cloud_dictionary::Result<()> {
-    let mut data = PathBuf::from("../shared/bench");
-    let mut points_per_patch: Option<usize> = None;
-    let mut args = std::env::args().skip(1);
-    while let Some(flag) = args.next() {
-        match (flag.as_str(), args.next()) {
-            ("--data", Some(v)) => data = PathBuf::from(v),
-            ("--points", Some(v)) if v.parse::<usize>().is_ok() => points_per_patch = v.parse().ok(),
-            _ => {
-                eprintln!("usage: bench_ceiling [--data DIR] [--points N]");
-                std::process::exit(2);
-            }
-        }
-    }
-    let shared = std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into());
+    let Args { data, meshes, points: points_per_patch } = clap::Parser::parse();
     let clean = io::read(data.join("inputs/clean.xyz"))?.points;
-    let zipper = io::read(PathBuf::from(shared).join("stanford-bunny/bun_zipper.ply"))?;
+    let zipper = io::read(meshes.join("stanford-bunny/bun_zipper.ply"))?;
     if zipper.points.len() != clean.len() {
         return Err(Error::DimensionMismatch {
             what: "clean.xyz vs bun_zipper.ply vertices",
@@ -103,21 +104,15 @@ fn main() -> cloud_dictionary::Result<()> {
         let cloud = PointCloud::new(noisy)?;
         let report = Denoiser::new(first_pass.clone())?.denoise(&cloud)?;
         let learned = report.dictionary.clone().ok_or(Error::Empty { what: "learned dictionary" })?;
-        let mut axiomatic = ContinuousDictionary::identity(AnyBasis::new(defaults.basis)?, defaults.n_atoms)?;
+        let mut axiomatic = BasisDictionary::identity(AnyBasis::new(defaults.basis)?, defaults.n_atoms)?;
         axiomatic.normalize()?;
         let radius = match points_per_patch {
             Some(n) => cloud.radius_for_points(n)?,
-            None => select_radius(
-                &cloud,
-                report.noise,
-                AnyBasis::new(defaults.basis)?,
-                defaults.n_atoms,
-                (defaults.sparsity, defaults.stopping),
-                defaults.seed,
-            )?,
+            None => learner.select_radius(&cloud, report.noise)?,
         };
-        let surface = ContinuousDictionary::identity(AnyBasis::new(defaults.basis)?, ORACLE_FUNCTIONS)?;
-        let omp = Omp::new(defaults.stopping.omp_params(defaults.sparsity, report.noise / radius))?;
+        let surface = BasisDictionary::identity(AnyBasis::new(defaults.basis)?, ORACLE_FUNCTIONS)?;
+        let omp = defaults.pursuit.at_noise(report.noise / radius)?;
+        let omp = omp.as_ref();
         for (source, frames) in [("first pass", report.points.clone()), ("clean (oracle)", clean.clone())] {
             let patches: Vec<Patch<f64>> = extractor(radius)?
                 .extract(&PointCloud::new(frames)?, &CentreStrategy::Every)?
@@ -130,9 +125,9 @@ fn main() -> cloud_dictionary::Result<()> {
             let mut atoms = Vec::new();
             for shape in [
                 Shape::Plane,
-                Shape::Codes(&axiomatic, &omp),
-                Shape::Codes(&learned, &omp),
-                Shape::Codes(&here, &omp),
+                Shape::Codes(&axiomatic, omp),
+                Shape::Codes(&learned, omp),
+                Shape::Codes(&here, omp),
                 Shape::Oracle(&surface, &clean),
             ] {
                 let (points, mean_atoms) = reconstruct(&patches, cloud.points(), shape)?;

@@ -12,7 +12,7 @@
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::synthetic::{disk_points, planted_code};
 use cloud_dictionary::{
-    ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
+    BasisDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
     Workspace,
 };
 use nalgebra::{DMatrix, Point2};
@@ -44,7 +44,7 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
         return;
     }
     let n_problems = 20_000;
-    let dict = ContinuousDictionary::random(CosineBasis::new(5).unwrap(), 25, 1).unwrap();
+    let dict = BasisDictionary::random(CosineBasis::new(5).unwrap(), 25, 1).unwrap();
     let mut rng = Rng::new(2);
     let grids: Vec<Vec<Point2<f64>>> = (0..n_problems)
         .map(|_| {

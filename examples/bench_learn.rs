@@ -3,8 +3,8 @@
 //! - `china`: the discrete special case, 8x8 image patches of `china.jpg` from
 //!   `../shared/bench/patches` (20,000 training, 2,000 held-out, mean removed). With `K = 8`
 //!   cosines at the pixel centres the basis is the 2-D DCT; 256 atoms, OMP with `L = 8`.
-//!   Online learning (batches of 128, forgetting 16, 10 epochs; `ALGORITHM=ksvd` for 12
-//!   K-SVD sweeps). Prints held-out RMSE (grey levels) against learning time after every
+//!   Online learning (batches of 128, forgetting 16, 10 epochs; `--algorithm ksvd` for 12
+//!   K-SVD sweeps, `--rounds R` alternations per atom, `--max-coherence c`). Prints held-out RMSE (grey levels) against learning time after every
 //!   epoch or sweep.
 //! - `bunny`: 10,000 patches (about 100 points each) of the Stanford bunny, 25 cosines,
 //!   25 atoms, `L = 4`, 20 sweeps (the paper's setting); `bunny-large`: 64 cosines, 128 atoms.
@@ -13,16 +13,20 @@
 //! ```sh
 //! RAYON_NUM_THREADS=1 cargo run --release --example bench_learn -- china
 //! RAYON_NUM_THREADS=2 cargo run --release --example bench_learn -- bunny
+//! cargo run --release --example bench_learn -- --help
 //! ```
 //!
-//! Data come from `$CLOUD_DICTIONARY_BENCH` (default `../shared/bench`) and
-//! `$CLOUD_DICTIONARY_DATA` (default `../shared/data`).
+//! Data come from `--bench DIR` (default `../shared/bench`) and `--data DIR` (default
+//! `../shared/data`).
 
+use clap::{Parser, ValueEnum};
 use cloud_dictionary::learn::{
-    Initialization, IterationReport, Learner, LearnerAlgorithm, LearnerParams, LearnerPursuit, TrainingSet,
+    Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams, OnlineLearner, OnlineParams,
+    TrainingSet,
 };
 use cloud_dictionary::{
-    CentreStrategy, CosineBasis, Omp, OmpParams, PatchExtractor, PatchParams, PointCloud, Pursuit,
+    BasisDictionary, CentreStrategy, ContinuousDictionary, CosineBasis, Omp, OmpParams, PatchExtractor,
+    PatchParams, PointCloud, Pursuit,
 };
 use nalgebra::{DMatrix, Point2};
 use std::ops::ControlFlow;
@@ -50,15 +54,53 @@ fn peak_memory_mb() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-fn china(init: Initialization<f64>, sweeps: usize, rounds: usize) {
-    let dir =
-        PathBuf::from(std::env::var("CLOUD_DICTIONARY_BENCH").unwrap_or_else(|_| "../shared/bench".into()))
-            .join("patches");
+/// Which learner the china benchmark runs.
+#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
+enum Algorithm {
+    /// Online mini-batches (batches of 128, forgetting 16), 10 epochs.
+    Online,
+    /// Continuous K-SVD, 12 sweeps.
+    Ksvd,
+}
+
+/// Which benchmarks run.
+#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
+enum Benchmark {
+    China,
+    Bunny,
+    BunnyLarge,
+}
+
+/// Benchmarks of the learners: image patches (the discrete special case) and bunny patches.
+#[derive(Parser)]
+struct Args {
+    /// The benchmarks to run (all if none is named).
+    #[arg(value_enum)]
+    benchmarks: Vec<Benchmark>,
+    /// The learner of the china benchmark.
+    #[arg(long, value_enum, default_value_t = Algorithm::Online)]
+    algorithm: Algorithm,
+    /// K-SVD alternations per atom update.
+    #[arg(long, default_value_t = 2)]
+    rounds: usize,
+    /// K-SVD replaces an atom whose coherence with an earlier one exceeds this.
+    #[arg(long, default_value_t = 0.95)]
+    max_coherence: f64,
+    /// The benchmark folder (with `patches/china_8x8_*.f64`).
+    #[arg(long, default_value = "../shared/bench")]
+    bench: PathBuf,
+    /// The data folder (with `stanford-bunny/bun_zipper.ply`).
+    #[arg(long, default_value = "../shared/data")]
+    data: PathBuf,
+}
+
+fn china(args: &Args) {
+    let dir = args.bench.join("patches");
     let (Some(train), Some(test)) = (
         read_f64(&dir.join("china_8x8_train.f64"), 20_000, 64),
         read_f64(&dir.join("china_8x8_test.f64"), 2_000, 64),
     ) else {
-        println!("(patches not found in {}; set CLOUD_DICTIONARY_BENCH)", dir.display());
+        println!("(patches not found in {}; pass --bench DIR)", dir.display());
         return;
     };
     let pixels: Vec<Point2<f64>> = (0..64)
@@ -70,31 +112,22 @@ fn china(init: Initialization<f64>, sweeps: usize, rounds: usize) {
     }
     let omp = Omp::new(OmpParams { sparsity: 8, ..Default::default() }).unwrap();
     let held_out_rmse = |coefficients: &DMatrix<f64>| -> f64 {
-        let dict =
-            cloud_dictionary::ContinuousDictionary::new(CosineBasis::new(8).unwrap(), coefficients.clone())
-                .unwrap();
+        let dict = BasisDictionary::new(CosineBasis::new(8).unwrap(), coefficients.clone()).unwrap();
         let atoms = dict.sample(&pixels).unwrap();
         let codes = omp.encode_batch(&atoms, &test).unwrap();
         let sq: f64 = codes.iter().map(|c| c.residual_norm * c.residual_norm).sum();
         255.0 * (sq / (test.len() as f64)).sqrt()
     };
-    let params = LearnerParams {
+    let init = Initialization::Signals { seed: 0 };
+    let sweeps = if args.algorithm == Algorithm::Ksvd { 12 } else { 10 };
+    let learning = LearnerParams {
         n_atoms: 256,
-        pursuit: LearnerPursuit::Omp(OmpParams { sparsity: 8, ..Default::default() }),
         init: init.clone(),
         max_iterations: sweeps,
         tolerance: 0.0,
-        atom_update_rounds: rounds,
-        max_coherence: std::env::var("MAX_COHERENCE").ok().and_then(|r| r.parse().ok()).unwrap_or(0.95),
-        algorithm: if std::env::var("ALGORITHM").as_deref() == Ok("ksvd") {
-            LearnerAlgorithm::KSvd
-        } else {
-            LearnerAlgorithm::Online { batch_size: 128, forgetting: 16.0, seed: 0 }
-        },
         ..Default::default()
     };
-    let learner = Learner::new(params).unwrap();
-    println!("## china 8x8: N = 64 (DCT), M = 256, L = 8, init {init:?}, {:?}", learner.params().algorithm);
+    println!("## china 8x8: N = 64 (DCT), M = 256, L = 8, init {init:?}, {:?}", args.algorithm);
     println!("| sweep | learning s | held-out RMSE | replaced atoms |");
     println!("|---:|---:|---:|---:|");
     // Held-out evaluation runs inside the observer; its time is taken out of the timeline.
@@ -111,38 +144,47 @@ fn china(init: Initialization<f64>, sweeps: usize, rounds: usize) {
         );
         ControlFlow::Continue(())
     };
-    learner.fit(CosineBasis::new(8).unwrap(), &data, &mut observer).unwrap();
+    let basis = CosineBasis::new(8).unwrap();
+    match args.algorithm {
+        Algorithm::Ksvd => {
+            let params =
+                KSvdParams { learning, atom_update_rounds: args.rounds, max_coherence: args.max_coherence };
+            KSvd::new(params, omp).unwrap().fit(basis, &data, &mut observer).unwrap();
+        }
+        Algorithm::Online => {
+            let params = OnlineParams { learning, batch_size: 128, forgetting: 16.0, seed: 0 };
+            OnlineLearner::new(params, omp).unwrap().fit(basis, &data, &mut observer).unwrap();
+        }
+    }
     println!("peak memory {:.0} MB\n", peak_memory_mb());
 }
 
-fn bunny(order: usize, n_atoms: usize) {
-    let data_dir =
-        PathBuf::from(std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into()));
-    let path = data_dir.join("stanford-bunny/bun_zipper.ply");
+fn bunny(args: &Args, order: usize, n_atoms: usize) {
+    let path = args.data.join("stanford-bunny/bun_zipper.ply");
     let Some(points) = cloud_dictionary::io::read(&path).ok().map(|f| f.points) else {
-        println!("(bunny not found at {}; set CLOUD_DICTIONARY_DATA)", path.display());
+        println!("(bunny not found at {}; pass --data DIR)", path.display());
         return;
     };
     let cloud = PointCloud::new(points).unwrap();
     let radius = cloud.radius_for_points(100).unwrap();
     let extractor = PatchExtractor::new(PatchParams::with_radius(radius)).unwrap();
     let patches = extractor.extract(&cloud, &CentreStrategy::Random { count: 10_000, seed: 1 }).unwrap();
-    let data = TrainingSet::from_patches(&patches.patches);
+    let data = TrainingSet::from_patches(&patches.patches).unwrap();
     let basis = CosineBasis::new(order).unwrap();
-    let params = LearnerParams {
+    let learning = LearnerParams {
         n_atoms,
-        pursuit: LearnerPursuit::Omp(OmpParams { sparsity: 4, ..Default::default() }),
         init: Initialization::Random { seed: 0 },
         max_iterations: 20,
         tolerance: 0.0,
         ..Default::default()
     };
+    let omp = Omp::new(OmpParams { sparsity: 4, ..Default::default() }).unwrap();
+    let learner = KSvd::new(KSvdParams { learning, ..Default::default() }, omp).unwrap();
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     let mut sweeps = Vec::new();
     let mut last = Duration::ZERO;
     let start = Instant::now();
-    let fitted = Learner::new(params)
-        .unwrap()
+    let fitted = learner
         .fit(basis, &data, &mut |r: &IterationReport<f64>| {
             sweeps.push((r.elapsed - last).as_secs_f64());
             last = r.elapsed;
@@ -166,22 +208,19 @@ fn bunny(order: usize, n_atoms: usize) {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let wants = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
-    if wants("china") {
-        // K-SVD (ALGORITHM=ksvd): 12 sweeps; online (default): 10 epochs.
-        let rounds = std::env::var("ROUNDS").ok().and_then(|r| r.parse().ok()).unwrap_or(2);
-        let sweeps = if std::env::var("ALGORITHM").as_deref() == Ok("ksvd") { 12 } else { 10 };
-        china(Initialization::Signals { seed: 0 }, sweeps, rounds);
+    let args = Args::parse();
+    let wants = |b: Benchmark| args.benchmarks.is_empty() || args.benchmarks.contains(&b);
+    if wants(Benchmark::China) {
+        china(&args);
     }
-    if wants("bunny") || wants("bunny-large") {
+    if wants(Benchmark::Bunny) || wants(Benchmark::BunnyLarge) {
         println!("| setting | threads | median s/sweep | first sweep s (with cache) | total s | peak MB | RMS error (patch units) |");
         println!("|---|---:|---:|---:|---:|---:|---:|");
     }
-    if wants("bunny") {
-        bunny(5, 25);
+    if wants(Benchmark::Bunny) {
+        bunny(&args, 5, 25);
     }
-    if wants("bunny-large") {
-        bunny(8, 128);
+    if wants(Benchmark::BunnyLarge) {
+        bunny(&args, 8, 128);
     }
 }

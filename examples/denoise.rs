@@ -16,12 +16,12 @@
 //!
 //! The output folder defaults to `target/denoise-output`.
 
-use cloud_dictionary::denoise::{
-    DenoiseParams, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, Progress, RadiusChoice,
-};
 use cloud_dictionary::metrics::{chamfer, one_sided, TriangleMesh};
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use cloud_dictionary::{io, PointCloud};
+use cloud_dictionary::{
+    DenoiseParams, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, Progress, RadiusChoice,
+};
 use nalgebra::Point3;
 mod support;
 
@@ -77,6 +77,7 @@ fn progress_bar(label: &'static str) -> impl FnMut(Progress) {
             Progress::Coding { pass, done, total } => {
                 (format!("coding pass {pass}: {done}/{total} patches"), done as f64 / total as f64)
             }
+            _ => return,
         };
         let filled = (fraction * 30.0).round() as usize;
         eprint!("\r{label:>10} [{}{}] {text:<50}", "#".repeat(filled), " ".repeat(30 - filled.min(30)));

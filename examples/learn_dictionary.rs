@@ -14,11 +14,12 @@
 mod support;
 
 use cloud_dictionary::learn::{
-    Initialization, IterationReport, Learner, LearnerParams, LearnerPursuit, TrainingSet,
+    Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams, TrainingSet,
 };
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use cloud_dictionary::{
-    io, CentreStrategy, ContinuousDictionary, CosineBasis, OmpParams, PatchExtractor, PatchParams, PointCloud,
+    io, BasisDictionary, CentreStrategy, ContinuousDictionary, CosineBasis, Omp, OmpParams, PatchExtractor,
+    PatchParams, PointCloud,
 };
 use nalgebra::{DMatrix, Point2};
 use std::ops::ControlFlow;
@@ -27,7 +28,7 @@ use std::path::PathBuf;
 /// A 5x5 grid of atom images, each atom evaluated on `cell x cell` points of the unit disk
 /// (outside the disk: white), coloured blue–white–red by value, scaled per atom.
 fn atom_grid(coefficients: &DMatrix<f64>, cell: usize) -> cloud_dictionary::Result<support::Image> {
-    let dict = ContinuousDictionary::new(CosineBasis::new(5)?, coefficients.clone())?;
+    let dict = BasisDictionary::new(CosineBasis::new(5)?, coefficients.clone())?;
     let columns = 5;
     let rows = dict.n_atoms().div_ceil(columns);
     let gap = 6;
@@ -106,30 +107,30 @@ fn main() -> cloud_dictionary::Result<()> {
     let radius = cloud.radius_for_points(100)?;
     let patches = PatchExtractor::new(PatchParams::with_radius(radius))?
         .extract(&cloud, &CentreStrategy::Random { count: 10_000.min(cloud.n_points()), seed: 1 })?;
-    let data = TrainingSet::from_patches(&patches.patches);
-    let start = ContinuousDictionary::random(CosineBasis::new(5)?, 25, 0)?;
-    let params = LearnerParams {
+    let data = TrainingSet::from_patches(&patches.patches)?;
+    let start = BasisDictionary::random(CosineBasis::new(5)?, 25, 0)?;
+    let learning = LearnerParams {
         n_atoms: 25,
-        pursuit: LearnerPursuit::Omp(OmpParams { sparsity: 4, ..Default::default() }),
         init: Initialization::Coefficients(start.coefficients().clone()),
         max_iterations: 20,
         tolerance: 0.0,
         ..Default::default()
     };
+    let omp = Omp::new(OmpParams { sparsity: 4, ..Default::default() })?;
+    let learner = KSvd::new(KSvdParams { learning, ..Default::default() }, omp)?;
     let mut errors = Vec::new();
-    let fitted =
-        Learner::new(params)?.fit(CosineBasis::new(5)?, &data, &mut |r: &IterationReport<f64>| {
-            println!(
-                "sweep {:2}: total error {:.4}, rms {:.5}, mean sparsity {:.2}, {:.2} s",
-                r.iteration,
-                r.total_error,
-                r.rms_error,
-                r.mean_sparsity,
-                r.elapsed.as_secs_f64()
-            );
-            errors.push(r.total_error);
-            ControlFlow::Continue(())
-        })?;
+    let fitted = learner.fit(CosineBasis::new(5)?, &data, &mut |r: &IterationReport<f64>| {
+        println!(
+            "sweep {:2}: total error {:.4}, rms {:.5}, mean sparsity {:.2}, {:.2} s",
+            r.iteration,
+            r.total_error,
+            r.rms_error,
+            r.mean_sparsity,
+            r.elapsed.as_secs_f64()
+        );
+        errors.push(r.total_error);
+        ControlFlow::Continue(())
+    })?;
     std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
     let save = |image: support::Image, name: &str| -> cloud_dictionary::Result<PathBuf> {
         let path = out.join(name);

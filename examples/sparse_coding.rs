@@ -12,8 +12,8 @@
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::synthetic::disk_points;
 use cloud_dictionary::{
-    Basis, ContinuousDictionary, CosineBasis, Lasso, LassoParams, LegendreBasis, Omp, OmpParams, Pursuit,
-    ZernikeBasis,
+    Basis, BasisDictionary, ContinuousDictionary, CosineBasis, Lasso, LassoParams, LegendreBasis, Omp,
+    OmpParams, Pursuit, ZernikeBasis,
 };
 use nalgebra::{DVector, Point2};
 
@@ -29,7 +29,7 @@ fn rms(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
 }
 
 fn run<B: Basis<f64>>(name: &str, basis: B, sigma: f64) -> cloud_dictionary::Result<()> {
-    let dict = ContinuousDictionary::orthonormal(basis)?;
+    let dict = BasisDictionary::orthonormal(basis)?;
     let omp = Omp::new(OmpParams { sparsity: 25, ..OmpParams::denoising(25, sigma) })?;
     let lasso = Lasso::new(LassoParams { lambda: 2.0 * sigma, ..Default::default() })?;
     let solvers: [(&str, &dyn Pursuit<f64>); 2] = [("OMP (error target)", &omp), ("FISTA", &lasso)];

@@ -6,30 +6,33 @@
 
 // The modules in the order of the data flow (docs/design.md): each uses only those above
 // it. `tests/architecture.rs` checks the order.
-mod scalar;
-mod error;
-mod support;
-mod linalg;
-pub mod geometry;
 pub mod basis;
 mod code;
-pub mod dictionary;
-pub mod pursuit;
-pub mod learn;
 pub mod denoise;
+pub mod dictionary;
+mod error;
+pub mod geometry;
+pub mod learn;
+mod linalg;
+pub mod pursuit;
+mod scalar;
+mod support;
 mod tools;
 
-pub use basis::{AnyBasis, Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis};
+pub use basis::{
+    AnyBasis, Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,
+};
 pub use code::SparseCode;
 pub use denoise::{
-    DenoiseParams, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, PatchPursuit, Progress, RadiusChoice,
-    StoppingRule,
+    DenoiseParams, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, PatchPursuit, Progress,
+    RadiusChoice, StoppingRule,
 };
 pub use dictionary::{BasisDictionary, ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
 pub use geometry::{
-    Accumulator, CentreStrategy, Degeneracy, LocalFrame, Neighbourhood, NormalOrientation, Patch, PatchExtractor,
-    PatchParams, PatchSet, PointCloud, Reconstruction, RobustMean, SkippedPatch, Spacing, Weighting,
+    Accumulator, CentreStrategy, Degeneracy, LocalFrame, Neighbourhood, NormalOrientation, Patch,
+    PatchExtractor, PatchParams, PatchSet, PointCloud, Reconstruction, RobustMean, SkippedPatch, Spacing,
+    Weighting,
 };
 pub use learn::{Fitted, KSvd, KSvdParams, Learner, LearnerParams, OnlineLearner, OnlineParams, TrainingSet};
 /// The linear-algebra crate of the public API (`DMatrix`, `DVector`, `Point2`, `Point3`):

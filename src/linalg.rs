@@ -144,7 +144,10 @@ pub(crate) fn inverse_sqrt_spd<T: Real>(m: &DMatrix<T>) -> Result<DMatrix<T>> {
         (eigen.eigenvalues, eigen.eigenvectors)
     };
     let largest = values.max();
-    if !largest.is_finite() || largest <= T::zero() || values.min() <= largest * crate::scalar::cst::<T>(1e-13) {
+    if !largest.is_finite()
+        || largest <= T::zero()
+        || values.min() <= largest * crate::scalar::cst::<T>(1e-13)
+    {
         return Err(failure);
     }
     let scaled =

@@ -88,13 +88,15 @@ fn files_round_trip_and_bad_inputs_are_errors() {
 #[test]
 fn invalid_denoising_parameters_are_errors() {
     use cloud_dictionary::denoise::{PatchPursuit, RadiusChoice};
-    use cloud_dictionary::tangential::RelaxParams;
+    use cloud_dictionary::geometry::RelaxParams;
     let bad = |p: DenoiseParams| matches!(Denoiser::new(p), Err(Error::InvalidParameter { .. }));
     let d = DenoiseParams::default;
     assert!(bad(DenoiseParams { refine_radius: RadiusChoice::PointsPerPatch(2), ..d() }));
     assert!(bad(DenoiseParams { refine_radius: RadiusChoice::Fixed(f64::NAN), ..d() }));
-    assert!(bad(DenoiseParams { stopping: StoppingRule::AtomPenalty(-1.0), ..d() }));
-    assert!(bad(DenoiseParams { stopping: StoppingRule::NoiseTarget(f64::INFINITY), ..d() }));
+    let omp = |sparsity, stopping| PatchPursuit::Omp { sparsity, stopping };
+    assert!(bad(DenoiseParams { pursuit: omp(4, StoppingRule::AtomPenalty(-1.0)), ..d() }));
+    assert!(bad(DenoiseParams { pursuit: omp(4, StoppingRule::NoiseTarget(f64::INFINITY)), ..d() }));
+    assert!(bad(DenoiseParams { pursuit: omp(0, StoppingRule::AtomPenalty(2.0)), ..d() }));
     assert!(bad(DenoiseParams { pursuit: PatchPursuit::Lasso { lambda: 0.0 }, ..d() }));
     assert!(bad(DenoiseParams { fit_weight_exponent: -1.0, ..d() }));
     assert!(bad(DenoiseParams { robust_scale: Some(0.0), ..d() }));
@@ -177,21 +179,21 @@ fn the_stanford_bunny_parses() {
 
 #[test]
 fn cross_validated_radius_grows_with_the_noise_and_respects_the_floor() {
-    use cloud_dictionary::denoise::{select_radius, MIN_RADIUS_IN_SIGMAS};
-    use cloud_dictionary::{AnyBasis, BasisDescriptor};
+    use cloud_dictionary::denoise::PatchPursuit;
     let clean = BumpySphere.sample(15_000, 11);
-    let basis = || AnyBasis::new(BasisDescriptor::Cosine { order: 5 }).unwrap();
+    let pursuit = PatchPursuit::Omp { sparsity: 4, stopping: StoppingRule::NoiseTarget(1.1) };
+    let denoiser = Denoiser::new(DenoiseParams { pursuit, ..Default::default() }).unwrap();
     let mut previous = 0.0;
     for (sigma, seed) in [(0.005, 12), (0.02, 13), (0.04, 14)] {
         let cloud = PointCloud::new(add_noise(&clean, sigma, seed)).unwrap();
-        let radius =
-            select_radius(&cloud, sigma, basis(), 25, (4, StoppingRule::NoiseTarget(1.1)), 0).unwrap();
-        assert!(radius >= MIN_RADIUS_IN_SIGMAS * sigma, "σ = {sigma}: r = {radius}");
+        let radius = denoiser.select_radius(&cloud, sigma).unwrap();
+        // The documented floor: no radius below 3σ.
+        assert!(radius >= 3.0 * sigma, "σ = {sigma}: r = {radius}");
         assert!(radius > previous, "σ = {sigma}: r = {radius} after {previous}");
         previous = radius;
     }
     let tiny = PointCloud::new(clean[..5].to_vec()).unwrap();
-    assert!(select_radius(&tiny, 0.01, basis(), 25, (4, StoppingRule::NoiseTarget(1.1)), 0).is_err());
+    assert!(denoiser.select_radius(&tiny, 0.01).is_err());
 }
 
 #[test]

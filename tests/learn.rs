@@ -4,18 +4,32 @@
 mod common;
 
 use cloud_dictionary::learn::{
-    Initialization, IterationReport, Learner, LearnerAlgorithm, LearnerParams, LearnerPursuit, StopReason,
-    TrainingSet,
+    Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams, OnlineLearner, OnlineParams,
+    StopReason, TrainingSet,
 };
+use cloud_dictionary::pursuit::NormalEquations;
 use cloud_dictionary::rng::Rng;
-use cloud_dictionary::{Basis, ContinuousDictionary, CosineBasis, Error, OmpParams, Pursuit, ZernikeBasis};
+use cloud_dictionary::{
+    Basis, BasisDictionary, ContinuousDictionary, CosineBasis, Error, Lasso, LassoParams, Omp, OmpParams,
+    Pursuit, Result, Scratch, SparseCode, ZernikeBasis,
+};
 use nalgebra::{DMatrix, DVector, Point2};
 use std::ops::ControlFlow;
+
+/// OMP with sparsity `l`.
+fn omp(l: usize) -> Omp<f64> {
+    Omp::new(OmpParams { sparsity: l, ..Default::default() }).unwrap()
+}
+
+/// K-SVD with these settings, coding by OMP with sparsity `l`.
+fn ksvd(learning: LearnerParams<f64>, l: usize) -> KSvd<f64, Omp<f64>> {
+    KSvd::new(KSvdParams { learning, ..Default::default() }, omp(l)).unwrap()
+}
 
 /// Signals from a known dictionary: random `sparsity`-sparse codes on random grids of
 /// `l_min..=l_max` points in the disk, plus Gaussian noise of std `sigma`.
 fn planted_data<B: Basis<f64>>(
-    truth: &ContinuousDictionary<f64, B>,
+    truth: &BasisDictionary<f64, B>,
     count: usize,
     sparsity: usize,
     (l_min, l_max): (usize, usize),
@@ -43,8 +57,8 @@ fn planted_data<B: Basis<f64>>(
 /// Fraction of true atoms matched by a learned atom with |cosine| above `threshold` in the
 /// continuous inner product.
 fn recovered<B: Basis<f64>>(
-    truth: &ContinuousDictionary<f64, B>,
-    learned: &ContinuousDictionary<f64, B>,
+    truth: &BasisDictionary<f64, B>,
+    learned: &BasisDictionary<f64, B>,
     threshold: f64,
 ) -> f64 {
     let w = truth.gram();
@@ -63,17 +77,16 @@ fn learning_recovers_a_planted_dictionary_from_irregular_grids() {
     // 30 atoms over 25 Zernike polynomials, 3-sparse codes, 2,000 signals of 40..80 points,
     // noise σ = 0.01 (signals have norm ≈ 1.5): the classic K-SVD experiment on irregular grids.
     let basis = ZernikeBasis::new(25).unwrap();
-    let truth = ContinuousDictionary::random(basis.clone(), 30, 101).unwrap();
+    let truth = BasisDictionary::random(basis.clone(), 30, 101).unwrap();
     let data = planted_data(&truth, 2000, 3, (40, 80), 0.01, 7);
-    let params = LearnerParams {
+    let learning = LearnerParams {
         n_atoms: 30,
-        pursuit: LearnerPursuit::Omp(OmpParams { sparsity: 3, ..Default::default() }),
         init: Initialization::Random { seed: 5 },
         max_iterations: 40,
         tolerance: 0.0,
         ..Default::default()
     };
-    let fitted = Learner::new(params).unwrap().fit(basis, &data, &mut ()).unwrap();
+    let fitted = ksvd(learning, 3).fit(basis, &data, &mut ()).unwrap();
     let rate = recovered(&truth, &fitted.dictionary, 0.99);
     assert!(rate >= 0.9, "recovered {:.0}% of the atoms", 100.0 * rate);
     assert_eq!(fitted.stop, StopReason::MaxIterations);
@@ -112,14 +125,13 @@ fn surface_patches(count: usize, seed: u64) -> TrainingSet<f64> {
 #[test]
 fn representation_error_does_not_increase_across_sweeps() {
     let data = surface_patches(1500, 3);
-    let params = LearnerParams { max_iterations: 15, tolerance: 0.0, ..Default::default() };
+    let learning = LearnerParams { max_iterations: 15, tolerance: 0.0, ..Default::default() };
     let mut errors = Vec::new();
     let mut observer = |r: &IterationReport<f64>| {
         errors.push(r.total_error);
         ControlFlow::Continue(())
     };
-    let fitted =
-        Learner::new(params).unwrap().fit(CosineBasis::new(5).unwrap(), &data, &mut observer).unwrap();
+    let fitted = ksvd(learning, 4).fit(CosineBasis::new(5).unwrap(), &data, &mut observer).unwrap();
     // OMP is greedy and duplicate atoms get replaced, so a sweep may lose a little; the
     // documented tolerance is 1% of the previous error.
     for w in errors.windows(2) {
@@ -189,7 +201,7 @@ fn on_a_fixed_grid_the_learner_is_discrete_ksvd() {
         .map(|i| Point2::new((2 * (i % 8) + 1) as f64 / 8.0 - 1.0, (2 * (i / 8) + 1) as f64 / 8.0 - 1.0))
         .collect();
     let basis = CosineBasis::new(8).unwrap();
-    let truth = ContinuousDictionary::random(basis.clone(), 40, 9).unwrap();
+    let truth = BasisDictionary::random(basis.clone(), 40, 9).unwrap();
     let d_truth = truth.sample(&pixels).unwrap();
     let mut rng = Rng::new(4);
     let count = 400;
@@ -203,21 +215,18 @@ fn on_a_fixed_grid_the_learner_is_discrete_ksvd() {
         y.set_column(i, &col);
         data.push(pixels.clone(), col).unwrap();
     }
-    let start = ContinuousDictionary::random(basis.clone(), 40, 77).unwrap();
+    let start = BasisDictionary::random(basis.clone(), 40, 77).unwrap();
     let (iterations, rounds) = (6, 2);
-    let params = LearnerParams {
+    let learning = LearnerParams {
         n_atoms: 40,
-        pursuit: LearnerPursuit::Omp(OmpParams { sparsity: 4, ..Default::default() }),
         init: Initialization::Coefficients(start.coefficients().clone()),
         max_iterations: iterations,
         tolerance: 0.0,
-        atom_update_rounds: rounds,
         regularization: 0.0,
-        max_coherence: 1.0,
-        algorithm: LearnerAlgorithm::KSvd,
     };
+    let params = KSvdParams { learning, atom_update_rounds: rounds, max_coherence: 1.0 };
     let mut continuous = Vec::new();
-    let fitted = Learner::new(params)
+    let fitted = KSvd::new(params, omp(4))
         .unwrap()
         .fit(basis, &data, &mut |r: &IterationReport<f64>| {
             assert!(r.replaced_atoms.is_empty());
@@ -235,9 +244,9 @@ fn on_a_fixed_grid_the_learner_is_discrete_ksvd() {
 #[test]
 fn learning_is_deterministic_and_independent_of_the_thread_count() {
     let data = surface_patches(600, 8);
-    let params =
+    let learning =
         LearnerParams { max_iterations: 4, init: Initialization::Signals { seed: 3 }, ..Default::default() };
-    let learner = Learner::new(params).unwrap();
+    let learner = ksvd(learning, 4);
     let a = learner.fit(ZernikeBasis::new(21).unwrap(), &data, &mut ()).unwrap();
     let b = learner.fit(ZernikeBasis::new(21).unwrap(), &data, &mut ()).unwrap();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
@@ -250,12 +259,9 @@ fn learning_is_deterministic_and_independent_of_the_thread_count() {
 #[test]
 fn the_observer_can_stop_learning_and_lasso_coding_works() {
     let data = surface_patches(300, 2);
-    let params = LearnerParams {
-        pursuit: LearnerPursuit::Lasso(cloud_dictionary::LassoParams { lambda: 0.01, ..Default::default() }),
-        max_iterations: 10,
-        ..Default::default()
-    };
-    let fitted = Learner::new(params)
+    let learning = LearnerParams { max_iterations: 10, ..Default::default() };
+    let lasso = Lasso::new(LassoParams { lambda: 0.01, ..Default::default() }).unwrap();
+    let fitted = KSvd::new(KSvdParams { learning, ..Default::default() }, lasso)
         .unwrap()
         .fit(CosineBasis::new(5).unwrap(), &data, &mut |r: &IterationReport<f64>| {
             if r.iteration == 2 {
@@ -276,9 +282,6 @@ fn the_observer_can_stop_learning_and_lasso_coding_works() {
     let code = &fitted.codes[0];
     let residual = (y - &atoms * code.to_dense(25)).norm();
     assert!((residual - code.residual_norm).abs() < 1e-8);
-    let lasso =
-        cloud_dictionary::Lasso::new(cloud_dictionary::LassoParams { lambda: 0.01, ..Default::default() })
-            .unwrap();
     let direct = lasso.encode(&atoms, y).unwrap();
     assert!((direct.residual_norm - code.residual_norm).abs() < 1e-5);
 }
@@ -286,7 +289,7 @@ fn the_observer_can_stop_learning_and_lasso_coding_works() {
 #[test]
 fn bad_input_gives_clear_errors() {
     let basis = CosineBasis::new(3).unwrap();
-    let learner = Learner::new(LearnerParams { n_atoms: 5, ..Default::default() }).unwrap();
+    let learner = ksvd(LearnerParams { n_atoms: 5, ..Default::default() }, 4);
     assert!(matches!(learner.fit(basis.clone(), &TrainingSet::new(), &mut ()), Err(Error::Empty { .. })));
     let mut tiny = TrainingSet::new();
     tiny.push(vec![Point2::new(0.0, 0.0), Point2::new(0.5, 0.0)], DVector::from_vec(vec![1.0, 2.0])).unwrap();
@@ -304,15 +307,16 @@ fn bad_input_gives_clear_errors() {
         Err(Error::NonFinite { .. })
     ));
     assert!(matches!(data.push(vec![], DVector::zeros(0)), Err(Error::Empty { .. })));
-    let bad = |p: LearnerParams<f64>| Learner::new(p).is_err();
+    let bad = |learning: LearnerParams<f64>| {
+        KSvd::new(KSvdParams { learning, ..Default::default() }, omp(4)).is_err()
+    };
     assert!(bad(LearnerParams { n_atoms: 0, ..Default::default() }));
     assert!(bad(LearnerParams { max_iterations: 0, ..Default::default() }));
     assert!(bad(LearnerParams { tolerance: f64::NAN, ..Default::default() }));
-    assert!(bad(LearnerParams { max_coherence: 0.0, ..Default::default() }));
-    assert!(bad(LearnerParams {
-        pursuit: LearnerPursuit::Omp(OmpParams { sparsity: 0, ..Default::default() }),
-        ..Default::default()
-    }));
+    assert!(bad(LearnerParams { regularization: -1.0, ..Default::default() }));
+    assert!(KSvd::new(KSvdParams { max_coherence: 0.0, ..Default::default() }, omp(4)).is_err());
+    assert!(KSvd::new(KSvdParams { atom_update_rounds: 0, ..Default::default() }, omp(4)).is_err());
+    assert!(Omp::<f64>::new(OmpParams { sparsity: 0, ..Default::default() }).is_err());
     assert!(bad(LearnerParams {
         init: Initialization::Coefficients(DMatrix::from_element(9, 25, f64::NAN)),
         ..Default::default()
@@ -320,22 +324,25 @@ fn bad_input_gives_clear_errors() {
     // Identity start with more atoms than functions; wrong initial shape.
     let data = surface_patches(50, 1);
     let identity =
-        Learner::new(LearnerParams { n_atoms: 10, init: Initialization::Identity, ..Default::default() })
-            .unwrap();
+        ksvd(LearnerParams { n_atoms: 10, init: Initialization::Identity, ..Default::default() }, 4);
     assert!(matches!(identity.fit(basis.clone(), &data, &mut ()), Err(Error::InvalidParameter { .. })));
-    let shaped = Learner::new(LearnerParams {
-        n_atoms: 5,
-        init: Initialization::Coefficients(DMatrix::zeros(9, 4)),
-        ..Default::default()
-    })
-    .unwrap();
+    let shaped = ksvd(
+        LearnerParams {
+            n_atoms: 5,
+            init: Initialization::Coefficients(DMatrix::zeros(9, 4)),
+            ..Default::default()
+        },
+        4,
+    );
     assert!(matches!(shaped.fit(basis.clone(), &data, &mut ()), Err(Error::DimensionMismatch { .. })));
-    let zero = Learner::new(LearnerParams {
-        n_atoms: 2,
-        init: Initialization::Coefficients(DMatrix::zeros(9, 2)),
-        ..Default::default()
-    })
-    .unwrap();
+    let zero = ksvd(
+        LearnerParams {
+            n_atoms: 2,
+            init: Initialization::Coefficients(DMatrix::zeros(9, 2)),
+            ..Default::default()
+        },
+        4,
+    );
     assert!(matches!(zero.fit(basis, &data, &mut ()), Err(Error::DegenerateAtom { .. })));
 }
 
@@ -348,7 +355,7 @@ fn pixel_grid() -> Vec<Point2<f64>> {
 #[test]
 fn online_learning_recovers_a_planted_dictionary_on_a_shared_grid() {
     let basis = CosineBasis::new(8).unwrap();
-    let truth = ContinuousDictionary::random(basis.clone(), 40, 21).unwrap();
+    let truth = BasisDictionary::random(basis.clone(), 40, 21).unwrap();
     let pixels = pixel_grid();
     let atoms = truth.sample(&pixels).unwrap();
     let mut rng = Rng::new(22);
@@ -360,15 +367,15 @@ fn online_learning_recovers_a_planted_dictionary_on_a_shared_grid() {
         }
         data.push(pixels.clone(), y).unwrap();
     }
-    let params = LearnerParams {
+    let learning = LearnerParams {
         n_atoms: 40,
         init: Initialization::Signals { seed: 1 },
         max_iterations: 15,
         tolerance: 0.0,
-        algorithm: LearnerAlgorithm::Online { batch_size: 64, forgetting: 8.0, seed: 2 },
         ..Default::default()
     };
-    let learner = Learner::new(params).unwrap();
+    let params = OnlineParams { learning, batch_size: 64, forgetting: 8.0, seed: 2 };
+    let learner = OnlineLearner::new(params, omp(4)).unwrap();
     let fitted = learner.fit(basis.clone(), &data, &mut ()).unwrap();
     let rate = recovered(&truth, &fitted.dictionary, 0.99);
     assert!(rate >= 0.9, "recovered {:.0}% of the atoms", 100.0 * rate);
@@ -383,15 +390,43 @@ fn online_learning_recovers_a_planted_dictionary_on_a_shared_grid() {
 #[test]
 fn online_learning_needs_a_shared_grid() {
     let data = surface_patches(100, 1);
-    let params = LearnerParams {
-        algorithm: LearnerAlgorithm::Online { batch_size: 16, forgetting: 1.0, seed: 0 },
-        ..Default::default()
-    };
-    let err = Learner::new(params).unwrap().fit(CosineBasis::new(5).unwrap(), &data, &mut ()).unwrap_err();
+    let params = OnlineParams { batch_size: 16, forgetting: 1.0, ..Default::default() };
+    let err = OnlineLearner::new(params, omp(4))
+        .unwrap()
+        .fit(CosineBasis::new(5).unwrap(), &data, &mut ())
+        .unwrap_err();
     assert!(matches!(err, Error::InvalidParameter { name: "algorithm", .. }));
-    let bad = LearnerParams {
-        algorithm: LearnerAlgorithm::Online { batch_size: 0, forgetting: 1.0, seed: 0 },
-        ..Default::default()
-    };
-    assert!(Learner::new(bad).is_err());
+    assert!(OnlineLearner::new(OnlineParams { batch_size: 0, ..Default::default() }, omp(4)).is_err());
+    assert!(OnlineLearner::new(OnlineParams { forgetting: -1.0, ..Default::default() }, omp(4)).is_err());
+}
+
+/// A solver of the user's (OMP behind a wrapper that counts its calls) serves the learner
+/// through the coefficient-space hook, with the same result as OMP itself.
+#[test]
+fn a_users_pursuit_serves_learning() {
+    struct Counting(Omp<f64>, std::sync::atomic::AtomicUsize);
+    impl Pursuit<f64> for Counting {
+        fn encode_normal(
+            &self,
+            problem: &NormalEquations<'_, f64>,
+            scratch: &mut Scratch<f64>,
+            code: &mut SparseCode<f64>,
+        ) -> Result<()> {
+            self.1.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            self.0.encode_normal(problem, scratch, code)
+        }
+        fn min_samples(&self) -> usize {
+            self.0.min_samples()
+        }
+    }
+    let data = surface_patches(200, 4);
+    let learning = LearnerParams { max_iterations: 3, tolerance: 0.0, ..Default::default() };
+    let wrapped = Counting(omp(4), std::sync::atomic::AtomicUsize::new(0));
+    let mine = KSvd::new(KSvdParams { learning: learning.clone(), ..Default::default() }, wrapped).unwrap();
+    let a = mine.fit(CosineBasis::new(5).unwrap(), &data, &mut ()).unwrap();
+    // Three sweeps and the final coding, each coding every signal once.
+    assert_eq!(mine.pursuit().1.load(std::sync::atomic::Ordering::Relaxed), 4 * 200);
+    let b = ksvd(learning, 4).fit(CosineBasis::new(5).unwrap(), &data, &mut ()).unwrap();
+    assert_eq!(a.dictionary.coefficients(), b.dictionary.coefficients());
+    assert_eq!(a.codes, b.codes);
 }

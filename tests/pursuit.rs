@@ -6,15 +6,15 @@ mod common;
 use approx::assert_relative_eq;
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::{
-    ContinuousDictionary, Error, GridSampler, Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit,
-    SparseCode, Workspace,
+    BasisDictionary, ContinuousDictionary, Error, GridSampler, Lasso, LassoAlgorithm, LassoParams, Omp,
+    OmpParams, Pursuit, SparseCode, Workspace,
 };
 use nalgebra::{DMatrix, DVector};
 
 /// Plants `trials` random 4-sparse codes on random grids of `l` points and returns how many
 /// supports OMP recovered; whenever it does, the values must match to 1e-8.
 fn recovery<B: cloud_dictionary::Basis<f64>>(
-    dict: &ContinuousDictionary<f64, B>,
+    dict: &BasisDictionary<f64, B>,
     l: usize,
     trials: usize,
 ) -> usize {
@@ -56,7 +56,7 @@ fn recovery<B: cloud_dictionary::Basis<f64>>(
 #[test]
 fn omp_recovers_planted_codes_on_random_grids() {
     for name in common::FAMILIES {
-        let dict = ContinuousDictionary::orthonormal(common::family(name)).unwrap();
+        let dict = BasisDictionary::orthonormal(common::family(name)).unwrap();
         assert_eq!(recovery(&dict, 200, 300), 300, "{name}");
     }
 }
@@ -67,7 +67,7 @@ fn omp_recovers_planted_codes_on_random_grids() {
 #[test]
 fn omp_recovery_rates_with_identity_dictionaries() {
     for (name, floor) in [("cosine", 0.95), ("legendre", 0.78), ("zernike", 0.99)] {
-        let dict = ContinuousDictionary::identity(common::family(name), 25).unwrap();
+        let dict = BasisDictionary::identity(common::family(name), 25).unwrap();
         let rate = recovery(&dict, 100, 300) as f64 / 300.0;
         assert!(rate >= floor, "{name}: {rate}");
     }
@@ -75,7 +75,7 @@ fn omp_recovery_rates_with_identity_dictionaries() {
 
 #[test]
 fn omp_stops_on_the_error_target() {
-    let dict = ContinuousDictionary::identity(common::family("zernike"), 25).unwrap();
+    let dict = BasisDictionary::identity(common::family("zernike"), 25).unwrap();
     let mut rng = Rng::new(3);
     let grid = common::disk_grid(&mut rng, 120);
     let atoms = dict.sample(&grid).unwrap();
@@ -168,7 +168,7 @@ fn coordinate_descent(atoms: &DMatrix<f64>, y: &DVector<f64>, lambda: f64) -> DV
 #[test]
 fn ista_and_fista_match_coordinate_descent() {
     let mut rng = Rng::new(9);
-    let dict = ContinuousDictionary::random(common::family("legendre"), 25, 4).unwrap();
+    let dict = BasisDictionary::random(common::family("legendre"), 25, 4).unwrap();
     for trial in 0..10 {
         let grid = common::disk_grid(&mut rng, 80);
         let atoms = dict.sample(&grid).unwrap();
@@ -188,7 +188,7 @@ fn ista_and_fista_match_coordinate_descent() {
 
 #[test]
 fn pursuit_errors_are_reported_not_panicked() {
-    let dict = ContinuousDictionary::identity(common::family("cosine"), 25).unwrap();
+    let dict = BasisDictionary::identity(common::family("cosine"), 25).unwrap();
     let grid = common::disk_grid(&mut Rng::new(1), 10);
     let atoms = dict.sample(&grid).unwrap();
     let lasso = Lasso::new(LassoParams::default()).unwrap();

@@ -3,7 +3,9 @@
 mod common;
 
 use approx::relative_eq;
-use cloud_dictionary::{Basis, ContinuousDictionary, CosineBasis, LegendreBasis, SparseCode, ZernikeBasis};
+use cloud_dictionary::{
+    Basis, BasisDictionary, ContinuousDictionary, CosineBasis, LegendreBasis, SparseCode, ZernikeBasis,
+};
 use nalgebra::{DMatrix, Point2};
 use proptest::prelude::*;
 
@@ -33,13 +35,13 @@ fn family() -> impl Strategy<Value = usize> {
     0..3usize
 }
 
-fn dictionary(which: usize, seed: u64) -> ContinuousDictionary<f64, Box<dyn Basis<f64>>> {
+fn dictionary(which: usize, seed: u64) -> BasisDictionary<f64, Box<dyn Basis<f64>>> {
     let basis: Box<dyn Basis<f64>> = match which {
         0 => Box::new(CosineBasis::new(4).unwrap()),
         1 => Box::new(LegendreBasis::new(4).unwrap()),
         _ => Box::new(ZernikeBasis::new(16).unwrap()),
     };
-    ContinuousDictionary::random(basis, 12, seed).unwrap()
+    BasisDictionary::random(basis, 12, seed).unwrap()
 }
 
 proptest! {

@@ -14,7 +14,10 @@ impl std::str::FromStr for PatchSize {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "cv" => Ok(Self(RadiusChoice::CrossValidated)),
-            n => n.parse().map(|n| Self(RadiusChoice::PointsPerPatch(n))).map_err(|_| format!("`{s}` is neither a number of points nor `cv`")),
+            n => n
+                .parse()
+                .map(|n| Self(RadiusChoice::PointsPerPatch(n)))
+                .map_err(|_| format!("`{s}` is neither a number of points nor `cv`")),
         }
     }
 }

@@ -65,7 +65,9 @@ impl Estimates {
         };
         let refine_radius = match (params.passes, params.refine_radius) {
             (1, _) => None,
-            (_, RadiusChoice::CrossValidated) if params.radius == RadiusChoice::CrossValidated => Some(radius),
+            (_, RadiusChoice::CrossValidated) if params.radius == RadiusChoice::CrossValidated => {
+                Some(radius)
+            }
             (_, RadiusChoice::CrossValidated) => Some(validated.select(cloud, &spacing, noise)?),
             (_, RadiusChoice::PointsPerPatch(n)) => Some(spacing.radius_for_points(n)?),
             (_, RadiusChoice::Fixed(r)) => Some(r),
@@ -93,7 +95,12 @@ impl<'a> RadiusSelection<'a> {
 
     /// The candidate radius with the least held-out prediction error (see
     /// [`Denoiser::select_radius`](super::Denoiser::select_radius)).
-    pub(crate) fn select(&self, cloud: &PointCloud<f64>, spacing: &Spacing<f64>, noise: NoiseLevel) -> Result<f64> {
+    pub(crate) fn select(
+        &self,
+        cloud: &PointCloud<f64>,
+        spacing: &Spacing<f64>,
+        noise: NoiseLevel,
+    ) -> Result<f64> {
         let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
         Rng::new(self.seed ^ 0x7261_6469_7573).shuffle(&mut centres);
         centres.truncate(RADIUS_PATCHES);
@@ -106,8 +113,10 @@ impl<'a> RadiusSelection<'a> {
                 continue;
             }
             let pursuit = self.pursuit.for_patches(noise, radius)?;
-            let patches = PatchExtractor::new(PatchParams::with_radius(radius))?.extract_at(cloud, &centres)?;
-            let Some(score) = self.held_out_error(cloud.points(), &patches.patches, pursuit.as_ref(), radius)?
+            let patches =
+                PatchExtractor::new(PatchParams::with_radius(radius))?.extract_at(cloud, &centres)?;
+            let Some(score) =
+                self.held_out_error(cloud.points(), &patches.patches, pursuit.as_ref(), radius)?
             else {
                 continue;
             };
@@ -132,16 +141,19 @@ impl<'a> RadiusSelection<'a> {
             for fold in 0..2 {
                 // The held-out half must not shape the frame either: refit it on the
                 // training half, or small patches would look better than they are.
-                let (train, test): (Vec<usize>, Vec<usize>) = patch.indices.iter().partition(|&&i| i % 2 == fold);
+                let (train, test): (Vec<usize>, Vec<usize>) =
+                    patch.indices.iter().partition(|&&i| i % 2 == fold);
                 if train.len() < 6 || test.is_empty() {
                     continue;
                 }
                 let centre = points[patch.centre];
-                let Ok(frame) = fit_frame(points, &train, &centre, radius, Some(&NormalOrientation::Convex)) else {
+                let Ok(frame) = fit_frame(points, &train, &centre, radius, Some(&NormalOrientation::Convex))
+                else {
                     continue;
                 };
                 let local = |idx: &[usize]| -> (Vec<Point2<f64>>, DVector<f64>) {
-                    let (grid, heights): (Vec<_>, Vec<_>) = idx.iter().map(|&i| split_local(&frame, &points[i])).unzip();
+                    let (grid, heights): (Vec<_>, Vec<_>) =
+                        idx.iter().map(|&i| split_local(&frame, &points[i])).unzip();
                     (grid, DVector::from_vec(heights))
                 };
                 let (grid, signal) = local(&train);
@@ -173,8 +185,17 @@ impl<'a> RadiusSelection<'a> {
 /// # Errors
 /// [`Error::InvalidParameter`] for a radius that is not finite and positive;
 /// [`Error::Empty`] if no patch has enough points for the fit.
-pub fn estimate_noise(cloud: &PointCloud<f64>, radius: f64, neighbourhood: Neighbourhood, seed: u64) -> Result<f64> {
-    let extractor = PatchExtractor::new(PatchParams { min_points: 10, neighbourhood, ..PatchParams::with_radius(radius) })?;
+pub fn estimate_noise(
+    cloud: &PointCloud<f64>,
+    radius: f64,
+    neighbourhood: Neighbourhood,
+    seed: u64,
+) -> Result<f64> {
+    let extractor = PatchExtractor::new(PatchParams {
+        min_points: 10,
+        neighbourhood,
+        ..PatchParams::with_radius(radius)
+    })?;
     let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
     Rng::new(seed ^ 0x006e_6f69_7365).shuffle(&mut centres);
     centres.truncate(cloud.n_points().min(NOISE_PATCHES));

@@ -24,7 +24,7 @@ use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::Result;
 use crate::geometry::{relax_along_patches, Patch, PatchExtractor, PatchParams, PatchSet, PointCloud};
 use crate::geometry::{Reconstruction, RobustMean};
-use crate::learn::{IterationReport, KSvd, KSvdParams, Learner, LearnerParams, Initialization};
+use crate::learn::{Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams};
 use crate::support::rng::Rng;
 use coding::{code_patches, fit_weights, mean_code_size, surface_points, CodedPatch};
 use estimate::{Estimates, RadiusSelection};
@@ -323,7 +323,11 @@ impl Denoiser {
     /// [`Error::Empty`](crate::Error::Empty) for a cloud too small to estimate a spacing or
     /// with no usable patch; the dictionary's and extractor's errors.
     pub fn select_radius(&self, cloud: &PointCloud<f64>, noise: f64) -> Result<f64> {
-        RadiusSelection::new(&self.params)?.select(cloud, &cloud.spacing()?, NoiseLevel::in_cloud_units(noise))
+        RadiusSelection::new(&self.params)?.select(
+            cloud,
+            &cloud.spacing()?,
+            NoiseLevel::in_cloud_units(noise),
+        )
     }
 
     /// Learns a dictionary on `patches` with this denoiser's settings — `training_patches`
@@ -339,7 +343,12 @@ impl Denoiser {
     }
 
     /// [`learn_dictionary`](Self::learn_dictionary), reporting each sweep to `progress`.
-    fn learn(&self, patches: &[Patch<f64>], sigma: f64, progress: &mut dyn FnMut(Progress)) -> Result<DynDictionary> {
+    fn learn(
+        &self,
+        patches: &[Patch<f64>],
+        sigma: f64,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<DynDictionary> {
         let p = &self.params;
         let mut chosen: Vec<usize> = (0..patches.len()).collect();
         Rng::new(p.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
@@ -355,10 +364,11 @@ impl Denoiser {
         };
         let learner = KSvd::new(KSvdParams { learning, ..Default::default() }, p.pursuit.at_noise(sigma)?)?;
         let total = p.learning_iterations;
-        let fitted = learner.fit_patches(AnyBasis::new(p.basis)?, &training, &mut |r: &IterationReport<f64>| {
-            progress(Progress::Learning { iteration: r.iteration, total, rms_error: r.rms_error });
-            ControlFlow::Continue(())
-        })?;
+        let fitted =
+            learner.fit_patches(AnyBasis::new(p.basis)?, &training, &mut |r: &IterationReport<f64>| {
+                progress(Progress::Learning { iteration: r.iteration, total, rms_error: r.rms_error });
+                ControlFlow::Continue(())
+            })?;
         Ok(fitted.dictionary)
     }
 }

@@ -255,8 +255,12 @@ impl DenoiseParams {
         }
         for radius in [self.radius, self.refine_radius] {
             match radius {
-                RadiusChoice::Fixed(r) if !(r.is_finite() && r > 0.0) => return invalid("radius", "must be finite and > 0"),
-                RadiusChoice::PointsPerPatch(n) if n < 3 => return invalid("points_per_patch", "must be at least 3"),
+                RadiusChoice::Fixed(r) if !(r.is_finite() && r > 0.0) => {
+                    return invalid("radius", "must be finite and > 0")
+                }
+                RadiusChoice::PointsPerPatch(n) if n < 3 => {
+                    return invalid("points_per_patch", "must be at least 3")
+                }
                 _ => {}
             }
         }
@@ -282,7 +286,9 @@ impl DenoiseParams {
         let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
         match &self.pursuit {
             PatchPursuit::Omp { sparsity: 0, .. } => invalid("sparsity", "must be at least 1"),
-            PatchPursuit::Omp { stopping, .. } if !(stopping.factor().is_finite() && stopping.factor() >= 0.0) => {
+            PatchPursuit::Omp { stopping, .. }
+                if !(stopping.factor().is_finite() && stopping.factor() >= 0.0) =>
+            {
                 invalid("stopping", "factor must be finite and >= 0")
             }
             PatchPursuit::Lasso { lambda } if !(lambda.is_finite() && *lambda > 0.0) => {

@@ -1,12 +1,12 @@
 //! The linear continuous dictionary over a basis: atoms `d_m = Φ a_m`, sampled at any grid
 //! as `D(G) = Φ(G) A`.
 
-use crate::basis::Basis;
-use crate::error::{check_finite, Error, Result};
-use crate::code::SparseCode;
 use super::{check_synthesis, ContinuousDictionary};
-use crate::support::rng::Rng;
+use crate::basis::Basis;
+use crate::code::SparseCode;
+use crate::error::{check_finite, Error, Result};
 use crate::scalar::{cst, to_f64, Real};
+use crate::support::rng::Rng;
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector, Point2};
 use std::sync::OnceLock;
 
@@ -219,6 +219,7 @@ fn check_coefficients<T: Real>(n_functions: usize, coefficients: &DMatrix<T>) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dictionary::GridSampler;
     use crate::{CosineBasis, ZernikeBasis};
     use approx::assert_relative_eq;
 

@@ -83,7 +83,11 @@ pub trait ContinuousDictionary<T: Real>: Send + Sync {
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T], scratch: &mut Vec<T>) -> Result<()> {
         let expected = grid.len() * self.n_atoms();
         if out.len() != expected {
-            return Err(Error::DimensionMismatch { what: "sampled atoms buffer", expected, found: out.len() });
+            return Err(Error::DimensionMismatch {
+                what: "sampled atoms buffer",
+                expected,
+                found: out.len(),
+            });
         }
         check_grid(grid)?;
         self.sample_unchecked(grid, out, scratch);
@@ -164,7 +168,11 @@ pub fn check_synthesis<T: Real>(
     out: &[T],
 ) -> Result<()> {
     if out.len() != grid.len() {
-        return Err(Error::DimensionMismatch { what: "synthesis output", expected: grid.len(), found: out.len() });
+        return Err(Error::DimensionMismatch {
+            what: "synthesis output",
+            expected: grid.len(),
+            found: out.len(),
+        });
     }
     code.check_against(n_atoms)?;
     check_grid(grid)

@@ -6,8 +6,8 @@
 //! behind the radius helper.
 
 use crate::error::{Error, Result};
-use crate::support::rng::Rng;
 use crate::scalar::{cst, to_f64, Real};
+use crate::support::rng::Rng;
 use nalgebra::Point3;
 use rstar::primitives::GeomWithData;
 use rstar::RTree;

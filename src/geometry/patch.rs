@@ -6,12 +6,12 @@
 //! displacements `w`, divided by the radius too, so patches of clouds in any unit look
 //! alike to a dictionary).
 
-use crate::geometry::PointCloud;
 use crate::error::{Error, Result};
+use crate::geometry::PointCloud;
 use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
-use crate::support::rng::Rng;
 use crate::scalar::{cst, Real};
 use crate::support::parallel::{map_indices, map_with};
+use crate::support::rng::Rng;
 use nalgebra::{DVector, Point2, Point3};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;

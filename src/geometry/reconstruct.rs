@@ -4,9 +4,9 @@
 //! whole local points); the [`Accumulator`] maps them through the patch frame and every
 //! point ends as the weighted mean of its estimates.
 
-use crate::geometry::PointCloud;
 use crate::error::{check_finite, Error, Result};
 use crate::geometry::Patch;
+use crate::geometry::PointCloud;
 use crate::scalar::{cst, Real};
 use crate::support::parallel::{map_blocks, PATCH_BLOCK};
 use nalgebra::{Point3, Vector3};

@@ -8,9 +8,9 @@
 //! ([`patch_mobility`]). Moved points are off the surface by a second-order amount; the
 //! denoiser re-projects them onto its fitted patch surfaces afterwards.
 
-use crate::geometry::PointCloud;
 use crate::error::{check_finite, Error, Result};
 use crate::geometry::Patch;
+use crate::geometry::PointCloud;
 use crate::scalar::{cst, Real};
 use crate::support::parallel::map_indices;
 use nalgebra::{Point3, Vector3};
@@ -87,7 +87,7 @@ pub fn patch_mobility<T: Real>(patch: &Patch<T>, guard: T) -> T {
 ///
 /// # Example
 /// ```
-/// use cloud_dictionary::tangential::{relax_tangentially, RelaxParams};
+/// use cloud_dictionary::geometry::{relax_tangentially, RelaxParams};
 /// use nalgebra::{Point3, Vector3};
 /// // A clump of three points on a line of evenly spaced points in the plane z = 0.
 /// let mut points: Vec<_> = (0..10).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect();

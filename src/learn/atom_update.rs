@@ -5,9 +5,9 @@
 //! signal's current synthesis, so no `Φ(G_i)` is rebuilt.
 
 use super::training::Cache;
+use crate::code::SparseCode;
 use crate::error::Result;
 use crate::linalg::{dot, solve_spd};
-use crate::code::SparseCode;
 use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
 
 use crate::scalar::{cst, Real};

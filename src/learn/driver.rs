@@ -175,7 +175,11 @@ impl<'a, T: Real> Run<'a, T> {
             Initialization::Coefficients(a) => {
                 if a.ncols() != m {
                     let (expected, found) = (m, a.ncols());
-                    return Err(Error::DimensionMismatch { what: "initial atoms vs n_atoms", expected, found });
+                    return Err(Error::DimensionMismatch {
+                        what: "initial atoms vs n_atoms",
+                        expected,
+                        found,
+                    });
                 }
                 BasisDictionary::new(basis, a.clone())?
             }
@@ -205,7 +209,13 @@ impl<'a, T: Real> Run<'a, T> {
             if filled == m {
                 break;
             }
-            let fit = residual_atom(self.cache.p_of(i), &self.cache.b[i], &zero, probe.gram(), self.params.regularization)?;
+            let fit = residual_atom(
+                self.cache.p_of(i),
+                &self.cache.b[i],
+                &zero,
+                probe.gram(),
+                self.params.regularization,
+            )?;
             if let Some(atom) = fit {
                 a.set_column(filled, &atom);
                 filled += 1;
@@ -257,8 +267,13 @@ impl<T: Real> SignalCoder<'_, T> {
         let c0 = &mut buffers.correlations;
         c0.clear();
         c0.extend(a.column_iter().map(|col| crate::linalg::dot(col.as_slice(), b)));
-        let mut problem =
-            NormalEquations::new_unchecked(Gram::Full(shared.gram.as_slice()), c0, &shared.norms2, energy, n_samples);
+        let mut problem = NormalEquations::new_unchecked(
+            Gram::Full(shared.gram.as_slice()),
+            c0,
+            &shared.norms2,
+            energy,
+            n_samples,
+        );
         if let Some(bound) = shared.spectral_bound {
             problem = problem.with_spectral_bound(bound)?;
         }

@@ -102,7 +102,8 @@ impl<T: Real, P: Pursuit<T>> KSvd<T, P> {
         let users = atom_users(&codes, a.ncols());
         // A signal serves at most once as a replacement over the whole run, so one badly
         // represented outlier cannot keep claiming atoms.
-        let mut candidates = worst_first(&residuals).into_iter().filter(|&i| !used[i]).collect::<Vec<_>>().into_iter();
+        let mut candidates =
+            worst_first(&residuals).into_iter().filter(|&i| !used[i]).collect::<Vec<_>>().into_iter();
         let mut pool = Replacements {
             candidates: &mut candidates,
             used,
@@ -115,10 +116,17 @@ impl<T: Real, P: Pursuit<T>> KSvd<T, P> {
                 replaced.push(m);
             }
         }
-        let mut state = State { cache: &run.cache, codes: &mut codes, synthesis: &mut synthesis, gram: &gram };
+        let mut state =
+            State { cache: &run.cache, codes: &mut codes, synthesis: &mut synthesis, gram: &gram };
         for (m, users_m) in users.iter().enumerate() {
             let mut atom: DVector<T> = a.column(m).into_owned();
-            if update_atom(&mut atom, users_m, &mut state, self.params.atom_update_rounds, run.params.regularization)? {
+            if update_atom(
+                &mut atom,
+                users_m,
+                &mut state,
+                self.params.atom_update_rounds,
+                run.params.regularization,
+            )? {
                 a.set_column(m, &atom);
             }
         }
@@ -127,7 +135,8 @@ impl<T: Real, P: Pursuit<T>> KSvd<T, P> {
         if self.params.max_coherence < T::one() {
             let wa = &gram * &a;
             for m in 1..a.ncols() {
-                let duplicate = (0..m).any(|k| a.column(k).dot(&wa.column(m)).abs() > self.params.max_coherence);
+                let duplicate =
+                    (0..m).any(|k| a.column(k).dot(&wa.column(m)).abs() > self.params.max_coherence);
                 if duplicate && pool.replace(m, &mut a, &synthesis, &gram)? {
                     replaced.push(m);
                 }
@@ -198,7 +207,9 @@ impl<T: Real, I: Iterator<Item = usize>> Replacements<'_, T, I> {
         for i in self.candidates.by_ref() {
             self.used[i] = true;
             let c = &synthesis[i * n..(i + 1) * n];
-            if let Some(atom) = residual_atom(self.cache.p_of(i), &self.cache.b[i], c, gram, self.regularization)? {
+            if let Some(atom) =
+                residual_atom(self.cache.p_of(i), &self.cache.b[i], c, gram, self.regularization)?
+            {
                 a.set_column(m, &atom);
                 return Ok(true);
             }

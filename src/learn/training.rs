@@ -3,11 +3,11 @@
 
 use crate::basis::{check_grid, Basis};
 use crate::error::{check_finite, Error, Result};
+use crate::geometry::Patch;
 use crate::linalg::max_eigenvalue_symmetric;
 use crate::scalar::cst;
-use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
-use crate::geometry::Patch;
 use crate::scalar::Real;
+use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector, Point2};
 use std::collections::HashMap;
 
@@ -40,7 +40,8 @@ impl<T: Real> TrainingSet<T> {
     /// # Errors
     /// As [`push`](Self::push), for the first bad patch.
     pub fn from_patches(patches: &[Patch<T>]) -> Result<Self> {
-        let mut set = Self { grids: Vec::with_capacity(patches.len()), signals: Vec::with_capacity(patches.len()) };
+        let mut set =
+            Self { grids: Vec::with_capacity(patches.len()), signals: Vec::with_capacity(patches.len()) };
         for patch in patches {
             set.push(patch.grid.clone(), patch.signal.clone())?;
         }

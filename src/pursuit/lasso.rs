@@ -5,9 +5,9 @@ use super::scratch::LassoScratch;
 use super::{check_batch, zeroed, NormalEquations, Pursuit, Scratch, Workspace};
 use crate::code::SparseCode;
 use crate::error::{Error, Result};
-use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
 use crate::linalg::{dot, max_eigenvalue_symmetric};
 use crate::scalar::{cst, Real};
+use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
 use nalgebra::{DMatrix, DMatrixView};
 
 /// Which proximal-gradient method [`Lasso`] runs.

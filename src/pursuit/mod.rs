@@ -14,8 +14,8 @@ mod omp;
 mod scratch;
 
 pub use lasso::{Lasso, LassoAlgorithm, LassoParams};
-pub use normal::{Gram, NormalEquations};
 pub(crate) use normal::{check_batch, zeroed};
+pub use normal::{Gram, NormalEquations};
 pub use omp::{Omp, OmpParams, NEGLIGIBLE_ATOM_NORM};
 pub use scratch::{Scratch, Workspace};
 

@@ -80,7 +80,7 @@ impl<T: Real> Gram<'_, T> {
 /// use cloud_dictionary::{Omp, OmpParams, Pursuit, Scratch, SparseCode};
 /// // D = I (2 x 2), y = (3, 0.5): DᵀD = I, Dᵀy = y.
 /// let gram = [1.0, 0.0, 0.0, 1.0];
-/// let problem = NormalEquations::new(Gram::Full(&gram), &[3.0, 0.5], &[1.0, 1.0], 9.25, 2)?;
+/// let problem = NormalEquations::new(Gram::Full(&gram), &[3.0, 0.5], &[1.0, 1.0], 9.25f64, 2)?;
 /// let mut code = SparseCode::new();
 /// let omp = Omp::new(OmpParams { sparsity: 1, ..Default::default() })?;
 /// omp.encode_normal(&problem, &mut Scratch::new(), &mut code)?;
@@ -126,7 +126,9 @@ impl<'a, T: Real> NormalEquations<'a, T> {
             Gram::Factored { coefficients, pa } if pa.len() != coefficients.len() => {
                 ("P A entries", coefficients.len(), pa.len())
             }
-            Gram::Factored { coefficients, .. } => ("coefficient columns vs correlations", m, coefficients.ncols()),
+            Gram::Factored { coefficients, .. } => {
+                ("coefficient columns vs correlations", m, coefficients.ncols())
+            }
         };
         for (what, expected, found) in [gram_size, ("atom norms vs correlations", m, norms2.len())] {
             if found != expected {
@@ -157,7 +159,10 @@ impl<'a, T: Real> NormalEquations<'a, T> {
     /// [`Error::InvalidParameter`] for a bound that is not finite and `>= 0`.
     pub fn with_spectral_bound(mut self, bound: T) -> Result<Self> {
         if !(bound.is_finite() && bound >= T::zero()) {
-            return Err(Error::InvalidParameter { name: "spectral_bound", reason: "must be finite and >= 0" });
+            return Err(Error::InvalidParameter {
+                name: "spectral_bound",
+                reason: "must be finite and >= 0",
+            });
         }
         self.spectral_bound = Some(bound);
         Ok(self)
@@ -245,7 +250,13 @@ impl<T: Real> ProblemBuffers<T> {
             (self.norms2[k], self.correlations[k]) = norm2_and_dot(column.as_slice(), signal);
         }
         check_atom_norms(&atoms, self.norms2.iter().copied())?;
-        Ok(NormalEquations::new_unchecked(Gram::Atoms(atoms), &self.correlations, &self.norms2, energy, signal.len()))
+        Ok(NormalEquations::new_unchecked(
+            Gram::Atoms(atoms),
+            &self.correlations,
+            &self.norms2,
+            energy,
+            signal.len(),
+        ))
     }
 
     /// The problem of a signal known through `p = ΦᵀΦ` (`N x N`), `b = Φᵀy`, `‖y‖²` and
@@ -287,7 +298,10 @@ pub(crate) fn check_signal<T: Real>(atoms: &DMatrixView<'_, T>, signal: &[T]) ->
     let energy = dot(signal, signal);
     if !energy.is_finite() {
         check_finite("signal", signal.iter())?;
-        return Err(Error::InvalidParameter { name: "signal", reason: "values too large: the energy overflows" });
+        return Err(Error::InvalidParameter {
+            name: "signal",
+            reason: "values too large: the energy overflows",
+        });
     }
     Ok(energy)
 }
@@ -302,7 +316,11 @@ pub(crate) fn check_batch<T: Real>(atoms: &DMatrix<T>, signals: &DMatrix<T>) -> 
 /// `l` samples per signal and at least one atom; the signal length must be `l`.
 fn check_shapes(rows: usize, cols: usize, signal_len: usize) -> Result<()> {
     if signal_len != rows {
-        return Err(Error::DimensionMismatch { what: "signal length vs atom rows", expected: rows, found: signal_len });
+        return Err(Error::DimensionMismatch {
+            what: "signal length vs atom rows",
+            expected: rows,
+            found: signal_len,
+        });
     }
     if cols == 0 {
         return Err(Error::Empty { what: "atoms" });

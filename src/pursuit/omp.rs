@@ -290,7 +290,7 @@ impl<T: Real> Cholesky<'_, T> {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
-    use nalgebra::DVector;
+    use nalgebra::{DMatrix, DVector};
 
     fn omp(sparsity: usize) -> Omp<f64> {
         Omp::new(OmpParams { sparsity, ..Default::default() }).unwrap()

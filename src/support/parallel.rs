@@ -22,7 +22,11 @@ pub(crate) fn blocks(n: usize, block: usize) -> Vec<Range<usize>> {
 }
 
 /// `job` on every block of `0..n` (in parallel under `parallel`), results in block order.
-pub(crate) fn map_blocks<R: Send>(n: usize, block: usize, job: impl Fn(Range<usize>) -> R + Sync + Send) -> Vec<R> {
+pub(crate) fn map_blocks<R: Send>(
+    n: usize,
+    block: usize,
+    job: impl Fn(Range<usize>) -> R + Sync + Send,
+) -> Vec<R> {
     map(&blocks(n, block), |range| job(range.clone()))
 }
 
