@@ -5,9 +5,7 @@
 
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::synthetic::disk_points;
-use cloud_dictionary::{
-    Basis, BasisDictionary, ContinuousDictionary, CosineBasis, GridSampler, LegendreBasis, ZernikeBasis,
-};
+use cloud_dictionary::{Basis, BasisDictionary, CosineBasis, GridSampler, LegendreBasis, ZernikeBasis};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Point2;
 use std::hint::black_box;

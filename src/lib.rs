@@ -6,17 +6,17 @@
 
 // The modules in the order of the data flow (docs/design.md): each uses only those above
 // it. `tests/architecture.rs` checks the order.
+mod scalar;
+mod error;
+mod support;
+mod linalg;
+pub mod geometry;
 pub mod basis;
 mod code;
-pub mod denoise;
 pub mod dictionary;
-mod error;
-pub mod geometry;
-pub mod learn;
-mod linalg;
 pub mod pursuit;
-mod scalar;
-mod support;
+pub mod learn;
+pub mod denoise;
 mod tools;
 
 pub use basis::{

@@ -1,7 +1,7 @@
 //! The paper's family: Cartesian products of cosines.
 
-use super::tensor::{sin_small, sin_taylor, GradedPairs, Tables, MAX_ORDER};
-use super::{check_sample_args, Basis};
+use super::tensor::{sin_small, sin_taylor, Factors, GradedPairs, Tables};
+use super::Basis;
 use crate::error::Result;
 use crate::scalar::Real;
 use nalgebra::Point2;
@@ -69,47 +69,50 @@ fn cosines<T: Real>(x: T, out: &mut [T]) {
     }
 }
 
+/// The 1-D factors `cos(π k (x + 1) / 2)`.
+struct Cosines;
+
+impl<T: Real> Factors<T> for Cosines {
+    fn values(x: T, out: &mut [T]) {
+        cosines(x, out)
+    }
+
+    fn tables(order: usize, xs: &[T], table: &mut Tables<T>) {
+        let n = xs.len();
+        table[0][..n].fill(T::one());
+        if order > 1 {
+            // Branch-free series for the whole chunk, then libm for points outside the
+            // bounding square (rare).
+            for (t, &x) in table[1][..n].iter_mut().zip(xs) {
+                *t = -sin_taylor(T::frac_pi_2() * x);
+            }
+            for (t, &x) in table[1][..n].iter_mut().zip(xs) {
+                if x.abs() > T::one() {
+                    *t = first_cosine(x);
+                }
+            }
+        }
+        for k in 2..order {
+            let (done, rest) = table.split_at_mut(k);
+            for i in 0..n {
+                let c = done[1][i];
+                rest[0][i] = (c + c) * done[k - 1][i] - done[k - 2][i];
+            }
+        }
+    }
+}
+
 impl<T: Real> Basis<T> for CosineBasis {
     fn n_functions(&self) -> usize {
         self.pairs.len()
     }
 
     fn eval_strided(&self, u: Point2<T>, out: &mut [T], stride: usize) {
-        let k = self.order();
-        let mut fu = [T::zero(); MAX_ORDER];
-        let mut fv = [T::zero(); MAX_ORDER];
-        cosines(u.x, &mut fu[..k]);
-        cosines(u.y, &mut fv[..k]);
-        self.pairs.write_products(&fu, &fv, out, stride);
+        self.pairs.eval_strided::<T, Cosines>(u, out, stride)
     }
 
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
-        check_sample_args(grid, out, self.pairs.len())?;
-        let order = self.order();
-        self.pairs.sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
-            let n = xs.len();
-            table[0][..n].fill(T::one());
-            if order > 1 {
-                // Branch-free series for the whole chunk, then libm for points outside
-                // the bounding square (rare).
-                for (t, &x) in table[1][..n].iter_mut().zip(xs) {
-                    *t = -sin_taylor(T::frac_pi_2() * x);
-                }
-                for (t, &x) in table[1][..n].iter_mut().zip(xs) {
-                    if x.abs() > T::one() {
-                        *t = first_cosine(x);
-                    }
-                }
-            }
-            for k in 2..order {
-                let (done, rest) = table.split_at_mut(k);
-                for i in 0..n {
-                    let c = done[1][i];
-                    rest[0][i] = (c + c) * done[k - 1][i] - done[k - 2][i];
-                }
-            }
-        });
-        Ok(())
+        self.pairs.sample_into::<T, Cosines>(grid, out)
     }
 
     fn quadrature_degree(&self) -> usize {

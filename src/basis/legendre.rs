@@ -1,7 +1,7 @@
 //! Tensor products of Legendre polynomials.
 
-use super::tensor::{GradedPairs, Tables, MAX_ORDER};
-use super::{check_sample_args, Basis};
+use super::tensor::{Factors, GradedPairs, Tables};
+use super::Basis;
 use crate::error::Result;
 use crate::scalar::{cst, Real};
 use nalgebra::Point2;
@@ -62,45 +62,48 @@ fn legendre<T: Real>(x: T, out: &mut [T]) {
     }
 }
 
+/// The 1-D factors, normalised Legendre polynomials `√((2k + 1)/2) P_k(x)`.
+struct Polynomials;
+
+impl<T: Real> Factors<T> for Polynomials {
+    fn values(x: T, out: &mut [T]) {
+        legendre(x, out)
+    }
+
+    fn tables(order: usize, xs: &[T], table: &mut Tables<T>) {
+        // Unnormalised P_k by Bonnet's recurrence, then the normalisation per row.
+        let n = xs.len();
+        table[0][..n].fill(T::one());
+        if order > 1 {
+            table[1][..n].copy_from_slice(xs);
+        }
+        for k in 2..order {
+            let (a, b) = (cst::<T>((2 * k - 1) as f64 / k as f64), cst::<T>((k - 1) as f64 / k as f64));
+            let (done, rest) = table.split_at_mut(k);
+            for i in 0..n {
+                rest[0][i] = a * xs[i] * done[k - 1][i] - b * done[k - 2][i];
+            }
+        }
+        for (k, row) in table.iter_mut().take(order).enumerate() {
+            let scale = cst::<T>(((2 * k + 1) as f64 / 2.0).sqrt());
+            for v in &mut row[..n] {
+                *v *= scale;
+            }
+        }
+    }
+}
+
 impl<T: Real> Basis<T> for LegendreBasis {
     fn n_functions(&self) -> usize {
         self.pairs.len()
     }
 
     fn eval_strided(&self, u: Point2<T>, out: &mut [T], stride: usize) {
-        let k = self.order();
-        let mut fu = [T::zero(); MAX_ORDER];
-        let mut fv = [T::zero(); MAX_ORDER];
-        legendre(u.x, &mut fu[..k]);
-        legendre(u.y, &mut fv[..k]);
-        self.pairs.write_products(&fu, &fv, out, stride);
+        self.pairs.eval_strided::<T, Polynomials>(u, out, stride)
     }
 
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
-        check_sample_args(grid, out, self.pairs.len())?;
-        let order = self.order();
-        self.pairs.sample_chunked(grid, out, |xs, table: &mut Tables<T>| {
-            // Unnormalised P_k by Bonnet's recurrence, then the normalisation per row.
-            let n = xs.len();
-            table[0][..n].fill(T::one());
-            if order > 1 {
-                table[1][..n].copy_from_slice(xs);
-            }
-            for k in 2..order {
-                let (a, b) = (cst::<T>((2 * k - 1) as f64 / k as f64), cst::<T>((k - 1) as f64 / k as f64));
-                let (done, rest) = table.split_at_mut(k);
-                for i in 0..n {
-                    rest[0][i] = a * xs[i] * done[k - 1][i] - b * done[k - 2][i];
-                }
-            }
-            for (k, row) in table.iter_mut().take(order).enumerate() {
-                let scale = cst::<T>(((2 * k + 1) as f64 / 2.0).sqrt());
-                for v in &mut row[..n] {
-                    *v *= scale;
-                }
-            }
-        });
-        Ok(())
+        self.pairs.sample_into::<T, Polynomials>(grid, out)
     }
 
     fn quadrature_degree(&self) -> usize {

@@ -1,6 +1,7 @@
 //! Shared machinery of the tensor-product families (cosines, Legendre): a `K x K` set of
 //! products `f_k(u) g_j(v)` listed in graded order.
 
+use super::check_sample_args;
 use crate::error::{Error, Result};
 use crate::scalar::Real;
 use nalgebra::Point2;
@@ -51,6 +52,14 @@ pub(crate) fn sin_small<T: Real>(x: T) -> T {
     }
 }
 
+/// The 1-D factors `f_0..f_{K−1}` of a tensor family: its one hook per evaluation path.
+pub(crate) trait Factors<T: Real> {
+    /// `out[k] = f_k(x)` for `k < out.len()`.
+    fn values(x: T, out: &mut [T]);
+    /// `table[k][i] = f_k(xs[i])` for `k < order` and a chunk of coordinates `xs`.
+    fn tables(order: usize, xs: &[T], table: &mut Tables<T>);
+}
+
 /// The `K x K` index pairs `(k, j)` in graded order: by total order `k + j`, then by `j`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub(crate) struct GradedPairs {
@@ -82,23 +91,32 @@ impl GradedPairs {
         self.pairs.get(index).copied()
     }
 
-    /// Writes `fu[k] * fv[j]` for every listed pair, at `out[index * stride]`.
+    /// [`Basis::eval_strided`](super::Basis::eval_strided) of the family with factors
+    /// `F`: `f_k(u) f_j(v)` for every listed pair, at `out[index * stride]`.
     #[inline]
-    pub(crate) fn write_products<T: Real>(&self, fu: &[T], fv: &[T], out: &mut [T], stride: usize) {
+    pub(crate) fn eval_strided<T: Real, F: Factors<T>>(&self, u: Point2<T>, out: &mut [T], stride: usize) {
+        let mut fu = [T::zero(); MAX_ORDER];
+        let mut fv = [T::zero(); MAX_ORDER];
+        F::values(u.x, &mut fu[..self.order]);
+        F::values(u.y, &mut fv[..self.order]);
         for (index, &(k, j)) in self.pairs.iter().enumerate() {
             out[index * stride] = fu[k] * fv[j];
         }
     }
 
-    /// Column-major `Φ(G)` into `out` (`grid.len() x N`, already checked), a chunk of
-    /// points at a time: `tables` fills the 1-D values for a chunk of coordinates, then
-    /// each column is an elementwise product of two table rows.
-    pub(crate) fn sample_chunked<T: Real>(
+    /// [`Basis::sample_into`](super::Basis::sample_into) of the family with factors `F`:
+    /// column-major `Φ(G)`, a chunk of points at a time (1-D tables for the chunk's
+    /// coordinates, then each column is an elementwise product of two table rows).
+    ///
+    /// # Errors
+    /// As [`check_sample_args`].
+    pub(crate) fn sample_into<T: Real, F: Factors<T>>(
         &self,
         grid: &[Point2<T>],
         out: &mut [T],
-        tables: impl Fn(&[T], &mut Tables<T>),
-    ) {
+    ) -> Result<()> {
+        check_sample_args(grid, out, self.len())?;
+        let tables = |xs: &[T], table: &mut Tables<T>| F::tables(self.order, xs, table);
         let l = grid.len();
         let mut xs = [T::zero(); CHUNK];
         let mut ys = [T::zero(); CHUNK];
@@ -119,6 +137,7 @@ impl GradedPairs {
                 }
             }
         }
+        Ok(())
     }
 }
 

@@ -133,7 +133,35 @@ pub(crate) fn fit_frame<T: Real>(
         let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[e1, e2, n]));
         return Ok(LocalFrame { origin, rotation, radius });
     };
-    let flip_normal = match orientation {
+    if normal_needs_flip(points, indices, centroid, origin, n, orientation) {
+        n = -n;
+    }
+    // In-plane axes, relative to the projected centre.
+    if (l1 - l2) <= l1 * cst::<T>(ISOTROPY_TOLERANCE) {
+        e1 = isotropic_axis(points, indices, origin, n, e2_pca, radius);
+    }
+    let m3 = indices.iter().fold(T::zero(), |acc, &i| {
+        let u = (points[i] - origin).dot(&e1);
+        acc + u * u * u
+    });
+    if m3 < T::zero() {
+        e1 = -e1;
+    }
+    let e2 = n.cross(&e1);
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[e1, e2, n]));
+    Ok(LocalFrame { origin, rotation, radius })
+}
+
+/// Whether the PCA normal `n` must be flipped to follow `orientation`.
+fn normal_needs_flip<T: Real>(
+    points: &[Point3<T>],
+    indices: &[usize],
+    centroid: Point3<T>,
+    origin: Point3<T>,
+    n: Vector3<T>,
+    orientation: &NormalOrientation<T>,
+) -> bool {
+    match orientation {
         NormalOrientation::Convex => {
             let bending = indices.iter().fold(T::zero(), |acc, &i| {
                 let w = (points[i] - centroid).dot(&n);
@@ -148,34 +176,30 @@ pub(crate) fn fit_frame<T: Real>(
             let sum = indices.iter().filter_map(|&i| normals.get(i)).fold(Vector3::zeros(), |a, v| a + v);
             sum.dot(&n) < T::zero()
         }
-    };
-    if flip_normal {
-        n = -n;
     }
+}
 
-    // In-plane axes, relative to the projected centre.
-    if (l1 - l2) <= l1 * cst::<T>(ISOTROPY_TOLERANCE) {
-        let t = indices.iter().fold(Vector3::zeros(), |acc, &i| {
-            let d = points[i] - origin;
-            let planar = d - n * d.dot(&n);
-            acc + planar * planar.norm_squared()
-        });
-        if t.norm() > cst::<T>(1e-9) * radius * radius * radius * count {
-            e1 = t.normalize();
-        } else {
-            e1 = e2_pca.cross(&n).normalize();
-        }
-    }
-    let m3 = indices.iter().fold(T::zero(), |acc, &i| {
-        let u = (points[i] - origin).dot(&e1);
-        acc + u * u * u
+/// The first axis of a patch whose in-plane variances are nearly equal: along the in-plane
+/// third-moment vector `t = Σ ρ_i² (u_i, v_i)`, or (if `t` vanishes) `e2_pca × n`.
+fn isotropic_axis<T: Real>(
+    points: &[Point3<T>],
+    indices: &[usize],
+    origin: Point3<T>,
+    n: Vector3<T>,
+    e2_pca: Vector3<T>,
+    radius: T,
+) -> Vector3<T> {
+    let t = indices.iter().fold(Vector3::zeros(), |acc, &i| {
+        let d = points[i] - origin;
+        let planar = d - n * d.dot(&n);
+        acc + planar * planar.norm_squared()
     });
-    if m3 < T::zero() {
-        e1 = -e1;
+    let count = cst::<T>(indices.len() as f64);
+    if t.norm() > cst::<T>(1e-9) * radius * radius * radius * count {
+        t.normalize()
+    } else {
+        e2_pca.cross(&n).normalize()
     }
-    let e2 = n.cross(&e1);
-    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[e1, e2, n]));
-    Ok(LocalFrame { origin, rotation, radius })
 }
 
 /// Patch coordinates of `p` split into the grid point `(u, v)` and the height `w`.

@@ -125,7 +125,7 @@ impl<T: Real> Lasso<T> {
         code: &mut SparseCode<T>,
     ) -> Result<()> {
         warm.check_against(atoms.ncols())?;
-        let problem = work.problem.from_atoms(atoms, signal)?;
+        let problem = work.problem.for_atoms(atoms, signal)?;
         self.solve(&problem, Some(warm), &mut work.scratch, code);
         Ok(())
     }
@@ -371,12 +371,12 @@ impl<T: Real> Lasso<T> {
         let correlations = problem.atoms_t * signals;
         let energies: Vec<T> = signals.column_iter().map(|c| c.norm_squared()).collect();
         let mut z = DMatrix::<T>::zeros(m, count);
-        let mut codes = vec![SparseCode::new(); count];
         if lipschitz <= T::zero() {
-            for (code, e) in codes.iter_mut().zip(&energies) {
-                code.residual_norm = e.sqrt();
-            }
-            return codes;
+            // D = 0: z = 0 is optimal.
+            return energies
+                .iter()
+                .map(|e| SparseCode { residual_norm: e.sqrt(), ..SparseCode::new() })
+                .collect();
         }
         let mut z_prev = z.clone();
         let mut x = z.clone();
@@ -429,20 +429,32 @@ impl<T: Real> Lasso<T> {
             }
         }
         problem.normal_times(&z, &mut scratch, &mut normal);
-        for (col, code) in codes.iter_mut().enumerate() {
-            let (zc, b) = (z.column(col), correlations.column(col));
-            let residual2 =
-                (energies[col] - cst::<T>(2.0) * b.dot(&zc) + zc.dot(&normal.column(col))).max(T::zero());
-            for (i, &v) in zc.iter().enumerate() {
-                if v != T::zero() {
-                    code.support.push(i);
-                    code.values.push(v);
-                }
-            }
-            code.residual_norm = residual2.sqrt();
-        }
-        codes
+        block_codes(&z, &correlations, &energies, &normal)
     }
+}
+
+/// The codes of a block's solution `Z` (one column per signal), with residuals from
+/// `DᵀY`, `‖y‖²` and `DᵀD Z`.
+fn block_codes<T: Real>(
+    z: &DMatrix<T>,
+    correlations: &DMatrix<T>,
+    energies: &[T],
+    normal: &DMatrix<T>,
+) -> Vec<SparseCode<T>> {
+    let mut codes = vec![SparseCode::new(); z.ncols()];
+    for (col, code) in codes.iter_mut().enumerate() {
+        let (zc, b) = (z.column(col), correlations.column(col));
+        let residual2 =
+            (energies[col] - cst::<T>(2.0) * b.dot(&zc) + zc.dot(&normal.column(col))).max(T::zero());
+        for (i, &v) in zc.iter().enumerate() {
+            if v != T::zero() {
+                code.support.push(i);
+                code.values.push(v);
+            }
+        }
+        code.residual_norm = residual2.sqrt();
+    }
+    codes
 }
 
 #[cfg(test)]

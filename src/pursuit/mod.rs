@@ -107,7 +107,7 @@ pub trait Pursuit<T: Real>: Send + Sync {
         work: &mut Workspace<T>,
         code: &mut SparseCode<T>,
     ) -> Result<()> {
-        let problem = work.problem.from_atoms(atoms, signal)?;
+        let problem = work.problem.for_atoms(atoms, signal)?;
         self.encode_normal(&problem, &mut work.scratch, code)
     }
 

@@ -237,7 +237,7 @@ impl<T> ProblemBuffers<T> {
 impl<T: Real> ProblemBuffers<T> {
     /// The problem of coding `signal` against sampled atoms, after the shape and
     /// finiteness checks of [`Pursuit::encode_into`](crate::Pursuit::encode_into).
-    pub(crate) fn from_atoms<'a>(
+    pub(crate) fn for_atoms<'a>(
         &'a mut self,
         atoms: DMatrixView<'a, T>,
         signal: &[T],

@@ -250,8 +250,8 @@ impl<T: Real> Cholesky<'_, T> {
         let mut pivot2 = g_jj;
         for (i, &atom) in support.iter().enumerate() {
             let mut s = column[atom];
-            for p in 0..i {
-                s -= self.at(i, p) * row[p];
+            for (p, &r) in row[..i].iter().enumerate() {
+                s -= self.at(i, p) * r;
             }
             row[i] = s / self.at(i, i);
             pivot2 -= row[i] * row[i];
@@ -271,15 +271,15 @@ impl<T: Real> Cholesky<'_, T> {
         let k = support.len();
         for i in 0..k {
             let mut s = c0[support[i]];
-            for p in 0..i {
-                s -= self.at(i, p) * z[p];
+            for (p, &zp) in z[..i].iter().enumerate() {
+                s -= self.at(i, p) * zp;
             }
             z[i] = s / self.at(i, i);
         }
         for i in (0..k).rev() {
             let mut s = z[i];
-            for p in (i + 1)..k {
-                s -= self.at(p, i) * z[p];
+            for (p, &zp) in z.iter().enumerate().take(k).skip(i + 1) {
+                s -= self.at(p, i) * zp;
             }
             z[i] = s / self.at(i, i);
         }

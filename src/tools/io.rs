@@ -225,8 +225,30 @@ struct Element {
 /// [`Error::Malformed`] for a missing `x`/`y`/`z`, an unsupported property type, a
 /// non-finite coordinate or a face index outside the vertices.
 pub fn parse_ply(bytes: &[u8]) -> Result<CloudFile> {
+    let header = parse_ply_header(bytes)?;
+    let mut out = CloudFile::default();
+    let mut body = Body { bytes, pos: header.body_start, line: header.lines + 1, format: header.format };
+    for element in &header.elements {
+        read_element(&mut body, element, header.lines, &mut out)?;
+    }
+    if out.triangles.iter().flatten().any(|&i| i >= out.points.len()) {
+        return Err(Error::Malformed { line: 0, column: 0, reason: "face index outside the vertices" });
+    }
+    Ok(out)
+}
+
+/// A PLY header: the body's format, its elements, where the body starts and how many
+/// lines the header has.
+struct PlyHeader {
+    format: PlyFormat,
+    elements: Vec<Element>,
+    body_start: usize,
+    lines: usize,
+}
+
+/// Reads the header lines up to `end_header`.
+fn parse_ply_header(bytes: &[u8]) -> Result<PlyHeader> {
     let bad = |line: usize, reason| Error::Malformed { line, column: 0, reason };
-    // Header: lines up to `end_header`.
     let mut pos = 0;
     let mut line_no = 0;
     let mut next_line = |pos: &mut usize| -> Option<(usize, String)> {
@@ -282,76 +304,74 @@ pub fn parse_ply(bytes: &[u8]) -> Result<CloudFile> {
         }
     }
     let format = format.ok_or(bad(line_no, "missing `format` line"))?;
-    let mut out = CloudFile::default();
-    let mut body = Body { bytes, pos, line: line_no + 1, format };
-    for element in &elements {
-        let is_vertex = element.name == "vertex";
-        let is_face = element.name == "face";
-        let axis = |a: &str| {
-            element.properties.iter().position(|p| matches!(p, Property::Scalar { name, .. } if name == a))
-        };
-        let (ix, iy, iz) = if is_vertex {
-            match (axis("x"), axis("y"), axis("z")) {
-                (Some(x), Some(y), Some(z)) => (x, y, z),
-                _ => return Err(bad(line_no, "vertex element lacks x, y or z")),
-            }
-        } else {
-            (0, 0, 0)
-        };
-        let mut values = Vec::new();
-        for _ in 0..element.count {
-            body.start_record()?;
-            let mut xyz = [0.0; 3];
-            for (k, property) in element.properties.iter().enumerate() {
-                match property {
-                    Property::Scalar { kind, .. } => {
-                        let v = body.scalar(*kind)?;
-                        if is_vertex {
-                            if k == ix {
-                                xyz[0] = v;
-                            } else if k == iy {
-                                xyz[1] = v;
-                            } else if k == iz {
-                                xyz[2] = v;
-                            }
-                        }
+    Ok(PlyHeader { format, elements, body_start: pos, lines: line_no })
+}
+
+/// Reads every record of `element`: vertices become points, `vertex_indices` lists of
+/// faces become triangles (fanned), everything else is skipped.
+fn read_element(
+    body: &mut Body<'_>,
+    element: &Element,
+    header_lines: usize,
+    out: &mut CloudFile,
+) -> Result<()> {
+    let is_vertex = element.name == "vertex";
+    let is_face = element.name == "face";
+    let axis = |a: &str| {
+        element.properties.iter().position(|p| matches!(p, Property::Scalar { name, .. } if name == a))
+    };
+    let (ix, iy, iz) = match (is_vertex, axis("x"), axis("y"), axis("z")) {
+        (false, ..) => (0, 0, 0),
+        (true, Some(x), Some(y), Some(z)) => (x, y, z),
+        (true, ..) => {
+            return Err(Error::Malformed {
+                line: header_lines,
+                column: 0,
+                reason: "vertex element lacks x, y or z",
+            })
+        }
+    };
+    let mut values = Vec::new();
+    for _ in 0..element.count {
+        body.start_record()?;
+        let mut xyz = [0.0; 3];
+        for (k, property) in element.properties.iter().enumerate() {
+            match property {
+                Property::Scalar { kind, .. } => {
+                    let v = body.scalar(*kind)?;
+                    if let Some(axis) = [ix, iy, iz].iter().position(|&i| i == k).filter(|_| is_vertex) {
+                        xyz[axis] = v;
                     }
-                    Property::List { name, count, item } => {
-                        let len = body.scalar(*count)?;
-                        if !(0.0..=1e9).contains(&len) {
-                            return Err(body.error("invalid list length"));
-                        }
-                        values.clear();
-                        for _ in 0..len as usize {
-                            values.push(body.scalar(*item)?);
-                        }
-                        if is_face
-                            && (name == "vertex_indices" || name == "vertex_index")
-                            && values.len() >= 3
-                        {
-                            for t in 1..values.len() - 1 {
-                                out.triangles.push([
-                                    values[0] as usize,
-                                    values[t] as usize,
-                                    values[t + 1] as usize,
-                                ]);
-                            }
+                }
+                Property::List { name, count, item } => {
+                    let len = body.scalar(*count)?;
+                    if !(0.0..=1e9).contains(&len) {
+                        return Err(body.error("invalid list length"));
+                    }
+                    values.clear();
+                    for _ in 0..len as usize {
+                        values.push(body.scalar(*item)?);
+                    }
+                    if is_face && (name == "vertex_indices" || name == "vertex_index") && values.len() >= 3 {
+                        for t in 1..values.len() - 1 {
+                            out.triangles.push([
+                                values[0] as usize,
+                                values[t] as usize,
+                                values[t + 1] as usize,
+                            ]);
                         }
                     }
                 }
-            }
-            if is_vertex {
-                if xyz.iter().any(|v| !v.is_finite()) {
-                    return Err(body.error("non-finite vertex coordinate"));
-                }
-                out.points.push(Point3::new(xyz[0], xyz[1], xyz[2]));
             }
         }
+        if is_vertex {
+            if xyz.iter().any(|v| !v.is_finite()) {
+                return Err(body.error("non-finite vertex coordinate"));
+            }
+            out.points.push(Point3::new(xyz[0], xyz[1], xyz[2]));
+        }
     }
-    if out.triangles.iter().flatten().any(|&i| i >= out.points.len()) {
-        return Err(bad(0, "face index outside the vertices"));
-    }
-    Ok(out)
+    Ok(())
 }
 
 /// The body of a PLY file, read record by record.
