@@ -6,13 +6,16 @@
 //! `docs/benchmarks.md`.
 
 use cloud_dictionary::rng::Rng;
-use cloud_dictionary::synthetic::{disk_points, planted_code};
+use cloud_dictionary::synthetic::disk_points;
+#[path = "../tests/common/planted.rs"]
+mod planted;
 use cloud_dictionary::{
     BasisDictionary, ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams,
     Pursuit, SparseCode, Workspace,
 };
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::{DMatrix, Point2};
+use planted::planted_code;
 use std::hint::black_box;
 
 /// `count` signals, each a random 4- or 8-sparse combination of the columns of `atoms`.

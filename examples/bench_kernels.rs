@@ -10,12 +10,15 @@
 //! ```
 
 use cloud_dictionary::rng::Rng;
-use cloud_dictionary::synthetic::{disk_points, planted_code};
+use cloud_dictionary::synthetic::disk_points;
+#[path = "../tests/common/planted.rs"]
+mod planted;
 use cloud_dictionary::{
     BasisDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
     Workspace,
 };
 use nalgebra::{DMatrix, Point2};
+use planted::planted_code;
 use std::time::Instant;
 
 /// Median wall time of `runs` calls of `f`, in seconds.

@@ -116,3 +116,73 @@ pub(crate) fn surface_points(
     });
     local.into_iter().collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::basis::CosineBasis;
+    use crate::dictionary::BasisDictionary;
+    use crate::geometry::{CentreStrategy, PatchExtractor, PatchParams, PointCloud};
+    use crate::pursuit::{Omp, OmpParams};
+
+    /// Patches of the surface `z = 0.3 x²` on a grid.
+    fn patches() -> Vec<Patch<f64>> {
+        let points: Vec<Point3<f64>> = (0..400)
+            .map(|i| {
+                let (x, y) = ((i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1);
+                Point3::new(x, y, 0.3 * x * x)
+            })
+            .collect();
+        let cloud = PointCloud::new(points).unwrap();
+        let set = PatchExtractor::new(PatchParams::with_radius(0.35)).unwrap();
+        set.extract(&cloud, &CentreStrategy::Given(vec![105, 210, 315])).unwrap().patches
+    }
+
+    #[test]
+    fn coded_heights_fit_the_signal_and_the_plane_keeps_none() {
+        let patches = patches();
+        let dictionary = BasisDictionary::identity(CosineBasis::new(5).unwrap(), 25).unwrap();
+        let omp = Omp::new(OmpParams { sparsity: 6, ..Default::default() }).unwrap();
+        let mut reports = Vec::new();
+        let coded = code_patches(&patches, Some(&dictionary), &omp, 1, &mut |p| reports.push(p)).unwrap();
+        assert_eq!(reports, vec![Progress::Coding { pass: 1, done: 3, total: 3 }]);
+        for (patch, c) in patches.iter().zip(&coded) {
+            let misfit: f64 = c.heights.iter().zip(patch.signal.iter()).map(|(h, y)| (h - y).powi(2)).sum();
+            assert!((misfit / patch.n_points() as f64 - c.mse).abs() < 1e-12);
+            let plane = patch.signal.norm_squared() / patch.n_points() as f64;
+            assert!(c.mse < 0.1 * plane, "coded {} vs plane {plane}", c.mse);
+        }
+        let plane = code_patches(&patches, None, &omp, 1, &mut |_| {}).unwrap();
+        assert!(plane.iter().all(|c| c.code.is_empty() && c.heights.iter().all(|h| h.abs() < 1e-300)));
+        assert!(mean_code_size(&coded) > 0.0 && mean_code_size(&plane) < 1e-300);
+        // Surfaces at the unmoved points are the coded heights.
+        let cloud_points: Vec<Point3<f64>> = {
+            let mut all = vec![Point3::origin(); 400];
+            for patch in &patches {
+                for (k, &i) in patch.indices.iter().enumerate() {
+                    all[i] =
+                        patch.frame.to_world(&Point3::new(patch.grid[k].x, patch.grid[k].y, patch.signal[k]));
+                }
+            }
+            all
+        };
+        let local = surface_points(&patches, &coded, Some(&dictionary), &cloud_points).unwrap();
+        for (l, c) in local.iter().zip(&coded) {
+            for (p, h) in l.iter().zip(&c.heights) {
+                assert!((p.z - h).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn fit_weights_follow_the_misfit() {
+        let coded = |mse| CodedPatch { code: SparseCode::new(), heights: Vec::new(), mse };
+        let all = [coded(0.0), coded(0.01), coded(0.04)];
+        // σ = 0.1 in patch units: σ² = 0.01.
+        let w = fit_weights(&all, NoiseLevel::in_cloud_units(0.01), 0.1, 2.0);
+        let near = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert!(near(w[0], 1.0) && near(w[1], 1.0) && near(w[2], 0.0625), "{w:?}");
+        assert!(fit_weights(&all, NoiseLevel::in_cloud_units(0.0), 0.1, 2.0).iter().all(|&x| near(x, 1.0)));
+        assert!(fit_weights(&all, NoiseLevel::in_cloud_units(0.01), 0.1, 0.0).iter().all(|&x| near(x, 1.0)));
+    }
+}

@@ -222,3 +222,54 @@ pub fn estimate_noise(
     let median = residuals[residuals.len() / 2];
     Ok(1.4826 * median * (mean_l / (mean_l - 6.0)).sqrt())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::PointCloud;
+    use crate::support::rng::Rng;
+    use nalgebra::Point3;
+
+    /// A plane with Gaussian noise of standard deviation `sigma` along its normal.
+    fn noisy_plane(sigma: f64) -> PointCloud<f64> {
+        let mut rng = Rng::new(5);
+        let points = (0..6000)
+            .map(|_| Point3::new(rng.uniform_in(0.0, 4.0), rng.uniform_in(0.0, 4.0), sigma * rng.normal()))
+            .collect();
+        PointCloud::new(points).unwrap()
+    }
+
+    #[test]
+    fn the_noise_estimate_finds_the_noise_of_a_plane() {
+        let cloud = noisy_plane(0.01);
+        let radius = cloud.spacing().unwrap().radius_for_points(100).unwrap();
+        let sigma = estimate_noise(&cloud, radius, Neighbourhood::Euclidean, 0).unwrap();
+        assert!((sigma / 0.01 - 1.0).abs() < 0.1, "{sigma}");
+        assert!(estimate_noise(&cloud, -1.0, Neighbourhood::Euclidean, 0).is_err());
+    }
+
+    #[test]
+    fn given_choices_are_kept_and_radii_respect_the_noise_floor() {
+        let cloud = noisy_plane(0.02);
+        let fixed = DenoiseParams {
+            radius: RadiusChoice::Fixed(0.3),
+            refine_radius: RadiusChoice::PointsPerPatch(50),
+            noise: NoiseChoice::Fixed(0.02),
+            ..Default::default()
+        };
+        let e = Estimates::measure(&fixed, &cloud).unwrap();
+        assert_eq!((e.radius.to_bits(), e.noise.cloud().to_bits()), (0.3f64.to_bits(), 0.02f64.to_bits()));
+        assert_eq!(e.refine_radius, Some(e.spacing.radius_for_points(50).unwrap()));
+        let one_pass = Estimates::measure(&DenoiseParams { passes: 1, ..fixed }, &cloud).unwrap();
+        assert_eq!(one_pass.refine_radius, None);
+        // Cross-validated at a large noise level: never below 3σ.
+        let cv = DenoiseParams {
+            radius: RadiusChoice::CrossValidated,
+            noise: NoiseChoice::Fixed(0.1),
+            ..Default::default()
+        };
+        let e = Estimates::measure(&cv, &cloud).unwrap();
+        assert!(e.radius >= 0.3, "{}", e.radius);
+        assert_eq!(e.refine_radius, Some(e.radius), "both passes share one cross-validation");
+    }
+}

@@ -298,3 +298,67 @@ impl DenoiseParams {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pursuit_rule_scales_with_the_noise() {
+        use crate::pursuit::NormalEquations;
+        // One orthonormal atom and a signal of energy 1: OMP's 12σ² penalty keeps the atom
+        // at σ = 0.1 (gain 1 > 0.12) and drops it at σ = 0.5 (gain 1 < 3).
+        let gram = [1.0];
+        let problem =
+            NormalEquations::new(crate::pursuit::Gram::Full(&gram), &[1.0], &[1.0], 1.0, 10).unwrap();
+        let code_size = |rule: &PatchPursuit, sigma: f64| {
+            let mut code = crate::SparseCode::new();
+            let pursuit = rule.at_noise(sigma).unwrap();
+            pursuit.encode_normal(&problem, &mut crate::Scratch::new(), &mut code).unwrap();
+            code.n_nonzero()
+        };
+        let omp = PatchPursuit::default();
+        assert_eq!((code_size(&omp, 0.1), code_size(&omp, 0.5)), (1, 0));
+        // LASSO, λ = 2.5 σ: the soft threshold keeps the atom at σ = 0.1, not at σ = 0.5.
+        let lasso = PatchPursuit::Lasso { lambda: 2.5 };
+        assert_eq!((code_size(&lasso, 0.1), code_size(&lasso, 0.5)), (1, 0));
+        // A rule of the user's is asked for the pursuit at the patches' noise level.
+        #[derive(Debug)]
+        struct Never;
+        impl PursuitRule for Never {
+            fn at_noise(&self, _sigma: f64) -> Result<Box<dyn Pursuit<f64>>> {
+                Err(Error::InvalidParameter { name: "never", reason: "always fails" })
+            }
+        }
+        let custom = PatchPursuit::Custom(Arc::new(Never));
+        assert!(matches!(custom.at_noise(0.1), Err(Error::InvalidParameter { name: "never", .. })));
+        assert!(DenoiseParams { pursuit: custom, ..Default::default() }.validate().is_ok());
+    }
+
+    #[test]
+    fn validation_names_the_parameter() {
+        let name = |p: DenoiseParams| match p.validate() {
+            Err(Error::InvalidParameter { name, .. }) => name,
+            other => panic!("expected an invalid parameter, got {other:?}"),
+        };
+        let d = DenoiseParams::default;
+        assert_eq!(
+            name(DenoiseParams {
+                pursuit: PatchPursuit::Omp { sparsity: 0, stopping: StoppingRule::AtomPenalty(1.0) },
+                ..d()
+            }),
+            "sparsity"
+        );
+        assert_eq!(
+            name(DenoiseParams { pursuit: PatchPursuit::Lasso { lambda: f64::NAN }, ..d() }),
+            "lambda"
+        );
+        assert_eq!(name(DenoiseParams { training_patches: 3, ..d() }), "training_patches");
+        assert_eq!(name(DenoiseParams { radius: RadiusChoice::Fixed(0.0), ..d() }), "radius");
+        assert_eq!(name(DenoiseParams { noise: NoiseChoice::Fixed(-1.0), ..d() }), "noise");
+        assert_eq!(name(DenoiseParams { robust_scale: Some(f64::INFINITY), ..d() }), "robust_scale");
+        assert!(DenoiseParams { dictionary: DictionaryChoice::Axiomatic, training_patches: 0, ..d() }
+            .validate()
+            .is_ok());
+    }
+}

@@ -202,3 +202,48 @@ impl<T: Real, D: ContinuousDictionary<T> + ?Sized> ContinuousDictionary<T> for B
         (**self).atom_norms()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use crate::basis::CosineBasis;
+    use crate::dictionary::BasisDictionary;
+    use nalgebra::Point2;
+
+    /// A dictionary that implements only the hook, by way of a linear one.
+    struct HookOnly(BasisDictionary<f64, CosineBasis>);
+
+    impl ContinuousDictionary<f64> for HookOnly {
+        fn n_atoms(&self) -> usize {
+            self.0.n_atoms()
+        }
+        fn sample_unchecked(&self, grid: &[Point2<f64>], out: &mut [f64], scratch: &mut Vec<f64>) {
+            self.0.sample_unchecked(grid, out, scratch)
+        }
+        fn quadrature_degree(&self) -> usize {
+            self.0.quadrature_degree()
+        }
+    }
+
+    #[test]
+    fn provided_methods_agree_with_the_linear_overrides() {
+        let linear = BasisDictionary::<f64, _>::random(CosineBasis::new(4).unwrap(), 6, 3).unwrap();
+        let hook = HookOnly(linear.clone());
+        for (a, b) in hook.atom_norms().iter().zip(linear.atom_norms().iter()) {
+            assert!((a - b).abs() < 1e-10, "{a} vs {b}");
+        }
+        let grid: Vec<_> = (0..9).map(|i| Point2::new(0.1 * i as f64 - 0.4, 0.05 * i as f64)).collect();
+        let code = SparseCode { support: vec![4, 1], values: vec![0.7, -1.2], residual_norm: 0.0 };
+        let (a, b) = (hook.synthesize(&grid, &code).unwrap(), linear.synthesize(&grid, &code).unwrap());
+        assert!((a - b).amax() < 1e-12);
+        let bad = SparseCode { support: vec![6], values: vec![1.0], residual_norm: 0.0 };
+        assert!(matches!(hook.synthesize(&grid, &bad), Err(Error::DimensionMismatch { .. })));
+        assert!(matches!(hook.sample(&[Point2::new(f64::NAN, 0.0)]), Err(Error::NonFinite { .. })));
+        let mut short = vec![0.0; 5];
+        assert!(matches!(
+            hook.sample_into(&grid, &mut short, &mut Vec::new()),
+            Err(Error::DimensionMismatch { .. })
+        ));
+    }
+}

@@ -277,4 +277,24 @@ mod tests {
         assert!(small.radius_for_points(2).is_err());
         assert!(PointCloud::<f64>::from_arrays(&[[0.0; 3]; 20]).unwrap().mean_spacing(4).is_err());
     }
+
+    #[test]
+    fn one_spacing_pass_agrees_with_the_separate_estimates() {
+        let cloud = grid_cloud(40, 0.5);
+        let spacing = cloud.spacing().unwrap();
+        // Bit for bit: the pipeline's figures do not change with one pass instead of two.
+        assert_eq!(spacing.mean_nearest().to_bits(), cloud.mean_spacing(1).unwrap().to_bits());
+        for n in [3, 16, 100] {
+            assert_eq!(
+                spacing.radius_for_points(n).unwrap().to_bits(),
+                cloud.radius_for_points(n).unwrap().to_bits()
+            );
+        }
+        assert!(spacing.radius_for_points(2).is_err());
+        // Every point doubled: the nearest other point coincides, the 8th does not.
+        let doubled: Vec<_> = cloud.points().iter().flat_map(|p| [*p, *p]).collect();
+        let spacing = PointCloud::new(doubled).unwrap().spacing().unwrap();
+        assert!(spacing.mean_nearest().abs() < 1e-300);
+        assert!(spacing.radius_for_points(8).unwrap() > 0.0);
+    }
 }

@@ -342,3 +342,59 @@ fn check_weight<T: Real>(weight: T) -> Result<()> {
         Err(Error::InvalidParameter { name: "weight", reason: "must be finite and > 0" })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use crate::geometry::{CentreStrategy, PatchExtractor, PatchParams};
+    use nalgebra::Point3;
+
+    fn plane() -> (PointCloud<f64>, Vec<Patch<f64>>) {
+        let points: Vec<_> = (0..144).map(|i| Point3::new((i % 12) as f64, (i / 12) as f64, 0.0)).collect();
+        let cloud = PointCloud::new(points).unwrap();
+        let set = PatchExtractor::new(PatchParams::with_radius(2.5))
+            .unwrap()
+            .extract(&cloud, &CentreStrategy::Every)
+            .unwrap();
+        (cloud, set.patches)
+    }
+
+    #[test]
+    fn the_robust_mean_discounts_an_estimate_far_from_the_others() {
+        let (cloud, patches) = plane();
+        // Patch 0 lifts all its points by 5 (patch units), the others keep them in the plane.
+        let add = |acc: &mut Accumulator<f64>, k: usize| {
+            let lift = if k == 0 { 5.0 } else { 0.0 };
+            acc.add_heights(&patches[k], &vec![lift; patches[k].n_points()])
+        };
+        let plain = RobustMean { weighting: Weighting::Uniform, scale: None, rounds: 2 };
+        let robust = RobustMean { scale: Some(0.5), ..plain };
+        let point = patches[0].indices[0];
+        let (p, r) = (
+            plain.average(patches.len(), cloud.points(), None, add).unwrap(),
+            robust.average(patches.len(), cloud.points(), None, add).unwrap(),
+        );
+        assert!(p.points[point].z.abs() > 0.1, "the plain mean follows the outlier: {}", p.points[point].z);
+        assert!(r.points[point].z.abs() < 1e-6, "the robust mean does not: {}", r.points[point].z);
+        assert_eq!(p.coverage, r.coverage);
+        // A reference given up front weights the first round around it.
+        let far = vec![Point3::new(0.0, 0.0, 100.0); cloud.n_points()];
+        assert!(robust.average(patches.len(), cloud.points(), Some(far[..3].to_vec()), add).is_err());
+    }
+
+    #[test]
+    fn blocks_are_merged_in_order_whatever_the_threads() {
+        let (cloud, patches) = plane();
+        let mean = RobustMean { weighting: Weighting::DistanceToCentre, scale: Some(1.0), rounds: 2 };
+        let add = |acc: &mut Accumulator<f64>, k: usize| {
+            let heights: Vec<f64> =
+                (0..patches[k].n_points()).map(|i| ((k * 7 + i) % 5) as f64 * 0.01).collect();
+            acc.add_heights(&patches[k], &heights)
+        };
+        let all = mean.average(patches.len(), cloud.points(), None, add).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let one = pool.install(|| mean.average(patches.len(), cloud.points(), None, add).unwrap());
+        assert_eq!(all, one);
+    }
+}

@@ -256,4 +256,25 @@ mod tests {
             assert!(relax_tangentially(&points, &normals, &[1.0; 2], 1.0, &bad).is_err());
         }
     }
+
+    #[test]
+    fn only_patch_centres_move_along_their_patches() {
+        let points: Vec<Point3<f64>> =
+            (0..400).map(|i| Point3::new((i % 20) as f64, (i / 20) as f64, 0.0)).collect();
+        let mut jittered = points.clone();
+        jittered[210].x += 0.4;
+        let cloud = PointCloud::new(jittered.clone()).unwrap();
+        let set = PatchExtractor::new(PatchParams::with_radius(3.0))
+            .unwrap()
+            .extract(&cloud, &CentreStrategy::Given(vec![210]))
+            .unwrap();
+        let params = RelaxParams::default();
+        let moved = relax_along_patches(&jittered, &set.patches, 1.0, &params).unwrap();
+        assert!(moved[210].x < jittered[210].x, "the jittered centre moves back");
+        assert!(moved.iter().enumerate().all(|(i, p)| i == 210 || *p == jittered[i]), "others stay");
+        assert!(matches!(
+            relax_along_patches(&jittered[..100], &set.patches, 1.0, &params),
+            Err(Error::DimensionMismatch { .. })
+        ));
+    }
 }

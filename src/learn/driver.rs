@@ -280,3 +280,82 @@ impl<T: Real> SignalCoder<'_, T> {
         self.pursuit.encode_normal(&problem, &mut buffers.work.scratch, code)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::basis::CosineBasis;
+    use crate::dictionary::ContinuousDictionary;
+    use crate::pursuit::{Omp, OmpParams};
+    use nalgebra::{DVector, Point2};
+    use std::ops::ControlFlow;
+
+    fn data() -> TrainingSet<f64> {
+        let mut data = TrainingSet::new();
+        for i in 0..20 {
+            let grid: Vec<_> =
+                (0..12).map(|k| Point2::new(0.07 * k as f64 - 0.4, 0.03 * (i + k) as f64 - 0.3)).collect();
+            let y = DVector::from_iterator(12, grid.iter().map(|p| p.x * p.y + 0.1 * i as f64));
+            data.push(grid, y).unwrap();
+        }
+        data
+    }
+
+    /// A sweep that reports the given errors one after the other.
+    fn scripted(errors: &[f64]) -> impl FnMut(usize) -> Result<SweepOutcome<f64>> + '_ {
+        move |iteration| {
+            Ok(SweepOutcome {
+                total_error: errors[iteration - 1],
+                n_samples: 4,
+                nonzero: 6,
+                coded: 3,
+                replaced_atoms: Vec::new(),
+                coefficients: DMatrix::zeros(1, 1),
+            })
+        }
+    }
+
+    #[test]
+    fn the_driver_stops_on_the_cap_convergence_or_the_observer() {
+        let omp = Omp::new(OmpParams::default()).unwrap();
+        let params = LearnerParams { n_atoms: 3, max_iterations: 4, tolerance: 0.01, ..Default::default() };
+        let (run, _) = Run::prepare(&params, &omp, CosineBasis::new(3).unwrap(), &data()).unwrap();
+        let (reports, stop) = run.drive(&mut (), scripted(&[4.0, 2.0, 1.0, 0.5])).unwrap();
+        assert_eq!((reports.len(), stop), (4, StopReason::MaxIterations));
+        assert!((reports[1].rms_error - (2.0f64 / 4.0).sqrt()).abs() < 1e-15);
+        assert!((reports[1].mean_sparsity - 2.0).abs() < 1e-15);
+        let (reports, stop) = run.drive(&mut (), scripted(&[4.0, 2.0, 1.995, 1.0])).unwrap();
+        assert_eq!((reports.len(), stop), (3, StopReason::Converged));
+        let mut stop_at_two = |r: &IterationReport<f64>| {
+            if r.iteration == 2 {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        };
+        let (reports, stop) = run.drive(&mut stop_at_two, scripted(&[4.0, 2.0, 1.0, 0.5])).unwrap();
+        assert_eq!((reports.len(), stop), (2, StopReason::Observer));
+    }
+
+    #[test]
+    fn preparation_checks_the_data_and_the_start() {
+        let omp = Omp::new(OmpParams { sparsity: 13, ..Default::default() }).unwrap();
+        let params = LearnerParams { n_atoms: 3, ..Default::default() };
+        let basis = || CosineBasis::new(3).unwrap();
+        let too_few = Run::prepare(&params, &omp, basis(), &data());
+        assert!(matches!(too_few, Err(Error::TooFewSamples { required: 13, found: 12, .. })));
+        let omp = Omp::new(OmpParams::default()).unwrap();
+        assert!(matches!(
+            Run::prepare(&params, &omp, basis(), &TrainingSet::new()),
+            Err(Error::Empty { .. })
+        ));
+        let many =
+            LearnerParams { n_atoms: 21, init: Initialization::Signals { seed: 0 }, ..Default::default() };
+        assert!(matches!(Run::prepare(&many, &omp, basis(), &data()), Err(Error::InvalidParameter { .. })));
+        let signals = LearnerParams { init: Initialization::Signals { seed: 0 }, ..params };
+        let (run, start) = Run::prepare(&signals, &omp, basis(), &data()).unwrap();
+        assert_eq!(start.n_atoms(), 3);
+        let coded = run.code_all(start.coefficients()).unwrap();
+        assert_eq!((coded.codes.len(), coded.synthesis.len()), (20, 20 * 9));
+    }
+}

@@ -80,6 +80,11 @@ impl<T: Real, P: Pursuit<T>> OnlineLearner<T, P> {
     pub fn params(&self) -> &OnlineParams<T> {
         &self.params
     }
+
+    /// The coder.
+    pub fn pursuit(&self) -> &P {
+        &self.pursuit
+    }
 }
 
 impl<T: Real, P: Pursuit<T>> Learner<T> for OnlineLearner<T, P> {

@@ -342,3 +342,81 @@ pub(crate) fn check_atom_norms<T: Real>(
     check_finite("atoms", atoms.iter())?;
     Err(Error::InvalidParameter { name: "atoms", reason: "values too large: an atom's norm overflows" })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use nalgebra::DMatrix;
+
+    fn atoms() -> DMatrix<f64> {
+        DMatrix::from_fn(7, 4, |i, j| ((i * 3 + j * 5) as f64 * 0.41).sin() + 0.2)
+    }
+
+    #[test]
+    fn the_three_gram_sources_agree() {
+        let d = atoms();
+        let full = d.transpose() * &d;
+        // D = Φ A with Φ = D and A = I, so P A = DᵀD.
+        let a = DMatrix::<f64>::identity(4, 4);
+        let pa = &full * &a;
+        let c = vec![0.0; 4];
+        let norms2: Vec<f64> = full.diagonal().iter().copied().collect();
+        let problems = [
+            NormalEquations::new(Gram::Full(full.as_slice()), &c, &norms2, 1.0, 7).unwrap(),
+            NormalEquations::new(Gram::Atoms(d.as_view()), &c, &norms2, 1.0, 7).unwrap(),
+            NormalEquations::new(Gram::Factored { coefficients: &a, pa: pa.as_slice() }, &c, &norms2, 1.0, 7)
+                .unwrap(),
+        ];
+        for problem in &problems {
+            let mut buffer = Vec::new();
+            let g = problem.gram_matrix(&mut buffer);
+            for (x, y) in g.iter().zip(full.iter()) {
+                assert!((x - y).abs() < 1e-12);
+            }
+            let mut column = vec![0.0; 4];
+            problem.gram_column_into(2, &mut column);
+            for (x, y) in column.iter().zip(full.column(2).iter()) {
+                assert!((x - y).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn inconsistent_pieces_are_errors() {
+        let d = atoms();
+        let (c, n2) = (vec![0.0; 4], vec![1.0; 4]);
+        let g = [0.0; 16];
+        assert!(matches!(
+            NormalEquations::new(Gram::Full(&g[..15]), &c, &n2, 1.0, 7),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        assert!(matches!(
+            NormalEquations::new(Gram::Atoms(d.columns(0, 3)), &c, &n2, 1.0, 7),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        assert!(matches!(
+            NormalEquations::new(Gram::Full(&g), &c, &n2[..3], 1.0, 7),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        assert!(matches!(
+            NormalEquations::new(Gram::Full(&g), &c, &n2, f64::NAN, 7),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(matches!(NormalEquations::new(Gram::Full(&g), &c, &n2, 1.0, 0), Err(Error::Empty { .. })));
+        assert!(matches!(NormalEquations::new(Gram::Full(&[]), &[], &[], 1.0, 7), Err(Error::Empty { .. })));
+        let a = DMatrix::<f64>::identity(4, 4);
+        let factored = Gram::Factored { coefficients: &a, pa: &g[..8] };
+        assert!(matches!(
+            NormalEquations::new(factored, &c, &n2, 1.0, 7),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        let ok = NormalEquations::new(Gram::Full(&g), &c, &n2, 1.0, 7).unwrap();
+        assert!(ok.with_spectral_bound(-1.0).is_err());
+        assert!(ok
+            .with_spectral_bound(2.0)
+            .unwrap()
+            .spectral_bound()
+            .is_some_and(|b| (b - 2.0).abs() < 1e-15));
+    }
+}

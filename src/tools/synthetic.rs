@@ -70,21 +70,6 @@ pub fn disk_points(rng: &mut Rng, n: usize) -> Vec<Point2<f64>> {
         .collect()
 }
 
-/// A random `sparsity`-sparse code over `n_atoms` atoms, from `rng`: distinct atoms,
-/// magnitudes uniform in `[1, 2]`, random signs, as `(atom, value)` pairs.
-pub fn planted_code(rng: &mut Rng, n_atoms: usize, sparsity: usize) -> Vec<(usize, f64)> {
-    let mut atoms: Vec<usize> = (0..n_atoms).collect();
-    rng.shuffle(&mut atoms);
-    atoms
-        .into_iter()
-        .take(sparsity)
-        .map(|a| {
-            let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
-            (a, sign * rng.uniform_in(1.0, 2.0))
-        })
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,8 +3,12 @@
 
 use cloud_dictionary::{Basis, CosineBasis, LegendreBasis, ZernikeBasis};
 
+mod planted;
+
 #[allow(unused_imports)]
-pub use cloud_dictionary::synthetic::{disk_points as disk_grid, planted_code};
+pub use cloud_dictionary::synthetic::disk_points as disk_grid;
+#[allow(unused_imports)]
+pub use planted::planted_code;
 
 /// A family by name, with `N = 25` functions each.
 pub fn family(name: &str) -> Box<dyn Basis<f64>> {
