@@ -6,8 +6,8 @@
 Without --ablations it runs the crate's defaults three times (scores are deterministic;
 seconds are the median of the three runs) and prints them side by side with the peers'
 rows of `../docs/targets.md` (next to the data folder). With --ablations it runs each row
-of the ablation table once (one override each, see the table in
-examples/bench_quality.rs). Each run is `cargo run --release --example bench_quality` on
+of the ablation table once (one override each: the flags of
+`cargo run --release --example bench_quality -- --help`). Each run is `cargo run --release --example bench_quality` on
 the three noisy bunnies, each output is scored with `metrics.py` (needs numpy and scipy):
 P2F, P2M (bidirectional), Chamfer (x1e4) and the run time. Run it with
 RAYON_NUM_THREADS=2 for the 2-core figures. With --write the table replaces the text
@@ -21,35 +21,34 @@ import subprocess
 import sys
 
 ABLATIONS = [
-    ("defaults (learned, cosine N=25, M=25, L=4, OMP)", {}),
-    ("axiomatic cosines", {"DICTIONARY": "axiomatic"}),
-    ("PCA-plane projection (no dictionary)", {"DICTIONARY": "plane"}),
-    ("Legendre basis, N=25", {"BASIS": "legendre:5"}),
-    ("Zernike basis, N=25", {"BASIS": "zernike:25"}),
-    ("FISTA LASSO, lambda = 2.5 sigma", {"PURSUIT": "fista:2.5"}),
-    ("OMP stopped at the paper's 1.1 sigma^2 target", {"STOP": "target:1.1"}),
-    ("Euclidean patches", {"NEIGHBOURHOOD": "euclidean"}),
-    ("raw PCA frames", {"FRAMES": "raw"}),
-    ("farthest-point cover, 1 round", {"CENTRES": "fps:1"}),
-    ("farthest-point cover, 2 rounds", {"CENTRES": "fps:2"}),
-    ("normal-only update (no tangential step)", {"TANGENTIAL": "off"}),
-    ("1 pass", {"PASSES": "1"}),
-    ("3 passes", {"PASSES": "3"}),
-    ("no fit weights (gamma = 0)", {"FIT_WEIGHT": "0"}),
-    ("plain mean (no robust averaging)", {"ROBUST": "off"}),
-    ("M = 16", {"ATOMS": "16"}),
-    ("M = 36", {"ATOMS": "36"}),
-    ("L = 2", {"SPARSITY": "2"}),
-    ("L = 8", {"SPARSITY": "8"}),
+    ("defaults (learned, cosine N=25, M=25, L=4, OMP)", []),
+    ("axiomatic cosines", ["--dictionary", "axiomatic"]),
+    ("PCA-plane projection (no dictionary)", ["--dictionary", "plane"]),
+    ("Legendre basis, N=25", ["--basis", "legendre", "--basis-size", "5"]),
+    ("Zernike basis, N=25", ["--basis", "zernike", "--basis-size", "25"]),
+    ("FISTA LASSO, lambda = 2.5 sigma", ["--lasso", "2.5"]),
+    ("OMP stopped at the paper's 1.1 sigma^2 target", ["--stop-target", "1.1"]),
+    ("Euclidean patches", ["--neighbourhood", "euclidean"]),
+    ("raw PCA frames", ["--raw-frames"]),
+    ("farthest-point cover, 1 round", ["--fps", "1"]),
+    ("farthest-point cover, 2 rounds", ["--fps", "2"]),
+    ("normal-only update (no tangential step)", ["--no-tangential"]),
+    ("1 pass", ["--passes", "1"]),
+    ("3 passes", ["--passes", "3"]),
+    ("no fit weights (gamma = 0)", ["--fit-weight", "0"]),
+    ("plain mean (no robust averaging)", ["--no-robust"]),
+    ("M = 16", ["--atoms", "16"]),
+    ("M = 36", ["--atoms", "36"]),
+    ("L = 2", ["--sparsity", "2"]),
+    ("L = 8", ["--sparsity", "8"]),
 ]
 
 LEVELS = ["0.01", "0.02", "0.03"]
 
 
-def run(data, out, overrides):
-    env = dict(os.environ, **overrides)
+def run(data, out, flags):
     cmd = ["cargo", "run", "--quiet", "--release", "--example", "bench_quality", "--", "--data", data, "--out", out]
-    text = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    text = subprocess.run(cmd + flags, check=True, capture_output=True, text=True).stdout
     seconds = {}
     for line in text.splitlines():
         m = re.match(r"\| noisy_s(0\.0\d) \|", line)

@@ -35,7 +35,7 @@
 //! `--points N` replaces the cross-validated refinement radius by
 //! [`PointCloud::radius_for_points`]`(N)` on the noisy input.
 //!
-//! The mesh's triangles come from `$CLOUD_DICTIONARY_DATA/stanford-bunny/bun_zipper.ply`
+//! The mesh's triangles come from `MESHES/stanford-bunny/bun_zipper.ply` (`--meshes`)
 //! (default `../shared/data`), its vertices from the benchmark's `clean.xyz` (the same
 //! vertices, normalised).
 

@@ -7,8 +7,8 @@
 //! RAYON_NUM_THREADS=1 cargo run --release --example bench_patches
 //! ```
 //!
-//! The bunny is read from `$CLOUD_DICTIONARY_DATA/stanford-bunny/bun_zipper.ply`
-//! (default `../shared/data`); without it that row is skipped with a message.
+//! The bunny is read from `DIR/stanford-bunny/bun_zipper.ply` (`--data DIR`, default
+//! `../shared/data`); without it that row is skipped with a message.
 
 use cloud_dictionary::rng::Rng;
 use cloud_dictionary::{CentreStrategy, PatchExtractor, PatchParams, PointCloud};
@@ -61,16 +61,24 @@ fn measure(name: &str, points: Vec<Point3<f64>>, runs: usize) {
     );
 }
 
+/// Patch extraction around every point of the bunny and of large synthetic spheres.
+#[derive(clap::Parser)]
+struct Args {
+    /// The data folder (with `stanford-bunny/bun_zipper.ply`).
+    #[arg(long, default_value = "../shared/data")]
+    data: PathBuf,
+}
+
 fn main() {
+    let args: Args = clap::Parser::parse();
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     println!("Patches around every point, r for ~100 points per patch; threads: {threads}\n");
     println!("| cloud | points | radius | points/patch | index s | median extract s | patches/s |");
     println!("|---|---:|---:|---:|---:|---:|---:|");
-    let data = std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into());
-    let bunny = PathBuf::from(data).join("stanford-bunny/bun_zipper.ply");
+    let bunny = args.data.join("stanford-bunny/bun_zipper.ply");
     match cloud_dictionary::io::read(&bunny).ok().map(|f| f.points) {
         Some(points) => measure("Stanford bunny", points, 7),
-        None => println!("(bunny not found at {}; set CLOUD_DICTIONARY_DATA)", bunny.display()),
+        None => println!("(bunny not found at {}; pass --data DIR)", bunny.display()),
     }
     measure("bumpy sphere", bumpy_sphere(100_000, 1), 5);
     measure("bumpy sphere", bumpy_sphere(1_000_000, 2), 3);

@@ -9,10 +9,10 @@
 //! distance into `--out DIR` (default `target/real-scan`).
 //!
 //! ```sh
-//! cargo run --release --example bench_real_scan [-- --out DIR]
+//! cargo run --release --example bench_real_scan [-- --out DIR] [--data DIR]
 //! ```
 //!
-//! Data come from `$CLOUD_DICTIONARY_DATA` (default `../shared/data`).
+//! Data come from `--data DIR` (default `../shared/data`).
 
 mod support;
 
@@ -44,27 +44,26 @@ fn bbox(points: &[Point3<f64>]) -> (Vector3<f64>, Vector3<f64>) {
     })
 }
 
+/// Denoises the raw `bun000.ply` scan and compares it with the reconstruction.
+#[derive(clap::Parser)]
+struct Args {
+    /// Where the renders go.
+    #[arg(long, default_value = "target/real-scan")]
+    out: PathBuf,
+    /// The data folder (with `stanford-bunny/bun000.ply`, `bun_zipper.ply`, `bun.conf`).
+    #[arg(long, default_value = "../shared/data")]
+    data: PathBuf,
+}
+
 fn main() -> cloud_dictionary::Result<()> {
-    let mut out = PathBuf::from("target/real-scan");
-    let mut args = std::env::args().skip(1);
-    while let Some(flag) = args.next() {
-        match (flag.as_str(), args.next()) {
-            ("--out", Some(v)) => out = PathBuf::from(v),
-            _ => {
-                eprintln!("usage: bench_real_scan [--out DIR]");
-                std::process::exit(2);
-            }
-        }
-    }
-    let dir =
-        PathBuf::from(std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into()))
-            .join("stanford-bunny");
+    let Args { out, data } = clap::Parser::parse();
+    let dir = data.join("stanford-bunny");
     let (Ok(scan), Ok(reference), Ok(conf)) = (
         io::read(dir.join("bun000.ply")),
         io::read(dir.join("bun_zipper.ply")),
         std::fs::read_to_string(dir.join("bun.conf")),
     ) else {
-        println!("(Stanford bunny files not found in {}; set CLOUD_DICTIONARY_DATA)", dir.display());
+        println!("(Stanford bunny files not found in {}; pass --data DIR)", dir.display());
         return Ok(());
     };
     let (t, q) = transform(&conf, "bun000.ply").unwrap_or((Vector3::zeros(), UnitQuaternion::identity()));

@@ -1,16 +1,18 @@
 //! The module graph runs one way (`docs/design.md`): code in a module imports only the
 //! modules declared before it in `src/lib.rs`, through module paths (`crate::error::Error`,
-//! not the root re-export `crate::Error`). Unit tests and doc comments may look anywhere.
+//! not the root re-export `crate::Error`), and a file in a folder only the files declared
+//! before it in the folder's `mod.rs`. Unit tests and doc comments may look anywhere.
 
 use std::path::{Path, PathBuf};
 
-/// The top-level modules in the order `src/lib.rs` declares them.
-fn module_order(src: &Path) -> Vec<String> {
-    let lib = std::fs::read_to_string(src.join("lib.rs")).expect("src/lib.rs");
+/// The modules in the order `file` (`lib.rs` or a folder's `mod.rs`) declares them.
+fn module_order(file: &Path) -> Vec<String> {
+    let lib = std::fs::read_to_string(file).expect("a module file");
     lib.lines()
+        .take_while(|line| !line.trim_start().starts_with("#[cfg(test)]"))
         .filter_map(|line| {
             let line = line.trim();
-            let rest = line.strip_prefix("pub mod ").or_else(|| line.strip_prefix("mod "))?;
+            let rest = ["pub mod ", "pub(crate) mod ", "mod "].iter().find_map(|p| line.strip_prefix(p))?;
             Some(rest.trim_end_matches(';').to_string())
         })
         .collect()
@@ -30,6 +32,11 @@ fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
 
 /// The `crate::name` paths of a file's code (not its comments or unit tests).
 fn crate_paths(text: &str) -> Vec<(usize, String)> {
+    paths_after(text, "crate::")
+}
+
+/// The names after `prefix` in a file's code (not its comments or unit tests).
+fn paths_after(text: &str, prefix: &str) -> Vec<(usize, String)> {
     let mut found = Vec::new();
     for (number, line) in text.lines().enumerate() {
         let code = line.trim_start();
@@ -40,8 +47,8 @@ fn crate_paths(text: &str) -> Vec<(usize, String)> {
             continue;
         }
         let mut rest = code;
-        while let Some(at) = rest.find("crate::") {
-            rest = &rest[at + "crate::".len()..];
+        while let Some(at) = rest.find(prefix) {
+            rest = &rest[at + prefix.len()..];
             let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
             if !name.is_empty() {
                 found.push((number + 1, name));
@@ -54,7 +61,7 @@ fn crate_paths(text: &str) -> Vec<(usize, String)> {
 #[test]
 fn modules_import_only_earlier_modules() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let order = module_order(&src);
+    let order = module_order(&src.join("lib.rs"));
     assert!(order.len() >= 10, "module list not found in src/lib.rs: {order:?}");
     let rank = |name: &str| order.iter().position(|m| m == name);
     let mut files = Vec::new();
@@ -80,6 +87,35 @@ fn modules_import_only_earlier_modules() {
         }
     }
     assert!(violations.is_empty(), "the module graph runs backwards:\n{}", violations.join("\n"));
+}
+
+#[test]
+fn files_in_a_folder_import_only_earlier_files() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut violations = Vec::new();
+    let mut folders = 0;
+    for entry in std::fs::read_dir(&src).expect("src") {
+        let folder = entry.expect("entry").path();
+        if !folder.join("mod.rs").is_file() {
+            continue;
+        }
+        folders += 1;
+        let order = module_order(&folder.join("mod.rs"));
+        let name = folder.file_name().expect("a name").to_string_lossy().to_string();
+        for (own, file) in order.iter().enumerate() {
+            let Ok(text) = std::fs::read_to_string(folder.join(format!("{file}.rs"))) else { continue };
+            let inner = paths_after(&text, "super::")
+                .into_iter()
+                .chain(paths_after(&text, &format!("crate::{name}::")));
+            for (line, used) in inner {
+                if order.iter().position(|m| *m == used).is_some_and(|r| r > own) {
+                    violations.push(format!("{name}/{file}.rs:{line}: imports the later `{used}`"));
+                }
+            }
+        }
+    }
+    assert!(folders >= 8, "only {folders} module folders found");
+    assert!(violations.is_empty(), "files import later files:\n{}", violations.join("\n"));
 }
 
 #[test]

@@ -6,10 +6,10 @@
 //! `D(G) = Phi(G) A`. Every family evaluates exactly at arbitrary points anywhere in the
 //! disk's bounding square `[-1, 1]^2` (and, as the same closed formula, beyond it).
 
-mod cosine;
-mod legendre;
 mod quadrature;
 mod tensor;
+mod cosine;
+mod legendre;
 mod zernike;
 
 pub use cosine::CosineBasis;

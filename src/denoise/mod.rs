@@ -8,10 +8,10 @@
 //! frames, and evens the points out along the surface ([`relax_along_patches`]), then
 //! re-projects them onto the continuous patch fits (`docs/algorithm.md`).
 
-mod coding;
-mod estimate;
-mod params;
 mod units;
+mod params;
+mod estimate;
+mod coding;
 
 pub use estimate::estimate_noise;
 pub use params::{

@@ -17,12 +17,12 @@
 //! `N = 25` and 330 MB at `N = 64`; 20,000 image patches on one 8x8 grid about 21 MB at
 //! `N = 64`.
 
+mod observer;
+mod training;
 mod atom_update;
 mod driver;
 mod ksvd;
-mod observer;
 mod online;
-mod training;
 
 pub use ksvd::{KSvd, KSvdParams};
 pub use observer::{IterationReport, Observer};

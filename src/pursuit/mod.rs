@@ -8,10 +8,10 @@
 //! through `ΦᵀΦ` and `Φᵀy`. Every solver reuses a [`Scratch`] across calls, so coding
 //! thousands of small patches allocates nothing per patch once the buffers have grown.
 
-mod lasso;
 mod normal;
-mod omp;
 mod scratch;
+mod omp;
+mod lasso;
 
 pub use lasso::{Lasso, LassoAlgorithm, LassoParams};
 pub(crate) use normal::{check_batch, zeroed};
