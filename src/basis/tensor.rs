@@ -110,13 +110,15 @@ impl GradedPairs {
     ///
     /// # Errors
     /// As [`check_sample_args`].
+    #[inline]
     pub(crate) fn sample_into<T: Real, F: Factors<T>>(
         &self,
         grid: &[Point2<T>],
         out: &mut [T],
     ) -> Result<()> {
         check_sample_args(grid, out, self.len())?;
-        let tables = |xs: &[T], table: &mut Tables<T>| F::tables(self.order, xs, table);
+        let order = self.order;
+        let tables = |xs: &[T], table: &mut Tables<T>| F::tables(order, xs, table);
         let l = grid.len();
         let mut xs = [T::zero(); CHUNK];
         let mut ys = [T::zero(); CHUNK];

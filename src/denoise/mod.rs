@@ -1,12 +1,14 @@
 //! The denoising façade: the stages composed into one call with automatic defaults.
 //!
 //! `Denoiser::default().denoise(&cloud)` estimates the spacing, the noise level and the
-//! patch radii from the data ([`estimate`](self) stage), learns a dictionary on the noisy
-//! cloud itself (self-similarity, as in the paper's experiment), codes a geodesic patch
-//! around every point (`coding`), averages the patch estimates with fit and robust
-//! weights ([`RobustMean`]), refines at a cross-validated radius in the first estimate's
-//! frames, and evens the points out along the surface ([`relax_along_patches`]), then
-//! re-projects them onto the continuous patch fits (`docs/algorithm.md`).
+//! patch radii from the data (stage `estimate`), learns a dictionary on the noisy cloud
+//! itself (self-similarity, as in the paper's experiment), codes a geodesic patch around
+//! every point (stage `coding`), averages the patch estimates with fit and robust weights
+//! ([`RobustMean`]), refines at a cross-validated radius in the first estimate's frames,
+//! and evens the points out along the surface ([`relax_along_patches`]), then re-projects
+//! them onto the continuous patch fits (`docs/algorithm.md`). The parameters and their
+//! choices live in stage `params`, the noise's units in `units`; [`Denoiser`] only
+//! composes the stages.
 
 mod units;
 mod params;
