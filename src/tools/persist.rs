@@ -41,7 +41,7 @@ impl<T: Real, B: Basis<T> + KnownBasis> BasisDictionary<T, B> {
     ///
     /// # Example
     /// ```
-    /// use cloud_dictionary::{ContinuousDictionary, CosineBasis, LegendreBasis, Error};
+    /// use cloud_dictionary::{BasisDictionary, CosineBasis, LegendreBasis, Error};
     /// let dict = BasisDictionary::<f64, _>::random(CosineBasis::new(4)?, 6, 1)?;
     /// let json = dict.to_json();
     /// let back = BasisDictionary::<f64, CosineBasis>::from_json(&json)?;
