@@ -304,6 +304,17 @@ fn parse_ply_header(bytes: &[u8]) -> Result<PlyHeader> {
         }
     }
     let format = format.ok_or(bad(line_no, "missing `format` line"))?;
+    // Every record takes at least one byte, so no element can hold more records than the
+    // body has bytes; an element without properties would have records of no bytes at all.
+    let body = bytes.len() - pos;
+    for element in &elements {
+        if element.count > 0 && element.properties.is_empty() {
+            return Err(bad(line_no, "element with records but no properties"));
+        }
+        if element.count > body {
+            return Err(bad(line_no, "element count exceeds the file size"));
+        }
+    }
     Ok(PlyHeader { format, elements, body_start: pos, lines: line_no })
 }
 
@@ -493,5 +504,27 @@ mod tests {
         assert!(matches!(parse_xyz(b"1 2 3\n4 5\n"), Err(Error::Malformed { line: 2, .. })));
         assert!(matches!(parse_xyz(b"1 2 nan\n"), Err(Error::Malformed { line: 1, .. })));
         assert!(parse_xyz(b"").unwrap().is_empty());
+    }
+
+    /// Issue 12, item 2: an element without properties and a huge count made the reader
+    /// loop `count` times reading nothing.
+    #[test]
+    fn element_counts_the_body_cannot_hold_are_rejected_at_once() {
+        for format in ["ascii", "binary_little_endian"] {
+            let header = format!(
+                "ply\nformat {format} 1.0\nelement junk 1000000000000\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+            );
+            let start = std::time::Instant::now();
+            let result = parse_ply(header.as_bytes());
+            assert!(matches!(result, Err(Error::Malformed { .. })), "{format}: {result:?}");
+            assert!(start.elapsed().as_secs() < 5, "{format}: took {:?}", start.elapsed());
+            let huge = format!(
+                "ply\nformat {format} 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n"
+            );
+            assert!(matches!(parse_ply(huge.as_bytes()), Err(Error::Malformed { .. })), "{format}");
+        }
+        // A property-less element with no records is harmless.
+        let empty = b"ply\nformat ascii 1.0\nelement junk 0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n";
+        assert_eq!(parse_ply(empty).unwrap().points.len(), 1);
     }
 }

@@ -81,7 +81,8 @@ impl<T: Real, B: Basis<T> + KnownBasis> BasisDictionary<T, B> {
         if basis.n_functions() != file.n_functions {
             return Err(malformed("n_functions does not match the basis"));
         }
-        if file.coefficients.len() != file.n_functions * file.n_atoms {
+        // Checked: a file's sizes must not wrap around before they reach nalgebra.
+        if file.n_functions.checked_mul(file.n_atoms) != Some(file.coefficients.len()) {
             return Err(malformed("coefficients are not n_functions x n_atoms numbers"));
         }
         let a = DMatrix::from_iterator(
@@ -150,5 +151,16 @@ mod tests {
             BasisDictionary::<f64, CosineBasis>::load("/nonexistent/dictionary.json"),
             Err(Error::Io { .. })
         ));
+    }
+
+    /// Issue 12, item 1: `n_functions * n_atoms` wrapped around in a release build, and the
+    /// dictionary was built over a buffer too small for its shape.
+    #[test]
+    fn sizes_that_overflow_are_rejected_before_they_reach_nalgebra() {
+        let json = r#"{"format":"cloud-dictionary/1","basis":{"family":"cosine","order":2},"n_functions":4,"n_atoms":4611686018427387905,"coefficients":[1.0,0.0,0.0,0.0]}"#;
+        let loaded = BasisDictionary::<f64, CosineBasis>::from_json(json);
+        assert!(matches!(loaded, Err(Error::Malformed { .. })), "{loaded:?}");
+        let none = r#"{"format":"cloud-dictionary/1","basis":{"family":"cosine","order":2},"n_functions":4,"n_atoms":0,"coefficients":[]}"#;
+        assert!(matches!(BasisDictionary::<f64, CosineBasis>::from_json(none), Err(Error::Empty { .. })));
     }
 }
