@@ -33,6 +33,21 @@ fn denoising_the_synthetic_default_at_two_noise_levels() {
     }
 }
 
+/// Issue 12, item 3: with about a third of the points exact duplicates (merged scans), the
+/// run failed at its very end (the relaxation's spacing read 0).
+#[test]
+fn clouds_with_many_exact_duplicates_are_denoised() {
+    let clean = BumpySphere.sample(3000, 31);
+    let mut noisy = add_noise(&clean, 0.01, 32);
+    let copies: Vec<Point3<f64>> = noisy.iter().step_by(2).copied().collect();
+    noisy.extend(copies);
+    let cloud = PointCloud::new(noisy.clone()).unwrap();
+    let params = DenoiseParams { training_patches: 500, learning_iterations: 2, ..Default::default() };
+    let report = Denoiser::new(params).unwrap().denoise(&cloud).unwrap();
+    assert_eq!(report.points.len(), noisy.len());
+    assert!(report.points.iter().all(|p| p.coords.iter().all(|c| c.is_finite())));
+}
+
 #[test]
 fn denoising_is_deterministic() {
     let noisy = add_noise(&BumpySphere.sample(4000, 1), 0.01, 2);

@@ -90,19 +90,26 @@ impl<T: Real> PointCloud<T> {
         out
     }
 
-    /// [`within`](Self::within) into a reused buffer (cleared first).
+    /// [`within`](Self::within) into a reused buffer (cleared first). A negative, NaN or
+    /// non-finite query (centre or radius) finds nothing.
     pub fn within_into(&self, centre: &Point3<T>, radius: T, out: &mut Vec<usize>) {
         out.clear();
         let r = to_f64(radius);
         let query = [to_f64(centre.x), to_f64(centre.y), to_f64(centre.z)];
+        if !(r >= 0.0 && r.is_finite() && query.iter().all(|c| c.is_finite())) {
+            return;
+        }
         out.extend(self.tree.locate_within_distance(query, r * r).map(|e| e.data));
         out.sort_unstable();
     }
 
     /// The `k` nearest points to `centre` (including a point at `centre` itself), nearest
-    /// first, as `(index, distance)`.
+    /// first, as `(index, distance)`. A non-finite centre finds nothing.
     pub fn nearest(&self, centre: &Point3<T>, k: usize) -> Vec<(usize, T)> {
         let query = [to_f64(centre.x), to_f64(centre.y), to_f64(centre.z)];
+        if !query.iter().all(|c| c.is_finite()) {
+            return Vec::new();
+        }
         self.tree
             .nearest_neighbor_iter_with_distance_2(&query)
             .take(k)
@@ -296,5 +303,19 @@ mod tests {
         let spacing = PointCloud::new(doubled).unwrap().spacing().unwrap();
         assert!(spacing.mean_nearest().abs() < 1e-300);
         assert!(spacing.radius_for_points(8).unwrap() > 0.0);
+    }
+
+    /// Issue 12, items 5 and 6: a NaN centre panicked inside the spatial index, and a
+    /// negative radius returned the ball of its absolute value.
+    #[test]
+    fn queries_outside_their_domain_find_nothing() {
+        let cloud = grid_cloud(5, 1.0);
+        let c = cloud.points()[12];
+        assert!(cloud.within(&c, -1.0).is_empty());
+        assert!(cloud.within(&c, f64::NAN).is_empty());
+        assert!(cloud.within(&Point3::new(f64::NAN, 0.0, 0.0), 1.0).is_empty());
+        assert!(cloud.nearest(&Point3::new(0.0, f64::INFINITY, 0.0), 3).is_empty());
+        assert_eq!(cloud.within(&c, 1.0).len(), 5);
+        assert_eq!(cloud.nearest(&c, 3).len(), 3);
     }
 }

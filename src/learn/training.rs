@@ -206,3 +206,25 @@ impl<T: Real> SharedGram<T> {
         Ok(Self { gram, norms2, spectral_bound })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{CentreStrategy, PatchExtractor, PatchParams, PointCloud};
+    use nalgebra::Point3;
+
+    /// Issue 12, item 5: patches with a signal shorter than their grid, or NaN signals,
+    /// went unchecked into the learner (which then panicked or returned a NaN error).
+    #[test]
+    fn patches_are_checked_like_pushed_signals() {
+        let points: Vec<_> = (0..100).map(|i| Point3::new((i % 10) as f64, (i / 10) as f64, 0.0)).collect();
+        let cloud = PointCloud::new(points).unwrap();
+        let set = PatchExtractor::new(PatchParams::with_radius(2.0)).unwrap();
+        let mut patches = set.extract(&cloud, &CentreStrategy::Given(vec![44, 55])).unwrap().patches;
+        assert_eq!(TrainingSet::from_patches(&patches).unwrap().n_signals(), 2);
+        patches[1].signal = DVector::zeros(patches[1].grid.len() - 1);
+        assert!(matches!(TrainingSet::from_patches(&patches), Err(Error::DimensionMismatch { .. })));
+        patches[1].signal = DVector::from_element(patches[1].grid.len(), f64::NAN);
+        assert!(matches!(TrainingSet::from_patches(&patches), Err(Error::NonFinite { .. })));
+    }
+}
