@@ -10,7 +10,6 @@
 
 use crate::error::{Error, Result};
 use nalgebra::Point3;
-use std::io::Write;
 use std::path::Path;
 
 /// Points (and triangles, when the file has faces) read from a file.
@@ -56,8 +55,7 @@ pub fn write(path: impl AsRef<Path>, points: &[Point3<f64>]) -> Result<()> {
             })
         }
     };
-    let mut file = std::fs::File::create(path).map_err(|e| Error::Io { kind: e.kind() })?;
-    file.write_all(&bytes).map_err(|e| Error::Io { kind: e.kind() })
+    super::write_atomically(path, &bytes)
 }
 
 fn extension(path: &Path) -> Option<String> {
@@ -83,6 +81,8 @@ pub fn parse_xyz(bytes: &[u8]) -> Result<Vec<Point3<f64>>> {
         column: 0,
         reason: "not UTF-8 text",
     })?;
+    // Lines end in `\n`, `\r\n` or a lone `\r` (old Mac files).
+    let text = text.replace("\r\n", "\n").replace('\r', "\n");
     let mut points = Vec::new();
     for (k, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -174,6 +174,20 @@ impl Scalar {
         })
     }
 
+    /// Whether an ASCII value is representable in this type (integers: whole and in range).
+    fn holds(self, v: f64) -> bool {
+        let (lo, hi) = match self {
+            Scalar::I8 => (i8::MIN as f64, i8::MAX as f64),
+            Scalar::U8 => (0.0, u8::MAX as f64),
+            Scalar::I16 => (i16::MIN as f64, i16::MAX as f64),
+            Scalar::U16 => (0.0, u16::MAX as f64),
+            Scalar::I32 => (i32::MIN as f64, i32::MAX as f64),
+            Scalar::U32 => (0.0, u32::MAX as f64),
+            Scalar::F32 | Scalar::F64 => return true,
+        };
+        v.fract() == 0.0 && (lo..=hi).contains(&v)
+    }
+
     fn size(self) -> usize {
         match self {
             Scalar::I8 | Scalar::U8 => 1,
@@ -231,6 +245,7 @@ pub fn parse_ply(bytes: &[u8]) -> Result<CloudFile> {
     for element in &header.elements {
         read_element(&mut body, element, header.lines, &mut out)?;
     }
+    body.finish()?;
     if out.triangles.iter().flatten().any(|&i| i >= out.points.len()) {
         return Err(Error::Malformed { line: 0, column: 0, reason: "face index outside the vertices" });
     }
@@ -363,7 +378,11 @@ fn read_element(
                     for _ in 0..len as usize {
                         values.push(body.scalar(*item)?);
                     }
-                    if is_face && (name == "vertex_indices" || name == "vertex_index") && values.len() >= 3 {
+                    let is_indices = is_face && (name == "vertex_indices" || name == "vertex_index");
+                    if is_indices && values.iter().any(|&v| v < 0.0 || v.fract() != 0.0) {
+                        return Err(body.error("face index is not a vertex index"));
+                    }
+                    if is_indices && values.len() >= 3 {
                         for t in 1..values.len() - 1 {
                             out.triangles.push([
                                 values[0] as usize,
@@ -375,6 +394,7 @@ fn read_element(
                 }
             }
         }
+        body.end_record()?;
         if is_vertex {
             if xyz.iter().any(|v| !v.is_finite()) {
                 return Err(body.error("non-finite vertex coordinate"));
@@ -417,6 +437,32 @@ impl Body<'_> {
         Ok(())
     }
 
+    /// After an ASCII record: nothing but spaces up to the end of its line.
+    fn end_record(&mut self) -> Result<()> {
+        if self.format == PlyFormat::Ascii {
+            while self.pos < self.bytes.len() && matches!(self.bytes[self.pos], b' ' | b'\t' | b'\r') {
+                self.pos += 1;
+            }
+            if self.pos < self.bytes.len() && self.bytes[self.pos] != b'\n' {
+                return Err(self.error("record has more values than the header declares"));
+            }
+        }
+        Ok(())
+    }
+
+    /// After the last record: nothing left but (in ASCII) white space.
+    fn finish(&mut self) -> Result<()> {
+        let rest = &self.bytes[self.pos.min(self.bytes.len())..];
+        let trailing = match self.format {
+            PlyFormat::Ascii => rest.iter().any(|b| !b.is_ascii_whitespace()),
+            PlyFormat::BinaryLittleEndian | PlyFormat::BinaryBigEndian => !rest.is_empty(),
+        };
+        if trailing {
+            return Err(self.error("data after the last declared record"));
+        }
+        Ok(())
+    }
+
     fn scalar(&mut self, kind: Scalar) -> Result<f64> {
         match self.format {
             PlyFormat::Ascii => {
@@ -432,10 +478,14 @@ impl Body<'_> {
                 if start == self.pos {
                     return Err(self.error("record has fewer values than the header declares"));
                 }
-                std::str::from_utf8(&self.bytes[start..self.pos])
+                let value = std::str::from_utf8(&self.bytes[start..self.pos])
                     .ok()
                     .and_then(|s| s.parse::<f64>().ok())
-                    .ok_or_else(|| self.error("value is not a number"))
+                    .ok_or_else(|| self.error("value is not a number"))?;
+                if !kind.holds(value) {
+                    return Err(self.error("value out of range for its declared type"));
+                }
+                Ok(value)
             }
             PlyFormat::BinaryLittleEndian | PlyFormat::BinaryBigEndian => {
                 let size = kind.size();
@@ -526,5 +576,51 @@ mod tests {
         // A property-less element with no records is harmless.
         let empty = b"ply\nformat ascii 1.0\nelement junk 0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n";
         assert_eq!(parse_ply(empty).unwrap().points.len(), 1);
+    }
+
+    /// Issue 12, item 6: silent misreads, each now an error or a correct read.
+    #[test]
+    fn strict_reads_reject_what_they_cannot_represent() {
+        // CR-only line endings: every point, not one in ten.
+        let cr = b"0 0 0\r1 0 0\r2 0 0\r3 0 0\r";
+        assert_eq!(parse_xyz(cr).unwrap().len(), 4);
+        assert_eq!(parse_xyz(b"0 0 0\r\n1 0 0\r\n").unwrap().len(), 2);
+        assert!(matches!(parse_xyz(b"0 0 0\r\n1 0\r\n"), Err(Error::Malformed { line: 2, .. })));
+        let header = |body: &str| {
+            format!("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n{body}")
+        };
+        let good = header("0 0 0 1\n1 0 0 2\n0 1 0 3\n3 0 1 2\n");
+        assert_eq!(parse_ply(good.as_bytes()).unwrap().triangles, vec![[0, 1, 2]]);
+        for (what, body) in [
+            ("extra value", "0 0 0 1 9\n1 0 0 2\n0 1 0 3\n3 0 1 2\n"),
+            ("negative face index", "0 0 0 1\n1 0 0 2\n0 1 0 3\n3 -1 1 2\n"),
+            ("fractional face index", "0 0 0 1\n1 0 0 2\n0 1 0 3\n3 0 1.9 2\n"),
+            ("fractional list count", "0 0 0 1\n1 0 0 2\n0 1 0 3\n2.5 0 1 2\n"),
+            ("uchar out of range", "0 0 0 300\n1 0 0 2\n0 1 0 3\n3 0 1 2\n"),
+            ("records beyond the count", "0 0 0 1\n1 0 0 2\n0 1 0 3\n3 0 1 2\n3 0 1 2\n"),
+        ] {
+            let read = parse_ply(header(body).as_bytes());
+            assert!(matches!(read, Err(Error::Malformed { .. })), "{what}: {read:?}");
+        }
+        // Binary: bytes after the last record.
+        let mut binary = ply_bytes(&points(), PlyFormat::BinaryLittleEndian);
+        assert!(parse_ply(&binary).is_ok());
+        binary.push(0);
+        assert!(matches!(parse_ply(&binary), Err(Error::MalformedBinary { .. })));
+    }
+
+    /// Issue 12, item 7: a file is replaced in one step, through a temporary file beside it.
+    #[test]
+    fn writes_replace_the_file_in_one_step() {
+        let dir = std::env::temp_dir().join(format!("cloud-dictionary-io-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cloud.ply");
+        write(&path, &points()).unwrap();
+        write(&path, &points()[..3]).unwrap();
+        assert_eq!(read(&path).unwrap().points.len(), 3);
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left, vec![std::ffi::OsString::from("cloud.ply")], "no temporary file is left");
+        assert!(matches!(write(dir.join("missing/cloud.ply"), &points()), Err(Error::Io { .. })));
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -98,7 +98,7 @@ impl<T: Real, B: Basis<T> + KnownBasis> BasisDictionary<T, B> {
     /// # Errors
     /// [`Error::Io`] if the file cannot be written.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        std::fs::write(path, self.to_json()).map_err(|e| Error::Io { kind: e.kind() })
+        super::write_atomically(path.as_ref(), self.to_json().as_bytes())
     }
 
     /// Reads a dictionary saved by [`save`](Self::save).
