@@ -239,7 +239,7 @@ impl DenoiseParams {
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for `n_atoms`, `passes` or `learning_iterations` 0, an
-    /// OMP sparsity of 0, `training_patches < n_atoms` when learning, a radius or noise
+    /// OMP sparsity of 0 or above `n_atoms`, `training_patches < n_atoms` when learning, a radius or noise
     /// level that is not finite and positive (noise may be 0), a negative or non-finite
     /// stopping factor or fit-weight exponent, a LASSO `λ` or robust scale that is not
     /// finite and positive, fewer than 3 points per patch, invalid [`RelaxParams`], or an
@@ -286,6 +286,9 @@ impl DenoiseParams {
         let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
         match &self.pursuit {
             PatchPursuit::Omp { sparsity: 0, .. } => invalid("sparsity", "must be at least 1"),
+            PatchPursuit::Omp { sparsity, .. } if *sparsity > self.n_atoms => {
+                invalid("sparsity", "must be at most n_atoms")
+            }
             PatchPursuit::Omp { stopping, .. }
                 if !(stopping.factor().is_finite() && stopping.factor() >= 0.0) =>
             {
@@ -354,6 +357,10 @@ mod tests {
             "lambda"
         );
         assert_eq!(name(DenoiseParams { training_patches: 3, ..d() }), "training_patches");
+        // Issue 12, item 5: `L = 1000` passed construction and failed in the learner.
+        let omp = |sparsity| PatchPursuit::Omp { sparsity, stopping: StoppingRule::AtomPenalty(12.0) };
+        assert_eq!(name(DenoiseParams { pursuit: omp(1000), ..d() }), "sparsity");
+        assert!(DenoiseParams { pursuit: omp(25), ..d() }.validate().is_ok());
         assert_eq!(name(DenoiseParams { radius: RadiusChoice::Fixed(0.0), ..d() }), "radius");
         assert_eq!(name(DenoiseParams { noise: NoiseChoice::Fixed(-1.0), ..d() }), "noise");
         assert_eq!(name(DenoiseParams { robust_scale: Some(f64::INFINITY), ..d() }), "robust_scale");

@@ -513,6 +513,8 @@ struct KnnGraph<T> {
 impl<T: Real> KnnGraph<T> {
     fn new(cloud: &PointCloud<T>, k: usize) -> Self {
         let n = cloud.n_points();
+        // A point has at most n − 1 others: a larger k must not size the edge list.
+        let k = k.min(n.saturating_sub(1));
         let neighbours = |i: usize| -> Vec<(usize, T)> {
             cloud.nearest(&cloud.points()[i], k + 1).into_iter().filter(|&(j, _)| j != i).take(k).collect()
         };
@@ -644,5 +646,23 @@ mod tests {
         assert!(a.skipped.is_empty() && b.skipped.is_empty());
         assert!(a.patches[0].indices.iter().any(|&i| i >= 100));
         assert!(b.patches[0].indices.iter().all(|&i| i < 100));
+    }
+
+    /// Issue 12, item 5: a k-NN graph with `k` far above the number of points reserved
+    /// memory for `2 n k` edges up front (9.6 GB for k = 100,000 on 2,000 points).
+    #[test]
+    fn a_huge_geodesic_k_is_capped_by_the_cloud() {
+        let cloud = plane(20);
+        let huge = PatchExtractor::new(PatchParams {
+            neighbourhood: Neighbourhood::Geodesic { neighbours: usize::MAX / 4 },
+            ..PatchParams::with_radius(2.5)
+        })
+        .unwrap();
+        let all = PatchExtractor::new(PatchParams {
+            neighbourhood: Neighbourhood::Geodesic { neighbours: 399 },
+            ..PatchParams::with_radius(2.5)
+        })
+        .unwrap();
+        assert_eq!(huge.extract_at(&cloud, &[210]).unwrap(), all.extract_at(&cloud, &[210]).unwrap());
     }
 }
