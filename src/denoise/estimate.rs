@@ -58,9 +58,10 @@ impl Estimates {
             // the bunny: 0.0103 / 0.0190 / 0.0258 for 0.01 / 0.02 / 0.03, worse scores).
             NoiseChoice::Automatic => estimate_noise(cloud, probe, Neighbourhood::Euclidean, params.seed)?,
         });
-        let validated = RadiusSelection::new(params)?;
+        // The cross-validation's dictionary is built only if a radius is cross-validated.
+        let cross_validated = || RadiusSelection::new(params)?.select(cloud, &spacing, noise);
         let radius = match params.radius {
-            RadiusChoice::CrossValidated => validated.select(cloud, &spacing, noise)?,
+            RadiusChoice::CrossValidated => cross_validated()?,
             RadiusChoice::PointsPerPatch(_) | RadiusChoice::Fixed(_) => probe,
         };
         let refine_radius = match (params.passes, params.refine_radius) {
@@ -68,7 +69,7 @@ impl Estimates {
             (_, RadiusChoice::CrossValidated) if params.radius == RadiusChoice::CrossValidated => {
                 Some(radius)
             }
-            (_, RadiusChoice::CrossValidated) => Some(validated.select(cloud, &spacing, noise)?),
+            (_, RadiusChoice::CrossValidated) => Some(cross_validated()?),
             (_, RadiusChoice::PointsPerPatch(n)) => Some(spacing.radius_for_points(n)?),
             (_, RadiusChoice::Fixed(r)) => Some(r),
         };

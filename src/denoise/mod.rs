@@ -26,7 +26,7 @@ use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::Result;
 use crate::geometry::{relax_along_patches, Patch, PatchExtractor, PatchParams, PatchSet, PointCloud};
 use crate::geometry::{Reconstruction, RobustMean};
-use crate::learn::{Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams};
+use crate::learn::{Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams, TrainingSet};
 use crate::support::rng::Rng;
 use coding::{code_patches, fit_weights, mean_code_size, surface_points, CodedPatch};
 use estimate::{Estimates, RadiusSelection};
@@ -356,7 +356,7 @@ impl Denoiser {
         Rng::new(p.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
         chosen.truncate(p.training_patches);
         chosen.sort_unstable();
-        let training: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
+        let training = TrainingSet::from_patches(chosen.iter().map(|&k| &patches[k]))?;
         let learning = LearnerParams {
             n_atoms: p.n_atoms,
             init: Initialization::Random { seed: p.seed },
@@ -366,11 +366,10 @@ impl Denoiser {
         };
         let learner = KSvd::new(KSvdParams { learning, ..Default::default() }, p.pursuit.at_noise(sigma)?)?;
         let total = p.learning_iterations;
-        let fitted =
-            learner.fit_patches(AnyBasis::new(p.basis)?, &training, &mut |r: &IterationReport<f64>| {
-                progress(Progress::Learning { iteration: r.iteration, total, rms_error: r.rms_error });
-                ControlFlow::Continue(())
-            })?;
+        let fitted = learner.fit(AnyBasis::new(p.basis)?, &training, &mut |r: &IterationReport<f64>| {
+            progress(Progress::Learning { iteration: r.iteration, total, rms_error: r.rms_error });
+            ControlFlow::Continue(())
+        })?;
         Ok(fitted.dictionary)
     }
 }

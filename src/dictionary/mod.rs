@@ -105,8 +105,10 @@ pub trait ContinuousDictionary<T: Real>: Send + Sync {
     }
 
     /// `ŵ(u) = Σ_m d_m(u) z_m` at every point of `grid` into `out` (any points, not only
-    /// the samples the code was computed on), using `scratch` instead of allocating once
-    /// it has grown.
+    /// the samples the code was computed on). The provided version samples `D(G)` into
+    /// `scratch` (reused once it has grown) and gives the hook a scratch of its own, which
+    /// a hook that needs one allocates per call; implementations override it with a direct
+    /// form, as [`BasisDictionary`] does.
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] if `out.len() != grid.len()`, or the code names an atom
@@ -120,9 +122,10 @@ pub trait ContinuousDictionary<T: Real>: Send + Sync {
         out: &mut [T],
     ) -> Result<()> {
         check_synthesis(self.n_atoms(), grid, code, out)?;
-        let mut atoms = vec![T::zero(); grid.len() * self.n_atoms()];
-        self.sample_unchecked(grid, &mut atoms, scratch);
-        let atoms = DMatrixView::from_slice(&atoms, grid.len(), self.n_atoms());
+        let len = grid.len() * self.n_atoms();
+        scratch.resize(len, T::zero());
+        self.sample_unchecked(grid, &mut scratch[..len], &mut Vec::new());
+        let atoms = DMatrixView::from_slice(&scratch[..len], grid.len(), self.n_atoms());
         out.fill(T::zero());
         for (&m, &z) in code.support.iter().zip(&code.values) {
             crate::linalg::axpy(z, atoms.column(m).as_slice(), out);

@@ -95,10 +95,11 @@ impl<T: Real, P: Pursuit<T>> KSvd<T, P> {
         dictionary: &BasisDictionary<T, B>,
         used: &mut [bool],
     ) -> Result<SweepOutcome<T>> {
-        let Coded { mut codes, mut synthesis, residuals } = run.code_all(dictionary.coefficients())?;
-        let total_error = residuals.iter().fold(T::zero(), |a, &r| a + r);
+        let coded = run.code_all(dictionary.coefficients())?;
+        let total_error = coded.total_error();
+        let Coded { mut codes, mut synthesis, residuals } = coded;
         let mut a = dictionary.coefficients().clone();
-        let gram = dictionary.gram().clone();
+        let gram = dictionary.gram();
         let users = atom_users(&codes, a.ncols());
         // A signal serves at most once as a replacement over the whole run, so one badly
         // represented outlier cannot keep claiming atoms.
@@ -112,12 +113,11 @@ impl<T: Real, P: Pursuit<T>> KSvd<T, P> {
         };
         let mut replaced = Vec::new();
         for m in (0..a.ncols()).filter(|&m| users[m].is_empty()) {
-            if pool.replace(m, &mut a, &synthesis, &gram)? {
+            if pool.replace(m, &mut a, &synthesis, gram)? {
                 replaced.push(m);
             }
         }
-        let mut state =
-            State { cache: &run.cache, codes: &mut codes, synthesis: &mut synthesis, gram: &gram };
+        let mut state = State { cache: &run.cache, codes: &mut codes, synthesis: &mut synthesis, gram };
         for (m, users_m) in users.iter().enumerate() {
             let mut atom: DVector<T> = a.column(m).into_owned();
             if update_atom(
@@ -133,11 +133,11 @@ impl<T: Real, P: Pursuit<T>> KSvd<T, P> {
         // Duplicates: an atom too close to an earlier one is replaced (the codes that used
         // it are refreshed by the next sweep's coding).
         if self.params.max_coherence < T::one() {
-            let wa = &gram * &a;
+            let wa = gram * &a;
             for m in 1..a.ncols() {
                 let duplicate =
                     (0..m).any(|k| a.column(k).dot(&wa.column(m)).abs() > self.params.max_coherence);
-                if duplicate && pool.replace(m, &mut a, &synthesis, &gram)? {
+                if duplicate && pool.replace(m, &mut a, &synthesis, gram)? {
                     replaced.push(m);
                 }
             }

@@ -105,8 +105,8 @@ impl<T: Real, P: Pursuit<T>> Learner<T> for OnlineLearner<T, P> {
             });
         }
         let mut state = Statistics::new(&run.cache, dictionary.coefficients().clone(), self.params.seed)?;
-        let w = dictionary.gram().clone();
-        let history = run.drive(observer, |_| self.epoch(&run, &mut state, &w))?;
+        let w = dictionary.gram();
+        let history = run.drive(observer, |_| self.epoch(&run, &mut state, w))?;
         dictionary.set_coefficients(state.a)?;
         dictionary.normalize()?;
         run.finish(dictionary, history)

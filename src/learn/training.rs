@@ -39,9 +39,11 @@ impl<T: Real> TrainingSet<T> {
     ///
     /// # Errors
     /// As [`push`](Self::push), for the first bad patch.
-    pub fn from_patches(patches: &[Patch<T>]) -> Result<Self> {
-        let mut set =
-            Self { grids: Vec::with_capacity(patches.len()), signals: Vec::with_capacity(patches.len()) };
+    pub fn from_patches<'p>(patches: impl IntoIterator<Item = &'p Patch<T>>) -> Result<Self>
+    where
+        T: 'p,
+    {
+        let mut set = Self::new();
         for patch in patches {
             set.push(patch.grid.clone(), patch.signal.clone())?;
         }

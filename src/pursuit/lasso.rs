@@ -1,8 +1,7 @@
 //! LASSO by proximal gradient: ISTA and FISTA.
 
-use super::normal::check_atom_norms;
 use super::scratch::LassoScratch;
-use super::{check_batch, zeroed, NormalEquations, Pursuit, Scratch, Workspace};
+use super::{batch_gram, zeroed, NormalEquations, Pursuit, Scratch, Workspace};
 use crate::code::SparseCode;
 use crate::error::{Error, Result};
 use crate::linalg::{dot, max_eigenvalue_symmetric};
@@ -321,10 +320,7 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
     /// (`Dᵀ(D X) − DᵀY` when `2n < M`, else `G X − DᵀY`). A signal whose duality gap has
     /// met the tolerance is frozen while the rest of its block goes on.
     fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
-        check_batch(atoms, signals)?;
-        let atoms_t = atoms.transpose();
-        let gram = &atoms_t * atoms;
-        check_atom_norms(&atoms.as_view(), gram.diagonal().iter().copied())?;
+        let (atoms_t, gram) = batch_gram(atoms, signals)?;
         let lipschitz = max_eigenvalue_symmetric(&gram)? * cst::<T>(1.000_001);
         let problem = BlockProblem {
             atoms,

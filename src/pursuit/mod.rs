@@ -14,7 +14,7 @@ mod omp;
 mod lasso;
 
 pub use lasso::{Lasso, LassoAlgorithm, LassoParams};
-pub(crate) use normal::{check_batch, zeroed};
+pub(crate) use normal::{batch_gram, zeroed};
 pub use normal::{Gram, NormalEquations};
 pub use omp::{Omp, OmpParams, NEGLIGIBLE_ATOM_NORM};
 pub use scratch::{Scratch, Workspace};
@@ -129,11 +129,8 @@ pub trait Pursuit<T: Real>: Send + Sync {
     /// # Errors
     /// As [`encode_into`](Pursuit::encode_into), for the first failing column.
     fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
-        check_batch(atoms, signals)?;
-        let atoms_t = atoms.transpose();
-        let gram = &atoms_t * atoms;
+        let (atoms_t, gram) = batch_gram(atoms, signals)?;
         let norms2: Vec<T> = gram.diagonal().iter().copied().collect();
-        normal::check_atom_norms(&atoms.as_view(), norms2.iter().copied())?;
         try_concat_blocks(signals.ncols(), SIGNAL_BLOCK, |range| {
             let block = signals.columns(range.start, range.len());
             let correlations = &atoms_t * block;

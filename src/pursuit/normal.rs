@@ -29,7 +29,7 @@ pub enum Gram<'a, T: Real> {
 
 impl<T: Real> Gram<'_, T> {
     /// Writes column `j` of `DᵀD` into `out` (`M` values; `j < M`).
-    fn column_into(&self, j: usize, out: &mut [T]) {
+    pub(crate) fn column_into(&self, j: usize, out: &mut [T]) {
         match self {
             Gram::Full(g) => {
                 let m = out.len();
@@ -306,8 +306,21 @@ pub(crate) fn check_signal<T: Real>(atoms: &DMatrixView<'_, T>, signal: &[T]) ->
     Ok(energy)
 }
 
+/// The fixed pieces of coding a batch against one matrix: the checks, then `Dᵀ` and
+/// `G = DᵀD` (whose diagonal must be finite).
+pub(crate) fn batch_gram<T: Real>(
+    atoms: &DMatrix<T>,
+    signals: &DMatrix<T>,
+) -> Result<(DMatrix<T>, DMatrix<T>)> {
+    check_batch(atoms, signals)?;
+    let atoms_t = atoms.transpose();
+    let gram = &atoms_t * atoms;
+    check_atom_norms(&atoms.as_view(), gram.diagonal().iter().copied())?;
+    Ok((atoms_t, gram))
+}
+
 /// Shape and finiteness checks of a batch of signals (columns) against sampled atoms.
-pub(crate) fn check_batch<T: Real>(atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<()> {
+fn check_batch<T: Real>(atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<()> {
     check_shapes(atoms.nrows(), atoms.ncols(), signals.nrows())?;
     check_finite("atoms", atoms.iter())?;
     check_finite("signals", signals.iter())

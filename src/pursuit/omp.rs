@@ -134,7 +134,7 @@ impl<T: Real> Columns<'_, '_, T> {
         if self.storage.len() < (slot + 1) * m {
             self.storage.resize((slot + 1) * m, T::zero());
         }
-        self.problem.gram_column_into(j, &mut self.storage[slot * m..(slot + 1) * m]);
+        self.problem.gram().column_into(j, &mut self.storage[slot * m..(slot + 1) * m]);
     }
 
     /// The Gram column last loaded into `slot` (for atom `j`).

@@ -357,15 +357,19 @@ fn read_element(
             })
         }
     };
+    // Which coordinate each property holds (none outside the vertex element).
+    let coordinate: Vec<Option<usize>> = (0..element.properties.len())
+        .map(|k| [ix, iy, iz].iter().position(|&i| i == k).filter(|_| is_vertex))
+        .collect();
     let mut values = Vec::new();
     for _ in 0..element.count {
         body.start_record()?;
         let mut xyz = [0.0; 3];
-        for (k, property) in element.properties.iter().enumerate() {
+        for (property, axis) in element.properties.iter().zip(&coordinate) {
             match property {
                 Property::Scalar { kind, .. } => {
                     let v = body.scalar(*kind)?;
-                    if let Some(axis) = [ix, iy, iz].iter().position(|&i| i == k).filter(|_| is_vertex) {
+                    if let Some(axis) = *axis {
                         xyz[axis] = v;
                     }
                 }
