@@ -81,10 +81,10 @@ pub fn parse_xyz(bytes: &[u8]) -> Result<Vec<Point3<f64>>> {
         column: 0,
         reason: "not UTF-8 text",
     })?;
-    // Lines end in `\n`, `\r\n` or a lone `\r` (old Mac files).
-    let text = text.replace("\r\n", "\n").replace('\r', "\n");
+    // Lines end in `\n`, `\r\n` or a lone `\r` (old Mac files); no copy of the text.
+    let lines = text.split('\n').flat_map(|l| l.strip_suffix('\r').unwrap_or(l).split('\r'));
     let mut points = Vec::new();
-    for (k, line) in text.lines().enumerate() {
+    for (k, line) in lines.enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
             continue;
