@@ -39,7 +39,7 @@ fn extraction(c: &mut Criterion) {
     let set = extractor.extract(&cloud, &CentreStrategy::Every).unwrap();
     group.bench_function("identity reconstruction of every-point patches", |b| {
         b.iter(|| {
-            let mut acc = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre);
+            let mut acc = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre).unwrap();
             for patch in &set.patches {
                 acc.add_heights(patch, patch.signal.as_slice()).unwrap();
             }

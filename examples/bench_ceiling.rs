@@ -205,7 +205,7 @@ fn reconstruct(
         .par_iter()
         .map_init(|| (GridSampler::new(), Workspace::new()), estimate)
         .collect::<cloud_dictionary::Result<_>>()?;
-    let mut acc = Accumulator::new(input.len(), Weighting::DistanceToCentre);
+    let mut acc = Accumulator::new(input.len(), Weighting::DistanceToCentre).unwrap();
     for (patch, (heights, _)) in patches.iter().zip(&estimates) {
         acc.add_heights(patch, heights)?;
     }

@@ -39,7 +39,7 @@ fn main() -> cloud_dictionary::Result<()> {
     if args.synthetic {
         return synthetic(&params);
     }
-    std::fs::create_dir_all(&args.out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    std::fs::create_dir_all(&args.out).map_err(|e| cloud_dictionary::Error::io("create", &args.out, e))?;
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     println!("| input | points | radius | refine radius | estimated noise | seconds (threads: {threads}) | estimate / learn / code | atoms per patch (per pass) | output |");
     println!("|---|---:|---:|---:|---:|---:|---|---:|---|");

@@ -108,7 +108,7 @@ fn main() -> cloud_dictionary::Result<()> {
         let d2 = row(label, &report.points, Some(report.timings.total.as_secs_f64()))?;
         results.push((report, d2));
     }
-    std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::io("create", &out, e))?;
     let scale = 3.0 * (before.iter().sum::<f64>() / before.len() as f64).sqrt();
     let colours = |d: &[f64]| d.iter().map(|v| support::colour(v.sqrt() / scale)).collect::<Vec<_>>();
     let view = support::View::framing(&points, 0.0, 0.0, Vector3::y(), 520);
@@ -117,7 +117,7 @@ fn main() -> cloud_dictionary::Result<()> {
     image.blit(&view.render(&results[0].0.points, &colours(&results[0].1), 1.5), 545, 15);
     image.blit(&support::colour_bar(1050, 20, support::colour), 15, 548);
     let png = out.join("scan_before_after.png");
-    image.save(&png).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    image.save(&png).map_err(|e| cloud_dictionary::Error::io("write", &png, e))?;
     io::write(out.join("bun000_denoised.ply"), &results[0].0.points)?;
     println!("\nradius {:.5}, estimated noise {:.2e} (defaults)", results[0].0.radius, results[0].0.noise);
     println!("render: left scan, right denoised (defaults); colour = distance to bun_zipper.ply, 0 (blue) to {scale:.2e} (red)");

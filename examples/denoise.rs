@@ -26,6 +26,7 @@ use nalgebra::Point3;
 mod support;
 
 use std::io::Write as _;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -67,7 +68,7 @@ fn parse_args() -> Result<Args, String> {
 }
 
 /// A one-line progress bar on standard error.
-fn progress_bar(label: &'static str) -> impl FnMut(Progress) {
+fn progress_bar(label: &'static str) -> impl FnMut(Progress) -> ControlFlow<()> {
     move |p| {
         let (text, fraction) = match p {
             Progress::Learning { iteration, total, rms_error } => (
@@ -77,11 +78,12 @@ fn progress_bar(label: &'static str) -> impl FnMut(Progress) {
             Progress::Coding { pass, done, total } => {
                 (format!("coding pass {pass}: {done}/{total} patches"), done as f64 / total as f64)
             }
-            _ => return,
+            _ => return ControlFlow::Continue(()),
         };
         let filled = (fraction * 30.0).round() as usize;
         eprint!("\r{label:>10} [{}{}] {text:<50}", "#".repeat(filled), " ".repeat(30 - filled.min(30)));
         let _ = std::io::stderr().flush();
+        ControlFlow::Continue(())
     }
 }
 
@@ -102,7 +104,7 @@ fn run_file(args: &Args) -> cloud_dictionary::Result<()> {
         args.out.join(format!("{stem}_denoised.ply"))
     });
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+        std::fs::create_dir_all(dir).map_err(|e| cloud_dictionary::Error::io("create", dir, e))?;
     }
     io::write(&output, &report.points)?;
     println!(
@@ -140,7 +142,7 @@ fn run_default(args: &Args) -> cloud_dictionary::Result<()> {
     let mesh = TriangleMesh::new(&vertices, &triangles)?;
     let cloud = PointCloud::new(noisy.clone())?;
 
-    std::fs::create_dir_all(&args.out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    std::fs::create_dir_all(&args.out).map_err(|e| cloud_dictionary::Error::io("create", &args.out, e))?;
     let mut written = Vec::new();
     write(&args.out, "clean.ply", &clean, &mut written)?;
     write(&args.out, "noisy.ply", &noisy, &mut written)?;
@@ -202,7 +204,7 @@ fn run_default(args: &Args) -> cloud_dictionary::Result<()> {
     panels.blit(&view.render(&pick(&report.points, &near_clean), &sub(&clean_d, &near_clean), 2.2), 1240, 20);
     panels.blit(&support::colour_bar(760, 24, support::colour), 860, 440);
     let png = args.out.join("noisy_vs_denoised.png");
-    panels.save(&png).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    panels.save(&png).map_err(|e| cloud_dictionary::Error::io("write", &png, e))?;
     written.push(png);
     let refine = report
         .refine_radius

@@ -131,10 +131,10 @@ fn main() -> cloud_dictionary::Result<()> {
         errors.push(r.total_error);
         ControlFlow::Continue(())
     })?;
-    std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+    std::fs::create_dir_all(&out).map_err(|e| cloud_dictionary::Error::io("create", &out, e))?;
     let save = |image: support::Image, name: &str| -> cloud_dictionary::Result<PathBuf> {
         let path = out.join(name);
-        image.save(&path).map_err(|e| cloud_dictionary::Error::Io { kind: e.kind() })?;
+        image.save(&path).map_err(|e| cloud_dictionary::Error::io("write", &path, e))?;
         Ok(path)
     };
     let written = [

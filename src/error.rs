@@ -1,18 +1,35 @@
 //! The crate's single error type: every public fallible function returns [`Result`].
 
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
 /// Everything that can go wrong in this crate.
 ///
+/// Every variant names one thing: one parameter (with the value given), one input, one file.
 /// Floating-point payloads are stored as `f64` whatever the scalar type.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
     /// A parameter is outside its documented range.
-    #[error("invalid parameter `{name}`: {reason}")]
+    #[error("invalid parameter `{name}` = {value}: {reason}")]
     InvalidParameter {
         /// The parameter's name, as spelled in the API.
         name: &'static str,
+        /// The value given, as text.
+        value: String,
         /// What the documented range is.
         reason: &'static str,
+    },
+    /// A size asked for (by a parameter or a file) is beyond what the crate will allocate.
+    #[error("{what} = {requested} is too large: at most {limit}")]
+    TooLarge {
+        /// Which size.
+        what: &'static str,
+        /// The size asked for.
+        requested: u128,
+        /// The largest size accepted here.
+        limit: u128,
     },
     /// Two inputs that must agree in size do not.
     #[error("dimension mismatch in {what}: expected {expected}, found {found}")]
@@ -31,6 +48,18 @@ pub enum Error {
         what: &'static str,
         /// Index of the first offending value (flat, column-major for matrices).
         index: usize,
+    },
+    /// An input holds a finite value so large that the computation would overflow.
+    #[error("{what} holds {value:e} at index {index}: magnitudes must be at most {limit:e}")]
+    OutOfRange {
+        /// Which input.
+        what: &'static str,
+        /// Index of the first offending value (flat).
+        index: usize,
+        /// The value.
+        value: f64,
+        /// The largest magnitude accepted.
+        limit: f64,
     },
     /// An input that must not be empty is empty.
     #[error("{what} is empty")]
@@ -65,24 +94,33 @@ pub enum Error {
         found: &'static str,
     },
     /// A file could not be read or written.
-    #[error("i/o error ({kind:?})")]
+    #[error("cannot {action} `{}`: {source}", path.display())]
     Io {
-        /// The operating system's error kind.
-        kind: std::io::ErrorKind,
+        /// What was being done: `read`, `write`, `create` or `rename`.
+        action: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        #[source]
+        source: Arc<std::io::Error>,
     },
     /// A text file (dictionary JSON, PLY header or ASCII body, XYZ) is not valid.
-    #[error("malformed file at line {line}, column {column}: {reason}")]
+    #[error("malformed {}{}: {reason}", file_name(path), text_position(*line, *column))]
     Malformed {
-        /// Line of the problem (1-based; 0 when not tied to a position).
+        /// The file, when the input came from one.
+        path: Option<PathBuf>,
+        /// Line of the problem (1-based; 0 when not tied to a line).
         line: usize,
-        /// Column of the problem (1-based; 0 when not tied to a position).
+        /// Column of the problem (1-based; 0 when not tied to a column).
         column: usize,
         /// What is wrong.
         reason: &'static str,
     },
     /// A binary file is not valid (truncated, or a value out of range).
-    #[error("malformed binary file at byte {offset}: {reason}")]
+    #[error("malformed binary {} at byte {offset}: {reason}", file_name(path))]
     MalformedBinary {
+        /// The file, when the input came from one.
+        path: Option<PathBuf>,
         /// Byte offset of the problem.
         offset: usize,
         /// What is wrong.
@@ -94,6 +132,57 @@ pub enum Error {
         /// Which computation.
         what: &'static str,
     },
+    /// The caller's progress callback or observer asked the run to stop.
+    #[error("cancelled by the caller during {stage}")]
+    Cancelled {
+        /// The stage that was running.
+        stage: &'static str,
+    },
+}
+
+impl Error {
+    /// [`Error::InvalidParameter`] for parameter `name` given `value`.
+    pub fn invalid(name: &'static str, value: impl Display, reason: &'static str) -> Self {
+        Error::InvalidParameter { name, value: value.to_string(), reason }
+    }
+
+    /// [`Error::Io`] for `action` on `path`.
+    pub fn io(action: &'static str, path: &Path, source: std::io::Error) -> Self {
+        Error::Io { action, path: path.to_path_buf(), source: Arc::new(source) }
+    }
+
+    /// [`Error::Malformed`] at a text position, not yet tied to a file.
+    pub fn malformed(line: usize, column: usize, reason: &'static str) -> Self {
+        Error::Malformed { path: None, line, column, reason }
+    }
+
+    /// [`Error::MalformedBinary`] at a byte offset, not yet tied to a file.
+    pub fn malformed_binary(offset: usize, reason: &'static str) -> Self {
+        Error::MalformedBinary { path: None, offset, reason }
+    }
+
+    /// The same error, naming `file` if it is about a file's content; other errors unchanged.
+    pub fn in_file(mut self, file: &Path) -> Self {
+        if let Error::Malformed { path, .. } | Error::MalformedBinary { path, .. } = &mut self {
+            *path = Some(file.to_path_buf());
+        }
+        self
+    }
+}
+
+fn file_name(path: &Option<PathBuf>) -> String {
+    match path {
+        Some(path) => format!("file `{}`", path.display()),
+        None => "input".to_owned(),
+    }
+}
+
+fn text_position(line: usize, column: usize) -> String {
+    match (line, column) {
+        (0, _) => String::new(),
+        (line, 0) => format!(" at line {line}"),
+        (line, column) => format!(" at line {line}, column {column}"),
+    }
 }
 
 /// The crate's result type.
@@ -108,4 +197,24 @@ pub(crate) fn check_finite<'a, T: crate::scalar::Real>(
         Some(index) => Err(Error::NonFinite { what, index }),
         None => Ok(()),
     }
+}
+
+/// Returns [`Error::TooLarge`] unless `value <= limit`.
+pub(crate) fn check_at_most(what: &'static str, value: usize, limit: usize) -> Result<()> {
+    if value > limit {
+        return Err(Error::TooLarge { what, requested: value as u128, limit: limit as u128 });
+    }
+    Ok(())
+}
+
+/// A vector of `len` copies of `value`, or [`Error::TooLarge`] if that many cannot be
+/// allocated (more than `isize::MAX` bytes, or refused by the allocator), never an abort.
+pub(crate) fn try_filled<V: Clone>(what: &'static str, len: usize, value: V) -> Result<Vec<V>> {
+    let limit = isize::MAX as usize / std::mem::size_of::<V>().max(1);
+    let mut out = Vec::new();
+    if len > limit || out.try_reserve_exact(len).is_err() {
+        return Err(Error::TooLarge { what, requested: len as u128, limit: limit as u128 });
+    }
+    out.resize(len, value);
+    Ok(out)
 }

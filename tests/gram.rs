@@ -30,7 +30,7 @@ fn quadrature_is_converged_to_1e_10() {
     ];
     for basis in &families {
         let chosen = basis.gram();
-        let fine = DiskQuadrature::exact_for_degree(2 * basis.quadrature_degree() + 40).gram(basis);
+        let fine = DiskQuadrature::exact_for_degree(2 * basis.quadrature_degree() + 40).unwrap().gram(basis);
         let err = (&chosen - &fine).abs().max();
         assert!(err < 1e-10, "N = {}: {err:e}", basis.n_functions());
     }

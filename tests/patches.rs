@@ -193,8 +193,8 @@ fn identity_reconstruction_returns_the_input_exactly() {
     for strategy in [CentreStrategy::Every, CentreStrategy::FarthestPointCover { rounds: 2, seed: 1 }] {
         let set = extractor.extract(&cloud, &strategy).unwrap();
         for weighting in [Weighting::Uniform, Weighting::DistanceToCentre] {
-            let mut heights = Accumulator::new(cloud.n_points(), weighting);
-            let mut full = Accumulator::new(cloud.n_points(), weighting);
+            let mut heights = Accumulator::new(cloud.n_points(), weighting).unwrap();
+            let mut full = Accumulator::new(cloud.n_points(), weighting).unwrap();
             for patch in &set.patches {
                 heights.add_heights(patch, patch.signal.as_slice()).unwrap();
                 let local: Vec<Point3<f64>> = patch
@@ -221,7 +221,7 @@ fn uncovered_points_keep_their_position_and_bad_estimates_are_errors() {
     let cloud = PointCloud::new(surface_points(9, 300)).unwrap();
     let set = PatchExtractor::new(PatchParams::with_radius(0.3)).unwrap().extract_at(&cloud, &[0]).unwrap();
     let patch = &set.patches[0];
-    let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+    let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform).unwrap();
     let shifted: Vec<f64> = patch.signal.iter().map(|w| w + 0.1).collect();
     acc.add_heights(patch, &shifted).unwrap();
     assert!(matches!(acc.add_heights(patch, &shifted[1..]), Err(Error::DimensionMismatch { .. })));
@@ -240,7 +240,7 @@ fn uncovered_points_keep_their_position_and_bad_estimates_are_errors() {
         }
     }
     let other = PointCloud::new(surface_points(9, 10)).unwrap();
-    assert!(Accumulator::<f64>::new(300, Weighting::Uniform).finish(&other).is_err());
+    assert!(Accumulator::<f64>::new(300, Weighting::Uniform).unwrap().finish(&other).is_err());
 }
 
 #[test]
@@ -304,47 +304,51 @@ fn patch_weights_robust_references_and_merging() {
         |p: &cloud_dictionary::Patch<f64>, dw: f64| -> Vec<f64> { p.signal.iter().map(|w| w + dw).collect() };
     let estimate = |acc: Accumulator<f64>| acc.finish(&cloud).unwrap().points[shared];
     let single = |p, dw| {
-        let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+        let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform).unwrap();
         acc.add_heights(p, &lifted(p, dw)).unwrap();
         estimate(acc)
     };
     let (ea, eb) = (single(a, 0.0), single(b, 0.5));
     // A weight of 3 on patch a: the mean sits at 3/4 of the way from b's estimate to a's.
-    let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+    let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform).unwrap();
     acc.add_weighted_heights(a, &lifted(a, 0.0), 3.0).unwrap();
     acc.add_weighted_heights(b, &lifted(b, 0.5), 1.0).unwrap();
     assert!((estimate(acc) - (ea * 0.75 + eb.coords * 0.25)).norm() < 1e-12);
     // Around a reference at a's estimate, with a small scale, b's far estimate hardly counts.
     let mut reference = cloud.points().to_vec();
     reference[shared] = ea;
-    let mut robust =
-        Accumulator::new(cloud.n_points(), Weighting::Uniform).with_reference(reference, 0.01).unwrap();
+    let mut robust = Accumulator::new(cloud.n_points(), Weighting::Uniform)
+        .unwrap()
+        .with_reference(reference, 0.01)
+        .unwrap();
     robust.add_heights(a, &lifted(a, 0.0)).unwrap();
     robust.add_heights(b, &lifted(b, 0.5)).unwrap();
     assert!((estimate(robust) - ea).norm() < 1e-9);
     // Merging two halves equals one accumulator with both patches.
-    let mut one = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre);
+    let mut one = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre).unwrap();
     one.add_heights(a, &lifted(a, 0.0)).unwrap();
     one.add_heights(b, &lifted(b, 0.5)).unwrap();
-    let mut left = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre);
+    let mut left = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre).unwrap();
     left.add_heights(a, &lifted(a, 0.0)).unwrap();
-    let mut right = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre);
+    let mut right = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre).unwrap();
     right.add_heights(b, &lifted(b, 0.5)).unwrap();
     left.merge(&right).unwrap();
     assert_eq!(left.finish(&cloud).unwrap(), one.finish(&cloud).unwrap());
     // Errors.
-    let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+    let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform).unwrap();
     for w in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         assert!(matches!(
             acc.add_weighted_heights(a, &lifted(a, 0.0), w),
             Err(Error::InvalidParameter { .. })
         ));
     }
-    let fresh = || Accumulator::<f64>::new(cloud.n_points(), Weighting::Uniform);
+    let fresh = || Accumulator::<f64>::new(cloud.n_points(), Weighting::Uniform).unwrap();
     assert!(fresh().with_reference(vec![Point3::origin(); 3], 1.0).is_err());
     assert!(fresh().with_reference(cloud.points().to_vec(), 0.0).is_err());
-    assert!(fresh().merge(&Accumulator::new(3, Weighting::Uniform)).is_err());
-    assert!(fresh().merge(&Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre)).is_err());
+    assert!(fresh().merge(&Accumulator::new(3, Weighting::Uniform).unwrap()).is_err());
+    assert!(fresh()
+        .merge(&Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre).unwrap())
+        .is_err());
 }
 
 #[test]

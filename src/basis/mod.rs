@@ -119,7 +119,7 @@ pub trait Basis<T: Real>: Send + Sync {
     /// Computed by a polar product quadrature ([`DiskQuadrature`]) exact for polynomials
     /// of degree [`quadrature_degree`](Basis::quadrature_degree).
     fn gram(&self) -> DMatrix<T> {
-        DiskQuadrature::exact_for_degree(self.quadrature_degree()).gram(self)
+        DiskQuadrature::rule(self.quadrature_degree()).gram(self)
     }
 }
 

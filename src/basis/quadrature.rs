@@ -41,11 +41,12 @@ pub(crate) fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
 /// # Example
 /// ```
 /// use cloud_dictionary::DiskQuadrature;
-/// let q = DiskQuadrature::<f64>::exact_for_degree(4);
+/// let q = DiskQuadrature::<f64>::exact_for_degree(4)?;
 /// // ∫_disk (u² + v²)² = π / 3
 /// let integral: f64 = q.points().iter().zip(q.weights())
 ///     .map(|(p, w)| w * (p.x * p.x + p.y * p.y).powi(2)).sum();
 /// assert!((integral - std::f64::consts::PI / 3.0).abs() < 1e-14);
+/// # Ok::<(), cloud_dictionary::Error>(())
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiskQuadrature<T: Real> {
@@ -54,8 +55,22 @@ pub struct DiskQuadrature<T: Real> {
 }
 
 impl<T: Real> DiskQuadrature<T> {
+    /// The highest degree accepted by [`exact_for_degree`](Self::exact_for_degree)
+    /// (about 526,000 nodes).
+    pub const MAX_DEGREE: usize = 1024;
+
     /// The rule exact for polynomials of total degree `degree`.
-    pub fn exact_for_degree(degree: usize) -> Self {
+    ///
+    /// # Errors
+    /// [`Error::TooLarge`](crate::Error::TooLarge) above [`Self::MAX_DEGREE`].
+    pub fn exact_for_degree(degree: usize) -> crate::error::Result<Self> {
+        crate::error::check_at_most("degree", degree, Self::MAX_DEGREE)?;
+        Ok(Self::rule(degree))
+    }
+
+    /// [`exact_for_degree`](Self::exact_for_degree) for a degree known to be in range (a
+    /// basis's own, at most a few hundred).
+    pub(crate) fn rule(degree: usize) -> Self {
         // In polar form a degree-d polynomial is ρ^a·trig(bθ) with a, b ≤ d; the Jacobian
         // adds one power of ρ, so ⌈(d + 2) / 2⌉ radial nodes and d + 1 angles suffice.
         let n_radial = degree / 2 + 2;
@@ -125,7 +140,7 @@ mod tests {
     fn disk_rule_is_exact_for_monomials_up_to_its_degree() {
         // ∫_disk u^(2a) v^(2b) = 2 Γ(a+½) Γ(b+½) / ((2a + 2b + 2) Γ(a+b+1)), via Beta functions;
         // here checked through the recursion-free cases a + b ≤ 3.
-        let q = DiskQuadrature::<f64>::exact_for_degree(6);
+        let q = DiskQuadrature::<f64>::exact_for_degree(6).unwrap();
         let integrate = |f: &dyn Fn(f64, f64) -> f64| -> f64 {
             q.points().iter().zip(q.weights()).map(|(p, w)| w * f(p.x, p.y)).sum()
         };

@@ -71,7 +71,7 @@ impl GradedPairs {
     /// Validates `order` (`1..=MAX_ORDER`) and lists the pairs.
     pub(crate) fn new(order: usize) -> Result<Self> {
         if order == 0 || order > MAX_ORDER {
-            return Err(Error::InvalidParameter { name: "order", reason: "must be in 1..=32" });
+            return Err(Error::invalid("order", order, "must be in 1..=32"));
         }
         let mut pairs: Vec<(usize, usize)> =
             (0..order).flat_map(|k| (0..order).map(move |j| (k, j))).collect();

@@ -59,7 +59,7 @@ impl ZernikeBasis {
     pub fn new(n_functions: usize) -> Result<Self> {
         let max_n = (MAX_RADIAL_ORDER + 1) * (MAX_RADIAL_ORDER + 2) / 2;
         if n_functions == 0 || n_functions > max_n {
-            return Err(Error::InvalidParameter { name: "n_functions", reason: "must be in 1..=861" });
+            return Err(Error::invalid("n_functions", n_functions, "must be in 1..=861"));
         }
         let mut ladders: Vec<Ladder> = Vec::new();
         let mut max_order = 0;

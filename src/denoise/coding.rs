@@ -2,7 +2,7 @@
 //! the fitted continuous surfaces evaluated wherever the points move.
 
 use super::units::NoiseLevel;
-use super::Progress;
+use super::{report, Progress};
 use crate::code::SparseCode;
 use crate::dictionary::{ContinuousDictionary, GridSampler};
 use crate::error::Result;
@@ -10,6 +10,7 @@ use crate::geometry::Patch;
 use crate::pursuit::{Pursuit, Workspace};
 use crate::support::parallel::{blocks, map_with, PATCH_BLOCK};
 use nalgebra::{Point2, Point3};
+use std::ops::ControlFlow;
 
 /// A coded patch: its code, new heights `ŵ(u_i)` (patch units) and mean squared residual.
 pub(crate) struct CodedPatch {
@@ -19,13 +20,14 @@ pub(crate) struct CodedPatch {
 }
 
 /// Codes every patch; with no dictionary every code is empty (projection onto the patch
-/// plane, heights 0). Blocks of patches run in parallel; progress is reported per block.
+/// plane, heights 0). Blocks of patches run in parallel; progress is reported per block,
+/// and a `Break` from `progress` ends the run with [`Error::Cancelled`](crate::Error::Cancelled).
 pub(crate) fn code_patches(
     patches: &[Patch<f64>],
     dictionary: Option<&dyn ContinuousDictionary<f64>>,
     pursuit: &dyn Pursuit<f64>,
     pass: usize,
-    progress: &mut dyn FnMut(Progress),
+    progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
 ) -> Result<Vec<CodedPatch>> {
     let Some(dictionary) = dictionary else {
         return Ok(patches.iter().map(plane).collect());
@@ -40,7 +42,7 @@ pub(crate) fn code_patches(
         for c in coded {
             out.push(c?);
         }
-        progress(Progress::Coding { pass, done: range.end, total });
+        report(progress, Progress::Coding { pass, done: range.end, total })?;
     }
     Ok(out)
 }
@@ -144,7 +146,11 @@ mod tests {
         let dictionary = BasisDictionary::identity(CosineBasis::new(5).unwrap(), 25).unwrap();
         let omp = Omp::new(OmpParams { sparsity: 6, ..Default::default() }).unwrap();
         let mut reports = Vec::new();
-        let coded = code_patches(&patches, Some(&dictionary), &omp, 1, &mut |p| reports.push(p)).unwrap();
+        let coded = code_patches(&patches, Some(&dictionary), &omp, 1, &mut |p| {
+            reports.push(p);
+            ControlFlow::Continue(())
+        })
+        .unwrap();
         assert_eq!(reports, vec![Progress::Coding { pass: 1, done: 3, total: 3 }]);
         for (patch, c) in patches.iter().zip(&coded) {
             let misfit: f64 = c.heights.iter().zip(patch.signal.iter()).map(|(h, y)| (h - y).powi(2)).sum();
@@ -152,7 +158,7 @@ mod tests {
             let plane = patch.signal.norm_squared() / patch.n_points() as f64;
             assert!(c.mse < 0.1 * plane, "coded {} vs plane {plane}", c.mse);
         }
-        let plane = code_patches(&patches, None, &omp, 1, &mut |_| {}).unwrap();
+        let plane = code_patches(&patches, None, &omp, 1, &mut |_| ControlFlow::Continue(())).unwrap();
         assert!(plane.iter().all(|c| c.code.is_empty() && c.heights.iter().all(|h| h.abs() < 1e-300)));
         assert!(mean_code_size(&coded) > 0.0 && mean_code_size(&plane) < 1e-300);
         // Surfaces at the unmoved points are the coded heights.

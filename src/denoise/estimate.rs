@@ -9,7 +9,6 @@ use crate::error::{Error, Result};
 use crate::geometry::{fit_frame, split_local, Neighbourhood, NormalOrientation, Patch, PatchExtractor};
 use crate::geometry::{PatchParams, PointCloud, Spacing};
 use crate::pursuit::Pursuit;
-use crate::support::rng::Rng;
 use nalgebra::{DMatrix, DVector, Point2};
 
 /// Patch sizes (points per patch) the radius cross-validation compares.
@@ -102,9 +101,10 @@ impl<'a> RadiusSelection<'a> {
         spacing: &Spacing<f64>,
         noise: NoiseLevel,
     ) -> Result<f64> {
-        let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
-        Rng::new(self.seed ^ 0x7261_6469_7573).shuffle(&mut centres);
-        centres.truncate(RADIUS_PATCHES);
+        let centres = cloud.sample_by_position(RADIUS_PATCHES, self.seed ^ 0x7261_6469_7573);
+        let fold_seed = self.seed ^ 0x666f_6c64;
+        let folds: Vec<u8> =
+            (0..cloud.n_points()).map(|i| (cloud.position_key(i, fold_seed) & 1) as u8).collect();
         let smallest = noise.times(MIN_RADIUS_IN_SIGMAS);
         let largest = RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1];
         let mut best: Option<(f64, f64)> = None;
@@ -117,7 +117,7 @@ impl<'a> RadiusSelection<'a> {
             let patches =
                 PatchExtractor::new(PatchParams::with_radius(radius))?.extract_at(cloud, &centres)?;
             let Some(score) =
-                self.held_out_error(cloud.points(), &patches.patches, pursuit.as_ref(), radius)?
+                self.held_out_error(cloud.points(), &folds, &patches.patches, pursuit.as_ref(), radius)?
             else {
                 continue;
             };
@@ -129,10 +129,13 @@ impl<'a> RadiusSelection<'a> {
     }
 
     /// Mean squared prediction error (cloud units) of two-fold fits over `patches`: each
-    /// half (by point index parity) gets its own frame and code, scored at the other half.
+    /// half (by `folds`, from the points' position keys, so exact duplicates fall in the same
+    /// half and the split does not depend on the point order) gets its own frame and code,
+    /// scored at the other half.
     fn held_out_error(
         &self,
         points: &[nalgebra::Point3<f64>],
+        folds: &[u8],
         patches: &[Patch<f64>],
         pursuit: &dyn Pursuit<f64>,
         radius: f64,
@@ -143,7 +146,7 @@ impl<'a> RadiusSelection<'a> {
                 // The held-out half must not shape the frame either: refit it on the
                 // training half, or small patches would look better than they are.
                 let (train, test): (Vec<usize>, Vec<usize>) =
-                    patch.indices.iter().partition(|&&i| i % 2 == fold);
+                    patch.indices.iter().partition(|&&i| folds[i] == fold);
                 if train.len() < 6 || test.is_empty() {
                     continue;
                 }
@@ -173,7 +176,9 @@ impl<'a> RadiusSelection<'a> {
 
 /// Estimates the noise standard deviation of a sampled surface, in the cloud's units.
 ///
-/// Around up to 1,000 centres drawn with `seed`, in patches of radius `radius` formed by
+/// Around up to 1,000 centres chosen by their position keys under `seed`
+/// ([`PointCloud::sample_by_position`], so the estimate does not depend on the point
+/// order), in patches of radius `radius` formed by
 /// `neighbourhood` (geodesic patches do not mix the two sides of a thin part, whose
 /// distance would read as noise, but they shrink with the noise and clip it: the
 /// [`Denoiser`](super::Denoiser) uses Euclidean ones), a quadratic height field
@@ -197,9 +202,7 @@ pub fn estimate_noise(
         neighbourhood,
         ..PatchParams::with_radius(radius)
     })?;
-    let mut centres: Vec<usize> = (0..cloud.n_points()).collect();
-    Rng::new(seed ^ 0x006e_6f69_7365).shuffle(&mut centres);
-    centres.truncate(cloud.n_points().min(NOISE_PATCHES));
+    let centres = cloud.sample_by_position(NOISE_PATCHES, seed ^ 0x006e_6f69_7365);
     let patches = extractor.extract_at(cloud, &centres)?;
     let mut residuals = Vec::new();
     let mut samples = 0usize;

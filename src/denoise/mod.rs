@@ -38,7 +38,8 @@ use units::NoiseLevel;
 /// Robust re-weightings after the plain mean (see [`DenoiseParams::robust_scale`]).
 const ROBUST_ROUNDS: usize = 2;
 
-/// What a long operation reports.
+/// What a long operation reports; the callback's answer, `Continue` or `Break`, says
+/// whether the run goes on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[non_exhaustive]
 pub enum Progress {
@@ -60,6 +61,23 @@ pub enum Progress {
         /// Patches in all.
         total: usize,
     },
+    /// The tangential relaxation is about to start.
+    Relaxing,
+}
+
+/// Passes `event` to `progress`; a `Break` becomes [`Error::Cancelled`](crate::Error::Cancelled).
+fn report(progress: &mut dyn FnMut(Progress) -> ControlFlow<()>, event: Progress) -> Result<()> {
+    match progress(event) {
+        ControlFlow::Continue(()) => Ok(()),
+        ControlFlow::Break(()) => {
+            let stage = match event {
+                Progress::Learning { .. } => "learning",
+                Progress::Coding { .. } => "coding",
+                Progress::Relaxing => "relaxation",
+            };
+            Err(crate::error::Error::Cancelled { stage })
+        }
+    }
 }
 
 /// Wall times of a run.
@@ -163,17 +181,37 @@ impl Denoiser {
     /// [`Error::Empty`](crate::Error::Empty) for a cloud too small to estimate a spacing
     /// (fewer than 9 points) or to learn from; the learner's and extractor's errors.
     pub fn denoise(&self, cloud: &PointCloud<f64>) -> Result<DenoiseReport> {
-        self.denoise_with_progress(cloud, &mut |_| {})
+        self.denoise_with_progress(cloud, &mut |_| ControlFlow::Continue(()))
     }
 
-    /// [`denoise`](Self::denoise), reporting progress to `progress`.
+    /// [`denoise`](Self::denoise), reporting progress to `progress` after each learning
+    /// sweep, each block of coded patches and before the relaxation. Returning
+    /// `ControlFlow::Break(())` stops the run there.
+    ///
+    /// # Example
+    /// ```
+    /// use cloud_dictionary::{Denoiser, Error, PointCloud, Progress};
+    /// use std::ops::ControlFlow;
+    /// let points: Vec<[f64; 3]> =
+    ///     (0..400).map(|i| [(i % 20) as f64, (i / 20) as f64, 0.1 * ((i * 7) % 5) as f64]).collect();
+    /// let cloud = PointCloud::from_arrays(&points)?;
+    /// // Stop as soon as the first learning sweep is reported.
+    /// let mut stop = |p: Progress| match p {
+    ///     Progress::Learning { .. } => ControlFlow::Break(()),
+    ///     _ => ControlFlow::Continue(()),
+    /// };
+    /// let result = Denoiser::default().denoise_with_progress(&cloud, &mut stop);
+    /// assert!(matches!(result, Err(Error::Cancelled { stage: "learning" })));
+    /// # Ok::<(), cloud_dictionary::Error>(())
+    /// ```
     ///
     /// # Errors
-    /// As [`denoise`](Self::denoise).
+    /// As [`denoise`](Self::denoise); [`Error::Cancelled`](crate::Error::Cancelled) when
+    /// `progress` breaks.
     pub fn denoise_with_progress(
         &self,
         cloud: &PointCloud<f64>,
-        progress: &mut dyn FnMut(Progress),
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DenoiseReport> {
         let start = Instant::now();
         let estimates = Estimates::measure(&self.params, cloud)?;
@@ -189,7 +227,10 @@ impl Denoiser {
         let atoms = dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>);
         let (last, mean_code_sizes) = self.passes(cloud, &estimates, first, atoms, progress)?;
         let points = match &self.params.tangential {
-            Some(relax) => self.relax(&last, &estimates, atoms, relax)?,
+            Some(relax) => {
+                report(progress, Progress::Relaxing)?;
+                self.relax(&last, &estimates, atoms, relax)?
+            }
             None => last.out,
         };
         let code = extract_first + code_start.elapsed();
@@ -215,7 +256,7 @@ impl Denoiser {
         estimates: &Estimates,
         first: PatchSet<f64>,
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
-        progress: &mut dyn FnMut(Progress),
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<(Pass, Vec<f64>)> {
         let coding = Coding { radius: estimates.radius, noise: estimates.noise, dictionary };
         let mut pass = self.pass(1, first, cloud.points(), coding, progress)?;
@@ -240,7 +281,7 @@ impl Denoiser {
         patches: PatchSet<f64>,
         fallback: &[Point3<f64>],
         Coding { radius, noise, dictionary }: Coding<'_>,
-        progress: &mut dyn FnMut(Progress),
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Pass> {
         let pursuit = self.params.pursuit.for_patches(noise, radius)?;
         let coded = code_patches(&patches.patches, dictionary, pursuit.as_ref(), number, progress)?;
@@ -287,7 +328,7 @@ impl Denoiser {
         &self,
         patches: &[Patch<f64>],
         estimates: &Estimates,
-        progress: &mut dyn FnMut(Progress),
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Option<DynDictionary>> {
         let p = &self.params;
         match &p.dictionary {
@@ -311,8 +352,9 @@ impl Denoiser {
     ///
     /// For each of 8 patch sizes from 16 to 130 points per patch (radius from
     /// [`Spacing::radius_for_points`](crate::geometry::Spacing::radius_for_points)), 300
-    /// patches around points drawn with the seed are split into two halves (by point index
-    /// parity); each half gets its own frame and is coded with this denoiser's pursuit
+    /// patches around points chosen by their position keys under the seed are split into two
+    /// halves (by another position key, so that exact duplicates stay together and the
+    /// choice does not depend on the point order); each half gets its own frame and is coded with this denoiser's pursuit
     /// against the axiomatic dictionary of the first `n_atoms` basis functions (all of them
     /// if `n_atoms` exceeds `N`), and the continuous fit is evaluated at the *other* half's
     /// grid points — possible because atoms are functions, not vectors. The radius with the
@@ -341,7 +383,7 @@ impl Denoiser {
     /// # Errors
     /// The learner's errors, e.g. [`Error::Empty`](crate::Error::Empty) for no patches.
     pub fn learn_dictionary(&self, patches: &[Patch<f64>], sigma: f64) -> Result<DynDictionary> {
-        self.learn(patches, sigma, &mut |_| {})
+        self.learn(patches, sigma, &mut |_| ControlFlow::Continue(()))
     }
 
     /// [`learn_dictionary`](Self::learn_dictionary), reporting each sweep to `progress`.
@@ -349,7 +391,7 @@ impl Denoiser {
         &self,
         patches: &[Patch<f64>],
         sigma: f64,
-        progress: &mut dyn FnMut(Progress),
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DynDictionary> {
         let p = &self.params;
         let mut chosen: Vec<usize> = (0..patches.len()).collect();
@@ -366,10 +408,20 @@ impl Denoiser {
         };
         let learner = KSvd::new(KSvdParams { learning, ..Default::default() }, p.pursuit.at_noise(sigma)?)?;
         let total = p.learning_iterations;
+        let mut cancelled = None;
         let fitted = learner.fit(AnyBasis::new(p.basis)?, &training, &mut |r: &IterationReport<f64>| {
-            progress(Progress::Learning { iteration: r.iteration, total, rms_error: r.rms_error });
-            ControlFlow::Continue(())
+            let event = Progress::Learning { iteration: r.iteration, total, rms_error: r.rms_error };
+            match report(progress, event) {
+                Ok(()) => ControlFlow::Continue(()),
+                Err(e) => {
+                    cancelled = Some(e);
+                    ControlFlow::Break(())
+                }
+            }
         })?;
-        Ok(fitted.dictionary)
+        match cancelled {
+            Some(e) => Err(e),
+            None => Ok(fitted.dictionary),
+        }
     }
 }

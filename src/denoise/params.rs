@@ -3,7 +3,7 @@
 use super::units::NoiseLevel;
 use crate::basis::{AnyBasis, BasisDescriptor};
 use crate::dictionary::BasisDictionary;
-use crate::error::{Error, Result};
+use crate::error::{check_at_most, Error, Result};
 use crate::geometry::{CentreStrategy, Neighbourhood, RelaxParams, Weighting};
 use crate::pursuit::{Lasso, LassoParams, Omp, OmpParams, Pursuit};
 use std::fmt::Debug;
@@ -235,71 +235,111 @@ impl Default for DenoiseParams {
 }
 
 impl DenoiseParams {
+    /// The most passes accepted.
+    pub const MAX_PASSES: usize = 16;
+
     /// Checks every field against its range (what [`Denoiser::new`](super::Denoiser::new) runs).
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for `n_atoms`, `passes` or `learning_iterations` 0, an
-    /// OMP sparsity of 0 or above `n_atoms`, `training_patches < n_atoms` when learning, a radius or noise
-    /// level that is not finite and positive (noise may be 0), a negative or non-finite
-    /// stopping factor or fit-weight exponent, a LASSO `λ` or robust scale that is not
-    /// finite and positive, fewer than 3 points per patch, invalid [`RelaxParams`], or an
-    /// invalid basis size.
+    /// [`Error::InvalidParameter`] naming the first field out of range: `n_atoms`, `passes`
+    /// or `learning_iterations` 0, an OMP sparsity of 0 or above `n_atoms`,
+    /// `training_patches < n_atoms` when learning, a radius that is not finite and positive,
+    /// a noise level that is not finite and `>= 0`, a negative or non-finite stopping factor
+    /// or fit-weight exponent, a LASSO `λ` or robust scale that is not finite and positive,
+    /// fewer than 3 points per patch, invalid [`RelaxParams`], neighbourhood or centres, or
+    /// an invalid basis size; [`Error::TooLarge`] for more than [`Self::MAX_PASSES`] passes,
+    /// [`LearnerParams::MAX_ITERATIONS`](crate::learn::LearnerParams::MAX_ITERATIONS)
+    /// learning sweeps or [`BasisDictionary::MAX_ATOMS`] atoms, or a noise level above
+    /// [`PointCloud::max_coordinate`](crate::geometry::PointCloud::max_coordinate).
     pub fn validate(&self) -> Result<()> {
-        let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
         AnyBasis::new(self.basis)?;
-        if self.n_atoms == 0 || self.passes == 0 || self.learning_iterations == 0 {
-            return invalid("n_atoms/passes/learning_iterations", "must be at least 1");
-        }
+        at_least_one("n_atoms", self.n_atoms)?;
+        at_least_one("passes", self.passes)?;
+        at_least_one("learning_iterations", self.learning_iterations)?;
+        check_at_most("n_atoms", self.n_atoms, BasisDictionary::<f64, AnyBasis>::MAX_ATOMS)?;
+        check_at_most("passes", self.passes, Self::MAX_PASSES)?;
+        check_at_most(
+            "learning_iterations",
+            self.learning_iterations,
+            crate::learn::LearnerParams::<f64>::MAX_ITERATIONS,
+        )?;
         if matches!(self.dictionary, DictionaryChoice::Learned) && self.training_patches < self.n_atoms {
-            return invalid("training_patches", "must be at least n_atoms");
+            return Err(Error::invalid(
+                "training_patches",
+                self.training_patches,
+                "must be at least n_atoms",
+            ));
         }
-        for radius in [self.radius, self.refine_radius] {
+        for (name, radius) in [("radius", self.radius), ("refine_radius", self.refine_radius)] {
             match radius {
                 RadiusChoice::Fixed(r) if !(r.is_finite() && r > 0.0) => {
-                    return invalid("radius", "must be finite and > 0")
+                    return Err(Error::invalid(name, r, "must be finite and > 0"))
                 }
                 RadiusChoice::PointsPerPatch(n) if n < 3 => {
-                    return invalid("points_per_patch", "must be at least 3")
+                    return Err(Error::invalid(
+                        name,
+                        format_args!("PointsPerPatch({n})"),
+                        "must be at least 3 points",
+                    ))
                 }
                 _ => {}
             }
         }
         self.validate_pursuit()?;
         if !(self.fit_weight_exponent.is_finite() && self.fit_weight_exponent >= 0.0) {
-            return invalid("fit_weight_exponent", "must be finite and >= 0");
+            return Err(Error::invalid(
+                "fit_weight_exponent",
+                self.fit_weight_exponent,
+                "must be finite and >= 0",
+            ));
         }
-        if self.robust_scale.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
-            return invalid("robust_scale", "must be finite and > 0");
+        if let Some(s) = self.robust_scale.filter(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(Error::invalid("robust_scale", s, "must be finite and > 0"));
         }
         if let Some(relax) = &self.tangential {
             relax.validate()?;
         }
+        crate::geometry::PatchExtractor::<f64>::check_neighbourhood(self.neighbourhood)?;
+        self.centres.validate()?;
         if let NoiseChoice::Fixed(s) = self.noise {
             if !(s.is_finite() && s >= 0.0) {
-                return invalid("noise", "must be finite and >= 0");
+                return Err(Error::invalid("noise", s, "must be finite and >= 0"));
+            }
+            let limit = crate::geometry::PointCloud::<f64>::max_coordinate();
+            if s > limit {
+                return Err(Error::invalid("noise", s, "must be at most the largest coordinate accepted"));
             }
         }
         Ok(())
     }
 
     fn validate_pursuit(&self) -> Result<()> {
-        let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
         match &self.pursuit {
-            PatchPursuit::Omp { sparsity: 0, .. } => invalid("sparsity", "must be at least 1"),
-            PatchPursuit::Omp { sparsity, .. } if *sparsity > self.n_atoms => {
-                invalid("sparsity", "must be at most n_atoms")
+            PatchPursuit::Omp { sparsity, .. } if *sparsity == 0 || *sparsity > self.n_atoms => {
+                Err(Error::invalid("sparsity", sparsity, "must be in 1..=n_atoms"))
             }
             PatchPursuit::Omp { stopping, .. }
                 if !(stopping.factor().is_finite() && stopping.factor() >= 0.0) =>
             {
-                invalid("stopping", "factor must be finite and >= 0")
+                Err(Error::invalid(
+                    "stopping",
+                    format_args!("{stopping:?}"),
+                    "factor must be finite and >= 0",
+                ))
             }
             PatchPursuit::Lasso { lambda } if !(lambda.is_finite() && *lambda > 0.0) => {
-                invalid("lambda", "must be finite and > 0")
+                Err(Error::invalid("lambda", lambda, "must be finite and > 0"))
             }
             _ => Ok(()),
         }
     }
+}
+
+fn at_least_one(name: &'static str, value: usize) -> Result<()> {
+    if value == 0 {
+        return Err(Error::invalid(name, value, "must be at least 1"));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -329,8 +369,8 @@ mod tests {
         #[derive(Debug)]
         struct Never;
         impl PursuitRule for Never {
-            fn at_noise(&self, _sigma: f64) -> Result<Box<dyn Pursuit<f64>>> {
-                Err(Error::InvalidParameter { name: "never", reason: "always fails" })
+            fn at_noise(&self, sigma: f64) -> Result<Box<dyn Pursuit<f64>>> {
+                Err(Error::invalid("never", sigma, "always fails"))
             }
         }
         let custom = PatchPursuit::Custom(Arc::new(Never));

@@ -4,7 +4,7 @@
 use super::{check_synthesis, ContinuousDictionary};
 use crate::basis::Basis;
 use crate::code::SparseCode;
-use crate::error::{check_finite, Error, Result};
+use crate::error::{check_at_most, check_finite, Error, Result};
 use crate::scalar::{cst, to_f64, Real};
 use crate::support::rng::Rng;
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector, Point2};
@@ -33,12 +33,18 @@ pub struct BasisDictionary<T: Real, B> {
     gram: OnceLock<DMatrix<T>>,
 }
 
+impl<T: Real, B> BasisDictionary<T, B> {
+    /// The most atoms a dictionary may have (its Gram matrix `DᵀD` then has 2²⁴ entries).
+    pub const MAX_ATOMS: usize = 4096;
+}
+
 impl<T: Real, B: Basis<T>> BasisDictionary<T, B> {
     /// A dictionary from a basis and its `N x M` coefficient matrix `A`.
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] if `A` does not have `N` rows; [`Error::Empty`] if it
-    /// has no columns; [`Error::NonFinite`] if an entry is NaN or infinite.
+    /// has no columns; [`Error::TooLarge`] for more than [`Self::MAX_ATOMS`] columns;
+    /// [`Error::NonFinite`] if an entry is NaN or infinite.
     pub fn new(basis: B, coefficients: DMatrix<T>) -> Result<Self> {
         check_coefficients(basis.n_functions(), &coefficients)?;
         Ok(Self { basis, coefficients, gram: OnceLock::new() })
@@ -52,10 +58,7 @@ impl<T: Real, B: Basis<T>> BasisDictionary<T, B> {
     pub fn identity(basis: B, n_atoms: usize) -> Result<Self> {
         let n = basis.n_functions();
         if n_atoms == 0 || n_atoms > n {
-            return Err(Error::InvalidParameter {
-                name: "n_atoms",
-                reason: "must be in 1..=N for an identity dictionary",
-            });
+            return Err(Error::invalid("n_atoms", n_atoms, "must be in 1..=N for an identity dictionary"));
         }
         Self::new(basis, DMatrix::identity(n, n_atoms))
     }
@@ -64,11 +67,13 @@ impl<T: Real, B: Basis<T>> BasisDictionary<T, B> {
     /// continuous norm: the paper's (and K-SVD's) random start. Same seed, same dictionary.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] if `n_atoms == 0`.
+    /// [`Error::InvalidParameter`] if `n_atoms == 0`; [`Error::TooLarge`] above
+    /// [`Self::MAX_ATOMS`].
     pub fn random(basis: B, n_atoms: usize, seed: u64) -> Result<Self> {
         if n_atoms == 0 {
-            return Err(Error::InvalidParameter { name: "n_atoms", reason: "must be at least 1" });
+            return Err(Error::invalid("n_atoms", n_atoms, "must be at least 1"));
         }
+        check_at_most("n_atoms", n_atoms, Self::MAX_ATOMS)?;
         let mut rng = Rng::new(seed);
         let a = DMatrix::from_fn(basis.n_functions(), n_atoms, |_, _| cst::<T>(rng.normal()));
         let mut dict = Self::new(basis, a)?;
@@ -213,6 +218,7 @@ fn check_coefficients<T: Real>(n_functions: usize, coefficients: &DMatrix<T>) ->
     if coefficients.ncols() == 0 {
         return Err(Error::Empty { what: "dictionary" });
     }
+    check_at_most("n_atoms", coefficients.ncols(), BasisDictionary::<T, ()>::MAX_ATOMS)?;
     check_finite("coefficients", coefficients.iter())
 }
 

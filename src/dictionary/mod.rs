@@ -146,7 +146,7 @@ pub trait ContinuousDictionary<T: Real>: Send + Sync {
     /// Continuous atom norms `‖d_m‖ = (∫_disk d_m²)^½`, one per atom, by a
     /// [`DiskQuadrature`] exact to [`quadrature_degree`](Self::quadrature_degree).
     fn atom_norms(&self) -> DVector<T> {
-        let rule = DiskQuadrature::<T>::exact_for_degree(self.quadrature_degree());
+        let rule = DiskQuadrature::<T>::rule(self.quadrature_degree());
         let (points, weights) = (rule.points(), rule.weights());
         let mut atoms = vec![T::zero(); points.len() * self.n_atoms()];
         self.sample_unchecked(points, &mut atoms, &mut Vec::new());

@@ -7,7 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::scalar::{cst, to_f64, Real};
-use crate::support::rng::Rng;
+use crate::support::rng::hash_key;
 use nalgebra::Point3;
 use rstar::primitives::GeomWithData;
 use rstar::RTree;
@@ -34,22 +34,62 @@ pub struct PointCloud<T: Real> {
 }
 
 impl<T: Real> PointCloud<T> {
+    /// The largest coordinate magnitude accepted: `√(max) · 10⁻⁶` of the scalar type
+    /// (about `1.3e148` for `f64`, `1.8e13` for `f32`), so that squared distances and their
+    /// sums over a billion points stay finite.
+    pub fn max_coordinate() -> T {
+        T::max_value().unwrap_or_else(T::one).sqrt() * cst(1e-6)
+    }
+
     /// Takes ownership of `points` (no copy) and builds the index.
     ///
     /// # Errors
-    /// [`Error::Empty`] for no points; [`Error::NonFinite`] for a NaN or infinite coordinate
-    /// (the index is the flat coordinate index, `3 * point + axis`).
+    /// [`Error::Empty`] for no points; [`Error::NonFinite`] for a NaN or infinite coordinate,
+    /// [`Error::OutOfRange`] for one beyond [`max_coordinate`](Self::max_coordinate) (the
+    /// index is the flat coordinate index, `3 * point + axis`).
     pub fn new(points: Vec<Point3<T>>) -> Result<Self> {
         if points.is_empty() {
             return Err(Error::Empty { what: "point cloud" });
         }
-        crate::error::check_finite("point cloud", points.iter().flat_map(|p| p.coords.iter()))?;
+        let coordinates = || points.iter().flat_map(|p| p.coords.iter());
+        crate::error::check_finite("point cloud", coordinates())?;
+        let limit = Self::max_coordinate();
+        if let Some((index, &value)) = coordinates().enumerate().find(|(_, x)| x.abs() > limit) {
+            let (value, limit) = (to_f64(value), to_f64(limit));
+            return Err(Error::OutOfRange { what: "point cloud", index, value, limit });
+        }
         let entries = points
             .iter()
             .enumerate()
             .map(|(i, p)| Indexed::new([to_f64(p.x), to_f64(p.y), to_f64(p.z)], i))
             .collect();
         Ok(Self { points, tree: RTree::bulk_load(entries) })
+    }
+
+    /// A key of point `i` made from its coordinates and `seed` alone (`-0` counts as `0`):
+    /// the same point gets the same key in any cloud, wherever it is stored.
+    ///
+    /// # Panics
+    /// If `i` is not a point index.
+    pub fn position_key(&self, i: usize, seed: u64) -> u64 {
+        let p = &self.points[i];
+        let bits = |x: T| (to_f64(x) + 0.0).to_bits();
+        hash_key(seed, &[bits(p.x), bits(p.y), bits(p.z)])
+    }
+
+    /// The indices of the `count` points with the smallest [`position_key`](Self::position_key)s
+    /// under `seed` (all points if there are fewer), smallest key first: a seeded sample
+    /// that does not depend on the order of the points. Exact duplicates share a key and
+    /// come out side by side.
+    pub fn sample_by_position(&self, count: usize, seed: u64) -> Vec<usize> {
+        let mut keyed: Vec<(u64, usize)> =
+            (0..self.n_points()).map(|i| (self.position_key(i, seed), i)).collect();
+        if count < keyed.len() {
+            keyed.select_nth_unstable(count);
+            keyed.truncate(count);
+        }
+        keyed.sort_unstable();
+        keyed.into_iter().map(|(_, i)| i).collect()
     }
 
     /// From `[x, y, z]` arrays.
@@ -118,8 +158,9 @@ impl<T: Real> PointCloud<T> {
     }
 
     /// Mean distance from a point to its `k` nearest other points, averaged over up to
-    /// 10,000 points drawn with a fixed seed (all points for smaller clouds): the cloud's
-    /// point spacing, in its own units.
+    /// 10,000 points chosen by [`sample_by_position`](Self::sample_by_position) with a
+    /// fixed seed (all points for smaller clouds): the cloud's point spacing, in its own
+    /// units. The same points in another order give the same value.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for `k == 0`; [`Error::Empty`] if the cloud has fewer
@@ -150,7 +191,7 @@ impl<T: Real> PointCloud<T> {
     /// has fewer than 9 points or no spread.
     pub fn radius_for_points(&self, points_per_patch: usize) -> Result<T> {
         if points_per_patch < 3 {
-            return Err(Error::InvalidParameter { name: "points_per_patch", reason: "must be at least 3" });
+            return Err(Error::invalid("points_per_patch", points_per_patch, "must be at least 3"));
         }
         self.spacing()?.radius_for_points(points_per_patch)
     }
@@ -158,17 +199,12 @@ impl<T: Real> PointCloud<T> {
     /// Distances to the `k` nearest others over the spacing sample.
     fn spacing_stats(&self, k: usize) -> Result<SpacingStats> {
         if k == 0 {
-            return Err(Error::InvalidParameter { name: "k", reason: "must be at least 1" });
+            return Err(Error::invalid("k", k, "must be at least 1"));
         }
         if self.n_points() <= k {
             return Err(Error::Empty { what: "point cloud with more than k points" });
         }
-        let sample: Vec<usize> = if self.n_points() <= 10_000 {
-            (0..self.n_points()).collect()
-        } else {
-            let mut rng = Rng::new(0x5eed);
-            (0..10_000).map(|_| rng.below(self.n_points())).collect()
-        };
+        let sample = self.sample_by_position(SPACING_SAMPLE, 0x5eed);
         let (mut mean, mut nearest) = (0.0, 0.0);
         let mut kth = Vec::with_capacity(sample.len());
         for &i in &sample {
@@ -195,6 +231,9 @@ impl<T: Real> PointCloud<T> {
         Ok(SpacingStats { mean_kth: mean, median_kth: median, mean_nearest: nearest })
     }
 }
+
+/// Points whose neighbour distances give the spacing statistics.
+const SPACING_SAMPLE: usize = 10_000;
 
 /// `k` of the radius helper: patch radii scale from the median distance to the 8th
 /// nearest neighbour.
@@ -230,7 +269,7 @@ impl<T: Real> Spacing<T> {
     /// [`Error::InvalidParameter`] if `points_per_patch < 3`.
     pub fn radius_for_points(&self, points_per_patch: usize) -> Result<T> {
         if points_per_patch < 3 {
-            return Err(Error::InvalidParameter { name: "points_per_patch", reason: "must be at least 3" });
+            return Err(Error::invalid("points_per_patch", points_per_patch, "must be at least 3"));
         }
         let k = RADIUS_NEIGHBOURS as f64;
         Ok(cst(self.median_kth * (points_per_patch as f64 / k).sqrt()))

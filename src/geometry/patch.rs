@@ -6,7 +6,7 @@
 //! displacements `w`, divided by the radius too, so patches of clouds in any unit look
 //! alike to a dictionary).
 
-use crate::error::{Error, Result};
+use crate::error::{check_at_most, Error, Result};
 use crate::geometry::PointCloud;
 use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
 use crate::scalar::{cst, Real};
@@ -29,6 +29,11 @@ pub enum Neighbourhood {
         /// `k` of the k-NN graph (8 is a good start).
         neighbours: usize,
     },
+}
+
+impl Neighbourhood {
+    /// The most graph neighbours accepted: the graph holds `16 · k` bytes per point.
+    pub const MAX_NEIGHBOURS: usize = 256;
 }
 
 /// Where patches are centred.
@@ -55,6 +60,25 @@ pub enum CentreStrategy {
     },
     /// The given point indices.
     Given(Vec<usize>),
+}
+
+impl CentreStrategy {
+    /// The most farthest-point-cover rounds accepted.
+    pub const MAX_ROUNDS: usize = 64;
+
+    /// Checks what can be checked without the cloud: `rounds` in `1..=`[`Self::MAX_ROUNDS`].
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for 0 rounds, [`Error::TooLarge`] above the limit.
+    pub fn validate(&self) -> Result<()> {
+        if let CentreStrategy::FarthestPointCover { rounds, .. } = self {
+            if *rounds == 0 {
+                return Err(Error::invalid("rounds", rounds, "must be at least 1"));
+            }
+            check_at_most("rounds", *rounds, Self::MAX_ROUNDS)?;
+        }
+        Ok(())
+    }
 }
 
 /// Parameters of [`PatchExtractor`].
@@ -211,14 +235,12 @@ impl<T: Real> PatchExtractor<T> {
     /// [`Error::NonFinite`] for non-finite orientation data.
     pub fn new(params: PatchParams<T>) -> Result<Self> {
         if !params.radius.is_finite() || params.radius <= T::zero() {
-            return Err(Error::InvalidParameter { name: "radius", reason: "must be finite and > 0" });
+            return Err(Error::invalid("radius", params.radius, "must be finite and > 0"));
         }
         if params.min_points < 3 {
-            return Err(Error::InvalidParameter { name: "min_points", reason: "must be at least 3" });
+            return Err(Error::invalid("min_points", params.min_points, "must be at least 3"));
         }
-        if let Neighbourhood::Geodesic { neighbours: 0 } = params.neighbourhood {
-            return Err(Error::InvalidParameter { name: "neighbours", reason: "must be at least 1" });
-        }
+        Self::check_neighbourhood(params.neighbourhood)?;
         match &params.orientation {
             NormalOrientation::Convex => {}
             NormalOrientation::Toward(p) => crate::error::check_finite("viewpoint", p.coords.iter())?,
@@ -227,6 +249,21 @@ impl<T: Real> PatchExtractor<T> {
             }
         }
         Ok(Self { params })
+    }
+
+    /// Checks a neighbourhood: a geodesic one needs `1..=`[`Neighbourhood::MAX_NEIGHBOURS`]
+    /// neighbours (more than the cloud has are capped at `n − 1` when extracting).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for 0 neighbours, [`Error::TooLarge`] above the limit.
+    pub fn check_neighbourhood(neighbourhood: Neighbourhood) -> Result<()> {
+        if let Neighbourhood::Geodesic { neighbours } = neighbourhood {
+            if neighbours == 0 {
+                return Err(Error::invalid("neighbours", neighbours, "must be at least 1"));
+            }
+            check_at_most("neighbours", neighbours, Neighbourhood::MAX_NEIGHBOURS)?;
+        }
+        Ok(())
     }
 
     /// The parameters.
@@ -246,10 +283,7 @@ impl<T: Real> PatchExtractor<T> {
             CentreStrategy::Every => Ok((0..n).collect()),
             CentreStrategy::Random { count, seed } => {
                 if *count == 0 || *count > n {
-                    return Err(Error::InvalidParameter {
-                        name: "count",
-                        reason: "must be in 1..=number of points",
-                    });
+                    return Err(Error::invalid("count", count, "must be in 1..=number of points"));
                 }
                 let mut all: Vec<usize> = (0..n).collect();
                 Rng::new(*seed).shuffle(&mut all);
@@ -258,9 +292,7 @@ impl<T: Real> PatchExtractor<T> {
                 Ok(all)
             }
             CentreStrategy::FarthestPointCover { rounds, seed } => {
-                if *rounds == 0 {
-                    return Err(Error::InvalidParameter { name: "rounds", reason: "must be at least 1" });
-                }
+                strategy.validate()?;
                 let mut centres = Vec::new();
                 for round in 0..*rounds {
                     centres.extend(farthest_point_cover(
@@ -649,20 +681,19 @@ mod tests {
     }
 
     /// Issue 12, item 5: a k-NN graph with `k` far above the number of points reserved
-    /// memory for `2 n k` edges up front (9.6 GB for k = 100,000 on 2,000 points).
+    /// memory for `2 n k` edges up front (9.6 GB for k = 100,000 on 2,000 points). Now `k`
+    /// is at most `MAX_NEIGHBOURS`, and capped at `n − 1` by the cloud.
     #[test]
-    fn a_huge_geodesic_k_is_capped_by_the_cloud() {
-        let cloud = plane(20);
-        let huge = PatchExtractor::new(PatchParams {
-            neighbourhood: Neighbourhood::Geodesic { neighbours: usize::MAX / 4 },
-            ..PatchParams::with_radius(2.5)
-        })
-        .unwrap();
-        let all = PatchExtractor::new(PatchParams {
-            neighbourhood: Neighbourhood::Geodesic { neighbours: 399 },
-            ..PatchParams::with_radius(2.5)
-        })
-        .unwrap();
-        assert_eq!(huge.extract_at(&cloud, &[210]).unwrap(), all.extract_at(&cloud, &[210]).unwrap());
+    fn a_huge_geodesic_k_is_refused_or_capped_by_the_cloud() {
+        let with_k = |neighbours| {
+            PatchExtractor::new(PatchParams {
+                neighbourhood: Neighbourhood::Geodesic { neighbours },
+                ..PatchParams::with_radius(2.5)
+            })
+        };
+        assert!(matches!(with_k(usize::MAX / 4), Err(Error::TooLarge { what: "neighbours", .. })));
+        let cloud = plane(10);
+        let (most, all) = (with_k(Neighbourhood::MAX_NEIGHBOURS).unwrap(), with_k(99).unwrap());
+        assert_eq!(most.extract_at(&cloud, &[45]).unwrap(), all.extract_at(&cloud, &[45]).unwrap());
     }
 }

@@ -4,7 +4,7 @@
 //! whole local points); the [`Accumulator`] maps them through the patch frame and every
 //! point ends as the weighted mean of its estimates.
 
-use crate::error::{check_finite, Error, Result};
+use crate::error::{check_finite, try_filled, Error, Result};
 use crate::geometry::Patch;
 use crate::geometry::PointCloud;
 use crate::scalar::{cst, Real};
@@ -42,7 +42,7 @@ pub struct Reconstruction<T: Real> {
 /// let points: Vec<_> = (0..100).map(|i| Point3::new((i % 10) as f64, (i / 10) as f64, 0.01 * (i % 3) as f64)).collect();
 /// let cloud = PointCloud::new(points)?;
 /// let set = PatchExtractor::new(PatchParams::with_radius(2.0))?.extract(&cloud, &CentreStrategy::Every)?;
-/// let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform);
+/// let mut acc = Accumulator::new(cloud.n_points(), Weighting::Uniform)?;
 /// for patch in &set.patches {
 ///     acc.add_heights(patch, patch.signal.as_slice())?; // identity: each patch returns its own w
 /// }
@@ -63,14 +63,17 @@ pub struct Accumulator<T: Real> {
 
 impl<T: Real> Accumulator<T> {
     /// An empty accumulator for a cloud of `n_points` points.
-    pub fn new(n_points: usize, weighting: Weighting) -> Self {
-        Self {
-            sums: vec![Vector3::zeros(); n_points],
-            weights: vec![T::zero(); n_points],
-            counts: vec![0; n_points],
+    ///
+    /// # Errors
+    /// [`Error::TooLarge`] if the sums for that many points cannot be allocated.
+    pub fn new(n_points: usize, weighting: Weighting) -> Result<Self> {
+        Ok(Self {
+            sums: try_filled("accumulator points", n_points, Vector3::zeros())?,
+            weights: try_filled("accumulator points", n_points, T::zero())?,
+            counts: try_filled("accumulator points", n_points, 0)?,
             weighting,
             reference: None,
-        }
+        })
     }
 
     /// Makes the average robust: every estimate of point `i` is also weighted by
@@ -92,7 +95,7 @@ impl<T: Real> Accumulator<T> {
             });
         }
         if !(scale.is_finite() && scale > T::zero()) {
-            return Err(Error::InvalidParameter { name: "scale", reason: "must be finite and > 0" });
+            return Err(Error::invalid("scale", scale, "must be finite and > 0"));
         }
         check_finite("reference", reference.iter().flat_map(|p| p.coords.iter()))?;
         self.reference = Some((Arc::new(reference), scale));
@@ -172,10 +175,11 @@ impl<T: Real> Accumulator<T> {
             });
         }
         if other.weighting != self.weighting {
-            return Err(Error::InvalidParameter {
-                name: "weighting",
-                reason: "merged accumulators must agree",
-            });
+            return Err(Error::invalid(
+                "weighting",
+                format_args!("{:?}", other.weighting),
+                "merged accumulators must agree",
+            ));
         }
         for i in 0..self.sums.len() {
             self.sums[i] += other.sums[i];
@@ -315,7 +319,7 @@ impl<T: Real> RobustMean<T> {
         reference: Option<(Vec<Point3<T>>, T)>,
         add: &(impl Fn(&mut Accumulator<T>, usize) -> Result<()> + Sync),
     ) -> Result<Reconstruction<T>> {
-        let mut template = Accumulator::new(fallback.len(), self.weighting);
+        let mut template = Accumulator::new(fallback.len(), self.weighting)?;
         if let Some((points, scale)) = reference {
             template = template.with_reference(points, scale)?;
         }
@@ -339,7 +343,7 @@ fn check_weight<T: Real>(weight: T) -> Result<()> {
     if weight.is_finite() && weight > T::zero() {
         Ok(())
     } else {
-        Err(Error::InvalidParameter { name: "weight", reason: "must be finite and > 0" })
+        Err(Error::invalid("weight", weight, "must be finite and > 0"))
     }
 }
 

@@ -8,7 +8,7 @@
 //! ([`patch_mobility`]). Moved points are off the surface by a second-order amount; the
 //! denoiser re-projects them onto its fitted patch surfaces afterwards.
 
-use crate::error::{check_finite, Error, Result};
+use crate::error::{check_at_most, check_finite, Error, Result};
 use crate::geometry::Patch;
 use crate::geometry::PointCloud;
 use crate::scalar::{cst, Real};
@@ -46,24 +46,29 @@ impl Default for RelaxParams {
 }
 
 impl RelaxParams {
+    /// The most relaxation steps accepted.
+    pub const MAX_ITERATIONS: usize = 100;
+
     /// Checks every field.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for a step outside `[0, 1]`, a kernel width or boundary
-    /// guard that is not finite and positive, or no neighbours.
+    /// guard that is not finite and positive, or no neighbours; [`Error::TooLarge`] for more
+    /// than [`Self::MAX_ITERATIONS`] steps or [`Neighbourhood::MAX_NEIGHBOURS`](crate::geometry::Neighbourhood::MAX_NEIGHBOURS) neighbours.
     pub fn validate(&self) -> Result<()> {
-        let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
+        check_at_most("iterations", self.iterations, Self::MAX_ITERATIONS)?;
+        check_at_most("neighbours", self.neighbours, crate::geometry::Neighbourhood::MAX_NEIGHBOURS)?;
         if !(self.step.is_finite() && (0.0..=1.0).contains(&self.step)) {
-            return invalid("step", "must be in [0, 1]");
+            return Err(Error::invalid("step", self.step, "must be in [0, 1]"));
         }
         if !(self.kernel_width.is_finite() && self.kernel_width > 0.0) {
-            return invalid("kernel_width", "must be finite and > 0");
+            return Err(Error::invalid("kernel_width", self.kernel_width, "must be finite and > 0"));
         }
         if !(self.boundary_guard.is_finite() && self.boundary_guard > 0.0) {
-            return invalid("boundary_guard", "must be finite and > 0");
+            return Err(Error::invalid("boundary_guard", self.boundary_guard, "must be finite and > 0"));
         }
         if self.neighbours == 0 {
-            return invalid("neighbours", "must be at least 1");
+            return Err(Error::invalid("neighbours", self.neighbours, "must be at least 1"));
         }
         Ok(())
     }
@@ -118,11 +123,11 @@ pub fn relax_tangentially<T: Real>(
         }
     }
     check_finite("normals", normals.iter().flat_map(|n| n.iter()))?;
-    if mobility.iter().any(|&m| !(m >= T::zero() && m <= T::one())) {
-        return Err(Error::InvalidParameter { name: "mobility", reason: "must be in [0, 1]" });
+    if let Some(&m) = mobility.iter().find(|&&m| !(m >= T::zero() && m <= T::one())) {
+        return Err(Error::invalid("mobility", m, "must be in [0, 1]"));
     }
     if !(spacing.is_finite() && spacing > T::zero()) {
-        return Err(Error::InvalidParameter { name: "spacing", reason: "must be finite and > 0" });
+        return Err(Error::invalid("spacing", spacing, "must be finite and > 0"));
     }
     let width = spacing * cst::<T>(params.kernel_width);
     let step = cst::<T>(params.step);

@@ -193,10 +193,7 @@ impl<'a, T: Real> Run<'a, T> {
     fn signals_start<B: Basis<T>>(&self, basis: B, seed: u64) -> Result<BasisDictionary<T, B>> {
         let (m, n_signals) = (self.params.n_atoms, self.cache.len());
         if m > n_signals {
-            return Err(Error::InvalidParameter {
-                name: "n_atoms",
-                reason: "exceeds the number of signals for a Signals start",
-            });
+            return Err(Error::invalid("n_atoms", m, "exceeds the number of signals for a Signals start"));
         }
         let n = basis.n_functions();
         let mut order: Vec<usize> = (0..n_signals).collect();

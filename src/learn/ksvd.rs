@@ -69,11 +69,15 @@ impl<T: Real, P: Pursuit<T>> KSvd<T, P> {
     pub fn new(params: KSvdParams<T>, pursuit: P) -> Result<Self> {
         params.learning.validate()?;
         if params.atom_update_rounds == 0 {
-            return Err(Error::InvalidParameter { name: "atom_update_rounds", reason: "must be at least 1" });
+            return Err(Error::invalid(
+                "atom_update_rounds",
+                params.atom_update_rounds,
+                "must be at least 1",
+            ));
         }
         let c = params.max_coherence;
         if !c.is_finite() || c <= T::zero() || c > T::one() {
-            return Err(Error::InvalidParameter { name: "max_coherence", reason: "must be in (0, 1]" });
+            return Err(Error::invalid("max_coherence", c, "must be in (0, 1]"));
         }
         Ok(Self { params, pursuit })
     }

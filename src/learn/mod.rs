@@ -32,7 +32,7 @@ pub use training::TrainingSet;
 use crate::basis::Basis;
 use crate::code::SparseCode;
 use crate::dictionary::BasisDictionary;
-use crate::error::{check_finite, Error, Result};
+use crate::error::{check_at_most, check_finite, Error, Result};
 use crate::geometry::Patch;
 use crate::scalar::{cst, Real};
 use nalgebra::DMatrix;
@@ -156,25 +156,31 @@ impl<T: Real> Default for LearnerParams<T> {
 }
 
 impl<T: Real> LearnerParams<T> {
+    /// The most sweeps accepted.
+    pub const MAX_ITERATIONS: usize = 10_000;
+
     /// Checks every field against its range.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for `n_atoms == 0`, `max_iterations == 0`, or a negative
-    /// or non-finite `tolerance` or `regularization`; [`Error::NonFinite`] for a non-finite
-    /// initial matrix.
+    /// or non-finite `tolerance` or `regularization`; [`Error::TooLarge`] for more than
+    /// [`Self::MAX_ITERATIONS`] sweeps or
+    /// [`BasisDictionary::MAX_ATOMS`](crate::dictionary::BasisDictionary::MAX_ATOMS) atoms;
+    /// [`Error::NonFinite`] for a non-finite initial matrix.
     pub fn validate(&self) -> Result<()> {
-        let invalid = |name, reason| Err(Error::InvalidParameter { name, reason });
+        check_at_most("max_iterations", self.max_iterations, Self::MAX_ITERATIONS)?;
+        check_at_most("n_atoms", self.n_atoms, crate::dictionary::BasisDictionary::<T, ()>::MAX_ATOMS)?;
         if self.n_atoms == 0 {
-            return invalid("n_atoms", "must be at least 1");
+            return Err(Error::invalid("n_atoms", self.n_atoms, "must be at least 1"));
         }
         if self.max_iterations == 0 {
-            return invalid("max_iterations", "must be at least 1");
+            return Err(Error::invalid("max_iterations", self.max_iterations, "must be at least 1"));
         }
         if !self.tolerance.is_finite() || self.tolerance < T::zero() {
-            return invalid("tolerance", "must be finite and >= 0");
+            return Err(Error::invalid("tolerance", self.tolerance, "must be finite and >= 0"));
         }
         if !self.regularization.is_finite() || self.regularization < T::zero() {
-            return invalid("regularization", "must be finite and >= 0");
+            return Err(Error::invalid("regularization", self.regularization, "must be finite and >= 0"));
         }
         if let Initialization::Coefficients(a) = &self.init {
             check_finite("initial coefficients", a.iter())?;

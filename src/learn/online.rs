@@ -68,10 +68,10 @@ impl<T: Real, P: Pursuit<T>> OnlineLearner<T, P> {
     pub fn new(params: OnlineParams<T>, pursuit: P) -> Result<Self> {
         params.learning.validate()?;
         if params.batch_size == 0 {
-            return Err(Error::InvalidParameter { name: "batch_size", reason: "must be at least 1" });
+            return Err(Error::invalid("batch_size", params.batch_size, "must be at least 1"));
         }
         if !params.forgetting.is_finite() || params.forgetting < T::zero() {
-            return Err(Error::InvalidParameter { name: "forgetting", reason: "must be finite and >= 0" });
+            return Err(Error::invalid("forgetting", params.forgetting, "must be finite and >= 0"));
         }
         Ok(Self { params, pursuit })
     }
@@ -99,10 +99,11 @@ impl<T: Real, P: Pursuit<T>> Learner<T> for OnlineLearner<T, P> {
     ) -> Result<Fitted<T, B>> {
         let (run, mut dictionary) = Run::prepare(&self.params.learning, &self.pursuit, basis, data)?;
         if run.cache.p.len() != 1 {
-            return Err(Error::InvalidParameter {
-                name: "algorithm",
-                reason: "online learning needs every training signal on one shared grid",
-            });
+            return Err(Error::invalid(
+                "algorithm",
+                "OnlineLearner",
+                "online learning needs every training signal on one shared grid",
+            ));
         }
         let mut state = Statistics::new(&run.cache, dictionary.coefficients().clone(), self.params.seed)?;
         let w = dictionary.gram();

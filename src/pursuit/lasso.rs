@@ -86,21 +86,25 @@ pub struct Lasso<T> {
 const FISTA_GAP_EVERY: usize = 10;
 
 impl<T: Real> Lasso<T> {
+    /// The most iterations accepted.
+    pub const MAX_ITERATIONS: usize = 1_000_000;
+
     /// A solver with validated parameters.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for a negative or non-finite `lambda` or `tolerance`,
-    /// or `max_iterations == 0`.
+    /// or `max_iterations == 0`; [`Error::TooLarge`] above [`Self::MAX_ITERATIONS`].
     pub fn new(params: LassoParams<T>) -> Result<Self> {
         if !params.lambda.is_finite() || params.lambda < T::zero() {
-            return Err(Error::InvalidParameter { name: "lambda", reason: "must be finite and >= 0" });
+            return Err(Error::invalid("lambda", params.lambda, "must be finite and >= 0"));
         }
         if !params.tolerance.is_finite() || params.tolerance < T::zero() {
-            return Err(Error::InvalidParameter { name: "tolerance", reason: "must be finite and >= 0" });
+            return Err(Error::invalid("tolerance", params.tolerance, "must be finite and >= 0"));
         }
         if params.max_iterations == 0 {
-            return Err(Error::InvalidParameter { name: "max_iterations", reason: "must be at least 1" });
+            return Err(Error::invalid("max_iterations", params.max_iterations, "must be at least 1"));
         }
+        crate::error::check_at_most("max_iterations", params.max_iterations, Self::MAX_ITERATIONS)?;
         Ok(Self { params })
     }
 

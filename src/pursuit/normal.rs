@@ -7,7 +7,7 @@
 
 use crate::error::{check_finite, Error, Result};
 use crate::linalg::{dot, norm2_and_dot};
-use crate::scalar::Real;
+use crate::scalar::{to_f64, Real};
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
 
 /// Where the Gram matrix `DᵀD` of a coding problem comes from (`M x M`, symmetric).
@@ -159,10 +159,7 @@ impl<'a, T: Real> NormalEquations<'a, T> {
     /// [`Error::InvalidParameter`] for a bound that is not finite and `>= 0`.
     pub fn with_spectral_bound(mut self, bound: T) -> Result<Self> {
         if !(bound.is_finite() && bound >= T::zero()) {
-            return Err(Error::InvalidParameter {
-                name: "spectral_bound",
-                reason: "must be finite and >= 0",
-            });
+            return Err(Error::invalid("spectral_bound", bound, "must be finite and >= 0"));
         }
         self.spectral_bound = Some(bound);
         Ok(self)
@@ -298,10 +295,12 @@ pub(crate) fn check_signal<T: Real>(atoms: &DMatrixView<'_, T>, signal: &[T]) ->
     let energy = dot(signal, signal);
     if !energy.is_finite() {
         check_finite("signal", signal.iter())?;
-        return Err(Error::InvalidParameter {
-            name: "signal",
-            reason: "values too large: the energy overflows",
-        });
+        let largest = signal.iter().fold(T::zero(), |m, x| m.max(x.abs()));
+        return Err(Error::invalid(
+            "signal",
+            format_args!("max |y| {:e}", to_f64(largest)),
+            "the energy overflows",
+        ));
     }
     Ok(energy)
 }
@@ -353,7 +352,8 @@ pub(crate) fn check_atom_norms<T: Real>(
         return Ok(());
     }
     check_finite("atoms", atoms.iter())?;
-    Err(Error::InvalidParameter { name: "atoms", reason: "values too large: an atom's norm overflows" })
+    let largest = atoms.iter().fold(T::zero(), |m, x| m.max(x.abs()));
+    Err(Error::invalid("atoms", format_args!("max |d| {:e}", to_f64(largest)), "an atom's norm overflows"))
 }
 
 #[cfg(test)]

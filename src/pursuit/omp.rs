@@ -99,13 +99,13 @@ impl<T: Real> Omp<T> {
     /// `residual_tolerance` or `atom_penalty`.
     pub fn new(params: OmpParams<T>) -> Result<Self> {
         if params.sparsity == 0 {
-            return Err(Error::InvalidParameter { name: "sparsity", reason: "must be at least 1" });
+            return Err(Error::invalid("sparsity", params.sparsity, "must be at least 1"));
         }
         for (name, value) in
             [("residual_tolerance", params.residual_tolerance), ("atom_penalty", params.atom_penalty)]
         {
             if !value.is_finite() || value < T::zero() {
-                return Err(Error::InvalidParameter { name, reason: "must be finite and >= 0" });
+                return Err(Error::invalid(name, value, "must be finite and >= 0"));
             }
         }
         Ok(Self { params })

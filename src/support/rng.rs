@@ -88,6 +88,20 @@ impl Rng {
     }
 }
 
+/// A 64-bit key of `words` under `seed` (SplitMix64 finalisers chained): the same words
+/// and seed give the same key on every platform. Used to draw samples that depend on what
+/// the data are, not on where they are stored.
+pub fn hash_key(seed: u64, words: &[u64]) -> u64 {
+    let mix = |mut z: u64| {
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    words.iter().fold(mix(seed.wrapping_add(0x9E37_79B9_7F4A_7C15)), |h, &w| {
+        mix(h ^ w.wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_add(h << 6))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -102,6 +116,17 @@ mod tests {
         let xc: Vec<u64> = (0..8).map(|_| c.next_u64()).collect();
         assert_eq!(xa, xb);
         assert_ne!(xa, xc);
+    }
+
+    #[test]
+    fn hash_keys_depend_on_every_word_and_the_seed() {
+        let key = hash_key(1, &[2, 3, 4]);
+        assert_eq!(key, hash_key(1, &[2, 3, 4]));
+        for other in
+            [hash_key(0, &[2, 3, 4]), hash_key(1, &[3, 2, 4]), hash_key(1, &[2, 3, 5]), hash_key(1, &[2, 3])]
+        {
+            assert_ne!(key, other);
+        }
     }
 
     #[test]

@@ -28,12 +28,13 @@ pub struct CloudFile {
 /// extension; the format readers' errors.
 pub fn read(path: impl AsRef<Path>) -> Result<CloudFile> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|e| Error::Io { kind: e.kind() })?;
-    match extension(path).as_deref() {
-        Some("ply") => parse_ply(&bytes),
-        Some("xyz") | Some("txt") => Ok(CloudFile { points: parse_xyz(&bytes)?, triangles: Vec::new() }),
-        _ => Err(Error::InvalidParameter { name: "path", reason: "extension must be .ply, .xyz or .txt" }),
+    let format = extension(path)?;
+    let bytes = std::fs::read(path).map_err(|e| Error::io("read", path, e))?;
+    match format {
+        Format::Ply => parse_ply(&bytes),
+        Format::Xyz => parse_xyz(&bytes).map(|points| CloudFile { points, triangles: Vec::new() }),
     }
+    .map_err(|e| e.in_file(path))
 }
 
 /// Writes `.ply` (binary little endian, `double` coordinates) or `.xyz`, chosen by the
@@ -45,21 +46,25 @@ pub fn read(path: impl AsRef<Path>) -> Result<CloudFile> {
 pub fn write(path: impl AsRef<Path>, points: &[Point3<f64>]) -> Result<()> {
     let path = path.as_ref();
     crate::error::check_finite("points", points.iter().flat_map(|p| p.coords.iter()))?;
-    let bytes = match extension(path).as_deref() {
-        Some("ply") => ply_bytes(points, PlyFormat::BinaryLittleEndian),
-        Some("xyz") | Some("txt") => xyz_bytes(points),
-        _ => {
-            return Err(Error::InvalidParameter {
-                name: "path",
-                reason: "extension must be .ply, .xyz or .txt",
-            })
-        }
+    let bytes = match extension(path)? {
+        Format::Ply => ply_bytes(points, PlyFormat::BinaryLittleEndian),
+        Format::Xyz => xyz_bytes(points),
     };
     super::write_atomically(path, &bytes)
 }
 
-fn extension(path: &Path) -> Option<String> {
-    path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase())
+/// The file formats, by extension.
+enum Format {
+    Ply,
+    Xyz,
+}
+
+fn extension(path: &Path) -> Result<Format> {
+    match path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).as_deref() {
+        Some("ply") => Ok(Format::Ply),
+        Some("xyz") | Some("txt") => Ok(Format::Xyz),
+        _ => Err(Error::invalid("path", path.display(), "extension must be .ply, .xyz or .txt")),
+    }
 }
 
 /// XYZ text: `x y z` per line, full `f64` precision.
@@ -76,11 +81,7 @@ pub fn xyz_bytes(points: &[Point3<f64>]) -> Vec<u8> {
 /// # Errors
 /// [`Error::Malformed`] for a line with fewer than three numbers or a non-finite value.
 pub fn parse_xyz(bytes: &[u8]) -> Result<Vec<Point3<f64>>> {
-    let text = std::str::from_utf8(bytes).map_err(|_| Error::Malformed {
-        line: 0,
-        column: 0,
-        reason: "not UTF-8 text",
-    })?;
+    let text = std::str::from_utf8(bytes).map_err(|_| Error::malformed(0, 0, "not UTF-8 text"))?;
     // Lines end in `\n`, `\r\n` or a lone `\r` (old Mac files); no copy of the text.
     let lines = text.split('\n').flat_map(|l| l.strip_suffix('\r').unwrap_or(l).split('\r'));
     let mut points = Vec::new();
@@ -89,7 +90,7 @@ pub fn parse_xyz(bytes: &[u8]) -> Result<Vec<Point3<f64>>> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let bad = |reason| Error::Malformed { line: k + 1, column: 0, reason };
+        let bad = |reason| Error::malformed(k + 1, 0, reason);
         let mut fields = line.split(|c: char| c.is_whitespace() || c == ',').filter(|s| !s.is_empty());
         let mut xyz = [0.0; 3];
         for v in &mut xyz {
@@ -247,7 +248,7 @@ pub fn parse_ply(bytes: &[u8]) -> Result<CloudFile> {
     }
     body.finish()?;
     if out.triangles.iter().flatten().any(|&i| i >= out.points.len()) {
-        return Err(Error::Malformed { line: 0, column: 0, reason: "face index outside the vertices" });
+        return Err(Error::malformed(0, 0, "face index outside the vertices"));
     }
     Ok(out)
 }
@@ -263,7 +264,7 @@ struct PlyHeader {
 
 /// Reads the header lines up to `end_header`.
 fn parse_ply_header(bytes: &[u8]) -> Result<PlyHeader> {
-    let bad = |line: usize, reason| Error::Malformed { line, column: 0, reason };
+    let bad = |line: usize, reason| Error::malformed(line, 0, reason);
     let mut pos = 0;
     let mut line_no = 0;
     let mut next_line = |pos: &mut usize| -> Option<(usize, String)> {
@@ -349,13 +350,7 @@ fn read_element(
     let (ix, iy, iz) = match (is_vertex, axis("x"), axis("y"), axis("z")) {
         (false, ..) => (0, 0, 0),
         (true, Some(x), Some(y), Some(z)) => (x, y, z),
-        (true, ..) => {
-            return Err(Error::Malformed {
-                line: header_lines,
-                column: 0,
-                reason: "vertex element lacks x, y or z",
-            })
-        }
+        (true, ..) => return Err(Error::malformed(header_lines, 0, "vertex element lacks x, y or z")),
     };
     // Which coordinate each property holds (none outside the vertex element).
     let coordinate: Vec<Option<usize>> = (0..element.properties.len())
@@ -420,8 +415,8 @@ struct Body<'a> {
 impl Body<'_> {
     fn error(&self, reason: &'static str) -> Error {
         match self.format {
-            PlyFormat::Ascii => Error::Malformed { line: self.line, column: 0, reason },
-            _ => Error::MalformedBinary { offset: self.pos, reason },
+            PlyFormat::Ascii => Error::malformed(self.line, 0, reason),
+            _ => Error::malformed_binary(self.pos, reason),
         }
     }
 

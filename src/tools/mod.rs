@@ -12,19 +12,21 @@ pub mod synthetic;
 /// write leaves an existing file as it was.
 #[cfg(any(feature = "io", feature = "serde"))]
 pub(crate) fn write_atomically(path: &std::path::Path, bytes: &[u8]) -> crate::error::Result<()> {
+    use crate::error::Error;
     use std::io::Write as _;
-    let io = |e: std::io::Error| crate::error::Error::Io { kind: e.kind() };
-    let name = path
-        .file_name()
-        .ok_or(crate::error::Error::InvalidParameter { name: "path", reason: "must name a file" })?;
+    let name = path.file_name().ok_or_else(|| Error::invalid("path", path.display(), "must name a file"))?;
     let mut temporary = name.to_os_string();
     temporary.push(format!(".{}.tmp", std::process::id()));
     let temporary = path.with_file_name(temporary);
     let written =
         std::fs::File::create(&temporary).and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()));
-    if let Err(e) = written.and_then(|()| std::fs::rename(&temporary, path)) {
+    if let Err(e) = written {
         let _ = std::fs::remove_file(&temporary);
-        return Err(io(e));
+        return Err(Error::io("write", &temporary, e));
+    }
+    if let Err(e) = std::fs::rename(&temporary, path) {
+        let _ = std::fs::remove_file(&temporary);
+        return Err(Error::io("rename", path, e));
     }
     Ok(())
 }

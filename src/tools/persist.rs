@@ -68,12 +68,9 @@ impl<T: Real, B: Basis<T> + KnownBasis> BasisDictionary<T, B> {
     /// or sizes that do not match; [`Error::BasisMismatch`] if the file's family is not
     /// `B`'s; the basis constructor's and [`BasisDictionary::new`]'s errors.
     pub fn from_json(json: &str) -> Result<Self> {
-        let file: File = serde_json::from_str(json).map_err(|e| Error::Malformed {
-            line: e.line(),
-            column: e.column(),
-            reason: "not a dictionary document",
-        })?;
-        let malformed = |reason| Error::Malformed { line: 0, column: 0, reason };
+        let file: File = serde_json::from_str(json)
+            .map_err(|e| Error::malformed(e.line(), e.column(), "not a dictionary document"))?;
+        let malformed = |reason| Error::malformed(0, 0, reason);
         if file.format != FORMAT {
             return Err(malformed("unknown format tag (expected cloud-dictionary/1)"));
         }
@@ -106,8 +103,9 @@ impl<T: Real, B: Basis<T> + KnownBasis> BasisDictionary<T, B> {
     /// # Errors
     /// [`Error::Io`] if the file cannot be read; as [`from_json`](Self::from_json).
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io { kind: e.kind() })?;
-        Self::from_json(&text)
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io("read", path, e))?;
+        Self::from_json(&text).map_err(|e| e.in_file(path))
     }
 }
 
