@@ -218,3 +218,36 @@ pub(crate) fn try_filled<V: Clone>(what: &'static str, len: usize, value: V) -> 
     out.resize(len, value);
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 12, item 9: messages name one thing, with its value, its file and the OS's
+    /// words; no `column 0`.
+    #[test]
+    fn messages_carry_their_context() {
+        let e = Error::invalid("passes", 0, "must be at least 1");
+        assert_eq!(e.to_string(), "invalid parameter `passes` = 0: must be at least 1");
+        let missing = std::io::Error::from(std::io::ErrorKind::NotFound);
+        let e = Error::io("read", Path::new("scans/a.ply"), missing);
+        assert!(e.to_string().starts_with("cannot read `scans/a.ply`: "), "{e}");
+        assert!(std::error::Error::source(&e).is_some());
+        let e = Error::malformed(3, 0, "fewer than three numbers").in_file(Path::new("a.xyz"));
+        assert_eq!(e.to_string(), "malformed file `a.xyz` at line 3: fewer than three numbers");
+        assert_eq!(Error::malformed(0, 0, "bad tag").to_string(), "malformed input: bad tag");
+        assert_eq!(Error::malformed(2, 5, "x").to_string(), "malformed input at line 2, column 5: x");
+        let e = Error::malformed_binary(12, "truncated").in_file(Path::new("b.ply"));
+        assert_eq!(e.to_string(), "malformed binary file `b.ply` at byte 12: truncated");
+        let e = Error::TooLarge { what: "passes", requested: 1 << 40, limit: 16 };
+        assert_eq!(e.to_string(), "passes = 1099511627776 is too large: at most 16");
+    }
+
+    #[test]
+    fn absurd_lengths_are_refused_before_allocating() {
+        assert!(matches!(try_filled("n", usize::MAX, 0u64), Err(Error::TooLarge { what: "n", .. })));
+        assert!(matches!(try_filled("n", 1 << 60, 0u8), Err(Error::TooLarge { .. })));
+        assert_eq!(try_filled("n", 3, 7u8).unwrap(), vec![7, 7, 7]);
+        assert!(check_at_most("k", 5, 4).is_err() && check_at_most("k", 4, 4).is_ok());
+    }
+}

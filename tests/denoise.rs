@@ -230,3 +230,27 @@ fn learn_dictionary_is_the_first_pass_learner() {
     assert_eq!(Some(learned.coefficients()), report.dictionary.as_ref().map(|d| d.coefficients()));
     assert!(denoiser.learn_dictionary(&[], 0.1).is_err());
 }
+
+/// Issue 12, item 4: the radius cross-validation split held-out points by index parity, so
+/// two clusters interleaved by index failed (`patches for radius selection is empty`) while
+/// the same points shuffled succeeded. Samples and folds now come from the points' positions:
+/// the spacing is identical, and the noise estimate and the chosen radius are the same up to
+/// rounding, in any order.
+#[test]
+fn the_estimates_do_not_depend_on_the_point_order() {
+    let far = BumpySphere.sample(1500, 9);
+    let interleaved: Vec<Point3<f64>> = (0..3000)
+        .map(|i| if i % 2 == 0 { far[i / 2] } else { far[i / 2] + nalgebra::Vector3::new(10.0, 0.0, 0.0) })
+        .collect();
+    let noisy = add_noise(&interleaved, 0.01, 3);
+    let mut shuffled = noisy.clone();
+    cloud_dictionary::rng::Rng::new(4).shuffle(&mut shuffled);
+    let (a, b) = (PointCloud::new(noisy).unwrap(), PointCloud::new(shuffled).unwrap());
+    assert_eq!(a.spacing().unwrap(), b.spacing().unwrap());
+    let radius = a.radius_for_points(100).unwrap();
+    let sigma = |c: &PointCloud<f64>| estimate_noise(c, radius, Neighbourhood::Euclidean, 1).unwrap();
+    assert!((sigma(&a) - sigma(&b)).abs() <= 1e-12 * sigma(&a), "{} vs {}", sigma(&a), sigma(&b));
+    let denoiser = Denoiser::default();
+    let (ra, rb) = (denoiser.select_radius(&a, 0.01).unwrap(), denoiser.select_radius(&b, 0.01).unwrap());
+    assert!((ra - rb).abs() <= 1e-12 * ra, "{ra} vs {rb}");
+}

@@ -103,8 +103,7 @@ impl<'a> RadiusSelection<'a> {
     ) -> Result<f64> {
         let centres = cloud.sample_by_position(RADIUS_PATCHES, self.seed ^ 0x7261_6469_7573);
         let fold_seed = self.seed ^ 0x666f_6c64;
-        let folds: Vec<u8> =
-            (0..cloud.n_points()).map(|i| (cloud.position_key(i, fold_seed) & 1) as u8).collect();
+        let folds: Vec<u8> = cloud.position_keys(fold_seed).into_iter().map(|k| (k & 1) as u8).collect();
         let smallest = noise.times(MIN_RADIUS_IN_SIGMAS);
         let largest = RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1];
         let mut best: Option<(f64, f64)> = None;

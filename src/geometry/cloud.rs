@@ -66,24 +66,19 @@ impl<T: Real> PointCloud<T> {
         Ok(Self { points, tree: RTree::bulk_load(entries) })
     }
 
-    /// A key of point `i` made from its coordinates and `seed` alone (`-0` counts as `0`):
+    /// A key per point made from its coordinates and `seed` alone (`-0` counts as `0`):
     /// the same point gets the same key in any cloud, wherever it is stored.
-    ///
-    /// # Panics
-    /// If `i` is not a point index.
-    pub fn position_key(&self, i: usize, seed: u64) -> u64 {
-        let p = &self.points[i];
+    pub fn position_keys(&self, seed: u64) -> Vec<u64> {
         let bits = |x: T| (to_f64(x) + 0.0).to_bits();
-        hash_key(seed, &[bits(p.x), bits(p.y), bits(p.z)])
+        self.points.iter().map(|p| hash_key(seed, &[bits(p.x), bits(p.y), bits(p.z)])).collect()
     }
 
-    /// The indices of the `count` points with the smallest [`position_key`](Self::position_key)s
+    /// The indices of the `count` points with the smallest [`position_keys`](Self::position_keys)
     /// under `seed` (all points if there are fewer), smallest key first: a seeded sample
     /// that does not depend on the order of the points. Exact duplicates share a key and
     /// come out side by side.
     pub fn sample_by_position(&self, count: usize, seed: u64) -> Vec<usize> {
-        let mut keyed: Vec<(u64, usize)> =
-            (0..self.n_points()).map(|i| (self.position_key(i, seed), i)).collect();
+        let mut keyed: Vec<(u64, usize)> = self.position_keys(seed).into_iter().zip(0..).collect();
         if count < keyed.len() {
             keyed.select_nth_unstable(count);
             keyed.truncate(count);

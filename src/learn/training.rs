@@ -54,7 +54,8 @@ impl<T: Real> TrainingSet<T> {
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] if `signal.len() != grid.len()`; [`Error::Empty`] for an
-    /// empty grid; [`Error::NonFinite`] for a non-finite coordinate or value.
+    /// empty grid; [`Error::NonFinite`] for a non-finite coordinate or value;
+    /// [`Error::OutOfRange`] for values so large that the signal's energy `‖y‖²` overflows.
     pub fn push(&mut self, grid: Vec<Point2<T>>, signal: DVector<T>) -> Result<()> {
         if grid.len() != signal.len() {
             return Err(Error::DimensionMismatch {
@@ -68,6 +69,18 @@ impl<T: Real> TrainingSet<T> {
         }
         check_grid(&grid)?;
         check_finite("training signal", signal.iter())?;
+        if !signal.norm_squared().is_finite() {
+            let (index, value) = signal.iter().enumerate().fold((0, T::zero()), |(k, m), (i, &x)| {
+                if x.abs() > m {
+                    (i, x.abs())
+                } else {
+                    (k, m)
+                }
+            });
+            let limit = (T::max_value().unwrap_or_else(T::one) / cst(signal.len() as f64)).sqrt();
+            let (value, limit) = (crate::scalar::to_f64(value), crate::scalar::to_f64(limit));
+            return Err(Error::OutOfRange { what: "training signal", index, value, limit });
+        }
         self.grids.push(grid);
         self.signals.push(signal);
         Ok(())

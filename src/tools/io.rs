@@ -3,8 +3,10 @@
 //!
 //! PLY: the `vertex` element's `x`, `y`, `z` properties (any numeric type) are read; other
 //! vertex properties are skipped; faces (`vertex_indices`/`vertex_index` lists) are read
-//! when present; other elements are skipped. XYZ: one point per line, the first three
-//! whitespace-separated numbers; blank lines and lines starting with `#` are ignored.
+//! when present; other elements are skipped; a file with no `vertex` element has no
+//! points. XYZ: one point per line (`\n`, `\r\n` or `\r`), the first three numbers
+//! separated by whitespace or commas (further columns are ignored); blank lines and lines
+//! starting with `#` are ignored.
 //! Malformed input gives [`Error::Malformed`] naming the line (text) or
 //! [`Error::MalformedBinary`] naming the byte offset (binary PLY).
 
@@ -289,6 +291,9 @@ fn parse_ply_header(bytes: &[u8]) -> Result<PlyHeader> {
         };
         let words: Vec<&str> = line.split_whitespace().collect();
         match words.as_slice() {
+            ["format", _, version] if *version != "1.0" => {
+                return Err(bad(n, "unknown PLY version (1.0 expected)"))
+            }
             ["format", f, _] => {
                 format = Some(match *f {
                     "ascii" => PlyFormat::Ascii,

@@ -1,0 +1,175 @@
+//! A stable-toolchain mutation test of the readers (issue 12): the fuzz corpus in
+//! `fuzz/corpus/` (kept in the repository; `cargo +nightly fuzz run` grows it) and a few
+//! built-in seeds are mutated with a seeded generator — bit flips, hostile bytes and
+//! tokens, deleted, repeated and truncated ranges — and every mutant is read under
+//! `catch_unwind` with an allocation cap of 64 bytes per input byte (per 64 bytes for tiny
+//! inputs), the bound the fuzz targets check. What a reader accepts must survive a write
+//! and a second read unchanged. Runs in CI without nightly; the fuzz targets go deeper.
+
+use cap::Cap;
+use cloud_dictionary::io::{parse_ply, parse_xyz, ply_bytes, xyz_bytes, PlyFormat};
+use cloud_dictionary::rng::Rng;
+use std::alloc::System;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::Path;
+
+#[global_allocator]
+static ALLOCATOR: Cap<System> = Cap::new(System, usize::MAX);
+
+const BYTES_PER_INPUT_BYTE: usize = 64;
+
+/// Mutants read per reader.
+const MUTANTS: usize = 20_000;
+
+const TOKENS: [&[u8]; 16] = [
+    b"4294967295",
+    b"18446744073709551616",
+    b"-1",
+    b"1e400",
+    b"nan",
+    b"-0",
+    b"\n",
+    b"\r",
+    b"\r\n",
+    b"end_header\n",
+    b"element vertex 1000000000\n",
+    b"element junk 99999999999\n",
+    b"property list uint int vertex_indices\n",
+    b"property uchar x\n",
+    b"format binary_big_endian 1.0\n",
+    b"\"n_atoms\":4611686018427387905",
+];
+
+const BYTES: [u8; 10] = [0, 0xff, b'\n', b'\r', b' ', b'-', b'9', 0x7f, 0x80, b'"'];
+
+fn mutate(seed: &[u8], rng: &mut Rng) -> Vec<u8> {
+    let mut data = seed.to_vec();
+    for _ in 0..1 + rng.below(4) {
+        let at = rng.below(data.len() + 1);
+        match rng.below(6) {
+            0 if !data.is_empty() => {
+                let i = at.min(data.len() - 1);
+                data[i] ^= 1 << rng.below(8);
+            }
+            1 if !data.is_empty() => {
+                let i = at.min(data.len() - 1);
+                data[i] = BYTES[rng.below(BYTES.len())];
+            }
+            2 => {
+                let end = (at + 1 + rng.below(16)).min(data.len());
+                data.drain(at.min(end)..end);
+            }
+            3 => {
+                let end = (at + 1 + rng.below(32)).min(data.len());
+                let copy: Vec<u8> = data[at.min(end)..end].to_vec();
+                let to = rng.below(data.len() + 1);
+                data.splice(to..to, copy);
+            }
+            4 => {
+                let token = TOKENS[rng.below(TOKENS.len())];
+                data.splice(at..at, token.iter().copied());
+            }
+            _ => data.truncate(at),
+        }
+    }
+    data
+}
+
+/// The committed corpus of one fuzz target, plus built-in seeds.
+fn seeds(target: &str, built_in: &[&[u8]]) -> Vec<Vec<u8>> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus").join(target);
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("the fuzz corpus {} is part of the repository: {e}", dir.display()))
+        .map(|entry| entry.unwrap().path())
+        .collect();
+    files.sort();
+    let mut out: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(f).unwrap()).collect();
+    assert!(!out.is_empty(), "no seeds in {}", dir.display());
+    out.extend(built_in.iter().map(|s| s.to_vec()));
+    out
+}
+
+/// Reads every seed and `MUTANTS` mutants of them with `read`, which returns whether the
+/// input was read, and `Err(why)` when a successful read does not round-trip; collects panics, round-trip failures and
+/// allocations beyond the cap (refused allocations the reader handles become its errors;
+/// one it does not handle aborts the test). The cap is process-wide, so the readers run
+/// one after the other in one test.
+fn run(target: &str, seeds: &[Vec<u8>], read: impl Fn(&[u8]) -> Result<bool, String>) {
+    let mut rng = Rng::new(0x6d75_7461);
+    let (mut failures, mut accepted, mut total) = (Vec::new(), 0usize, 0usize);
+    let inputs =
+        seeds.iter().cloned().chain((0..MUTANTS).map(|_| mutate(&seeds[rng.below(seeds.len())], &mut rng)));
+    std::panic::set_hook(Box::new(|_| {}));
+    for (k, input) in inputs.enumerate() {
+        let budget = BYTES_PER_INPUT_BYTE * input.len().max(64);
+        ALLOCATOR.set_limit(ALLOCATOR.allocated() + budget).unwrap();
+        let outcome = catch_unwind(AssertUnwindSafe(|| read(&input)));
+        ALLOCATOR.set_limit(usize::MAX).unwrap();
+        total += 1;
+        match outcome {
+            Ok(Ok(true)) => accepted += 1,
+            Ok(Ok(false)) => {}
+            Ok(Err(why)) => failures.push(format!("input {k}: {why}: {:?}", String::from_utf8_lossy(&input))),
+            Err(_) => failures.push(format!("input {k}: PANIC on {:?}", String::from_utf8_lossy(&input))),
+        }
+    }
+    let _ = std::panic::take_hook();
+    assert!(failures.is_empty(), "{target}: {} failures:\n{}", failures.len(), failures.join("\n"));
+    eprintln!("{target}: {total} inputs, {accepted} read, the others refused with an error");
+    assert!(accepted >= 50, "{target}: only {accepted} inputs read: the mutants barely reach the happy path");
+}
+
+#[test]
+fn mutated_files_are_read_or_refused_cleanly() {
+    ply();
+    xyz();
+    #[cfg(feature = "serde")]
+    dictionary_json();
+}
+
+fn ply() {
+    let seeds = seeds("ply", &[b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n"]);
+    run("ply", &seeds, |data| {
+        let Ok(file) = parse_ply(data) else { return Ok(false) };
+        // Outside the cap: the round trip allocates for its own copies.
+        ALLOCATOR.set_limit(usize::MAX).unwrap();
+        for format in [PlyFormat::Ascii, PlyFormat::BinaryLittleEndian, PlyFormat::BinaryBigEndian] {
+            let again =
+                parse_ply(&ply_bytes(&file.points, format)).map_err(|e| format!("{format:?}: {e}"))?;
+            if again.points != file.points {
+                return Err(format!("{format:?} round trip changed the points"));
+            }
+        }
+        Ok(true)
+    });
+}
+
+fn xyz() {
+    let seeds = seeds("xyz", &[b"0 0 0\n1 2 3\n"]);
+    run("xyz", &seeds, |data| {
+        let Ok(points) = parse_xyz(data) else { return Ok(false) };
+        ALLOCATOR.set_limit(usize::MAX).unwrap();
+        match parse_xyz(&xyz_bytes(&points)) {
+            Ok(again) if again == points => Ok(true),
+            Ok(_) => Err("round trip changed the points".into()),
+            Err(e) => Err(e.to_string()),
+        }
+    });
+}
+
+#[cfg(feature = "serde")]
+fn dictionary_json() {
+    use cloud_dictionary::{AnyBasis, BasisDictionary};
+    let seeds = seeds("dictionary_json", &[]);
+    run("dictionary_json", &seeds, |data| {
+        let Ok(text) = std::str::from_utf8(data) else { return Ok(false) };
+        let Ok(dictionary) = BasisDictionary::<f64, AnyBasis>::from_json(text) else { return Ok(false) };
+        ALLOCATOR.set_limit(usize::MAX).unwrap();
+        let again =
+            BasisDictionary::<f64, AnyBasis>::from_json(&dictionary.to_json()).map_err(|e| e.to_string())?;
+        if again.coefficients() != dictionary.coefficients() {
+            return Err("round trip changed the coefficients".into());
+        }
+        Ok(true)
+    });
+}
