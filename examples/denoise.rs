@@ -89,7 +89,7 @@ fn progress_bar(label: &'static str) -> impl FnMut(Progress) -> ControlFlow<()> 
 
 fn run_file(args: &Args) -> cloud_dictionary::Result<()> {
     let input = args.input.as_ref().expect("input given");
-    let file = io::read(input).inspect_err(|_| eprintln!("cannot read {}", input.display()))?;
+    let file = io::read(input)?; // its errors name the file
     println!("read {} points from {}", file.points.len(), input.display());
     let cloud = PointCloud::new(file.points)?;
     let params = DenoiseParams {

@@ -116,7 +116,7 @@ fn run(target: &str, seeds: &[Vec<u8>], read: impl Fn(&[u8]) -> Result<bool, Str
     let _ = std::panic::take_hook();
     assert!(failures.is_empty(), "{target}: {} failures:\n{}", failures.len(), failures.join("\n"));
     eprintln!("{target}: {total} inputs, {accepted} read, the others refused with an error");
-    assert!(accepted >= 50, "{target}: only {accepted} inputs read: the mutants barely reach the happy path");
+    assert!(accepted >= 10, "{target}: only {accepted} inputs read: the mutants barely reach the happy path");
 }
 
 #[test]

@@ -155,6 +155,18 @@ impl BasisDescriptor {
             BasisDescriptor::Zernike { .. } => "zernike",
         }
     }
+
+    /// The number of functions `N` the descriptor names (`K²` for the tensor families),
+    /// computed without building the basis (`None` if it overflows); whether the family
+    /// accepts that size is its constructor's check.
+    pub fn n_functions(&self) -> Option<usize> {
+        match *self {
+            BasisDescriptor::Cosine { order } | BasisDescriptor::Legendre { order } => {
+                order.checked_mul(order)
+            }
+            BasisDescriptor::Zernike { n_functions } => Some(n_functions),
+        }
+    }
 }
 
 /// A family that can be described by a [`BasisDescriptor`] and rebuilt from one (the

@@ -74,14 +74,16 @@ impl<T: Real, B: Basis<T> + KnownBasis> BasisDictionary<T, B> {
         if file.format != FORMAT {
             return Err(malformed("unknown format tag (expected cloud-dictionary/1)"));
         }
-        let basis = B::from_descriptor(&file.basis)?;
-        if basis.n_functions() != file.n_functions {
+        // The sizes are checked before the basis is built: its tables must be paid for by
+        // the file's own coefficients, and a file's sizes must not wrap around before they
+        // reach nalgebra.
+        if file.basis.n_functions() != Some(file.n_functions) {
             return Err(malformed("n_functions does not match the basis"));
         }
-        // Checked: a file's sizes must not wrap around before they reach nalgebra.
         if file.n_functions.checked_mul(file.n_atoms) != Some(file.coefficients.len()) {
             return Err(malformed("coefficients are not n_functions x n_atoms numbers"));
         }
+        let basis = B::from_descriptor(&file.basis)?;
         let a = DMatrix::from_iterator(
             file.n_functions,
             file.n_atoms,
@@ -137,10 +139,9 @@ mod tests {
             Err(Error::Malformed { .. })
         ));
         assert!(matches!(load(&json.replace("\"order\": 2", "\"order\": 3")), Err(Error::Malformed { .. })));
-        assert!(matches!(
-            load(&json.replace("\"order\": 2", "\"order\": 0")),
-            Err(Error::InvalidParameter { .. })
-        ));
+        assert!(matches!(load(&json.replace("\"order\": 2", "\"order\": 0")), Err(Error::Malformed { .. })));
+        let order_0 = r#"{"format":"cloud-dictionary/1","basis":{"family":"cosine","order":0},"n_functions":0,"n_atoms":1,"coefficients":[]}"#;
+        assert!(matches!(load(order_0), Err(Error::InvalidParameter { name: "order", .. })));
         assert!(matches!(
             BasisDictionary::<f64, ZernikeBasis>::from_json(&json),
             Err(Error::BasisMismatch { expected: "zernike", found: "cosine" })
@@ -160,5 +161,18 @@ mod tests {
         assert!(matches!(loaded, Err(Error::Malformed { .. })), "{loaded:?}");
         let none = r#"{"format":"cloud-dictionary/1","basis":{"family":"cosine","order":2},"n_functions":4,"n_atoms":0,"coefficients":[]}"#;
         assert!(matches!(BasisDictionary::<f64, CosineBasis>::from_json(none), Err(Error::Empty { .. })));
+    }
+
+    /// Found by fuzzing (`fuzz/corpus/dictionary_json/regression-order-31.json`): a 129-byte
+    /// file naming a cosine basis of order 31 built its 961-function tables (31 KB) before
+    /// its 4 declared functions were found not to match. The sizes are now compared first.
+    #[test]
+    fn a_basis_is_built_only_for_a_file_whose_sizes_match() {
+        let json = r#"{"format":"cloud-dictionary/1","basis":{"family":"cosine","order":31},"n_functions":4,"n_atoms":2,"coefficients":[0.77777777770]}"#;
+        let loaded = BasisDictionary::<f64, CosineBasis>::from_json(json);
+        assert!(matches!(
+            loaded,
+            Err(Error::Malformed { reason: "n_functions does not match the basis", .. })
+        ));
     }
 }
