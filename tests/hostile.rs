@@ -666,6 +666,25 @@ fn denoise_parameter_cases(suite: &mut Suite) {
             expect(expected, report)
         });
     }
+    for (what, sigma, expected) in [
+        ("NaN", f64::NAN, "InvalidParameter"),
+        ("-1", -1.0, "InvalidParameter"),
+        ("1e200", 1e200, "InvalidParameter"),
+        ("0", 0.0, "ok"),
+    ] {
+        let cloud = cloud.clone();
+        suite.add(format!("Denoiser::learn_dictionary at sigma {what}"), move || {
+            let set = PatchExtractor::new(PatchParams::with_radius(0.2))?
+                .extract(&cloud, &CentreStrategy::Random { count: 300, seed: 1 })?;
+            let denoiser = Denoiser::new(quick())?;
+            let result = denoiser.learn_dictionary(&set.patches, sigma);
+            check(
+                result.as_ref().err().is_none_or(|e| e.to_string().contains("sigma")),
+                "the error names sigma",
+            )?;
+            expect(expected, result)
+        });
+    }
     for (stage, at) in [("learning", 0), ("coding", 1), ("relaxation", 2)] {
         let cloud = cloud.clone();
         suite.add(format!("a progress callback cancels during {stage}"), move || {
@@ -1318,14 +1337,19 @@ fn json_cases(suite: &mut Suite) {
         ("a zero atom", doc(cosine, "4", "1", "[0,0,0,0]"), "ok"),
         ("order 0", doc(r#"{"family":"cosine","order":0}"#, "0", "1", "[]"), "InvalidParameter"),
         (
-            "order 2^63",
+            "order 2^63 (sizes first)",
             doc(r#"{"family":"legendre","order":9223372036854775808}"#, "4", "1", "[1,0,0,0]"),
+            "Malformed",
+        ),
+        (
+            "order 33",
+            doc(r#"{"family":"legendre","order":33}"#, "1089", "1", &format!("[{}1]", "0,".repeat(1088))),
             "InvalidParameter",
         ),
         ("unknown family", doc(r#"{"family":"wavelet","order":2}"#, "4", "1", "[1,0,0,0]"), "Malformed"),
         (
             "zernike 862",
-            doc(r#"{"family":"zernike","n_functions":862}"#, "862", "1", "[1]"),
+            doc(r#"{"family":"zernike","n_functions":862}"#, "862", "1", &format!("[{}1]", "0,".repeat(861))),
             "InvalidParameter",
         ),
         ("deep nesting", format!("{}{}", "[".repeat(100_000), "]".repeat(100_000)), "Malformed"),

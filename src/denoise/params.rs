@@ -116,7 +116,23 @@ impl Default for PatchPursuit {
 }
 
 impl PursuitRule for PatchPursuit {
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `sigma` unless it is finite, `>= 0` and small
+    /// enough that the stopping threshold (`factor · σ²`, or `λ = lambda · σ`) is finite;
+    /// a custom rule's errors.
     fn at_noise(&self, sigma: f64) -> Result<Box<dyn Pursuit<f64>>> {
+        let threshold = match self {
+            Self::Omp { stopping, .. } => stopping.factor() * sigma * sigma,
+            Self::Lasso { lambda } => lambda * sigma,
+            Self::Custom(_) => sigma,
+        };
+        if !(sigma.is_finite() && sigma >= 0.0 && threshold.is_finite()) {
+            return Err(Error::invalid(
+                "sigma",
+                sigma,
+                "must be finite, >= 0 and keep the stopping threshold finite",
+            ));
+        }
         Ok(match self {
             Self::Omp { sparsity, stopping } => Box::new(Omp::new(stopping.omp_params(*sparsity, sigma))?),
             Self::Lasso { lambda } => Box::new(Lasso::new(LassoParams {
