@@ -58,6 +58,9 @@ pub struct DenoiseFlags {
     /// Passes (1 + refinement passes).
     #[arg(long)]
     pub passes: Option<usize>,
+    /// Seed of every random choice (default 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Dictionary.
     #[arg(long, value_enum)]
     pub dictionary: Option<Dictionary>,
@@ -123,6 +126,9 @@ impl DenoiseFlags {
         }
         if let Some(n) = self.passes {
             p.passes = n;
+        }
+        if let Some(seed) = self.seed {
+            p.seed = seed;
         }
         if let Some(d) = self.dictionary {
             p.dictionary = match d {

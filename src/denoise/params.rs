@@ -260,13 +260,14 @@ impl DenoiseParams {
     /// [`Error::InvalidParameter`] naming the first field out of range: `n_atoms`, `passes`
     /// or `learning_iterations` 0, an OMP sparsity of 0 or above `n_atoms`,
     /// `training_patches < n_atoms` when learning, a radius that is not finite and positive,
-    /// a noise level that is not finite and `>= 0`, a negative or non-finite stopping factor
+    /// a noise level that is not finite and `>= 0` or above
+    /// [`PointCloud::max_coordinate`](crate::geometry::PointCloud::max_coordinate), a negative or non-finite stopping factor
     /// or fit-weight exponent, a LASSO `λ` or robust scale that is not finite and positive,
     /// fewer than 3 points per patch, invalid [`RelaxParams`], neighbourhood or centres, or
     /// an invalid basis size; [`Error::TooLarge`] for more than [`Self::MAX_PASSES`] passes,
     /// [`LearnerParams::MAX_ITERATIONS`](crate::learn::LearnerParams::MAX_ITERATIONS)
-    /// learning sweeps or [`BasisDictionary::MAX_ATOMS`] atoms, or a noise level above
-    /// [`PointCloud::max_coordinate`](crate::geometry::PointCloud::max_coordinate).
+    /// learning sweeps, [`BasisDictionary::MAX_ATOMS`] atoms, or a neighbourhood, centre
+    /// strategy or relaxation beyond its limit.
     pub fn validate(&self) -> Result<()> {
         AnyBasis::new(self.basis)?;
         at_least_one("n_atoms", self.n_atoms)?;
