@@ -374,3 +374,33 @@ fn relocated_patches_keep_points_and_normal_and_recentre_the_plane() {
     assert!(moved.signal.iter().sum::<f64>().abs() < 1e-10);
     assert!(patch.relocated(&lifted[..3]).is_err());
 }
+
+/// Issue 13: the robust mean's blocks record their estimates and are summed into one total
+/// in order (before, each of the n / 4,096 blocks held a full-size accumulator until the
+/// merge: memory in n²). Its sums are exactly those of one accumulator fed every patch in
+/// order, so the result does not depend on the block size or the number of threads.
+#[test]
+fn the_robust_mean_equals_adding_every_patch_in_order() {
+    use cloud_dictionary::RobustMean;
+    let (cloud, set) = {
+        let points = surface_points(21, 9000);
+        let cloud = PointCloud::new(points.clone()).unwrap();
+        let radius = cloud.radius_for_points(40).unwrap();
+        extract(points, radius, &(0..9000).collect::<Vec<_>>())
+    };
+    let heights = |k: usize| -> Vec<f64> { set.patches[k].signal.iter().map(|w| 0.5 * w).collect() };
+    let mean = RobustMean { weighting: Weighting::DistanceToCentre, scale: None, rounds: 0 };
+    let averaged = mean
+        .average(set.patches.len(), cloud.points(), None, |acc, k| {
+            acc.add_weighted_heights(&set.patches[k], &heights(k), 1.0 + (k % 3) as f64)
+        })
+        .unwrap();
+    let mut one = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre).unwrap();
+    for (k, patch) in set.patches.iter().enumerate() {
+        one.add_weighted_heights(patch, &heights(k), 1.0 + (k % 3) as f64).unwrap();
+    }
+    let sequential = one.finish(&cloud).unwrap();
+    assert!(set.patches.len() > 2 * 4096, "more than two blocks");
+    assert_eq!(averaged.points, sequential.points);
+    assert_eq!(averaged.coverage, sequential.coverage);
+}

@@ -8,7 +8,7 @@ use crate::error::{check_finite, try_filled, Error, Result};
 use crate::geometry::Patch;
 use crate::geometry::PointCloud;
 use crate::scalar::{cst, Real};
-use crate::support::parallel::{map_blocks, PATCH_BLOCK};
+use crate::support::parallel::{fold_blocks, PATCH_BLOCK};
 use nalgebra::{Point3, Vector3};
 use std::sync::Arc;
 
@@ -54,9 +54,14 @@ pub struct Reconstruction<T: Real> {
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Accumulator<T: Real> {
+    n_points: usize,
     sums: Vec<Vector3<T>>,
     weights: Vec<T>,
     counts: Vec<u32>,
+    /// Estimates kept in arrival order instead of summed (a block of [`RobustMean`]):
+    /// `(point, w · x, w)`. Merged into a summing accumulator they give exactly the sums
+    /// of adding the same patches to it directly.
+    recorded: Option<Vec<(usize, Vector3<T>, T)>>,
     weighting: Weighting,
     reference: Option<(Arc<Vec<Point3<T>>>, T)>,
 }
@@ -68,12 +73,28 @@ impl<T: Real> Accumulator<T> {
     /// [`Error::TooLarge`] if the sums for that many points cannot be allocated.
     pub fn new(n_points: usize, weighting: Weighting) -> Result<Self> {
         Ok(Self {
+            n_points,
             sums: try_filled("accumulator points", n_points, Vector3::zeros())?,
             weights: try_filled("accumulator points", n_points, T::zero())?,
             counts: try_filled("accumulator points", n_points, 0)?,
+            recorded: None,
             weighting,
             reference: None,
         })
+    }
+
+    /// An empty accumulator with the same settings that records its estimates instead of
+    /// summing them: memory in the estimates added, not in the points.
+    fn recorder(&self) -> Self {
+        Self {
+            n_points: self.n_points,
+            sums: Vec::new(),
+            weights: Vec::new(),
+            counts: Vec::new(),
+            recorded: Some(Vec::new()),
+            weighting: self.weighting,
+            reference: self.reference.clone(),
+        }
     }
 
     /// Makes the average robust: every estimate of point `i` is also weighted by
@@ -87,10 +108,10 @@ impl<T: Real> Accumulator<T> {
     /// point; [`Error::InvalidParameter`] for a scale that is not finite and positive;
     /// [`Error::NonFinite`] for a non-finite reference point.
     pub fn with_reference(mut self, reference: Vec<Point3<T>>, scale: T) -> Result<Self> {
-        if reference.len() != self.sums.len() {
+        if reference.len() != self.n_points {
             return Err(Error::DimensionMismatch {
                 what: "reference vs accumulator points",
-                expected: self.sums.len(),
+                expected: self.n_points,
                 found: reference.len(),
             });
         }
@@ -161,17 +182,18 @@ impl<T: Real> Accumulator<T> {
 
     /// Adds the estimates gathered by `other` (an accumulator with the same settings, for
     /// example one per block of patches filled in parallel): merging blocks in a fixed
-    /// order gives the same result on any number of threads.
+    /// order gives the same result on any number of threads. (`RobustMean`'s blocks record
+    /// their estimates, so its sums are those of adding every patch in order.)
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] if `other` has a different number of points;
     /// [`Error::InvalidParameter`] if it uses another weighting.
     pub fn merge(&mut self, other: &Self) -> Result<()> {
-        if other.sums.len() != self.sums.len() {
+        if other.n_points != self.n_points {
             return Err(Error::DimensionMismatch {
                 what: "merged accumulator points",
-                expected: self.sums.len(),
-                found: other.sums.len(),
+                expected: self.n_points,
+                found: other.n_points,
             });
         }
         if other.weighting != self.weighting {
@@ -181,7 +203,19 @@ impl<T: Real> Accumulator<T> {
                 "merged accumulators must agree",
             ));
         }
-        for i in 0..self.sums.len() {
+        if let Some(theirs) = &other.recorded {
+            match &mut self.recorded {
+                Some(mine) => mine.extend_from_slice(theirs),
+                None => {
+                    for &(i, weighted, w) in theirs {
+                        self.add_estimate(i, weighted, w);
+                    }
+                }
+            }
+            return Ok(());
+        }
+        self.replay()?;
+        for i in 0..self.n_points {
             self.sums[i] += other.sums[i];
             self.weights[i] += other.weights[i];
             self.counts[i] += other.counts[i];
@@ -202,14 +236,15 @@ impl<T: Real> Accumulator<T> {
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] if `fallback` has a different number of points.
-    pub fn finish_with(self, fallback: &[Point3<T>]) -> Result<Reconstruction<T>> {
-        if fallback.len() != self.sums.len() {
+    pub fn finish_with(mut self, fallback: &[Point3<T>]) -> Result<Reconstruction<T>> {
+        if fallback.len() != self.n_points {
             return Err(Error::DimensionMismatch {
                 what: "cloud vs accumulator points",
-                expected: self.sums.len(),
+                expected: self.n_points,
                 found: fallback.len(),
             });
         }
+        self.replay()?;
         let points = fallback
             .iter()
             .zip(self.sums.iter().zip(&self.weights))
@@ -226,10 +261,10 @@ impl<T: Real> Accumulator<T> {
                 found: len,
             });
         }
-        if let Some(&bad) = patch.indices.iter().find(|&&i| i >= self.sums.len()) {
+        if let Some(&bad) = patch.indices.iter().find(|&&i| i >= self.n_points) {
             return Err(Error::DimensionMismatch {
                 what: "patch point vs accumulator points",
-                expected: self.sums.len(),
+                expected: self.n_points,
                 found: bad,
             });
         }
@@ -248,9 +283,29 @@ impl<T: Real> Accumulator<T> {
             let d2 = (world - reference[i]).norm_squared() / (*scale * *scale);
             w *= (-d2).exp().max(cst(1e-30));
         }
-        self.sums[i] += world.coords * w;
+        match &mut self.recorded {
+            Some(recorded) => recorded.push((i, world.coords * w, w)),
+            None => self.add_estimate(i, world.coords * w, w),
+        }
+    }
+
+    #[inline]
+    fn add_estimate(&mut self, i: usize, weighted: Vector3<T>, w: T) {
+        self.sums[i] += weighted;
         self.weights[i] += w;
         self.counts[i] += 1;
+    }
+
+    /// Turns a recording accumulator into a summing one, adding its estimates in order.
+    fn replay(&mut self) -> Result<()> {
+        let Some(recorded) = self.recorded.take() else { return Ok(()) };
+        self.sums = try_filled("accumulator points", self.n_points, Vector3::zeros())?;
+        self.weights = try_filled("accumulator points", self.n_points, T::zero())?;
+        self.counts = try_filled("accumulator points", self.n_points, 0)?;
+        for (i, weighted, w) in recorded {
+            self.add_estimate(i, weighted, w);
+        }
+        Ok(())
     }
 }
 
@@ -258,8 +313,10 @@ impl<T: Real> Accumulator<T> {
 /// re-weightings around the previous mean ([`Accumulator::with_reference`], scale
 /// `scale`); `scale: None` keeps the plain mean.
 ///
-/// Patches are added in fixed blocks of 4,096 filled in parallel and merged in block
-/// order, so the sums, and the result, are the same on any number of threads.
+/// Patches are added in fixed blocks of 4,096 filled in parallel; each block records its
+/// estimates and is summed into the total in block order as it finishes, so the sums are
+/// exactly those of adding every patch in order — the same on any number of threads and
+/// for any block size — and memory grows with one wave of blocks, not with blocks × points.
 ///
 /// # Example
 /// ```
@@ -323,17 +380,23 @@ impl<T: Real> RobustMean<T> {
         if let Some((points, scale)) = reference {
             template = template.with_reference(points, scale)?;
         }
-        let filled = map_blocks(n_patches, PATCH_BLOCK, |range| -> Result<Accumulator<T>> {
-            let mut acc = template.clone();
-            for k in range {
-                add(&mut acc, k)?;
-            }
-            Ok(acc)
-        });
+        // Blocks record their estimates in parallel; each is summed into the total in
+        // block order as soon as it is done, so memory is in one wave of blocks, not in
+        // blocks times points, and the sums are those of adding every patch in order.
+        let recorder = template.recorder();
         let mut total = template;
-        for block in filled {
-            total.merge(&block?)?;
-        }
+        fold_blocks(
+            n_patches,
+            PATCH_BLOCK,
+            |range| -> Result<Accumulator<T>> {
+                let mut block = recorder.clone();
+                for k in range {
+                    add(&mut block, k)?;
+                }
+                Ok(block)
+            },
+            |block| total.merge(&block?),
+        )?;
         total.finish_with(fallback)
     }
 }

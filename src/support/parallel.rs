@@ -30,6 +30,28 @@ pub(crate) fn map_blocks<R: Send>(
     map(&blocks(n, block), |range| job(range.clone()))
 }
 
+/// `job` on every block of `0..n` (in parallel under `parallel`), each result handed to
+/// `consume` in block order as soon as the blocks before it are done. Blocks run in waves
+/// of twice the threads, so at most one wave's results are held at a time; the wave size
+/// changes only the memory, never what `consume` sees. The first error stops the fold.
+pub(crate) fn fold_blocks<R: Send>(
+    n: usize,
+    block: usize,
+    job: impl Fn(Range<usize>) -> R + Sync + Send,
+    mut consume: impl FnMut(R) -> Result<()>,
+) -> Result<()> {
+    #[cfg(feature = "parallel")]
+    let wave = 2 * rayon::current_num_threads().max(1);
+    #[cfg(not(feature = "parallel"))]
+    let wave = 1;
+    for ranges in blocks(n, block).chunks(wave) {
+        for result in map(ranges, |range| job(range.clone())) {
+            consume(result)?;
+        }
+    }
+    Ok(())
+}
+
 /// `job` on every block of `0..n`, each block's items concatenated in order; the first
 /// error (in block order) wins.
 pub(crate) fn try_concat_blocks<R: Send>(
@@ -100,6 +122,37 @@ mod tests {
         assert!(blocks(0, 4).is_empty());
         let out = try_concat_blocks(1000, 256, |r| Ok(r.collect())).unwrap();
         assert_eq!(out, (0..1000).collect::<Vec<usize>>());
+    }
+
+    #[test]
+    fn folded_blocks_arrive_in_order_and_stop_at_an_error() {
+        let mut seen = Vec::new();
+        fold_blocks(
+            1000,
+            64,
+            |r| r.start,
+            |s| {
+                seen.push(s);
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!(seen, (0..1000).step_by(64).collect::<Vec<_>>());
+        let mut count = 0;
+        let stopped = fold_blocks(
+            1000,
+            64,
+            |r| r.start,
+            |s| {
+                count += 1;
+                if s >= 128 {
+                    Err(crate::Error::Empty { what: "block" })
+                } else {
+                    Ok(())
+                }
+            },
+        );
+        assert!(stopped.is_err() && count == 3);
     }
 
     #[test]

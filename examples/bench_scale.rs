@@ -1,0 +1,112 @@
+//! Scaling benchmark: the automatic denoiser on seeded synthetic surfaces of growing size,
+//! each size in a fresh process so that its peak resident memory is its own.
+//!
+//! ```sh
+//! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 35000,100000,300000
+//! ```
+//!
+//! Each point set is the bumpy sphere of `synthetic::BumpySphere` (radius about 1) with
+//! Gaussian noise of 0.005; prints, per size, the wall time of `Denoiser::denoise` (the
+//! cloud's index included, generation excluded), the time per point relative to the
+//! smallest size, the peak resident memory of the whole process (Linux `VmHWM`) and the
+//! point-to-surface error before and after against the analytic surface.
+
+use clap::Parser;
+use cloud_dictionary::synthetic::{add_noise, BumpySphere};
+use cloud_dictionary::{Denoiser, PointCloud};
+use std::process::Command;
+use std::time::Instant;
+
+/// Noise of the synthetic inputs (the surface's radius is about 1).
+const SIGMA: f64 = 0.005;
+
+#[derive(Parser)]
+#[command(about = "Wall time and peak memory of the automatic denoiser against the number of points")]
+struct Args {
+    /// Point counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "35000,100000,300000")]
+    points: Vec<usize>,
+    /// Run one size in this process and print its row's fields (used by the driver).
+    #[arg(long, hide = true)]
+    one: Option<usize>,
+}
+
+/// Peak resident memory of this process in bytes (Linux; 0 elsewhere).
+fn peak_rss() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        .map_or(0, |kb| kb * 1024)
+}
+
+/// Mean squared distance of `points` to the analytic surface, along the radial direction
+/// (exact enough for bumps of amplitude 0.05 at this noise).
+fn p2f(points: &[nalgebra::Point3<f64>]) -> f64 {
+    let sum: f64 = points
+        .iter()
+        .map(|p| {
+            let d = p.coords.normalize();
+            (p.coords.norm() - BumpySphere.radius(&d)).powi(2)
+        })
+        .sum();
+    sum / points.len() as f64
+}
+
+fn run_one(n: usize) -> cloud_dictionary::Result<()> {
+    let noisy = add_noise(&BumpySphere.sample(n, 1), SIGMA, 2);
+    let before = p2f(&noisy);
+    let start = Instant::now();
+    let cloud = PointCloud::new(noisy)?;
+    let report = Denoiser::default().denoise(&cloud)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let after = p2f(&report.points);
+    let t = report.timings;
+    eprintln!(
+        "{n} points: estimate {:.2} s, learn {:.2} s, code {:.2} s; radius {:.4}, refine {:?}, noise {:.4}",
+        t.estimate.as_secs_f64(),
+        t.learn.as_secs_f64(),
+        t.code.as_secs_f64(),
+        report.radius,
+        report.refine_radius,
+        report.noise
+    );
+    println!("{n} {seconds} {} {before} {after}", peak_rss());
+    Ok(())
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = Args::parse();
+    if let Some(n) = args.one {
+        return Ok(run_one(n)?);
+    }
+    let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
+    println!("| points | seconds (threads: {threads}) | µs per point | per point / smallest's | peak RSS | bytes per point | P2F x1e4 before → after |");
+    println!("|---:|---:|---:|---:|---:|---:|---|");
+    let mut first: Option<f64> = None;
+    for &n in &args.points {
+        let out = Command::new(std::env::current_exe()?).args(["--one", &n.to_string()]).output()?;
+        if !out.status.success() {
+            eprintln!("{n} points failed: {}", String::from_utf8_lossy(&out.stderr));
+            continue;
+        }
+        let text = String::from_utf8_lossy(&out.stdout);
+        let f: Vec<f64> = text.split_whitespace().filter_map(|v| v.parse().ok()).collect();
+        let [_, seconds, rss, before, after] = f[..] else {
+            eprintln!("{n} points: unexpected output {text}");
+            continue;
+        };
+        let per_point = seconds / n as f64;
+        let ratio = per_point / *first.get_or_insert(per_point);
+        println!(
+            "| {n} | {seconds:.2} | {:.1} | {ratio:.2} | {:.0} MiB | {:.0} | {:.3} → {:.3} |",
+            per_point * 1e6,
+            rss / 1048576.0,
+            rss / n as f64,
+            before * 1e4,
+            after * 1e4
+        );
+    }
+    Ok(())
+}
