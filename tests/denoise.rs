@@ -219,6 +219,8 @@ fn learn_dictionary_is_the_first_pass_learner() {
         DenoiseParams { passes: 1, tangential: None, training_patches: 500, ..DenoiseParams::default() };
     let denoiser = Denoiser::new(params.clone()).unwrap();
     let report = denoiser.denoise(&cloud).unwrap();
+    // The denoiser works on the cloud in spatial order.
+    let cloud = PointCloud::new(cloud.spatial_order().iter().map(|&i| cloud.points()[i]).collect()).unwrap();
     let patches = PatchExtractor::new(PatchParams {
         neighbourhood: params.neighbourhood,
         ..PatchParams::with_radius(report.radius)
@@ -253,4 +255,23 @@ fn the_estimates_do_not_depend_on_the_point_order() {
     let denoiser = Denoiser::default();
     let (ra, rb) = (denoiser.select_radius(&a, 0.01).unwrap(), denoiser.select_radius(&b, 0.01).unwrap());
     assert!((ra - rb).abs() <= 1e-12 * ra, "{ra} vs {rb}");
+}
+
+/// Issue 13: the denoiser works on the points in spatial (Morton) order and maps the
+/// result back, so the same points in another order give the same output, point for point
+/// and bit for bit (and a patch's points lie close in memory).
+#[test]
+fn the_output_does_not_depend_on_the_point_order() {
+    let noisy = add_noise(&BumpySphere.sample(5000, 11), 0.01, 12);
+    let mut order: Vec<usize> = (0..noisy.len()).collect();
+    cloud_dictionary::rng::Rng::new(13).shuffle(&mut order);
+    let shuffled: Vec<Point3<f64>> = order.iter().map(|&i| noisy[i]).collect();
+    let params = DenoiseParams { training_patches: 500, learning_iterations: 3, ..Default::default() };
+    let denoiser = Denoiser::new(params).unwrap();
+    let a = denoiser.denoise(&PointCloud::new(noisy).unwrap()).unwrap();
+    let b = denoiser.denoise(&PointCloud::new(shuffled).unwrap()).unwrap();
+    for (k, &i) in order.iter().enumerate() {
+        assert_eq!(b.points[k], a.points[i], "point {i}");
+        assert_eq!(b.coverage[k], a.coverage[i]);
+    }
 }

@@ -8,7 +8,9 @@
 //! and evens the points out along the surface ([`relax_along_patches`]), then re-projects
 //! them onto the continuous patch fits (`docs/algorithm.md`). The parameters and their
 //! choices live in stage `params`, the noise's units in `units`; [`Denoiser`] only
-//! composes the stages.
+//! composes the stages. It works on the cloud in spatial order
+//! ([`PointCloud::spatial_order`]) and maps the result back: a patch's points lie close in
+//! memory, and the output does not depend on the input's order.
 
 mod units;
 mod params;
@@ -25,7 +27,7 @@ use crate::basis::AnyBasis;
 use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::Result;
 use crate::geometry::{relax_along_patches, Patch, PatchExtractor, PatchParams, PatchSet, PointCloud};
-use crate::geometry::{Reconstruction, RobustMean};
+use crate::geometry::{CentreStrategy, Reconstruction, RobustMean};
 use crate::learn::{Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams, TrainingSet};
 use crate::support::rng::Rng;
 use coding::{code_patches, fit_weights, mean_code_size, surface_points, CodedPatch};
@@ -63,6 +65,24 @@ pub enum Progress {
     },
     /// The tangential relaxation is about to start.
     Relaxing,
+}
+
+/// The centres of `strategy` for the cloud reordered by `order` (new point `k` is old point
+/// `order[k]`): given indices are mapped, the others do not name points.
+fn sorted_centres(strategy: &CentreStrategy, order: &[usize]) -> Result<CentreStrategy> {
+    let CentreStrategy::Given(given) = strategy else { return Ok(strategy.clone()) };
+    let mut position = vec![0; order.len()];
+    for (k, &i) in order.iter().enumerate() {
+        position[i] = k;
+    }
+    let mapped = given.iter().map(|&i| {
+        position.get(i).copied().ok_or(crate::error::Error::DimensionMismatch {
+            what: "centre index vs points",
+            expected: order.len(),
+            found: i,
+        })
+    });
+    Ok(CentreStrategy::Given(mapped.collect::<Result<_>>()?))
 }
 
 /// Passes `event` to `progress`; a `Break` becomes [`Error::Cancelled`](crate::Error::Cancelled).
@@ -214,18 +234,43 @@ impl Denoiser {
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DenoiseReport> {
         let start = Instant::now();
+        // The run works on the points in spatial order: a patch's points then lie close
+        // in memory, and the run depends on the positions only, not on the input order.
+        let order = cloud.spatial_order();
+        let sorted = PointCloud::new(order.iter().map(|&i| cloud.points()[i]).collect())?;
+        let centres = sorted_centres(&self.params.centres, &order)?;
+        let mut out = self.denoise_sorted(&sorted, &centres, start, progress)?;
+        let mut points = vec![Point3::origin(); order.len()];
+        let mut coverage = vec![0; order.len()];
+        for (k, &i) in order.iter().enumerate() {
+            points[i] = out.points[k];
+            coverage[i] = out.coverage[k];
+        }
+        (out.points, out.coverage) = (points, coverage);
+        out.timings.total = start.elapsed();
+        Ok(out)
+    }
+
+    /// [`denoise_with_progress`](Self::denoise_with_progress) on a cloud in spatial order.
+    fn denoise_sorted(
+        &self,
+        cloud: &PointCloud<f64>,
+        centres: &CentreStrategy,
+        start: Instant,
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
+    ) -> Result<DenoiseReport> {
         let estimates = Estimates::measure(&self.params, cloud)?;
         let estimate = start.elapsed();
         let extract_start = Instant::now();
         // The first pass's patches also provide the training set.
-        let first = self.extractor(estimates.radius)?.extract(cloud, &self.params.centres)?;
+        let first = self.extractor(estimates.radius)?.extract(cloud, centres)?;
         let extract_first = extract_start.elapsed();
         let learn_start = Instant::now();
         let dictionary = self.dictionary(&first.patches, &estimates, progress)?;
         let learn = learn_start.elapsed();
         let code_start = Instant::now();
         let atoms = dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>);
-        let (last, mean_code_sizes) = self.passes(cloud, &estimates, first, atoms, progress)?;
+        let (last, mean_code_sizes) = self.passes(cloud, centres, &estimates, first, atoms, progress)?;
         let points = match &self.params.tangential {
             Some(relax) => {
                 report(progress, Progress::Relaxing)?;
@@ -253,6 +298,7 @@ impl Denoiser {
     fn passes(
         &self,
         cloud: &PointCloud<f64>,
+        centres: &CentreStrategy,
         estimates: &Estimates,
         first: PatchSet<f64>,
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
@@ -264,7 +310,7 @@ impl Denoiser {
         let radius = estimates.refine_radius.unwrap_or(estimates.radius);
         for number in 2..=self.params.passes {
             let current = PointCloud::new(pass.out.points)?;
-            let mut patches = self.extractor(radius)?.extract(&current, &self.params.centres)?;
+            let mut patches = self.extractor(radius)?.extract(&current, centres)?;
             for patch in &mut patches.patches {
                 *patch = patch.relocated(cloud.points())?;
             }
@@ -377,7 +423,8 @@ impl Denoiser {
     /// Learns a dictionary on `patches` with this denoiser's settings — `training_patches`
     /// of them drawn with the seed, `n_atoms` atoms over `basis`, `learning_iterations`
     /// K-SVD sweeps, the patch pursuit at noise `sigma` (patch units: the noise divided by
-    /// the patch radius) — as the first pass does with its own patches. Pass the result
+    /// the patch radius) — as the first pass does with its own patches (those of the cloud
+    /// in [`spatial_order`](PointCloud::spatial_order)). Pass the result
     /// back as [`DictionaryChoice::Given`], or use it on patches of another scale or frame.
     ///
     /// # Errors

@@ -87,6 +87,36 @@ impl<T: Real> PointCloud<T> {
         keyed.into_iter().map(|(_, i)| i).collect()
     }
 
+    /// The point indices in Morton (Z-curve) order of their positions in the cloud's
+    /// bounding box (21 bits per axis), ties broken by the coordinates: points close in
+    /// space come close in the order, and the order depends on the positions only — the
+    /// same points in another order give the same sequence of positions.
+    pub fn spatial_order(&self) -> Vec<usize> {
+        let f = |p: &Point3<T>| [to_f64(p.x), to_f64(p.y), to_f64(p.z)];
+        let (mut low, mut high) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in &self.points {
+            for (a, x) in f(p).into_iter().enumerate() {
+                low[a] = low[a].min(x);
+                high[a] = high[a].max(x);
+            }
+        }
+        let cells = f64::from((1u32 << 21) - 1);
+        let code = |p: &Point3<T>| {
+            let mut code = 0u64;
+            for (a, x) in f(p).into_iter().enumerate() {
+                let extent = high[a] - low[a];
+                let cell = if extent > 0.0 { ((x - low[a]) / extent * cells) as u64 } else { 0 };
+                code |= spread_bits(cell.min((1 << 21) - 1)) << a;
+            }
+            code
+        };
+        let bits = |p: &Point3<T>| f(p).map(|x| (x + 0.0).to_bits());
+        let mut keyed: Vec<(u64, [u64; 3], usize)> =
+            self.points.iter().enumerate().map(|(i, p)| (code(p), bits(p), i)).collect();
+        keyed.sort_unstable();
+        keyed.into_iter().map(|(_, _, i)| i).collect()
+    }
+
     /// From `[x, y, z]` arrays.
     ///
     /// # Errors
@@ -227,6 +257,17 @@ impl<T: Real> PointCloud<T> {
     }
 }
 
+/// The 21 low bits of `x` moved to every third bit (bit `k` to bit `3k`).
+fn spread_bits(x: u64) -> u64 {
+    let mut x = x & 0x1f_ffff;
+    x = (x | (x << 32)) & 0x1f_0000_0000_ffff;
+    x = (x | (x << 16)) & 0x1f_0000_ff00_00ff;
+    x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+    x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+    x = (x | (x << 2)) & 0x1249_2492_4924_9249;
+    x
+}
+
 /// Points whose neighbour distances give the spacing statistics.
 const SPACING_SAMPLE: usize = 10_000;
 
@@ -275,6 +316,24 @@ impl<T: Real> Spacing<T> {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn the_spatial_order_follows_the_z_curve_and_ignores_the_input_order() {
+        assert_eq!(spread_bits(0b111), 0b1001001);
+        assert_eq!(spread_bits((1 << 21) - 1), 0x1249_2492_4924_9249);
+        // A 4 x 4 grid in z = 0: the Z-curve visits the 2 x 2 quadrants one after another.
+        let grid: Vec<Point3<f64>> =
+            (0..16).map(|i| Point3::new((i % 4) as f64, (i / 4) as f64, 0.0)).collect();
+        let cloud = PointCloud::new(grid.clone()).unwrap();
+        let first_quadrant: Vec<usize> = cloud.spatial_order()[..4].to_vec();
+        assert_eq!(first_quadrant, vec![0, 1, 4, 5]);
+        let mut shuffled = grid;
+        shuffled.reverse();
+        let other = PointCloud::new(shuffled).unwrap();
+        let positions =
+            |c: &PointCloud<f64>| c.spatial_order().iter().map(|&i| c.points()[i]).collect::<Vec<_>>();
+        assert_eq!(positions(&cloud), positions(&other));
+    }
 
     fn grid_cloud(n: usize, spacing: f64) -> PointCloud<f64> {
         let points = (0..n * n)
