@@ -309,7 +309,11 @@ impl Denoiser {
         let mut sizes = vec![mean_code_size(&pass.coded)];
         let radius = estimates.refine_radius.unwrap_or(estimates.radius);
         for number in 2..=self.params.passes {
-            let current = PointCloud::new(pass.out.points)?;
+            // Only the previous output is needed from here: its patches and codes go before
+            // the next pass's are made (two passes' patches were held at once).
+            let Pass { patches, coded, weights, out } = pass;
+            drop((patches, coded, weights));
+            let current = PointCloud::new(out.points)?;
             let mut patches = self.extractor(radius)?.extract(&current, centres)?;
             for patch in &mut patches.patches {
                 *patch = patch.relocated(cloud.points())?;
