@@ -87,8 +87,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut first: Option<f64> = None;
     for &n in &args.points {
         let out = Command::new(std::env::current_exe()?).args(["--one", &n.to_string()]).output()?;
+        // The child's stage times (or its error) go to our stderr.
+        eprint!("{}", String::from_utf8_lossy(&out.stderr));
         if !out.status.success() {
-            eprintln!("{n} points failed: {}", String::from_utf8_lossy(&out.stderr));
+            eprintln!("{n} points failed");
             continue;
         }
         let text = String::from_utf8_lossy(&out.stdout);

@@ -207,6 +207,15 @@ pub(crate) fn check_at_most(what: &'static str, value: usize, limit: usize) -> R
     Ok(())
 }
 
+/// Returns [`Error::InvalidParameter`] for a count of 0 and [`Error::TooLarge`] above
+/// `limit`: the check of every count that must be in `1..=limit`.
+pub(crate) fn check_count(name: &'static str, value: usize, limit: usize) -> Result<()> {
+    if value == 0 {
+        return Err(Error::invalid(name, value, "must be at least 1"));
+    }
+    check_at_most(name, value, limit)
+}
+
 /// A vector of `len` copies of `value`, or [`Error::TooLarge`] if that many cannot be
 /// allocated (more than `isize::MAX` bytes, or refused by the allocator), never an abort.
 pub(crate) fn try_filled<V: Clone>(what: &'static str, len: usize, value: V) -> Result<Vec<V>> {
@@ -249,5 +258,8 @@ mod tests {
         assert!(matches!(try_filled("n", 1 << 60, 0u8), Err(Error::TooLarge { .. })));
         assert_eq!(try_filled("n", 3, 7u8).unwrap(), vec![7, 7, 7]);
         assert!(check_at_most("k", 5, 4).is_err() && check_at_most("k", 4, 4).is_ok());
+        assert!(matches!(check_count("k", 0, 4), Err(Error::InvalidParameter { name: "k", .. })));
+        assert!(matches!(check_count("k", 5, 4), Err(Error::TooLarge { what: "k", .. })));
+        assert!(check_count("k", 1, 4).is_ok());
     }
 }

@@ -8,7 +8,10 @@
 //! `HOSTILE_PRINT=1 cargo test --release --test hostile -- --nocapture` prints every
 //! case's outcome.
 
-use cap::Cap;
+#[path = "common/capped.rs"]
+mod capped;
+
+use capped::{capped, reader_budget, BYTES_PER_INPUT_BYTE};
 use cloud_dictionary::denoise::estimate_noise;
 use cloud_dictionary::geometry::{relax_tangentially, RelaxParams};
 use cloud_dictionary::io::{parse_ply, parse_xyz};
@@ -16,19 +19,10 @@ use cloud_dictionary::learn::Initialization;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
 use cloud_dictionary::*;
 use nalgebra::{DMatrix, DVector, Point2, Point3, Vector3};
-use std::alloc::System;
 use std::ops::ControlFlow;
-use std::panic::{catch_unwind, AssertUnwindSafe};
-
-#[global_allocator]
-static ALLOCATOR: Cap<System> = Cap::new(System, usize::MAX);
 
 /// What a case may allocate beyond what was live when it started, unless it says otherwise.
 const DEFAULT_BUDGET: usize = 256 << 20;
-
-/// A parser may allocate this many bytes per input byte (and per 64 bytes for tiny inputs),
-/// the bound the fuzz targets check too.
-const BYTES_PER_INPUT_BYTE: usize = 64;
 
 /// Why a case failed.
 #[derive(Debug)]
@@ -50,8 +44,8 @@ type Outcome = std::result::Result<(), Failure>;
 
 /// A case's body.
 type Run = Box<dyn Fn() -> Outcome>;
-/// An entry point run on a cloud.
-type CloudRun = Box<dyn Fn(&PointCloud<f64>) -> Outcome>;
+/// An entry point run on a cloud, given the outcome it must have there.
+type CloudRun = Box<dyn Fn(&PointCloud<f64>, &'static str) -> Outcome>;
 /// Makes a solver.
 type MakeSolver = Box<dyn Fn() -> Result<Box<dyn Pursuit<f64>>>>;
 /// Makes a signal of a length.
@@ -194,30 +188,29 @@ fn clouds() -> Vec<(&'static str, Vec<Point3<f64>>, &'static str)> {
 /// [`cloud_entry_points`]. Small clouds cannot give a spacing (9 points are needed) or the
 /// patches the estimates need; degenerate ones have no spread or no usable patch.
 fn expected_for(cloud: &str) -> [&'static str; 13] {
+    const NO_SPACING: [&str; 13] = [
+        "Empty", "Empty", "Empty", "ok", "ok", "Empty", "Empty", "Empty", "Empty", "Empty", "Empty", "ok",
+        "ok",
+    ];
     match cloud {
-        "1 point" => [
-            "Empty", "Empty", "Empty", "ok", "ok", "Empty", "Empty", "Empty", "Empty", "Empty", "Empty",
-            "ok", "ok",
-        ],
-        "2 points" | "3 points" | "4 points" | "5 points" | "6 points" | "7 points" | "8 points" => [
-            "Empty", "Empty", "Empty", "ok", "ok", "Empty", "Empty", "Empty", "Empty", "Empty", "Empty",
-            "ok", "ok",
-        ],
-        "all equal" => [
-            "Empty", "Empty", "Empty", "ok", "ok", "Empty", "Empty", "Empty", "Empty", "Empty", "Empty",
-            "ok", "ok",
-        ],
+        "1 point" | "2 points" | "3 points" | "4 points" | "5 points" | "6 points" | "7 points"
+        | "8 points" | "all equal" => NO_SPACING,
         // A line has no surface: its patches are degenerate and skipped.
         "collinear" => {
             ["ok", "ok", "ok", "ok", "ok", "Empty", "Empty", "Empty", "Empty", "Empty", "Empty", "ok", "ok"]
         }
         // Squared distances below 1e-308 underflow: the spacing reads 0.
-        "scaled by 1e-300" => [
-            "Empty", "Empty", "Empty", "ok", "ok", "Empty", "Empty", "Empty", "Empty", "Empty", "Empty",
-            "ok", "ok",
-        ],
+        "scaled by 1e-300" => NO_SPACING,
         _ => ["ok"; 13],
     }
+}
+
+/// A patch set, or [`Error::Empty`] if it has no patch.
+fn non_empty(set: PatchSet<f64>) -> Result<PatchSet<f64>> {
+    if set.patches.is_empty() {
+        return Err(Error::Empty { what: "patches" });
+    }
+    Ok(set)
 }
 
 /// The entry points that take a cloud, each checking its documented result when it succeeds.
@@ -228,105 +221,93 @@ fn cloud_entry_points() -> Vec<(&'static str, CloudRun)> {
         check(out.iter().all(|p| p.coords.iter().all(|c| c.is_finite())), "finite output")
     }
     vec![
-        ("mean_spacing(8)", Box::new(|c: &PointCloud<f64>| expect(expected(c, 0), c.mean_spacing(8)))),
-        ("spacing()", Box::new(|c| expect(expected(c, 1), c.spacing()))),
-        ("radius_for_points(100)", Box::new(|c| expect(expected(c, 2), c.radius_for_points(100)))),
+        ("mean_spacing(8)", Box::new(|c: &PointCloud<f64>, expected| expect(expected, c.mean_spacing(8)))),
+        ("spacing()", Box::new(|c, expected| expect(expected, c.spacing()))),
+        ("radius_for_points(100)", Box::new(|c, expected| expect(expected, c.radius_for_points(100)))),
         (
             "nearest(10)",
-            Box::new(|c| {
+            Box::new(|c, expected| {
                 let found = c.nearest(&c.points()[0], 10);
                 check(found.len() == c.n_points().min(10), "min(k, n) neighbours")?;
-                expect(expected(c, 3), Ok(()))
+                expect(expected, Ok(()))
             }),
         ),
         (
             "within(1.0)",
-            Box::new(|c| {
+            Box::new(|c, expected| {
                 check(c.within(&c.points()[0], 1.0).contains(&0), "the centre is in its own ball")?;
-                expect(expected(c, 4), Ok(()))
+                expect(expected, Ok(()))
             }),
         ),
         (
             "extract euclidean",
-            Box::new(move |c| {
+            Box::new(move |c, expected| {
                 let set = PatchExtractor::new(PatchParams::with_radius(radius(c)))?
                     .extract(c, &CentreStrategy::Every);
-                let result = set.and_then(|s| {
-                    if s.patches.is_empty() {
-                        Err(Error::Empty { what: "patches" })
-                    } else {
-                        Ok(s)
-                    }
-                });
-                expect(expected(c, 5), result)
+                let result = set.and_then(non_empty);
+                expect(expected, result)
             }),
         ),
         (
             "extract geodesic",
-            Box::new(move |c| {
+            Box::new(move |c, expected| {
                 let params = PatchParams {
                     neighbourhood: Neighbourhood::Geodesic { neighbours: 6 },
                     ..PatchParams::with_radius(radius(c))
                 };
                 let set = PatchExtractor::new(params)?
                     .extract(c, &CentreStrategy::FarthestPointCover { rounds: 2, seed: 3 });
-                let result = set.and_then(|s| {
-                    if s.patches.is_empty() {
-                        Err(Error::Empty { what: "patches" })
-                    } else {
-                        Ok(s)
-                    }
-                });
-                expect(expected(c, 6), result)
+                let result = set.and_then(non_empty);
+                expect(expected, result)
             }),
         ),
         (
             "estimate_noise",
-            Box::new(move |c| {
+            Box::new(move |c, expected| {
                 let sigma = estimate_noise(c, radius(c), Neighbourhood::Euclidean, 1);
                 if let Ok(s) = sigma {
                     check(s.is_finite() && s >= 0.0, "a finite noise level")?;
                 }
-                expect(expected(c, 7), sigma)
+                expect(expected, sigma)
             }),
         ),
         (
             "denoise, plane projection",
-            Box::new(move |c| {
+            Box::new(move |c, expected| {
                 let params =
                     DenoiseParams { dictionary: DictionaryChoice::PlaneProjection, ..Default::default() };
                 let report = Denoiser::new(params)?.denoise(c);
                 if let Ok(r) = &report {
                     n_ok(c.n_points(), &r.points)?;
                 }
-                expect(expected(c, 8), report)
+                expect(expected, report)
             }),
         ),
         (
             "denoise, learned",
-            Box::new(move |c| {
+            Box::new(move |c, expected| {
                 let params =
                     DenoiseParams { training_patches: 300, learning_iterations: 2, ..Default::default() };
                 let report = Denoiser::new(params)?.denoise(c);
                 if let Ok(r) = &report {
                     n_ok(c.n_points(), &r.points)?;
                 }
-                expect(expected(c, 9), report)
+                expect(expected, report)
             }),
         ),
         (
             "select_radius",
-            Box::new(|c| {
+            Box::new(|c, expected| {
                 let r = Denoiser::default().select_radius(c, 0.0);
                 if let Ok(r) = r {
                     check(r.is_finite() && r > 0.0, "a positive radius")?;
                 }
-                expect(expected(c, 10), r)
+                expect(expected, r)
             }),
         ),
         (
             "xyz and ply round trip",
-            Box::new(|c| {
+            Box::new(|c, expected| {
                 let dir =
                     std::env::temp_dir().join(format!("cloud-dictionary-hostile-{}", std::process::id()));
                 std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
@@ -336,12 +317,12 @@ fn cloud_entry_points() -> Vec<(&'static str, CloudRun)> {
                     check(back.points == c.points(), "bit-exact round trip")?;
                 }
                 let _ = std::fs::remove_dir_all(&dir);
-                expect(expected(c, 11), Ok(()))
+                expect(expected, Ok(()))
             }),
         ),
         (
             "relax_tangentially",
-            Box::new(|c| {
+            Box::new(|c, expected| {
                 let n = c.n_points();
                 let moved = relax_tangentially(
                     c.points(),
@@ -353,32 +334,10 @@ fn cloud_entry_points() -> Vec<(&'static str, CloudRun)> {
                 if let Ok(m) = &moved {
                     n_ok(n, m)?;
                 }
-                expect(expected(c, 12), moved)
+                expect(expected, moved)
             }),
         ),
     ]
-}
-
-/// The expectation of entry point `k` on `cloud`, found by the cloud's name in a registry
-/// filled before the cases run.
-fn expected(cloud: &PointCloud<f64>, k: usize) -> &'static str {
-    let name = CLOUD_NAMES.with(|names| {
-        names
-            .borrow()
-            .iter()
-            .find(|(n, _)| *n == cloud.n_points() as u64 ^ first_bits(cloud))
-            .map(|(_, name)| *name)
-    });
-    expected_for(name.unwrap_or(""))[k]
-}
-
-fn first_bits(cloud: &PointCloud<f64>) -> u64 {
-    let p = cloud.points()[cloud.n_points() / 2];
-    p.x.to_bits().rotate_left(7) ^ p.y.to_bits().rotate_left(21) ^ p.z.to_bits()
-}
-
-thread_local! {
-    static CLOUD_NAMES: std::cell::RefCell<Vec<(u64, &'static str)>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 fn cloud_cases(suite: &mut Suite) {
@@ -388,25 +347,20 @@ fn cloud_cases(suite: &mut Suite) {
             expect(construction, PointCloud::new(for_new.clone()))
         });
         if construction != "ok" {
-            let bad = points.clone();
+            // The writer refuses only non-finite points.
+            let finite = points.iter().all(|p| p.coords.iter().all(|c| c.is_finite()));
             suite.add(format!("io::write on {name}"), move || {
                 let path = std::env::temp_dir().join(format!("hostile-{}.xyz", std::process::id()));
-                let expected = if bad.is_empty() { "ok" } else { "NonFinite" };
-                let result = io::write(&path, &bad);
+                let result = io::write(&path, &points);
                 let _ = std::fs::remove_file(&path);
-                if bad.iter().all(|p| p.coords.iter().all(|c| c.is_finite())) {
-                    return expect("ok", result);
-                }
-                expect(expected, result)
+                expect(if finite { "ok" } else { "NonFinite" }, result)
             });
             continue;
         }
         let cloud = std::rc::Rc::new(PointCloud::new(points).unwrap());
-        CLOUD_NAMES
-            .with(|names| names.borrow_mut().push((cloud.n_points() as u64 ^ first_bits(&cloud), name)));
-        for (entry, run) in cloud_entry_points() {
+        for ((entry, run), expected) in cloud_entry_points().into_iter().zip(expected_for(name)) {
             let cloud = cloud.clone();
-            suite.add(format!("{entry} on {name}"), move || run(&cloud));
+            suite.add(format!("{entry} on {name}"), move || run(&cloud, expected));
         }
     }
 }
@@ -1236,7 +1190,7 @@ fn parser_cases(suite: &mut Suite) {
         }, "ok"),
     ]);
     for (name, bytes, expected) in all {
-        let budget = BYTES_PER_INPUT_BYTE * bytes.len().max(64);
+        let budget = reader_budget(bytes.len());
         suite.add_with_budget(format!("parse_ply: {name}"), budget, move || {
             expect(expected, parse_ply(&bytes))
         });
@@ -1263,7 +1217,7 @@ fn parser_cases(suite: &mut Suite) {
         ("words", b"x y z\n", "Malformed", 0),
     ];
     for (name, bytes, expected, count) in xyz {
-        let budget = BYTES_PER_INPUT_BYTE * bytes.len().max(64);
+        let budget = reader_budget(bytes.len());
         suite.add_with_budget(format!("parse_xyz: {name}"), budget, move || {
             let read = parse_xyz(bytes);
             if let Ok(points) = &read {
@@ -1360,7 +1314,7 @@ fn json_cases(suite: &mut Suite) {
         ),
     ];
     for (name, text, expected) in cases {
-        let budget = BYTES_PER_INPUT_BYTE * text.len().max(64) + (1 << 16);
+        let budget = reader_budget(text.len()) + (1 << 16);
         suite.add_with_budget(format!("from_json: {name}"), budget, move || {
             expect(expected, BasisDictionary::<f64, AnyBasis>::from_json(&text))
         });
@@ -1397,11 +1351,7 @@ fn no_hostile_input_panics_aborts_or_exceeds_its_memory_budget() {
         if printed {
             eprintln!("{}", case.name);
         }
-        let before = ALLOCATOR.allocated();
-        ALLOCATOR.set_limit(before.saturating_add(case.budget)).unwrap();
-        let outcome = catch_unwind(AssertUnwindSafe(|| (case.run)()));
-        ALLOCATOR.set_limit(usize::MAX).unwrap();
-        match outcome {
+        match capped(case.budget, || (case.run)()) {
             Ok(Ok(())) => {}
             Ok(Err(Failure(why))) => failures.push(format!("{}: {why}", case.name)),
             Err(panic) => {

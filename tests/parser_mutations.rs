@@ -6,17 +6,13 @@
 //! inputs), the bound the fuzz targets check. What a reader accepts must survive a write
 //! and a second read unchanged. Runs in CI without nightly; the fuzz targets go deeper.
 
-use cap::Cap;
+#[path = "common/capped.rs"]
+mod capped;
+
+use capped::{capped, lift, reader_budget};
 use cloud_dictionary::io::{parse_ply, parse_xyz, ply_bytes, xyz_bytes, PlyFormat};
 use cloud_dictionary::rng::Rng;
-use std::alloc::System;
-use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
-
-#[global_allocator]
-static ALLOCATOR: Cap<System> = Cap::new(System, usize::MAX);
-
-const BYTES_PER_INPUT_BYTE: usize = 64;
 
 /// Mutants read per reader.
 const MUTANTS: usize = 20_000;
@@ -96,17 +92,12 @@ fn seeds(target: &str, built_in: &[&[u8]]) -> Vec<Vec<u8>> {
 /// one after the other in one test.
 fn run(target: &str, seeds: &[Vec<u8>], read: impl Fn(&[u8]) -> Result<bool, String>) {
     let mut rng = Rng::new(0x6d75_7461);
-    let (mut failures, mut accepted, mut total) = (Vec::new(), 0usize, 0usize);
+    let (mut failures, mut accepted) = (Vec::new(), 0usize);
     let inputs =
         seeds.iter().cloned().chain((0..MUTANTS).map(|_| mutate(&seeds[rng.below(seeds.len())], &mut rng)));
     std::panic::set_hook(Box::new(|_| {}));
     for (k, input) in inputs.enumerate() {
-        let budget = BYTES_PER_INPUT_BYTE * input.len().max(64);
-        ALLOCATOR.set_limit(ALLOCATOR.allocated() + budget).unwrap();
-        let outcome = catch_unwind(AssertUnwindSafe(|| read(&input)));
-        ALLOCATOR.set_limit(usize::MAX).unwrap();
-        total += 1;
-        match outcome {
+        match capped(reader_budget(input.len()), || read(&input)) {
             Ok(Ok(true)) => accepted += 1,
             Ok(Ok(false)) => {}
             Ok(Err(why)) => failures.push(format!("input {k}: {why}: {:?}", String::from_utf8_lossy(&input))),
@@ -115,6 +106,7 @@ fn run(target: &str, seeds: &[Vec<u8>], read: impl Fn(&[u8]) -> Result<bool, Str
     }
     let _ = std::panic::take_hook();
     assert!(failures.is_empty(), "{target}: {} failures:\n{}", failures.len(), failures.join("\n"));
+    let total = seeds.len() + MUTANTS;
     eprintln!("{target}: {total} inputs, {accepted} read, the others refused with an error");
     assert!(accepted >= 10, "{target}: only {accepted} inputs read: the mutants barely reach the happy path");
 }
@@ -131,8 +123,7 @@ fn ply() {
     let seeds = seeds("ply", &[b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n"]);
     run("ply", &seeds, |data| {
         let Ok(file) = parse_ply(data) else { return Ok(false) };
-        // Outside the cap: the round trip allocates for its own copies.
-        ALLOCATOR.set_limit(usize::MAX).unwrap();
+        lift(); // the round trip allocates for its own copies
         for format in [PlyFormat::Ascii, PlyFormat::BinaryLittleEndian, PlyFormat::BinaryBigEndian] {
             let again =
                 parse_ply(&ply_bytes(&file.points, format)).map_err(|e| format!("{format:?}: {e}"))?;
@@ -148,7 +139,7 @@ fn xyz() {
     let seeds = seeds("xyz", &[b"0 0 0\n1 2 3\n"]);
     run("xyz", &seeds, |data| {
         let Ok(points) = parse_xyz(data) else { return Ok(false) };
-        ALLOCATOR.set_limit(usize::MAX).unwrap();
+        lift();
         match parse_xyz(&xyz_bytes(&points)) {
             Ok(again) if again == points => Ok(true),
             Ok(_) => Err("round trip changed the points".into()),
@@ -164,7 +155,7 @@ fn dictionary_json() {
     run("dictionary_json", &seeds, |data| {
         let Ok(text) = std::str::from_utf8(data) else { return Ok(false) };
         let Ok(dictionary) = BasisDictionary::<f64, AnyBasis>::from_json(text) else { return Ok(false) };
-        ALLOCATOR.set_limit(usize::MAX).unwrap();
+        lift();
         let again =
             BasisDictionary::<f64, AnyBasis>::from_json(&dictionary.to_json()).map_err(|e| e.to_string())?;
         if again.coefficients() != dictionary.coefficients() {

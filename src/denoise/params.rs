@@ -3,7 +3,7 @@
 use super::units::NoiseLevel;
 use crate::basis::{AnyBasis, BasisDescriptor};
 use crate::dictionary::BasisDictionary;
-use crate::error::{check_at_most, Error, Result};
+use crate::error::{check_count, Error, Result};
 use crate::geometry::{CentreStrategy, Neighbourhood, RelaxParams, Weighting};
 use crate::pursuit::{Lasso, LassoParams, Omp, OmpParams, Pursuit};
 use std::fmt::Debug;
@@ -270,12 +270,9 @@ impl DenoiseParams {
     /// strategy or relaxation beyond its limit.
     pub fn validate(&self) -> Result<()> {
         AnyBasis::new(self.basis)?;
-        at_least_one("n_atoms", self.n_atoms)?;
-        at_least_one("passes", self.passes)?;
-        at_least_one("learning_iterations", self.learning_iterations)?;
-        check_at_most("n_atoms", self.n_atoms, BasisDictionary::<f64, AnyBasis>::MAX_ATOMS)?;
-        check_at_most("passes", self.passes, Self::MAX_PASSES)?;
-        check_at_most(
+        check_count("n_atoms", self.n_atoms, BasisDictionary::<f64, AnyBasis>::MAX_ATOMS)?;
+        check_count("passes", self.passes, Self::MAX_PASSES)?;
+        check_count(
             "learning_iterations",
             self.learning_iterations,
             crate::learn::LearnerParams::<f64>::MAX_ITERATIONS,
@@ -316,7 +313,7 @@ impl DenoiseParams {
         if let Some(relax) = &self.tangential {
             relax.validate()?;
         }
-        crate::geometry::PatchExtractor::<f64>::check_neighbourhood(self.neighbourhood)?;
+        self.neighbourhood.validate()?;
         self.centres.validate()?;
         if let NoiseChoice::Fixed(s) = self.noise {
             if !(s.is_finite() && s >= 0.0) {
@@ -350,13 +347,6 @@ impl DenoiseParams {
             _ => Ok(()),
         }
     }
-}
-
-fn at_least_one(name: &'static str, value: usize) -> Result<()> {
-    if value == 0 {
-        return Err(Error::invalid(name, value, "must be at least 1"));
-    }
-    Ok(())
 }
 
 #[cfg(test)]

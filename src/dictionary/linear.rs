@@ -4,7 +4,7 @@
 use super::{check_synthesis, ContinuousDictionary};
 use crate::basis::Basis;
 use crate::code::SparseCode;
-use crate::error::{check_at_most, check_finite, Error, Result};
+use crate::error::{check_at_most, check_count, check_finite, Error, Result};
 use crate::scalar::{cst, to_f64, Real};
 use crate::support::rng::Rng;
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, DVector, Point2};
@@ -70,10 +70,7 @@ impl<T: Real, B: Basis<T>> BasisDictionary<T, B> {
     /// [`Error::InvalidParameter`] if `n_atoms == 0`; [`Error::TooLarge`] above
     /// [`Self::MAX_ATOMS`].
     pub fn random(basis: B, n_atoms: usize, seed: u64) -> Result<Self> {
-        if n_atoms == 0 {
-            return Err(Error::invalid("n_atoms", n_atoms, "must be at least 1"));
-        }
-        check_at_most("n_atoms", n_atoms, Self::MAX_ATOMS)?;
+        check_count("n_atoms", n_atoms, Self::MAX_ATOMS)?;
         let mut rng = Rng::new(seed);
         let a = DMatrix::from_fn(basis.n_functions(), n_atoms, |_, _| cst::<T>(rng.normal()));
         let mut dict = Self::new(basis, a)?;

@@ -6,7 +6,7 @@
 //! displacements `w`, divided by the radius too, so patches of clouds in any unit look
 //! alike to a dictionary).
 
-use crate::error::{check_at_most, Error, Result};
+use crate::error::{check_count, Error, Result};
 use crate::geometry::PointCloud;
 use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
 use crate::scalar::{cst, Real};
@@ -34,6 +34,20 @@ pub enum Neighbourhood {
 impl Neighbourhood {
     /// The most graph neighbours accepted: the graph holds `16 · k` bytes per point.
     pub const MAX_NEIGHBOURS: usize = 256;
+
+    /// Checks the neighbourhood: a geodesic one needs `1..=`[`Self::MAX_NEIGHBOURS`]
+    /// neighbours (more than the cloud has are capped at `n − 1` when extracting).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for 0 neighbours, [`Error::TooLarge`] above the limit.
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            Neighbourhood::Geodesic { neighbours } => {
+                check_count("neighbours", neighbours, Self::MAX_NEIGHBOURS)
+            }
+            Neighbourhood::Euclidean => Ok(()),
+        }
+    }
 }
 
 /// Where patches are centred.
@@ -71,13 +85,12 @@ impl CentreStrategy {
     /// # Errors
     /// [`Error::InvalidParameter`] for 0 rounds, [`Error::TooLarge`] above the limit.
     pub fn validate(&self) -> Result<()> {
-        if let CentreStrategy::FarthestPointCover { rounds, .. } = self {
-            if *rounds == 0 {
-                return Err(Error::invalid("rounds", rounds, "must be at least 1"));
+        match self {
+            CentreStrategy::FarthestPointCover { rounds, .. } => {
+                check_count("rounds", *rounds, Self::MAX_ROUNDS)
             }
-            check_at_most("rounds", *rounds, Self::MAX_ROUNDS)?;
+            _ => Ok(()),
         }
-        Ok(())
     }
 }
 
@@ -240,7 +253,7 @@ impl<T: Real> PatchExtractor<T> {
         if params.min_points < 3 {
             return Err(Error::invalid("min_points", params.min_points, "must be at least 3"));
         }
-        Self::check_neighbourhood(params.neighbourhood)?;
+        params.neighbourhood.validate()?;
         match &params.orientation {
             NormalOrientation::Convex => {}
             NormalOrientation::Toward(p) => crate::error::check_finite("viewpoint", p.coords.iter())?,
@@ -249,21 +262,6 @@ impl<T: Real> PatchExtractor<T> {
             }
         }
         Ok(Self { params })
-    }
-
-    /// Checks a neighbourhood: a geodesic one needs `1..=`[`Neighbourhood::MAX_NEIGHBOURS`]
-    /// neighbours (more than the cloud has are capped at `n − 1` when extracting).
-    ///
-    /// # Errors
-    /// [`Error::InvalidParameter`] for 0 neighbours, [`Error::TooLarge`] above the limit.
-    pub fn check_neighbourhood(neighbourhood: Neighbourhood) -> Result<()> {
-        if let Neighbourhood::Geodesic { neighbours } = neighbourhood {
-            if neighbours == 0 {
-                return Err(Error::invalid("neighbours", neighbours, "must be at least 1"));
-            }
-            check_at_most("neighbours", neighbours, Neighbourhood::MAX_NEIGHBOURS)?;
-        }
-        Ok(())
     }
 
     /// The parameters.

@@ -203,22 +203,20 @@ impl<T: Real> Accumulator<T> {
                 "merged accumulators must agree",
             ));
         }
-        if let Some(theirs) = &other.recorded {
-            match &mut self.recorded {
-                Some(mine) => mine.extend_from_slice(theirs),
-                None => {
-                    for &(i, weighted, w) in theirs {
-                        self.add_estimate(i, weighted, w);
-                    }
+        self.replay()?;
+        match &other.recorded {
+            Some(theirs) => {
+                for &(i, weighted, w) in theirs {
+                    self.add_estimate(i, weighted, w);
                 }
             }
-            return Ok(());
-        }
-        self.replay()?;
-        for i in 0..self.n_points {
-            self.sums[i] += other.sums[i];
-            self.weights[i] += other.weights[i];
-            self.counts[i] += other.counts[i];
+            None => {
+                for i in 0..self.n_points {
+                    self.sums[i] += other.sums[i];
+                    self.weights[i] += other.weights[i];
+                    self.counts[i] += other.counts[i];
+                }
+            }
         }
         Ok(())
     }

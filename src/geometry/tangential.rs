@@ -8,7 +8,7 @@
 //! ([`patch_mobility`]). Moved points are off the surface by a second-order amount; the
 //! denoiser re-projects them onto its fitted patch surfaces afterwards.
 
-use crate::error::{check_at_most, check_finite, Error, Result};
+use crate::error::{check_at_most, check_count, check_finite, Error, Result};
 use crate::geometry::Patch;
 use crate::geometry::PointCloud;
 use crate::scalar::{cst, Real};
@@ -57,7 +57,7 @@ impl RelaxParams {
     /// than [`Self::MAX_ITERATIONS`] steps or [`Neighbourhood::MAX_NEIGHBOURS`](crate::geometry::Neighbourhood::MAX_NEIGHBOURS) neighbours.
     pub fn validate(&self) -> Result<()> {
         check_at_most("iterations", self.iterations, Self::MAX_ITERATIONS)?;
-        check_at_most("neighbours", self.neighbours, crate::geometry::Neighbourhood::MAX_NEIGHBOURS)?;
+        check_count("neighbours", self.neighbours, crate::geometry::Neighbourhood::MAX_NEIGHBOURS)?;
         if !(self.step.is_finite() && (0.0..=1.0).contains(&self.step)) {
             return Err(Error::invalid("step", self.step, "must be in [0, 1]"));
         }
@@ -66,9 +66,6 @@ impl RelaxParams {
         }
         if !(self.boundary_guard.is_finite() && self.boundary_guard > 0.0) {
             return Err(Error::invalid("boundary_guard", self.boundary_guard, "must be finite and > 0"));
-        }
-        if self.neighbours == 0 {
-            return Err(Error::invalid("neighbours", self.neighbours, "must be at least 1"));
         }
         Ok(())
     }

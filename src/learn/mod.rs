@@ -32,7 +32,7 @@ pub use training::TrainingSet;
 use crate::basis::Basis;
 use crate::code::SparseCode;
 use crate::dictionary::BasisDictionary;
-use crate::error::{check_at_most, check_finite, Error, Result};
+use crate::error::{check_count, check_finite, Error, Result};
 use crate::geometry::Patch;
 use crate::scalar::{cst, Real};
 use nalgebra::DMatrix;
@@ -168,14 +168,8 @@ impl<T: Real> LearnerParams<T> {
     /// [`BasisDictionary::MAX_ATOMS`](crate::dictionary::BasisDictionary::MAX_ATOMS) atoms;
     /// [`Error::NonFinite`] for a non-finite initial matrix.
     pub fn validate(&self) -> Result<()> {
-        check_at_most("max_iterations", self.max_iterations, Self::MAX_ITERATIONS)?;
-        check_at_most("n_atoms", self.n_atoms, crate::dictionary::BasisDictionary::<T, ()>::MAX_ATOMS)?;
-        if self.n_atoms == 0 {
-            return Err(Error::invalid("n_atoms", self.n_atoms, "must be at least 1"));
-        }
-        if self.max_iterations == 0 {
-            return Err(Error::invalid("max_iterations", self.max_iterations, "must be at least 1"));
-        }
+        check_count("n_atoms", self.n_atoms, crate::dictionary::BasisDictionary::<T, ()>::MAX_ATOMS)?;
+        check_count("max_iterations", self.max_iterations, Self::MAX_ITERATIONS)?;
         if !self.tolerance.is_finite() || self.tolerance < T::zero() {
             return Err(Error::invalid("tolerance", self.tolerance, "must be finite and >= 0"));
         }

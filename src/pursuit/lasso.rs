@@ -101,10 +101,7 @@ impl<T: Real> Lasso<T> {
         if !params.tolerance.is_finite() || params.tolerance < T::zero() {
             return Err(Error::invalid("tolerance", params.tolerance, "must be finite and >= 0"));
         }
-        if params.max_iterations == 0 {
-            return Err(Error::invalid("max_iterations", params.max_iterations, "must be at least 1"));
-        }
-        crate::error::check_at_most("max_iterations", params.max_iterations, Self::MAX_ITERATIONS)?;
+        crate::error::check_count("max_iterations", params.max_iterations, Self::MAX_ITERATIONS)?;
         Ok(Self { params })
     }
 

@@ -18,15 +18,12 @@ pub(crate) fn write_atomically(path: &std::path::Path, bytes: &[u8]) -> crate::e
     let mut temporary = name.to_os_string();
     temporary.push(format!(".{}.tmp", std::process::id()));
     let temporary = path.with_file_name(temporary);
-    let written =
-        std::fs::File::create(&temporary).and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()));
-    if let Err(e) = written {
+    let replaced = std::fs::File::create(&temporary)
+        .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()))
+        .map_err(|e| Error::io("write", &temporary, e))
+        .and_then(|()| std::fs::rename(&temporary, path).map_err(|e| Error::io("rename", path, e)));
+    if replaced.is_err() {
         let _ = std::fs::remove_file(&temporary);
-        return Err(Error::io("write", &temporary, e));
     }
-    if let Err(e) = std::fs::rename(&temporary, path) {
-        let _ = std::fs::remove_file(&temporary);
-        return Err(Error::io("rename", path, e));
-    }
-    Ok(())
+    replaced
 }
