@@ -24,8 +24,8 @@ pub use basis::{
 };
 pub use code::SparseCode;
 pub use denoise::{
-    DenoiseParams, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, PatchPursuit, Progress,
-    RadiusChoice, StoppingRule,
+    DenoiseParams, DenoisePlan, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, PatchPursuit,
+    Progress, RadiusChoice, StoppingRule, TileLayout, TiledReport,
 };
 pub use dictionary::{BasisDictionary, ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};

@@ -226,8 +226,9 @@ fn learn_dictionary_is_the_first_pass_learner() {
         ..PatchParams::with_radius(report.radius)
     })
     .unwrap()
-    .extract(&cloud, &params.centres)
+    .extract_at(&cloud, &denoiser.training_centres(&cloud))
     .unwrap();
+    assert!(patches.patches.len() <= 500);
     let learned = denoiser.learn_dictionary(&patches.patches, report.noise / report.radius).unwrap();
     assert_eq!(Some(learned.coefficients()), report.dictionary.as_ref().map(|d| d.coefficients()));
     assert!(denoiser.learn_dictionary(&[], 0.1).is_err());

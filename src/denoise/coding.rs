@@ -96,11 +96,11 @@ pub(crate) fn mean_code_size(coded: &[CodedPatch]) -> f64 {
 /// `(u', v', ŵ(u', v'))` — the continuous atoms are evaluated where the points now are.
 pub(crate) fn surface_points(
     patches: &[Patch<f64>],
-    coded: &[CodedPatch],
+    codes: &[&SparseCode<f64>],
     dictionary: Option<&dyn ContinuousDictionary<f64>>,
     moved: &[Point3<f64>],
 ) -> Result<Vec<Vec<Point3<f64>>>> {
-    let pairs: Vec<(&Patch<f64>, &CodedPatch)> = patches.iter().zip(coded).collect();
+    let pairs: Vec<(&Patch<f64>, &SparseCode<f64>)> = patches.iter().zip(codes.iter().copied()).collect();
     let local = map_with(&pairs, Vec::new, |scratch, &(patch, c)| -> Result<Vec<Point3<f64>>> {
         let grid: Vec<Point2<f64>> = patch
             .indices
@@ -111,8 +111,8 @@ pub(crate) fn surface_points(
             })
             .collect();
         let mut heights = vec![0.0; grid.len()];
-        if let Some(d) = dictionary.filter(|_| !c.code.is_empty()) {
-            d.synthesize_into(&grid, &c.code, scratch, &mut heights)?;
+        if let Some(d) = dictionary.filter(|_| !c.is_empty()) {
+            d.synthesize_into(&grid, c, scratch, &mut heights)?;
         }
         Ok(grid.iter().zip(heights).map(|(g, h)| Point3::new(g.x, g.y, h)).collect())
     });
@@ -172,7 +172,8 @@ mod tests {
             }
             all
         };
-        let local = surface_points(&patches, &coded, Some(&dictionary), &cloud_points).unwrap();
+        let codes: Vec<_> = coded.iter().map(|c| &c.code).collect();
+        let local = surface_points(&patches, &codes, Some(&dictionary), &cloud_points).unwrap();
         for (l, c) in local.iter().zip(&coded) {
             for (p, h) in l.iter().zip(&c.heights) {
                 assert!((p.z - h).abs() < 1e-9);

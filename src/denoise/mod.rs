@@ -16,12 +16,14 @@ mod units;
 mod params;
 mod estimate;
 mod coding;
+mod tiled;
 
 pub use estimate::estimate_noise;
 pub use params::{
     DenoiseParams, DictionaryChoice, DynDictionary, NoiseChoice, PatchPursuit, PursuitRule, RadiusChoice,
     StoppingRule,
 };
+pub use tiled::{DenoisePlan, TileLayout, TiledReport};
 
 use crate::basis::AnyBasis;
 use crate::dictionary::{BasisDictionary, ContinuousDictionary};
@@ -65,12 +67,26 @@ pub enum Progress {
     },
     /// The tangential relaxation is about to start.
     Relaxing,
+    /// A tiled run finished a tile of one of its stages ([`Denoiser::denoise_tiled`]).
+    Tile {
+        /// Stage number, from 1: one per pass, then the relaxation.
+        stage: usize,
+        /// Stages in all.
+        stages: usize,
+        /// Tiles done in this stage.
+        done: usize,
+        /// Tiles in all.
+        total: usize,
+    },
 }
 
 /// The centres of `strategy` for the cloud reordered by `order` (new point `k` is old point
 /// `order[k]`): given indices are mapped, the others do not name points.
 fn sorted_centres(strategy: &CentreStrategy, order: &[usize]) -> Result<CentreStrategy> {
     let CentreStrategy::Given(given) = strategy else { return Ok(strategy.clone()) };
+    if given.is_empty() {
+        return Err(crate::error::Error::Empty { what: "given centres" });
+    }
     let mut position = vec![0; order.len()];
     for (k, &i) in order.iter().enumerate() {
         position[i] = k;
@@ -94,6 +110,7 @@ fn report(progress: &mut dyn FnMut(Progress) -> ControlFlow<()>, event: Progress
                 Progress::Learning { .. } => "learning",
                 Progress::Coding { .. } => "coding",
                 Progress::Relaxing => "relaxation",
+                Progress::Tile { .. } => "tiles",
             };
             Err(crate::error::Error::Cancelled { stage })
         }
@@ -259,16 +276,10 @@ impl Denoiser {
         start: Instant,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DenoiseReport> {
-        let estimates = Estimates::measure(&self.params, cloud)?;
-        let estimate = start.elapsed();
-        let extract_start = Instant::now();
-        // The first pass's patches also provide the training set.
-        let first = self.extractor(estimates.radius)?.extract(cloud, centres)?;
-        let extract_first = extract_start.elapsed();
-        let learn_start = Instant::now();
-        let dictionary = self.dictionary(&first.patches, &estimates, progress)?;
-        let learn = learn_start.elapsed();
+        let DenoisePlan { estimates, dictionary, timings } = self.plan_sorted(cloud, progress)?;
+        let (estimate, learn) = (timings.estimate, timings.learn);
         let code_start = Instant::now();
+        let first = self.extractor(estimates.radius)?.extract(cloud, centres)?;
         let atoms = dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>);
         let (last, mean_code_sizes) = self.passes(cloud, centres, &estimates, first, atoms, progress)?;
         let points = match &self.params.tangential {
@@ -278,7 +289,7 @@ impl Denoiser {
             }
             None => last.out,
         };
-        let code = extract_first + code_start.elapsed();
+        let code = code_start.elapsed();
         Ok(DenoiseReport {
             points: points.points,
             coverage: points.coverage,
@@ -353,7 +364,8 @@ impl Denoiser {
     ) -> Result<Reconstruction<f64>> {
         let patches = &last.patches.patches;
         let moved = relax_along_patches(&last.out.points, patches, estimates.spacing.mean_nearest(), relax)?;
-        let local = surface_points(patches, &last.coded, dictionary, &moved)?;
+        let codes: Vec<_> = last.coded.iter().map(|c| &c.code).collect();
+        let local = surface_points(patches, &codes, dictionary, &moved)?;
         self.robust_mean(estimates.noise).average(patches.len(), &moved, Some(moved.clone()), |acc, k| {
             acc.add_weighted_local_points(&patches[k], &local[k], last.weights[k])
         })
@@ -373,10 +385,13 @@ impl Denoiser {
         })
     }
 
-    /// The dictionary of [`DenoiseParams::dictionary`] (learned on `patches`).
+    /// The dictionary of [`DenoiseParams::dictionary`]; a learned one is trained on the
+    /// first pass's patches around `training_patches` centres chosen by their position keys
+    /// ([`PointCloud::sample_by_position`]), in the cloud's order: the choice reads only
+    /// those patches, whatever the cloud's size or split into tiles.
     fn dictionary(
         &self,
-        patches: &[Patch<f64>],
+        cloud: &PointCloud<f64>,
         estimates: &Estimates,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Option<DynDictionary>> {
@@ -390,8 +405,10 @@ impl Denoiser {
                 Ok(Some(d))
             }
             DictionaryChoice::Learned => {
+                let centres = self.training_centres(cloud);
+                let patches = self.extractor(estimates.radius)?.extract_at(cloud, &centres)?.patches;
                 let sigma = estimates.noise.in_patch_units(estimates.radius);
-                Ok(Some(self.learn(patches, sigma, progress)?))
+                Ok(Some(self.learn(&patches, sigma, progress)?))
             }
         }
     }
@@ -424,20 +441,36 @@ impl Denoiser {
         )
     }
 
+    /// The points whose first-pass patches a run learns its dictionary on, ascending:
+    /// the `training_patches` points of `cloud` with the smallest position keys under the
+    /// seed ([`PointCloud::sample_by_position`]). A run works on the cloud in
+    /// [spatial order](PointCloud::spatial_order), so pass it that way to get the run's own.
+    pub fn training_centres(&self, cloud: &PointCloud<f64>) -> Vec<usize> {
+        let p = &self.params;
+        let mut centres = cloud.sample_by_position(p.training_patches, p.seed ^ 0x006c_6561_726e);
+        centres.sort_unstable();
+        centres
+    }
+
     /// Learns a dictionary on `patches` with this denoiser's settings — `training_patches`
     /// of them drawn with the seed, `n_atoms` atoms over `basis`, `learning_iterations`
     /// K-SVD sweeps, the patch pursuit at noise `sigma` (patch units: the noise divided by
-    /// the patch radius) — as the first pass does with its own patches (those of the cloud
-    /// in [`spatial_order`](PointCloud::spatial_order)). Pass the result
-    /// back as [`DictionaryChoice::Given`], or use it on patches of another scale or frame.
+    /// the patch radius). (A run picks its training patches by their centres' position
+    /// keys instead, see [`Denoiser::plan`].) Pass the result back as
+    /// [`DictionaryChoice::Given`], or use it on patches of another scale or frame.
     ///
     /// # Errors
     /// The learner's errors, e.g. [`Error::Empty`](crate::Error::Empty) for no patches.
     pub fn learn_dictionary(&self, patches: &[Patch<f64>], sigma: f64) -> Result<DynDictionary> {
-        self.learn(patches, sigma, &mut |_| ControlFlow::Continue(()))
+        let mut chosen: Vec<usize> = (0..patches.len()).collect();
+        Rng::new(self.params.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
+        chosen.truncate(self.params.training_patches);
+        chosen.sort_unstable();
+        let chosen: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
+        self.learn(&chosen, sigma, &mut |_| ControlFlow::Continue(()))
     }
 
-    /// [`learn_dictionary`](Self::learn_dictionary), reporting each sweep to `progress`.
+    /// Learns on every patch of `patches`, reporting each sweep to `progress`.
     fn learn(
         &self,
         patches: &[Patch<f64>],
@@ -445,11 +478,7 @@ impl Denoiser {
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DynDictionary> {
         let p = &self.params;
-        let mut chosen: Vec<usize> = (0..patches.len()).collect();
-        Rng::new(p.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
-        chosen.truncate(p.training_patches);
-        chosen.sort_unstable();
-        let training = TrainingSet::from_patches(chosen.iter().map(|&k| &patches[k]))?;
+        let training = TrainingSet::from_patches(patches)?;
         let learning = LearnerParams {
             n_atoms: p.n_atoms,
             init: Initialization::Random { seed: p.seed },

@@ -155,6 +155,14 @@ impl<T: Real> PointCloud<T> {
         out
     }
 
+    /// Indices of the points inside the axis-aligned box `[low, high]` (inclusive), ascending.
+    pub(crate) fn in_box(&self, low: [f64; 3], high: [f64; 3]) -> Vec<usize> {
+        let envelope = rstar::AABB::from_corners(low, high);
+        let mut out: Vec<usize> = self.tree.locate_in_envelope(&envelope).map(|e| e.data).collect();
+        out.sort_unstable();
+        out
+    }
+
     /// [`within`](Self::within) into a reused buffer (cleared first). A negative, NaN or
     /// non-finite query (centre or radius) finds nothing.
     pub fn within_into(&self, centre: &Point3<T>, radius: T, out: &mut Vec<usize>) {
@@ -169,17 +177,26 @@ impl<T: Real> PointCloud<T> {
     }
 
     /// The `k` nearest points to `centre` (including a point at `centre` itself), nearest
-    /// first, as `(index, distance)`. A non-finite centre finds nothing.
+    /// first, as `(index, distance)`; points at equal distance come in index order, so the
+    /// answer does not depend on how the spatial index is built (the same points in any
+    /// subset of the cloud that keeps their order get the same neighbours). A non-finite
+    /// centre finds nothing.
     pub fn nearest(&self, centre: &Point3<T>, k: usize) -> Vec<(usize, T)> {
         let query = [to_f64(centre.x), to_f64(centre.y), to_f64(centre.z)];
-        if !query.iter().all(|c| c.is_finite()) {
+        if k == 0 || !query.iter().all(|c| c.is_finite()) {
             return Vec::new();
         }
-        self.tree
-            .nearest_neighbor_iter_with_distance_2(&query)
-            .take(k)
-            .map(|(e, d2)| (e.data, cst(d2.sqrt())))
-            .collect()
+        // Take every point tied with the k-th before choosing by index.
+        let mut found: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
+        for (e, d2) in self.tree.nearest_neighbor_iter_with_distance_2(&query) {
+            if found.len() >= k && d2 > found[found.len() - 1].0 {
+                break;
+            }
+            found.push((d2, e.data));
+        }
+        found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        found.truncate(k);
+        found.into_iter().map(|(d2, i)| (i, cst(d2.sqrt()))).collect()
     }
 
     /// Mean distance from a point to its `k` nearest other points, averaged over up to

@@ -364,6 +364,25 @@ impl<T: Real> PatchExtractor<T> {
         Ok(self.extract_with(cloud, self.graph(cloud).as_ref(), centres))
     }
 
+    /// [`extract_at`](Self::extract_at), also returning, for geodesic neighbourhoods, each
+    /// point's distance to its `neighbours`-th nearest other point in the graph (infinite
+    /// with fewer others): what a patch read around each of its points, for callers that
+    /// check that a subset of a cloud held everything a patch needs.
+    pub(crate) fn extract_at_with_reach(
+        &self,
+        cloud: &PointCloud<T>,
+        centres: &[usize],
+    ) -> Result<(PatchSet<T>, Option<Vec<T>>)> {
+        let n = cloud.n_points();
+        if let Some(&bad) = centres.iter().find(|&&i| i >= n) {
+            return Err(Error::DimensionMismatch { what: "centre index vs points", expected: n, found: bad });
+        }
+        self.check_orientation(cloud)?;
+        let graph = self.graph(cloud);
+        let set = self.extract_with(cloud, graph.as_ref(), centres);
+        Ok((set, graph.map(|g| g.kth)))
+    }
+
     /// Per-point normals must match the cloud.
     fn check_orientation(&self, cloud: &PointCloud<T>) -> Result<()> {
         if let NormalOrientation::Normals(normals) = &self.params.orientation {
@@ -538,17 +557,22 @@ impl<T: Real> Scratch<T> {
 struct KnnGraph<T> {
     offsets: Vec<usize>,
     targets: Vec<(usize, T)>,
+    /// Each point's distance to its `k`-th nearest other point (infinite with fewer).
+    kth: Vec<T>,
 }
 
 impl<T: Real> KnnGraph<T> {
     fn new(cloud: &PointCloud<T>, k: usize) -> Self {
         let n = cloud.n_points();
+        let wanted = k;
         // A point has at most n − 1 others: a larger k must not size the edge list.
         let k = k.min(n.saturating_sub(1));
         let neighbours = |i: usize| -> Vec<(usize, T)> {
             cloud.nearest(&cloud.points()[i], k + 1).into_iter().filter(|&(j, _)| j != i).take(k).collect()
         };
         let lists = map_indices(n, neighbours);
+        let infinity = T::max_value().unwrap_or_else(|| cst(f64::MAX));
+        let kth = lists.iter().map(|l| if l.len() < wanted { infinity } else { l[wanted - 1].1 }).collect();
         let mut edges: Vec<(usize, usize, T)> = Vec::with_capacity(2 * n * k);
         for (i, list) in lists.iter().enumerate() {
             for &(j, d) in list {
@@ -566,7 +590,7 @@ impl<T: Real> KnnGraph<T> {
             offsets[i + 1] += offsets[i];
         }
         let targets = edges.into_iter().map(|(_, j, d)| (j, d)).collect();
-        Self { offsets, targets }
+        Self { offsets, targets, kth }
     }
 
     /// The points within graph distance `radius` of `centre`, ascending. Label-correcting

@@ -49,6 +49,11 @@ impl RelaxParams {
     /// The most relaxation steps accepted.
     pub const MAX_ITERATIONS: usize = 100;
 
+    /// Neighbours farther than this many kernel widths do not repel (their weight would be
+    /// below `e⁻⁹`): a step moves a point by at most `step · 3 · kernel_width · spacing`
+    /// and reads nothing beyond that range, so the relaxation is local.
+    pub const REACH_IN_WIDTHS: f64 = 3.0;
+
     /// Checks every field.
     ///
     /// # Errors
@@ -82,7 +87,7 @@ pub fn patch_mobility<T: Real>(patch: &Patch<T>, guard: T) -> T {
 }
 
 /// Moves every point within its tangent plane (normal `normals[i]`) away from its
-/// `neighbours` nearest points, weighted by `exp(−(d / (kernel_width · spacing))²)`, by
+/// `neighbours` nearest points within [`RelaxParams::REACH_IN_WIDTHS`] kernel widths, weighted by `exp(−(d / (kernel_width · spacing))²)`, by
 /// `step · mobility[i]` of the weighted mean offset, `iterations` times. Every step moves
 /// all points from the previous positions (the result does not depend on the order or on
 /// threads).
@@ -127,6 +132,7 @@ pub fn relax_tangentially<T: Real>(
         return Err(Error::invalid("spacing", spacing, "must be finite and > 0"));
     }
     let width = spacing * cst::<T>(params.kernel_width);
+    let reach = width * cst::<T>(RelaxParams::REACH_IN_WIDTHS);
     let step = cst::<T>(params.step);
     let unit_normals: Vec<Vector3<T>> = normals
         .iter()
@@ -143,7 +149,7 @@ pub fn relax_tangentially<T: Real>(
             }
             let (mut offset, mut total) = (Vector3::zeros(), T::zero());
             for (j, d) in cloud.nearest(&p, params.neighbours + 1) {
-                if j != i {
+                if j != i && d <= reach {
                     let w = (-(d / width) * (d / width)).exp();
                     offset += (pts[j] - p) * w;
                     total += w;
