@@ -3,7 +3,13 @@
 //!
 //! ```sh
 //! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 35000,100000,300000
+//! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 1000000 --tiled 100000
+//! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 300000 --tiled 30000 --compare
 //! ```
+//!
+//! `--tiled P` runs `Denoiser::denoise_tiled` with tiles of about `P` points instead;
+//! `--compare` also runs the untiled denoiser in the same process and counts the output
+//! points that differ in any bit (the peak memory is then the larger of the two runs').
 //!
 //! Each point set is the bumpy sphere of `synthetic::BumpySphere` (radius about 1) with
 //! Gaussian noise of 0.005; prints, per size, the wall time of `Denoiser::denoise` (the
@@ -13,7 +19,8 @@
 
 use clap::Parser;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
-use cloud_dictionary::{Denoiser, PointCloud};
+use cloud_dictionary::{Denoiser, PointCloud, TileLayout};
+use std::ops::ControlFlow;
 use std::process::Command;
 use std::time::Instant;
 
@@ -26,6 +33,12 @@ struct Args {
     /// Point counts, comma separated.
     #[arg(long, value_delimiter = ',', default_value = "35000,100000,300000")]
     points: Vec<usize>,
+    /// Denoise in tiles of about this many points (`Denoiser::denoise_tiled`).
+    #[arg(long)]
+    tiled: Option<usize>,
+    /// With `--tiled`: also run untiled and count the points that differ.
+    #[arg(long, requires = "tiled")]
+    compare: bool,
     /// Run one size in this process and print its row's fields (used by the driver).
     #[arg(long, hide = true)]
     one: Option<usize>,
@@ -54,13 +67,29 @@ fn p2f(points: &[nalgebra::Point3<f64>]) -> f64 {
     sum / points.len() as f64
 }
 
-fn run_one(n: usize) -> cloud_dictionary::Result<()> {
+fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::Result<()> {
     let noisy = add_noise(&BumpySphere.sample(n, 1), SIGMA, 2);
     let before = p2f(&noisy);
     let start = Instant::now();
     let cloud = PointCloud::new(noisy)?;
-    let report = Denoiser::default().denoise(&cloud)?;
+    let report = match tiled {
+        None => Denoiser::default().denoise(&cloud)?,
+        Some(points) => {
+            let layout = TileLayout::PointsPerTile(points);
+            let out = Denoiser::default().denoise_tiled(&cloud, layout, &mut |_| ControlFlow::Continue(()))?;
+            eprintln!(
+                "{n} points: {} tiles, largest load {} points, load factor {:.2}, {} halo growths",
+                out.tiles, out.largest_load, out.load_factor, out.halo_growths
+            );
+            out.report
+        }
+    };
     let seconds = start.elapsed().as_secs_f64();
+    if compare {
+        let whole = Denoiser::default().denoise(&cloud)?;
+        let differ = whole.points.iter().zip(&report.points).filter(|(a, b)| a != b).count();
+        eprintln!("{n} points: {differ} of {n} output points differ from the untiled run's");
+    }
     let after = p2f(&report.points);
     let t = report.timings;
     eprintln!(
@@ -79,14 +108,22 @@ fn run_one(n: usize) -> cloud_dictionary::Result<()> {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     if let Some(n) = args.one {
-        return Ok(run_one(n)?);
+        return Ok(run_one(n, args.tiled, args.compare)?);
     }
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     println!("| points | seconds (threads: {threads}) | µs per point | per point / smallest's | peak RSS | bytes per point | P2F x1e4 before → after |");
     println!("|---:|---:|---:|---:|---:|---:|---|");
     let mut first: Option<f64> = None;
     for &n in &args.points {
-        let out = Command::new(std::env::current_exe()?).args(["--one", &n.to_string()]).output()?;
+        let mut child = Command::new(std::env::current_exe()?);
+        child.args(["--one", &n.to_string()]);
+        if let Some(points) = args.tiled {
+            child.args(["--tiled", &points.to_string()]);
+        }
+        if args.compare {
+            child.arg("--compare");
+        }
+        let out = child.output()?;
         // The child's stage times (or its error) go to our stderr.
         eprint!("{}", String::from_utf8_lossy(&out.stderr));
         if !out.status.success() {

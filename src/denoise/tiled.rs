@@ -635,10 +635,15 @@ impl TiledRun<'_> {
         relax: &RelaxParams,
     ) -> Result<Option<PassShare>> {
         let (loaded, room) = self.load(tile, halo);
-        let all: Vec<usize> = (0..loaded.len()).collect();
-        let (neighbourhoods, mut patches) = self.patches(pass, &loaded, &room, &last.neighbourhoods, &all)?;
-        let own = own_positions(&loaded, &tile.points);
+        // Patches deeper in the halo than a radius could not be exact: a point without one
+        // counts as inexact.
         let radius = self.radius(pass);
+        let tile_room = Room { low: tile.low, high: tile.high };
+        let input = self.cloud.points();
+        let centres: Vec<usize> =
+            (0..loaded.len()).filter(|&k| tile_room.near(&input[loaded[k]], halo - radius)).collect();
+        let (neighbourhoods, mut patches) = self.patches(pass, &loaded, &room, &last.neighbourhoods, &centres)?;
+        let own = own_positions(&loaded, &tile.points);
         if own.iter().any(|&k| {
             patches.tainted[k] || !room.holds(&neighbourhoods.points()[k], radius, last.neighbourhoods.moved)
         }) {
