@@ -76,7 +76,8 @@ fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::R
         None => Denoiser::default().denoise(&cloud)?,
         Some(points) => {
             let layout = TileLayout::PointsPerTile(points);
-            let out = Denoiser::default().denoise_tiled(&cloud, layout, &mut |_| ControlFlow::Continue(()))?;
+            let out =
+                Denoiser::default().denoise_tiled(&cloud, layout, &mut |_| ControlFlow::Continue(()))?;
             eprintln!(
                 "{n} points: {} tiles, largest load {} points, load factor {:.2}, {} halo growths",
                 out.tiles, out.largest_load, out.load_factor, out.halo_growths

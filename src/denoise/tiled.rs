@@ -642,7 +642,8 @@ impl TiledRun<'_> {
         let input = self.cloud.points();
         let centres: Vec<usize> =
             (0..loaded.len()).filter(|&k| tile_room.near(&input[loaded[k]], halo - radius)).collect();
-        let (neighbourhoods, mut patches) = self.patches(pass, &loaded, &room, &last.neighbourhoods, &centres)?;
+        let (neighbourhoods, mut patches) =
+            self.patches(pass, &loaded, &room, &last.neighbourhoods, &centres)?;
         let own = own_positions(&loaded, &tile.points);
         if own.iter().any(|&k| {
             patches.tainted[k] || !room.holds(&neighbourhoods.points()[k], radius, last.neighbourhoods.moved)
