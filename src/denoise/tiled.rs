@@ -252,7 +252,7 @@ impl Denoiser {
     }
 
     /// [`denoise_with_progress`](Self::denoise_with_progress) tile by tile: the same output
-    /// bit for bit (points, coverage, code sizes; see the [module docs](self)), with each
+    /// bit for bit (points, coverage, code sizes; `docs/design.md`, "Tiled runs"), with each
     /// stage holding one tile and its halo at a time. Progress is reported after each tile
     /// of each stage ([`Progress::Tile`]) and for the plan's learning.
     ///
