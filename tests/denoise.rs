@@ -1,5 +1,7 @@
 //! End-to-end denoising on the synthetic default, I/O round trips and bad inputs.
 
+mod common;
+
 use cloud_dictionary::denoise::{
     estimate_noise, DenoiseParams, Denoiser, DictionaryChoice, NoiseChoice, StoppingRule,
 };
@@ -181,12 +183,7 @@ fn geodesic_patches_keep_a_thin_part_apart() {
 /// message when the folder is absent).
 #[test]
 fn the_stanford_bunny_parses() {
-    let dir = std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into());
-    let path = std::path::Path::new(&dir).join("stanford-bunny/bun_zipper.ply");
-    if !path.exists() {
-        eprintln!("skipping: {} not found (set CLOUD_DICTIONARY_DATA)", path.display());
-        return;
-    }
+    let Some(path) = common::shared_bunny() else { return };
     let file = io::read(&path).unwrap();
     assert_eq!(file.points.len(), 35_947);
     assert_eq!(file.triangles.len(), 69_451);

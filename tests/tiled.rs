@@ -2,6 +2,8 @@
 //! on many tiles, on seams through thin parts, with outliers and duplicates, for every
 //! stage combination; and clear errors.
 
+mod common;
+
 use cloud_dictionary::denoise::{DenoiseParams, Denoiser, DictionaryChoice, TileLayout};
 use cloud_dictionary::geometry::RelaxParams;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
@@ -142,12 +144,7 @@ fn bad_layouts_and_centres_are_clear_errors_and_tiles_can_be_cancelled() {
 /// missing), with the full defaults, in 16 or more tiles.
 #[test]
 fn the_bunny_tiled_equals_the_bunny_untiled() {
-    let dir = std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into());
-    let path = std::path::Path::new(&dir).join("stanford-bunny/bun_zipper.ply");
-    if !path.exists() {
-        eprintln!("skipped: {} not found (set CLOUD_DICTIONARY_DATA)", path.display());
-        return;
-    }
+    let Some(path) = common::shared_bunny() else { return };
     let points = cloud_dictionary::io::read(&path).unwrap().points;
     let noisy = add_noise(&points, 0.001, 3);
     let cloud = PointCloud::new(noisy).unwrap();

@@ -101,6 +101,23 @@ fn sorted_centres(strategy: &CentreStrategy, order: &[usize]) -> Result<CentreSt
     Ok(CentreStrategy::Given(mapped.collect::<Result<_>>()?))
 }
 
+/// The cloud in spatial order ([`PointCloud::spatial_order`]) and that order: sorted
+/// point `k` is input point `order[k]`.
+fn in_spatial_order(cloud: &PointCloud<f64>) -> Result<(Vec<usize>, PointCloud<f64>)> {
+    let order = cloud.spatial_order();
+    let sorted = PointCloud::new(order.iter().map(|&i| cloud.points()[i]).collect())?;
+    Ok((order, sorted))
+}
+
+/// Values of the sorted points back in input order.
+fn to_input_order<T: Copy>(order: &[usize], sorted: &[T]) -> Vec<T> {
+    let mut values = sorted.to_vec();
+    for (k, &i) in order.iter().enumerate() {
+        values[i] = sorted[k];
+    }
+    values
+}
+
 /// Passes `event` to `progress`; a `Break` becomes [`Error::Cancelled`](crate::Error::Cancelled).
 fn report(progress: &mut dyn FnMut(Progress) -> ControlFlow<()>, event: Progress) -> Result<()> {
     match progress(event) {
@@ -253,17 +270,11 @@ impl Denoiser {
         let start = Instant::now();
         // The run works on the points in spatial order: a patch's points then lie close
         // in memory, and the run depends on the positions only, not on the input order.
-        let order = cloud.spatial_order();
-        let sorted = PointCloud::new(order.iter().map(|&i| cloud.points()[i]).collect())?;
+        let (order, sorted) = in_spatial_order(cloud)?;
         let centres = sorted_centres(&self.params.centres, &order)?;
         let mut out = self.denoise_sorted(&sorted, &centres, start, progress)?;
-        let mut points = vec![Point3::origin(); order.len()];
-        let mut coverage = vec![0; order.len()];
-        for (k, &i) in order.iter().enumerate() {
-            points[i] = out.points[k];
-            coverage[i] = out.coverage[k];
-        }
-        (out.points, out.coverage) = (points, coverage);
+        out.points = to_input_order(&order, &out.points);
+        out.coverage = to_input_order(&order, &out.coverage);
         out.timings.total = start.elapsed();
         Ok(out)
     }
@@ -365,9 +376,23 @@ impl Denoiser {
         let patches = &last.patches.patches;
         let moved = relax_along_patches(&last.out.points, patches, estimates.spacing.mean_nearest(), relax)?;
         let codes: Vec<_> = last.coded.iter().map(|c| &c.code).collect();
-        let local = surface_points(patches, &codes, dictionary, &moved)?;
-        self.robust_mean(estimates.noise).average(patches.len(), &moved, Some(moved.clone()), |acc, k| {
-            acc.add_weighted_local_points(&patches[k], &local[k], last.weights[k])
+        self.reproject(patches, &codes, &last.weights, dictionary, &moved, estimates.noise)
+    }
+
+    /// Each patch's continuous fit (`codes`) evaluated where its points moved to, averaged
+    /// with the patch `weights` and robust weights around the moved points.
+    fn reproject(
+        &self,
+        patches: &[Patch<f64>],
+        codes: &[&crate::code::SparseCode<f64>],
+        weights: &[f64],
+        dictionary: Option<&dyn ContinuousDictionary<f64>>,
+        moved: &[Point3<f64>],
+        noise: NoiseLevel,
+    ) -> Result<Reconstruction<f64>> {
+        let local = surface_points(patches, codes, dictionary, moved)?;
+        self.robust_mean(noise).average(patches.len(), moved, Some(moved.to_vec()), |acc, k| {
+            acc.add_weighted_local_points(&patches[k], &local[k], weights[k])
         })
     }
 

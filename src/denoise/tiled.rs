@@ -25,16 +25,16 @@
 //! Between stages a tiled run keeps one position per point, and after the last pass each
 //! point's patch code and weight: memory in the tile size plus about 100 bytes per point.
 
-use super::coding::{code_patches, fit_weights, surface_points};
 use super::estimate::Estimates;
-use super::{report, DenoiseReport, Denoiser, DynDictionary, Progress, Timings};
+use super::{
+    in_spatial_order, report, to_input_order, Coding, DenoiseReport, Denoiser, DynDictionary, Progress,
+    Timings,
+};
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{check_count, Error, Result};
-use crate::geometry::{
-    patch_mobility, relax_tangentially, CentreStrategy, PatchSet, PointCloud, RelaxParams,
-};
-use nalgebra::{Point3, Vector3};
+use crate::geometry::{centre_motion, relax_tangentially, CentreStrategy, PatchSet, PointCloud, RelaxParams};
+use nalgebra::Point3;
 use std::ops::ControlFlow;
 use std::time::Instant;
 
@@ -126,13 +126,7 @@ struct Tile {
 
 impl Tiles {
     fn new(cloud: &PointCloud<f64>, layout: TileLayout) -> Result<Self> {
-        let (mut low, mut high) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for p in cloud.points() {
-            for a in 0..3 {
-                low[a] = low[a].min(p[a]);
-                high[a] = high[a].max(p[a]);
-            }
-        }
+        let (low, high) = cloud.bounding_box();
         let extent = (0..3).map(|a| high[a] - low[a]).fold(0.0, f64::max);
         let side = match layout {
             TileLayout::Side(s) => s,
@@ -217,6 +211,10 @@ struct PassShare {
 
 /// A tile stage's patches with the points whose results they make inexact.
 struct TilePatches {
+    /// The loaded points at the positions the patches were extracted from.
+    neighbourhoods: PointCloud<f64>,
+    /// The positions of the tile's own points among the loaded ones.
+    own: Vec<usize>,
     set: PatchSet<f64>,
     /// Points some inexact patch (or inexact skip) may have reached.
     tainted: Vec<bool>,
@@ -231,8 +229,7 @@ impl Denoiser {
     /// # Errors
     /// As [`denoise`](Self::denoise).
     pub fn plan(&self, cloud: &PointCloud<f64>) -> Result<DenoisePlan> {
-        let order = cloud.spatial_order();
-        let sorted = PointCloud::new(order.iter().map(|&i| cloud.points()[i]).collect())?;
+        let (_, sorted) = in_spatial_order(cloud)?;
         self.plan_sorted(&sorted, &mut |_| ControlFlow::Continue(()))
     }
 
@@ -326,8 +323,7 @@ impl Denoiser {
                 "a tiled run centres a patch on every point (CentreStrategy::Every)",
             ));
         }
-        let order = cloud.spatial_order();
-        let sorted = PointCloud::new(order.iter().map(|&i| cloud.points()[i]).collect())?;
+        let (order, sorted) = in_spatial_order(cloud)?;
         let tiles = Tiles::new(&sorted, layout)?;
         let plan = self.plan_sorted(&sorted, progress)?;
         let mut run = TiledRun {
@@ -340,8 +336,8 @@ impl Denoiser {
         };
         let out = run.stages(progress)?;
         let mut report = DenoiseReport {
-            points: vec![Point3::origin(); order.len()],
-            coverage: vec![0; order.len()],
+            points: to_input_order(&order, &out.points),
+            coverage: to_input_order(&order, &out.coverage),
             skipped_patches: out.skipped,
             mean_code_sizes: out.code_sizes,
             radius: plan.radius(),
@@ -351,10 +347,6 @@ impl Denoiser {
             timings: Timings { total: start.elapsed(), ..plan.timings },
         };
         report.timings.code = report.timings.total.saturating_sub(plan.timings.estimate + plan.timings.learn);
-        for (k, &i) in order.iter().enumerate() {
-            report.points[i] = out.points[k];
-            report.coverage[i] = out.coverage[k];
-        }
         let stats = run.stats;
         let stages = self.params.passes + usize::from(self.params.tangential.is_some());
         Ok(TiledReport {
@@ -522,23 +514,28 @@ impl TiledRun<'_> {
         (indices, room)
     }
 
-    /// The patches of a pass around `centres` of the loaded points, with their exactness.
+    /// The patches of a pass around the loaded points whose input lies within `margin` of
+    /// `tile`, with their exactness; `None` if an own point may be in a patch
+    /// that was not made or is inexact.
     fn patches(
         &self,
         pass: usize,
-        loaded: &[usize],
-        room: &Room,
+        tile: &Tile,
+        margin: f64,
+        (loaded, room): (&[usize], &Room),
         before: &Before<'_>,
-        centres: &[usize],
-    ) -> Result<(PointCloud<f64>, TilePatches)> {
+    ) -> Result<Option<TilePatches>> {
         let input = self.cloud.points();
+        let tile_room = Room { low: tile.low, high: tile.high };
+        let centres: Vec<usize> =
+            (0..loaded.len()).filter(|&k| tile_room.near(&input[loaded[k]], margin)).collect();
         let neighbourhoods = PointCloud::new(match before.positions {
             Some(p) => loaded.iter().map(|&i| p[i]).collect(),
             None => loaded.iter().map(|&i| input[i]).collect(),
         })?;
         let radius = self.radius(pass);
         let extractor = self.denoiser.extractor(radius)?;
-        let (mut set, kth) = extractor.extract_at_with_reach(&neighbourhoods, centres)?;
+        let (mut set, kth) = extractor.extract_at_with_reach(&neighbourhoods, &centres)?;
         if pass > 1 {
             let signal: Vec<Point3<f64>> = loaded.iter().map(|&i| input[i]).collect();
             for patch in &mut set.patches {
@@ -569,7 +566,11 @@ impl TiledRun<'_> {
                 ball.iter().for_each(|&q| tainted[q] = true);
             }
         }
-        Ok((neighbourhoods, TilePatches { set, tainted, own_exact }))
+        let own = own_positions(loaded, &tile.points);
+        if own.iter().any(|&k| tainted[k] || !room.holds(&at[k], radius, before.moved)) {
+            return Ok(None);
+        }
+        Ok(Some(TilePatches { neighbourhoods, set, tainted, own_exact, own }))
     }
 
     /// One pass over one tile; `None` if a tile point's result may have read beyond the
@@ -582,44 +583,25 @@ impl TiledRun<'_> {
         before: &Before<'_>,
     ) -> Result<Option<PassShare>> {
         let (loaded, room) = self.load(tile, halo);
-        let input = self.cloud.points();
         let radius = self.radius(pass);
         // Centres whose patches may hold a tile point.
-        let tile_room = Room { low: tile.low, high: tile.high };
-        let centres: Vec<usize> = (0..loaded.len())
-            .filter(|&k| tile_room.near(&input[loaded[k]], radius + 2.0 * before.moved))
-            .collect();
-        let (neighbourhoods, patches) = self.patches(pass, &loaded, &room, before, &centres)?;
-        let own = own_positions(&loaded, &tile.points);
-        if own
-            .iter()
-            .any(|&k| patches.tainted[k] || !room.holds(&neighbourhoods.points()[k], radius, before.moved))
-        {
+        let margin = radius + 2.0 * before.moved;
+        let Some(TilePatches { neighbourhoods, set, own, .. }) =
+            self.patches(pass, tile, margin, (&loaded, &room), before)?
+        else {
             return Ok(None);
-        }
-        let d = self.denoiser;
-        let noise = self.plan.estimates.noise;
-        let pursuit = d.params.pursuit.for_patches(noise, radius)?;
-        let list = &patches.set.patches;
-        let coded =
-            code_patches(
-                list,
-                self.dictionary(),
-                pursuit.as_ref(),
-                pass,
-                &mut |_| ControlFlow::Continue(()),
-            )?;
-        let weights = fit_weights(&coded, noise, radius, d.params.fit_weight_exponent);
-        let out = d.robust_mean(noise).average(list.len(), neighbourhoods.points(), None, |acc, k| {
-            acc.add_weighted_heights(&list[k], &coded[k].heights, weights[k])
-        })?;
+        };
+        let coding = Coding { radius, noise: self.plan.estimates.noise, dictionary: self.dictionary() };
+        let out = self
+            .denoiser
+            .pass(pass, set, neighbourhoods.points(), coding, &mut |_| ControlFlow::Continue(()))?;
         let mut codes: Vec<PatchCode> = vec![None; loaded.len()];
-        for ((patch, c), &w) in list.iter().zip(coded).zip(&weights) {
+        for ((patch, c), &w) in out.patches.patches.iter().zip(out.coded).zip(&out.weights) {
             codes[patch.centre] = Some((c.code, w));
         }
         Ok(Some(PassShare {
-            points: own.iter().map(|&k| out.points[k]).collect(),
-            coverage: own.iter().map(|&k| out.coverage[k]).collect(),
+            points: own.iter().map(|&k| out.out.points[k]).collect(),
+            coverage: own.iter().map(|&k| out.out.coverage[k]).collect(),
             codes: own.iter().map(|&k| codes[k].take()).collect(),
         }))
     }
@@ -637,19 +619,11 @@ impl TiledRun<'_> {
         let (loaded, room) = self.load(tile, halo);
         // Patches deeper in the halo than a radius could not be exact: a point without one
         // counts as inexact.
-        let radius = self.radius(pass);
-        let tile_room = Room { low: tile.low, high: tile.high };
-        let input = self.cloud.points();
-        let centres: Vec<usize> =
-            (0..loaded.len()).filter(|&k| tile_room.near(&input[loaded[k]], halo - radius)).collect();
-        let (neighbourhoods, mut patches) =
-            self.patches(pass, &loaded, &room, &last.neighbourhoods, &centres)?;
-        let own = own_positions(&loaded, &tile.points);
-        if own.iter().any(|&k| {
-            patches.tainted[k] || !room.holds(&neighbourhoods.points()[k], radius, last.neighbourhoods.moved)
-        }) {
+        let margin = halo - self.radius(pass);
+        let Some(mut patches) = self.patches(pass, tile, margin, (&loaded, &room), &last.neighbourhoods)?
+        else {
             return Ok(None);
-        }
+        };
         // The last pass's codes: a patch that exists here but not in the pass (or the
         // reverse) is inexact.
         let mut codes = Vec::with_capacity(patches.set.patches.len());
@@ -675,12 +649,7 @@ impl TiledRun<'_> {
         }
         // Relaxation, step by step, tracking which points moved exactly.
         let list = &patches.set.patches;
-        let mut normals = vec![Vector3::zeros(); loaded.len()];
-        let mut mobility = vec![0.0; loaded.len()];
-        for patch in list {
-            normals[patch.centre] = patch.frame.normal();
-            mobility[patch.centre] = patch_mobility(patch, relax.boundary_guard);
-        }
+        let (normals, mobility) = centre_motion(loaded.len(), list, relax)?;
         let spacing = self.plan.spacing();
         let reach = relax_reach(self.plan, relax);
         let step = RelaxParams { iterations: 1, ..*relax };
@@ -709,20 +678,20 @@ impl TiledRun<'_> {
                 patch.indices.iter().for_each(|&q| patches.tainted[q] = true);
             }
         }
-        if own.iter().any(|&k| patches.tainted[k]) {
+        if patches.own.iter().any(|&k| patches.tainted[k]) {
             return Ok(None);
         }
-        let local = surface_points(list, &codes, self.dictionary(), &current)?;
-        let d = self.denoiser;
-        let out = d.robust_mean(self.plan.estimates.noise).average(
-            list.len(),
+        let out = self.denoiser.reproject(
+            list,
+            &codes,
+            &weights,
+            self.dictionary(),
             &current,
-            Some(current.clone()),
-            |acc, k| acc.add_weighted_local_points(&list[k], &local[k], weights[k]),
+            self.plan.estimates.noise,
         )?;
         Ok(Some(PassShare {
-            points: own.iter().map(|&k| out.points[k]).collect(),
-            coverage: own.iter().map(|&k| out.coverage[k]).collect(),
+            points: patches.own.iter().map(|&k| out.points[k]).collect(),
+            coverage: patches.own.iter().map(|&k| out.coverage[k]).collect(),
             codes: Vec::new(),
         }))
     }

@@ -93,13 +93,7 @@ impl<T: Real> PointCloud<T> {
     /// same points in another order give the same sequence of positions.
     pub fn spatial_order(&self) -> Vec<usize> {
         let f = |p: &Point3<T>| [to_f64(p.x), to_f64(p.y), to_f64(p.z)];
-        let (mut low, mut high) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for p in &self.points {
-            for (a, x) in f(p).into_iter().enumerate() {
-                low[a] = low[a].min(x);
-                high[a] = high[a].max(x);
-            }
-        }
+        let (low, high) = self.bounding_box();
         let cells = f64::from((1u32 << 21) - 1);
         let code = |p: &Point3<T>| {
             let mut code = 0u64;
@@ -115,6 +109,18 @@ impl<T: Real> PointCloud<T> {
             self.points.iter().enumerate().map(|(i, p)| (code(p), bits(p), i)).collect();
         keyed.sort_unstable();
         keyed.into_iter().map(|(_, _, i)| i).collect()
+    }
+
+    /// The low and high corners of the points' axis-aligned bounding box.
+    pub(crate) fn bounding_box(&self) -> ([f64; 3], [f64; 3]) {
+        let (mut low, mut high) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in &self.points {
+            for (a, x) in [p.x, p.y, p.z].into_iter().enumerate() {
+                low[a] = low[a].min(to_f64(x));
+                high[a] = high[a].max(to_f64(x));
+            }
+        }
+        (low, high)
     }
 
     /// From `[x, y, z]` arrays.

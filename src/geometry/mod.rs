@@ -17,4 +17,5 @@ pub(crate) use frame::{fit_frame, split_local};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
+pub(crate) use tangential::centre_motion;
 pub use tangential::{patch_mobility, relax_along_patches, relax_tangentially, RelaxParams};

@@ -180,17 +180,31 @@ pub fn relax_along_patches<T: Real>(
     spacing: T,
     params: &RelaxParams,
 ) -> Result<Vec<Point3<T>>> {
-    let mut normals = vec![Vector3::zeros(); points.len()];
-    let mut mobility = vec![T::zero(); points.len()];
+    let (normals, mobility) = centre_motion(points.len(), patches, params)?;
+    relax_tangentially(points, &normals, &mobility, spacing, params)
+}
+
+/// The normal and [`patch_mobility`] of the patch centred on each of `n_points` points
+/// (zero for points that centre no patch).
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] for a patch centre outside the points.
+pub(crate) fn centre_motion<T: Real>(
+    n_points: usize,
+    patches: &[Patch<T>],
+    params: &RelaxParams,
+) -> Result<(Vec<Vector3<T>>, Vec<T>)> {
+    let mut normals = vec![Vector3::zeros(); n_points];
+    let mut mobility = vec![T::zero(); n_points];
     for patch in patches {
-        if patch.centre >= points.len() {
-            let (expected, found) = (points.len(), patch.centre);
+        if patch.centre >= n_points {
+            let (expected, found) = (n_points, patch.centre);
             return Err(Error::DimensionMismatch { what: "patch centre vs points", expected, found });
         }
         normals[patch.centre] = patch.frame.normal();
         mobility[patch.centre] = patch_mobility(patch, cst(params.boundary_guard));
     }
-    relax_tangentially(points, &normals, &mobility, spacing, params)
+    Ok((normals, mobility))
 }
 
 #[cfg(test)]

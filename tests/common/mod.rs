@@ -21,3 +21,16 @@ pub fn family(name: &str) -> Box<dyn Basis<f64>> {
 }
 
 pub const FAMILIES: [&str; 3] = ["cosine", "legendre", "zernike"];
+
+/// The Stanford bunny's PLY in the shared data folder (`CLOUD_DICTIONARY_DATA`, default
+/// `../shared/data`), or `None` with a message saying the calling test is skipped.
+pub fn shared_bunny() -> Option<std::path::PathBuf> {
+    let dir = std::env::var("CLOUD_DICTIONARY_DATA").unwrap_or_else(|_| "../shared/data".into());
+    let path = std::path::Path::new(&dir).join("stanford-bunny/bun_zipper.ply");
+    if path.exists() {
+        Some(path)
+    } else {
+        eprintln!("skipped: {} not found (set CLOUD_DICTIONARY_DATA)", path.display());
+        None
+    }
+}
