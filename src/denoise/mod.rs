@@ -16,6 +16,7 @@ mod units;
 mod params;
 mod estimate;
 mod coding;
+mod fits;
 mod tiled;
 
 pub use estimate::estimate_noise;
@@ -27,13 +28,18 @@ pub use tiled::{DenoisePlan, TileLayout, TiledReport};
 
 use crate::basis::AnyBasis;
 use crate::dictionary::{BasisDictionary, ContinuousDictionary};
+use crate::error::check_at_most;
 use crate::error::Result;
-use crate::geometry::{relax_along_patches, Patch, PatchExtractor, PatchParams, PatchSet, PointCloud};
+use crate::geometry::{
+    relax_tangentially, Patch, PatchExtractor, PatchParams, PatchSet, PatchSource, PointCloud,
+};
 use crate::geometry::{CentreStrategy, Reconstruction, RobustMean};
 use crate::learn::{Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams, TrainingSet};
+use crate::support::parallel::{fold_blocks, PATCH_BLOCK};
 use crate::support::rng::Rng;
-use coding::{code_patches, fit_weights, mean_code_size, surface_points, CodedPatch};
+use coding::{fit_weight, Coder};
 use estimate::{Estimates, RadiusSelection};
+use fits::Fits;
 use nalgebra::Point3;
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
@@ -104,6 +110,8 @@ fn sorted_centres(strategy: &CentreStrategy, order: &[usize]) -> Result<CentreSt
 /// The cloud in spatial order ([`PointCloud::spatial_order`]) and that order: sorted
 /// point `k` is input point `order[k]`.
 fn in_spatial_order(cloud: &PointCloud<f64>) -> Result<(Vec<usize>, PointCloud<f64>)> {
+    // A run names points with 32 bits in its per-patch records (`fits`).
+    check_at_most("points", cloud.n_points(), u32::MAX as usize)?;
     let order = cloud.spatial_order();
     let sorted = PointCloud::new(order.iter().map(|&i| cloud.points()[i]).collect())?;
     Ok((order, sorted))
@@ -206,12 +214,18 @@ struct Coding<'a> {
     dictionary: Option<&'a dyn ContinuousDictionary<f64>>,
 }
 
-/// One pass's patches, codes, patch weights and averaged points.
+/// One pass's patch fits and averaged points.
 struct Pass {
-    patches: PatchSet<f64>,
-    coded: Vec<CodedPatch>,
-    weights: Vec<f64>,
+    fits: Fits,
     out: Reconstruction<f64>,
+}
+
+/// How patches get their codes and weights.
+enum Codes<'a> {
+    /// Coded with `pursuit`, weighted by their fit ([`DenoiseParams::fit_weight_exponent`]).
+    Coded { coding: Coding<'a>, pursuit: &'a dyn crate::pursuit::Pursuit<f64> },
+    /// Given per centre point (a tiled run's relaxation takes them from the last pass).
+    Given(&'a (dyn Fn(usize) -> (crate::code::SparseCode<f64>, f64) + Sync)),
 }
 
 impl Denoiser {
@@ -290,9 +304,8 @@ impl Denoiser {
         let DenoisePlan { estimates, dictionary, timings } = self.plan_sorted(cloud, progress)?;
         let (estimate, learn) = (timings.estimate, timings.learn);
         let code_start = Instant::now();
-        let first = self.extractor(estimates.radius)?.extract(cloud, centres)?;
         let atoms = dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>);
-        let (last, mean_code_sizes) = self.passes(cloud, centres, &estimates, first, atoms, progress)?;
+        let (last, mean_code_sizes) = self.passes(cloud, centres, &estimates, atoms, progress)?;
         let points = match &self.params.tangential {
             Some(relax) => {
                 report(progress, Progress::Relaxing)?;
@@ -304,7 +317,7 @@ impl Denoiser {
         Ok(DenoiseReport {
             points: points.points,
             coverage: points.coverage,
-            skipped_patches: last.patches.skipped.len(),
+            skipped_patches: last.fits.skipped.len(),
             mean_code_sizes,
             radius: estimates.radius,
             refine_radius: estimates.refine_radius,
@@ -314,54 +327,138 @@ impl Denoiser {
         })
     }
 
-    /// Every pass: the first codes `first`; each later one takes neighbourhoods and frames
-    /// from the previous output and the signal from the input. Returns the last pass and
-    /// the mean code size of each.
+    /// Every pass: the first takes neighbourhoods, frames and signal from the input; each
+    /// later one takes neighbourhoods and frames from the previous output and the signal
+    /// from the input. Returns the last pass and the mean code size of each.
     fn passes(
         &self,
         cloud: &PointCloud<f64>,
         centres: &CentreStrategy,
         estimates: &Estimates,
-        first: PatchSet<f64>,
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<(Pass, Vec<f64>)> {
         let coding = Coding { radius: estimates.radius, noise: estimates.noise, dictionary };
-        let mut pass = self.pass(1, first, cloud.points(), coding, progress)?;
-        let mut sizes = vec![mean_code_size(&pass.coded)];
+        let mut pass = self.pass(1, cloud, cloud.points(), centres, coding, progress)?;
+        let mut sizes = vec![pass.fits.mean_code_size()];
         let radius = estimates.refine_radius.unwrap_or(estimates.radius);
         for number in 2..=self.params.passes {
-            // Only the previous output is needed from here: its patches and codes go before
-            // the next pass's are made (two passes' patches were held at once).
-            let Pass { patches, coded, weights, out } = pass;
-            drop((patches, coded, weights));
+            // Only the previous output is needed from here: its fits go before the next
+            // pass's are made.
+            let Pass { fits, out } = pass;
+            drop(fits);
             let current = PointCloud::new(out.points)?;
-            let mut patches = self.extractor(radius)?.extract(&current, centres)?;
-            for patch in &mut patches.patches {
-                *patch = patch.relocated(cloud.points())?;
-            }
-            pass = self.pass(number, patches, current.points(), Coding { radius, ..coding }, progress)?;
-            sizes.push(mean_code_size(&pass.coded));
+            let coding = Coding { radius, ..coding };
+            pass = self.pass(number, &current, cloud.points(), centres, coding, progress)?;
+            sizes.push(pass.fits.mean_code_size());
         }
         Ok((pass, sizes))
     }
 
-    /// Codes `patches` and averages their estimates (points in no patch keep `fallback`).
+    /// One pass: patches of `neighbourhoods` around the centres of `strategy` (their
+    /// signal taken from `input` after the first pass), coded and averaged; points in no
+    /// patch keep their position in `neighbourhoods`.
     fn pass(
         &self,
         number: usize,
-        patches: PatchSet<f64>,
-        fallback: &[Point3<f64>],
-        Coding { radius, noise, dictionary }: Coding<'_>,
+        neighbourhoods: &PointCloud<f64>,
+        input: &[Point3<f64>],
+        strategy: &CentreStrategy,
+        coding: Coding<'_>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Pass> {
-        let pursuit = self.params.pursuit.for_patches(noise, radius)?;
-        let coded = code_patches(&patches.patches, dictionary, pursuit.as_ref(), number, progress)?;
-        let weights = fit_weights(&coded, noise, radius, self.params.fit_weight_exponent);
-        let out = self.robust_mean(noise).average(patches.patches.len(), fallback, None, |acc, k| {
-            acc.add_weighted_heights(&patches.patches[k], &coded[k].heights, weights[k])
+        let extractor = self.extractor(coding.radius)?;
+        let centres = extractor.centres(neighbourhoods, strategy)?;
+        let source = extractor.bind(neighbourhoods)?;
+        let signal = (number > 1).then_some(input);
+        let pursuit = self.params.pursuit.for_patches(coding.noise, coding.radius)?;
+        let codes = Codes::Coded { coding, pursuit: pursuit.as_ref() };
+        let total = centres.len();
+        let mut fits = self.fit_centres(&source, &centres, signal, &codes, &mut |done| {
+            report(progress, Progress::Coding { pass: number, done, total })
         })?;
-        Ok(Pass { patches, coded, weights, out })
+        if let CentreStrategy::FarthestPointCover { .. } = strategy {
+            let mut covered = vec![false; neighbourhoods.n_points()];
+            for (_, points) in fits.iter() {
+                points.for_each(|i| covered[i] = true);
+            }
+            let rest = source.cover_rest(&mut covered);
+            fits.append(self.fit_set(rest, signal, &codes)?);
+        }
+        // The neighbourhood graph goes before the averaging's sums are made.
+        drop(source);
+        let out =
+            self.average(&fits, input, neighbourhoods.points(), None, coding.noise, coding.dictionary)?;
+        Ok(Pass { fits, out })
+    }
+
+    /// The fits of the patches of `source` around `centres`, relocated onto `signal` if
+    /// given: extracted and coded block by block (blocks in parallel), gathered in order,
+    /// `done(patches so far)` after each block. Only the fits stay, never every patch.
+    fn fit_centres(
+        &self,
+        source: &PatchSource<'_, f64>,
+        centres: &[usize],
+        signal: Option<&[Point3<f64>]>,
+        codes: &Codes<'_>,
+        done: &mut dyn FnMut(usize) -> Result<()>,
+    ) -> Result<Fits> {
+        let mut fits = Fits::default();
+        fold_blocks(
+            centres.len(),
+            PATCH_BLOCK,
+            |range| self.fit_set(source.patches_at(&centres[range])?, signal, codes),
+            |block| {
+                fits.append(block?);
+                done(fits.len() + fits.skipped.len())
+            },
+        )?;
+        Ok(fits)
+    }
+
+    /// The fits of `set`'s patches (relocated onto `signal` if given), in order.
+    fn fit_set(&self, set: PatchSet<f64>, signal: Option<&[Point3<f64>]>, codes: &Codes<'_>) -> Result<Fits> {
+        let mut fits = Fits::default();
+        let mut coder = match codes {
+            Codes::Coded { coding, pursuit } => Some(Coder::new(coding.dictionary, *pursuit)),
+            Codes::Given(_) => None,
+        };
+        for patch in &set.patches {
+            let relocated;
+            let patch = match signal {
+                Some(points) => {
+                    relocated = patch.relocated(points)?;
+                    &relocated
+                }
+                None => patch,
+            };
+            let (code, weight) = match (codes, coder.as_mut()) {
+                (Codes::Coded { coding, .. }, Some(coder)) => {
+                    let (code, mse) = coder.code(patch)?;
+                    (code, fit_weight(mse, coding.noise, coding.radius, self.params.fit_weight_exponent))
+                }
+                (Codes::Given(of), _) => of(patch.centre),
+                (Codes::Coded { .. }, None) => unreachable!("a coder is made for coded patches"),
+            };
+            fits.push(patch, code, weight)?;
+        }
+        fits.skipped = set.skipped;
+        Ok(fits)
+    }
+
+    /// The robust average of the fits' estimates of the points at `at` (points in no patch
+    /// keep `fallback`; the first round weighted around `reference` if given).
+    fn average(
+        &self,
+        fits: &Fits,
+        at: &[Point3<f64>],
+        fallback: &[Point3<f64>],
+        reference: Option<Vec<Point3<f64>>>,
+        noise: NoiseLevel,
+        dictionary: Option<&dyn ContinuousDictionary<f64>>,
+    ) -> Result<Reconstruction<f64>> {
+        self.robust_mean(noise)
+            .average(fits.len(), fallback, reference, |acc, k| fits.add_estimates(k, at, dictionary, acc))
     }
 
     /// Tangential relaxation of the last pass's points, re-projected onto its continuous
@@ -373,27 +470,22 @@ impl Denoiser {
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
         relax: &crate::geometry::RelaxParams,
     ) -> Result<Reconstruction<f64>> {
-        let patches = &last.patches.patches;
-        let moved = relax_along_patches(&last.out.points, patches, estimates.spacing.mean_nearest(), relax)?;
-        let codes: Vec<_> = last.coded.iter().map(|c| &c.code).collect();
-        self.reproject(patches, &codes, &last.weights, dictionary, &moved, estimates.noise)
+        let (normals, mobility) = last.fits.centre_motion(last.out.points.len(), relax.boundary_guard)?;
+        let spacing = estimates.spacing.mean_nearest();
+        let moved = relax_tangentially(&last.out.points, &normals, &mobility, spacing, relax)?;
+        self.reproject(&last.fits, &moved, estimates.noise, dictionary)
     }
 
-    /// Each patch's continuous fit (`codes`) evaluated where its points moved to, averaged
-    /// with the patch `weights` and robust weights around the moved points.
+    /// The fits evaluated where their points `moved` to, averaged with robust weights
+    /// around the moved points.
     fn reproject(
         &self,
-        patches: &[Patch<f64>],
-        codes: &[&crate::code::SparseCode<f64>],
-        weights: &[f64],
-        dictionary: Option<&dyn ContinuousDictionary<f64>>,
+        fits: &Fits,
         moved: &[Point3<f64>],
         noise: NoiseLevel,
+        dictionary: Option<&dyn ContinuousDictionary<f64>>,
     ) -> Result<Reconstruction<f64>> {
-        let local = surface_points(patches, codes, dictionary, moved)?;
-        self.robust_mean(noise).average(patches.len(), moved, Some(moved.to_vec()), |acc, k| {
-            acc.add_weighted_local_points(&patches[k], &local[k], weights[k])
-        })
+        self.average(fits, moved, moved, Some(moved.to_vec()), noise, dictionary)
     }
 
     /// The averaging of [`DenoiseParams::weighting`] and [`DenoiseParams::robust_scale`].

@@ -26,14 +26,15 @@
 //! point's patch code and weight: memory in the tile size plus about 100 bytes per point.
 
 use super::estimate::Estimates;
+use super::fits::Fits;
 use super::{
-    in_spatial_order, report, to_input_order, Coding, DenoiseReport, Denoiser, DynDictionary, Progress,
-    Timings,
+    in_spatial_order, report, to_input_order, Codes, Coding, DenoiseReport, Denoiser, DynDictionary,
+    Progress, Timings,
 };
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{check_count, Error, Result};
-use crate::geometry::{centre_motion, relax_tangentially, CentreStrategy, PatchSet, PointCloud, RelaxParams};
+use crate::geometry::{relax_tangentially, CentreStrategy, PointCloud, RelaxParams};
 use nalgebra::Point3;
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -209,13 +210,13 @@ struct PassShare {
     codes: Vec<PatchCode>,
 }
 
-/// A tile stage's patches with the points whose results they make inexact.
-struct TilePatches {
+/// A tile stage's patch fits with the points whose results they make inexact.
+struct TileFits {
     /// The loaded points at the positions the patches were extracted from.
     neighbourhoods: PointCloud<f64>,
     /// The positions of the tile's own points among the loaded ones.
     own: Vec<usize>,
-    set: PatchSet<f64>,
+    fits: Fits,
     /// Points some inexact patch (or inexact skip) may have reached.
     tainted: Vec<bool>,
     /// Whether the patch centred on each point (or its skip) is exact.
@@ -514,54 +515,47 @@ impl TiledRun<'_> {
         (indices, room)
     }
 
-    /// The patches of a pass around the loaded points whose input lies within `margin` of
-    /// `tile`, with their exactness; `None` if an own point may be in a patch
-    /// that was not made or is inexact.
-    fn patches(
+    /// The fits of a pass around the loaded points whose input lies within `margin` of
+    /// `tile`, with their exactness; `None` if an own point may be in a patch that was not
+    /// made or is inexact.
+    fn fits(
         &self,
         pass: usize,
         tile: &Tile,
         margin: f64,
-        (loaded, room): (&[usize], &Room),
+        (loaded, room, input): (&[usize], &Room, &[Point3<f64>]),
         before: &Before<'_>,
-    ) -> Result<Option<TilePatches>> {
-        let input = self.cloud.points();
+        codes: &Codes<'_>,
+    ) -> Result<Option<TileFits>> {
         let tile_room = Room { low: tile.low, high: tile.high };
-        let centres: Vec<usize> =
-            (0..loaded.len()).filter(|&k| tile_room.near(&input[loaded[k]], margin)).collect();
+        let centres: Vec<usize> = (0..loaded.len()).filter(|&k| tile_room.near(&input[k], margin)).collect();
         let neighbourhoods = PointCloud::new(match before.positions {
             Some(p) => loaded.iter().map(|&i| p[i]).collect(),
-            None => loaded.iter().map(|&i| input[i]).collect(),
+            None => input.to_vec(),
         })?;
         let radius = self.radius(pass);
         let extractor = self.denoiser.extractor(radius)?;
-        let (mut set, kth) = extractor.extract_at_with_reach(&neighbourhoods, &centres)?;
-        if pass > 1 {
-            let signal: Vec<Point3<f64>> = loaded.iter().map(|&i| input[i]).collect();
-            for patch in &mut set.patches {
-                *patch = patch.relocated(&signal)?;
-            }
-        }
+        let source = extractor.bind(&neighbourhoods)?;
+        let signal = (pass > 1).then_some(input);
+        let fits = self.denoiser.fit_centres(&source, &centres, signal, codes, &mut |_| Ok(()))?;
         let at = neighbourhoods.points();
+        let reach = source.reach();
         // A patch is exact if its ball and every reached point's graph neighbours were held.
-        let exact = |centre: usize, reached: &[usize]| {
-            room.holds(&at[centre], radius, before.moved)
-                && kth
-                    .as_ref()
-                    .is_none_or(|k| reached.iter().all(|&q| room.holds(&at[q], k[q], before.moved)))
-        };
+        let held = |q: usize, within: f64| room.holds(&at[q], within, before.moved);
+        let graph_held = |q: usize| reach.is_none_or(|k| held(q, k[q]));
         let mut tainted = vec![false; loaded.len()];
         let mut own_exact = vec![false; loaded.len()];
-        for patch in &set.patches {
-            own_exact[patch.centre] = exact(patch.centre, &patch.indices);
-            if !own_exact[patch.centre] {
-                patch.indices.iter().for_each(|&q| tainted[q] = true);
+        for (fit, points) in fits.iter() {
+            let centre = fit.centre as usize;
+            own_exact[centre] = held(centre, radius) && points.clone().all(graph_held);
+            if !own_exact[centre] {
+                points.for_each(|q| tainted[q] = true);
             }
         }
-        for skip in &set.skipped {
+        for skip in &fits.skipped {
             // A skipped patch's points are unknown; its Euclidean ball holds them all.
             let ball = neighbourhoods.within(&at[skip.centre], radius);
-            own_exact[skip.centre] = exact(skip.centre, &ball);
+            own_exact[skip.centre] = held(skip.centre, radius) && ball.iter().all(|&q| graph_held(q));
             if !own_exact[skip.centre] {
                 ball.iter().for_each(|&q| tainted[q] = true);
             }
@@ -570,7 +564,8 @@ impl TiledRun<'_> {
         if own.iter().any(|&k| tainted[k] || !room.holds(&at[k], radius, before.moved)) {
             return Ok(None);
         }
-        Ok(Some(TilePatches { neighbourhoods, set, tainted, own_exact, own }))
+        drop(source);
+        Ok(Some(TileFits { neighbourhoods, fits, tainted, own_exact, own }))
     }
 
     /// One pass over one tile; `None` if a tile point's result may have read beyond the
@@ -583,25 +578,30 @@ impl TiledRun<'_> {
         before: &Before<'_>,
     ) -> Result<Option<PassShare>> {
         let (loaded, room) = self.load(tile, halo);
+        let input: Vec<Point3<f64>> = loaded.iter().map(|&i| self.cloud.points()[i]).collect();
         let radius = self.radius(pass);
+        let noise = self.plan.estimates.noise;
+        let pursuit = self.denoiser.params.pursuit.for_patches(noise, radius)?;
+        let codes = Codes::Coded {
+            coding: Coding { radius, noise, dictionary: self.dictionary() },
+            pursuit: pursuit.as_ref(),
+        };
         // Centres whose patches may hold a tile point.
         let margin = radius + 2.0 * before.moved;
-        let Some(TilePatches { neighbourhoods, set, own, .. }) =
-            self.patches(pass, tile, margin, (&loaded, &room), before)?
+        let Some(TileFits { neighbourhoods, fits, own, .. }) =
+            self.fits(pass, tile, margin, (&loaded, &room, &input), before, &codes)?
         else {
             return Ok(None);
         };
-        let coding = Coding { radius, noise: self.plan.estimates.noise, dictionary: self.dictionary() };
-        let out = self
-            .denoiser
-            .pass(pass, set, neighbourhoods.points(), coding, &mut |_| ControlFlow::Continue(()))?;
+        let out =
+            self.denoiser.average(&fits, &input, neighbourhoods.points(), None, noise, self.dictionary())?;
         let mut codes: Vec<PatchCode> = vec![None; loaded.len()];
-        for ((patch, c), &w) in out.patches.patches.iter().zip(out.coded).zip(&out.weights) {
-            codes[patch.centre] = Some((c.code, w));
+        for fit in fits.into_fits() {
+            codes[fit.centre as usize] = Some((fit.code, fit.weight));
         }
         Ok(Some(PassShare {
-            points: own.iter().map(|&k| out.out.points[k]).collect(),
-            coverage: own.iter().map(|&k| out.out.coverage[k]).collect(),
+            points: own.iter().map(|&k| out.points[k]).collect(),
+            coverage: own.iter().map(|&k| out.coverage[k]).collect(),
             codes: own.iter().map(|&k| codes[k].take()).collect(),
         }))
     }
@@ -617,39 +617,35 @@ impl TiledRun<'_> {
         relax: &RelaxParams,
     ) -> Result<Option<PassShare>> {
         let (loaded, room) = self.load(tile, halo);
+        let input: Vec<Point3<f64>> = loaded.iter().map(|&i| self.cloud.points()[i]).collect();
+        // The last pass's codes and weights; a patch that exists here but not in the pass
+        // (or the reverse) is inexact.
+        let given = |centre: usize| match &last.codes[loaded[centre]] {
+            Some((code, w)) => (code.clone(), *w),
+            None => (SparseCode::new(), 1.0),
+        };
         // Patches deeper in the halo than a radius could not be exact: a point without one
         // counts as inexact.
         let margin = halo - self.radius(pass);
-        let Some(mut patches) = self.patches(pass, tile, margin, (&loaded, &room), &last.neighbourhoods)?
+        let inputs = (loaded.as_slice(), &room, input.as_slice());
+        let Some(mut patches) =
+            self.fits(pass, tile, margin, inputs, &last.neighbourhoods, &Codes::Given(&given))?
         else {
             return Ok(None);
         };
-        // The last pass's codes: a patch that exists here but not in the pass (or the
-        // reverse) is inexact.
-        let mut codes = Vec::with_capacity(patches.set.patches.len());
-        let mut weights = Vec::with_capacity(patches.set.patches.len());
-        for patch in &patches.set.patches {
-            match &last.codes[loaded[patch.centre]] {
-                Some((code, w)) => {
-                    codes.push(code);
-                    weights.push(*w);
-                }
-                None => {
-                    codes.push(&EMPTY_CODE);
-                    weights.push(1.0);
-                    patches.own_exact[patch.centre] = false;
-                    patch.indices.iter().for_each(|&q| patches.tainted[q] = true);
-                }
+        for (fit, points) in patches.fits.iter() {
+            if last.codes[loaded[fit.centre as usize]].is_none() {
+                patches.own_exact[fit.centre as usize] = false;
+                points.for_each(|q| patches.tainted[q] = true);
             }
         }
-        for skip in &patches.set.skipped {
+        for skip in &patches.fits.skipped {
             if last.codes[loaded[skip.centre]].is_some() {
                 patches.own_exact[skip.centre] = false;
             }
         }
         // Relaxation, step by step, tracking which points moved exactly.
-        let list = &patches.set.patches;
-        let (normals, mobility) = centre_motion(loaded.len(), list, relax)?;
+        let (normals, mobility) = patches.fits.centre_motion(loaded.len(), relax.boundary_guard)?;
         let spacing = self.plan.spacing();
         let reach = relax_reach(self.plan, relax);
         let step = RelaxParams { iterations: 1, ..*relax };
@@ -673,22 +669,16 @@ impl TiledRun<'_> {
             exact = next;
             current = relax_tangentially(at, &normals, &mobility, spacing, &step)?;
         }
-        for patch in list {
-            if patch.indices.iter().any(|&q| !exact[q]) {
-                patch.indices.iter().for_each(|&q| patches.tainted[q] = true);
+        for (_, points) in patches.fits.iter() {
+            if points.clone().any(|q| !exact[q]) {
+                points.for_each(|q| patches.tainted[q] = true);
             }
         }
         if patches.own.iter().any(|&k| patches.tainted[k]) {
             return Ok(None);
         }
-        let out = self.denoiser.reproject(
-            list,
-            &codes,
-            &weights,
-            self.dictionary(),
-            &current,
-            self.plan.estimates.noise,
-        )?;
+        let out =
+            self.denoiser.reproject(&patches.fits, &current, self.plan.estimates.noise, self.dictionary())?;
         Ok(Some(PassShare {
             points: patches.own.iter().map(|&k| out.points[k]).collect(),
             coverage: patches.own.iter().map(|&k| out.coverage[k]).collect(),
@@ -696,9 +686,6 @@ impl TiledRun<'_> {
         }))
     }
 }
-
-static EMPTY_CODE: SparseCode<f64> =
-    SparseCode { support: Vec::new(), values: Vec::new(), residual_norm: 0.0 };
 
 /// What the relaxation reads of the last pass.
 struct Last<'a> {

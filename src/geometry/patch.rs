@@ -322,30 +322,26 @@ impl<T: Real> PatchExtractor<T> {
     /// As [`centres`](Self::centres) and [`extract_at`](Self::extract_at).
     pub fn extract(&self, cloud: &PointCloud<T>, strategy: &CentreStrategy) -> Result<PatchSet<T>> {
         let centres = self.centres(cloud, strategy)?;
-        self.check_orientation(cloud)?;
-        let graph = self.graph(cloud);
-        let mut set = self.extract_with(cloud, graph.as_ref(), &centres);
+        let source = self.bind(cloud)?;
+        let mut set = self.extract_with(cloud, source.graph.as_ref(), &centres);
         if let CentreStrategy::FarthestPointCover { .. } = strategy {
-            // One graph and one scratch serve the whole fix-up.
             let mut covered: Vec<bool> = set.coverage(cloud.n_points()).iter().map(|&c| c > 0).collect();
-            let mut scratch = Scratch::new(cloud.n_points());
-            for i in 0..cloud.n_points() {
-                if covered[i] {
-                    continue;
-                }
-                covered[i] = true;
-                match self.patch_at(cloud, graph.as_ref(), i, &mut scratch) {
-                    Ok(patch) => {
-                        for &j in &patch.indices {
-                            covered[j] = true;
-                        }
-                        set.patches.push(patch);
-                    }
-                    Err(skip) => set.skipped.push(skip),
-                }
-            }
+            let rest = source.cover_rest(&mut covered);
+            set.patches.extend(rest.patches);
+            set.skipped.extend(rest.skipped);
         }
         Ok(set)
+    }
+
+    /// This extractor bound to `cloud`, its neighbourhood graph built once: patches around
+    /// any centres, a block at a time ([`PatchSource`]).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for per-point normals whose count differs from the
+    /// cloud's.
+    pub(crate) fn bind<'a>(&'a self, cloud: &'a PointCloud<T>) -> Result<PatchSource<'a, T>> {
+        self.check_orientation(cloud)?;
+        Ok(PatchSource { extractor: self, cloud, graph: self.graph(cloud) })
     }
 
     /// The patches around the given centres, in order (in parallel under the `parallel`
@@ -362,25 +358,6 @@ impl<T: Real> PatchExtractor<T> {
         }
         self.check_orientation(cloud)?;
         Ok(self.extract_with(cloud, self.graph(cloud).as_ref(), centres))
-    }
-
-    /// [`extract_at`](Self::extract_at), also returning, for geodesic neighbourhoods, each
-    /// point's distance to its `neighbours`-th nearest other point in the graph (infinite
-    /// with fewer others): what a patch read around each of its points, for callers that
-    /// check that a subset of a cloud held everything a patch needs.
-    pub(crate) fn extract_at_with_reach(
-        &self,
-        cloud: &PointCloud<T>,
-        centres: &[usize],
-    ) -> Result<(PatchSet<T>, Option<Vec<T>>)> {
-        let n = cloud.n_points();
-        if let Some(&bad) = centres.iter().find(|&&i| i >= n) {
-            return Err(Error::DimensionMismatch { what: "centre index vs points", expected: n, found: bad });
-        }
-        self.check_orientation(cloud)?;
-        let graph = self.graph(cloud);
-        let set = self.extract_with(cloud, graph.as_ref(), centres);
-        Ok((set, graph.map(|g| g.kth)))
     }
 
     /// Per-point normals must match the cloud.
@@ -461,6 +438,69 @@ impl<T: Real> PatchExtractor<T> {
             signal[k] = w;
         }
         Ok(Patch { centre, indices, frame, grid, signal })
+    }
+}
+
+/// A [`PatchExtractor`] bound to one cloud with its neighbourhood graph: the patches of
+/// any centres, one block at a time on the calling thread (callers run blocks in
+/// parallel), so a run need not hold every patch at once.
+pub(crate) struct PatchSource<'a, T: Real> {
+    extractor: &'a PatchExtractor<T>,
+    cloud: &'a PointCloud<T>,
+    graph: Option<KnnGraph<T>>,
+}
+
+impl<T: Real> PatchSource<'_, T> {
+    /// The patches around `centres`, in order (degenerate ones in
+    /// [`PatchSet::skipped`]).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a centre outside the cloud.
+    pub(crate) fn patches_at(&self, centres: &[usize]) -> Result<PatchSet<T>> {
+        let n = self.cloud.n_points();
+        if let Some(&bad) = centres.iter().find(|&&i| i >= n) {
+            return Err(Error::DimensionMismatch { what: "centre index vs points", expected: n, found: bad });
+        }
+        let mut scratch = Scratch::new(n);
+        let mut set = PatchSet { patches: Vec::with_capacity(centres.len()), skipped: Vec::new() };
+        for &centre in centres {
+            match self.extractor.patch_at(self.cloud, self.graph.as_ref(), centre, &mut scratch) {
+                Ok(patch) => set.patches.push(patch),
+                Err(skip) => set.skipped.push(skip),
+            }
+        }
+        Ok(set)
+    }
+
+    /// For geodesic neighbourhoods, each point's distance to its `neighbours`-th nearest
+    /// other point in the graph (infinite with fewer others): what a patch read around each
+    /// of its points, for callers that check that a subset of a cloud held everything a
+    /// patch needs.
+    pub(crate) fn reach(&self) -> Option<&[T]> {
+        self.graph.as_ref().map(|g| g.kth.as_slice())
+    }
+
+    /// The [`CentreStrategy::FarthestPointCover`] fix-up: a patch around every point not
+    /// yet `covered`, in index order, each new patch covering its points.
+    pub(crate) fn cover_rest(&self, covered: &mut [bool]) -> PatchSet<T> {
+        let mut set = PatchSet { patches: Vec::new(), skipped: Vec::new() };
+        let mut scratch = Scratch::new(self.cloud.n_points());
+        for i in 0..covered.len().min(self.cloud.n_points()) {
+            if covered[i] {
+                continue;
+            }
+            covered[i] = true;
+            match self.extractor.patch_at(self.cloud, self.graph.as_ref(), i, &mut scratch) {
+                Ok(patch) => {
+                    for &j in &patch.indices {
+                        covered[j] = true;
+                    }
+                    set.patches.push(patch);
+                }
+                Err(skip) => set.skipped.push(skip),
+            }
+        }
+        set
     }
 }
 

@@ -251,6 +251,27 @@ impl<T: Real> Accumulator<T> {
         Ok(Reconstruction { points, coverage: self.counts })
     }
 
+    /// Adds one estimate `world` of point `i` from a patch counting `weight` (checked
+    /// finite and positive by the caller), `rho2` its squared in-plane distance from the
+    /// patch centre (patch units).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a point outside the accumulator; [`Error::NonFinite`]
+    /// for a non-finite estimate.
+    pub(crate) fn add_estimate_of(&mut self, i: usize, world: Point3<T>, rho2: T, weight: T) -> Result<()> {
+        if i >= self.n_points {
+            let expected = self.n_points;
+            return Err(Error::DimensionMismatch {
+                what: "patch point vs accumulator points",
+                expected,
+                found: i,
+            });
+        }
+        check_finite("estimate", world.coords.iter())?;
+        self.accumulate(i, world, rho2, weight);
+        Ok(())
+    }
+
     fn check(&self, patch: &Patch<T>, len: usize) -> Result<()> {
         if len != patch.n_points() {
             return Err(Error::DimensionMismatch {

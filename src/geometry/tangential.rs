@@ -81,9 +81,19 @@ impl RelaxParams {
 /// surround its centre and `ḡ ≈ 0`; at an open boundary they lie on one side (`|ḡ| ≈ 0.42`
 /// for a half disk), so the point stays where it is.
 pub fn patch_mobility<T: Real>(patch: &Patch<T>, guard: T) -> T {
+    mobility_at_offset(grid_offset(patch), guard)
+}
+
+/// `|ḡ|`, the distance of a patch's mean grid point from its centre (patch units).
+pub(crate) fn grid_offset<T: Real>(patch: &Patch<T>) -> T {
     let n = cst::<T>(patch.n_points().max(1) as f64);
     let mean = patch.grid.iter().fold(nalgebra::Vector2::zeros(), |a, g| a + g.coords) / n;
-    (T::one() - mean.norm() / guard).max(T::zero()).min(T::one())
+    mean.norm()
+}
+
+/// The [`patch_mobility`] of a patch whose mean grid point is `offset` from its centre.
+pub(crate) fn mobility_at_offset<T: Real>(offset: T, guard: T) -> T {
+    (T::one() - offset / guard).max(T::zero()).min(T::one())
 }
 
 /// Moves every point within its tangent plane (normal `normals[i]`) away from its
@@ -189,7 +199,7 @@ pub fn relax_along_patches<T: Real>(
 ///
 /// # Errors
 /// [`Error::DimensionMismatch`] for a patch centre outside the points.
-pub(crate) fn centre_motion<T: Real>(
+fn centre_motion<T: Real>(
     n_points: usize,
     patches: &[Patch<T>],
     params: &RelaxParams,

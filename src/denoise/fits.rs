@@ -1,0 +1,257 @@
+//! Patch fits: what a pass keeps of each coded patch — its points, frame, code and
+//! weight, not its grid or signal — and the fitted surface's estimate of any point.
+//!
+//! A pass's estimate of a point from a patch is the point moved along the patch normal
+//! onto the patch's continuous fit `ŵ(u, v)`; the relaxation's re-projection is the same
+//! operation at the moved points. So one compact record per patch serves both: its frame,
+//! code and weight (about 190 bytes) and its point indices as variable-length differences
+//! (about 1–2 bytes each, as a patch's points lie close in the cloud's spatial order),
+//! instead of every patch's grid, signal and heights (40 bytes per point).
+
+use crate::code::SparseCode;
+use crate::dictionary::ContinuousDictionary;
+use crate::error::{Error, Result};
+use crate::geometry::{grid_offset, mobility_at_offset, Accumulator, LocalFrame, Patch, SkippedPatch};
+use nalgebra::{Point2, Point3, Vector3};
+
+/// One coded patch.
+pub(crate) struct Fit {
+    /// The centre point.
+    pub(crate) centre: u32,
+    /// The patch frame (after relocation onto the signal).
+    pub(crate) frame: LocalFrame<f64>,
+    /// The code of the patch's continuous fit (empty: its plane).
+    pub(crate) code: SparseCode<f64>,
+    /// How much the patch's estimates count.
+    pub(crate) weight: f64,
+    /// `|ḡ|`, the patch's mean grid point's distance from its centre (patch units).
+    pub(crate) offset: f64,
+    /// End of the patch's encoded points in [`Fits::indices`].
+    end: usize,
+}
+
+/// A patch's point indices, decoded from [`Fits::indices`]: each is the previous one
+/// (the centre for the first) plus a zigzag LEB128 difference.
+#[derive(Clone)]
+pub(crate) struct Points<'a> {
+    bytes: &'a [u8],
+    previous: u64,
+}
+
+impl Iterator for Points<'_> {
+    type Item = usize;
+
+    fn next(&mut self) -> Option<usize> {
+        let mut value = 0u64;
+        let mut shift = 0;
+        loop {
+            let (&byte, rest) = self.bytes.split_first()?;
+            self.bytes = rest;
+            value |= u64::from(byte & 0x7f) << shift;
+            shift += 7;
+            if byte & 0x80 == 0 {
+                break;
+            }
+        }
+        // Zigzag: even values are non-negative differences, odd ones negative.
+        let difference = (value >> 1) as i64 ^ -((value & 1) as i64);
+        self.previous = self.previous.wrapping_add(difference as u64);
+        Some(self.previous as usize)
+    }
+}
+
+/// The fits of a pass's patches, in the order of their centres, with their points in one
+/// flat list, and the centres that were skipped.
+#[derive(Default)]
+pub(crate) struct Fits {
+    fits: Vec<Fit>,
+    indices: Vec<u8>,
+    /// The degenerate neighbourhoods.
+    pub(crate) skipped: Vec<SkippedPatch>,
+}
+
+impl Fits {
+    /// Adds `patch`'s fit.
+    ///
+    /// # Errors
+    /// [`Error::TooLarge`] for a centre beyond `u32` (the façade refuses such clouds
+    /// before).
+    pub(crate) fn push(&mut self, patch: &Patch<f64>, code: SparseCode<f64>, weight: f64) -> Result<()> {
+        let centre = u32::try_from(patch.centre).map_err(|_| Error::TooLarge {
+            what: "points",
+            requested: patch.centre as u128,
+            limit: u32::MAX as u128,
+        })?;
+        let mut previous = patch.centre as u64;
+        for &i in &patch.indices {
+            let difference = (i as u64).wrapping_sub(previous) as i64;
+            previous = i as u64;
+            let mut value = ((difference << 1) ^ (difference >> 63)) as u64;
+            while value >= 0x80 {
+                self.indices.push((value as u8) | 0x80);
+                value >>= 7;
+            }
+            self.indices.push(value as u8);
+        }
+        let offset = grid_offset(patch);
+        self.fits.push(Fit { centre, frame: patch.frame, code, weight, offset, end: self.indices.len() });
+        Ok(())
+    }
+
+    /// Appends `other`'s fits and skips after these.
+    pub(crate) fn append(&mut self, other: Fits) {
+        let base = self.indices.len();
+        self.indices.extend(other.indices);
+        self.fits.extend(other.fits.into_iter().map(|f| Fit { end: f.end + base, ..f }));
+        self.skipped.extend(other.skipped);
+    }
+
+    /// Number of fits.
+    pub(crate) fn len(&self) -> usize {
+        self.fits.len()
+    }
+
+    /// Fit `k` and its points.
+    pub(crate) fn get(&self, k: usize) -> (&Fit, Points<'_>) {
+        let start = if k == 0 { 0 } else { self.fits[k - 1].end };
+        let fit = &self.fits[k];
+        (fit, Points { bytes: &self.indices[start..fit.end], previous: u64::from(fit.centre) })
+    }
+
+    /// Every fit with its points, in order.
+    pub(crate) fn iter(&self) -> impl Iterator<Item = (&Fit, Points<'_>)> {
+        (0..self.len()).map(|k| self.get(k))
+    }
+
+    /// The fits, their points dropped.
+    pub(crate) fn into_fits(self) -> Vec<Fit> {
+        self.fits
+    }
+
+    /// Adds fit `k`'s estimate of each of its points `i` to `acc`: `at[i]` moved along the
+    /// patch normal onto the fitted surface, `(u, v, ŵ(u, v))` with `(u, v)` the in-plane
+    /// coordinates of `at[i]` (the continuous atoms are evaluated wherever the points are).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a point outside `at` or the accumulator; the
+    /// dictionary's synthesis errors; [`Error::NonFinite`] for a non-finite estimate.
+    pub(crate) fn add_estimates(
+        &self,
+        k: usize,
+        at: &[Point3<f64>],
+        dictionary: Option<&dyn ContinuousDictionary<f64>>,
+        acc: &mut Accumulator<f64>,
+    ) -> Result<()> {
+        let (fit, points) = self.get(k);
+        let mut grid = Vec::new();
+        for i in points.clone() {
+            let p = at.get(i).ok_or(Error::DimensionMismatch {
+                what: "patch point vs points",
+                expected: at.len(),
+                found: i,
+            })?;
+            let l = fit.frame.to_local(p);
+            grid.push(Point2::new(l.x, l.y));
+        }
+        let mut heights = vec![0.0; grid.len()];
+        if let Some(d) = dictionary.filter(|_| !fit.code.is_empty()) {
+            d.synthesize_into(&grid, &fit.code, &mut Vec::new(), &mut heights)?;
+        }
+        for ((i, g), &h) in points.zip(&grid).zip(&heights) {
+            let world = fit.frame.to_world(&Point3::new(g.x, g.y, h));
+            acc.add_estimate_of(i, world, g.coords.norm_squared(), fit.weight)?;
+        }
+        Ok(())
+    }
+
+    /// The normal and mobility ([`patch_mobility`](crate::geometry::patch_mobility) with
+    /// `guard`) of the patch centred on each of `n_points` points (zero for points that
+    /// centre none), for the relaxation.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a centre outside the points.
+    pub(crate) fn centre_motion(&self, n_points: usize, guard: f64) -> Result<(Vec<Vector3<f64>>, Vec<f64>)> {
+        let mut normals = vec![Vector3::zeros(); n_points];
+        let mut mobility = vec![0.0; n_points];
+        for fit in &self.fits {
+            let c = fit.centre as usize;
+            if c >= n_points {
+                return Err(Error::DimensionMismatch {
+                    what: "patch centre vs points",
+                    expected: n_points,
+                    found: c,
+                });
+            }
+            normals[c] = fit.frame.normal();
+            mobility[c] = mobility_at_offset(fit.offset, guard);
+        }
+        Ok((normals, mobility))
+    }
+
+    /// Mean number of atoms per code.
+    pub(crate) fn mean_code_size(&self) -> f64 {
+        let atoms: usize = self.fits.iter().map(|f| f.code.support.len()).sum();
+        atoms as f64 / self.len().max(1) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::basis::CosineBasis;
+    use crate::dictionary::BasisDictionary;
+    use crate::geometry::{
+        patch_mobility, CentreStrategy, PatchExtractor, PatchParams, PointCloud, Weighting,
+    };
+
+    #[test]
+    fn estimates_lie_on_the_fit_and_match_the_patch_records() {
+        let points: Vec<Point3<f64>> = (0..400)
+            .map(|i| {
+                let (x, y) = ((i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1);
+                Point3::new(x, y, 0.3 * x * x)
+            })
+            .collect();
+        let cloud = PointCloud::new(points.clone()).unwrap();
+        let set = PatchExtractor::new(PatchParams::with_radius(0.35))
+            .unwrap()
+            .extract(&cloud, &CentreStrategy::Given(vec![105, 210, 315]))
+            .unwrap();
+        let dictionary = BasisDictionary::identity(CosineBasis::new(5).unwrap(), 25).unwrap();
+        let code = SparseCode { support: vec![1, 5], values: vec![0.02, -0.01], residual_norm: 0.0 };
+        let mut fits = Fits::default();
+        for patch in &set.patches {
+            fits.push(patch, code.clone(), 0.5).unwrap();
+        }
+        assert_eq!(fits.len(), 3);
+        for (k, patch) in set.patches.iter().enumerate() {
+            let (fit, indices) = fits.get(k);
+            assert!(indices.eq(patch.indices.iter().copied()));
+            assert!(mobility_at_offset(fit.offset, 0.3).to_bits() == patch_mobility(patch, 0.3).to_bits());
+            // One patch alone: every estimate is its point moved onto the fitted surface.
+            let mut acc = Accumulator::new(400, Weighting::Uniform).unwrap();
+            fits.add_estimates(k, &points, Some(&dictionary), &mut acc).unwrap();
+            let out = acc.finish_with(&points).unwrap();
+            let mut heights = vec![0.0; patch.n_points()];
+            dictionary.synthesize_into(&patch.grid, &code, &mut Vec::new(), &mut heights).unwrap();
+            for ((&i, g), h) in patch.indices.iter().zip(&patch.grid).zip(&heights) {
+                let expected = patch.frame.to_world(&Point3::new(g.x, g.y, *h));
+                assert!((out.points[i] - expected).norm() < 1e-12);
+                assert_eq!(out.coverage[i], 1);
+            }
+        }
+        let (normals, mobility) = fits.centre_motion(400, 0.3).unwrap();
+        assert!((normals[210] - set.patches[1].frame.normal()).norm() < 1e-15 && mobility[210] > 0.9);
+        assert!(normals[0].norm() == 0.0 && mobility[0] == 0.0);
+        assert!(fits.centre_motion(100, 0.3).is_err());
+        assert!((fits.mean_code_size() - 2.0).abs() < 1e-15);
+        // Appending keeps every fit's points.
+        let mut twice = Fits::default();
+        twice.append(fits);
+        let mut again = Fits::default();
+        again.push(&set.patches[0], SparseCode::new(), 1.0).unwrap();
+        twice.append(again);
+        assert!(twice.get(3).1.eq(set.patches[0].indices.iter().copied()));
+        assert!(twice.get(3).0.code.is_empty());
+    }
+}
