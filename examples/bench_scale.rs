@@ -5,11 +5,14 @@
 //! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 35000,100000,300000
 //! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 1000000 --tiled 100000
 //! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 300000 --tiled 30000 --compare
+//! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 35000,1000000 --csv scale.csv
 //! ```
 //!
 //! `--tiled P` runs `Denoiser::denoise_tiled` with tiles of about `P` points instead;
 //! `--compare` also runs the untiled denoiser in the same process and counts the output
 //! points that differ in any bit (the peak memory is then the larger of the two runs').
+//! `--csv FILE` appends one line per size (`mode,points,seconds,peak_rss_bytes,p2f_before,
+//! p2f_after`, mode `untiled` or `tiled:P`) for `benches/plot_scale.py`.
 //!
 //! Each point set is the bumpy sphere of `synthetic::BumpySphere` (radius about 1) with
 //! Gaussian noise of 0.005; prints, per size, the wall time of `Denoiser::denoise` (the
@@ -39,6 +42,9 @@ struct Args {
     /// With `--tiled`: also run untiled and count the points that differ.
     #[arg(long, requires = "tiled")]
     compare: bool,
+    /// Append each size's figures to this CSV file.
+    #[arg(long)]
+    csv: Option<std::path::PathBuf>,
     /// Run one size in this process and print its row's fields (used by the driver).
     #[arg(long, hide = true)]
     one: Option<usize>,
@@ -139,6 +145,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let per_point = seconds / n as f64;
         let ratio = per_point / *first.get_or_insert(per_point);
+        if let Some(path) = &args.csv {
+            use std::io::Write;
+            let mode = args.tiled.map_or("untiled".to_string(), |p| format!("tiled:{p}"));
+            let mut file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+            writeln!(file, "{mode},{n},{seconds},{rss},{before},{after}")?;
+        }
         println!(
             "| {n} | {seconds:.2} | {:.1} | {ratio:.2} | {:.0} MiB | {:.0} | {:.3} → {:.3} |",
             per_point * 1e6,

@@ -54,6 +54,25 @@ fn many_tiles_give_the_untiled_output_bit_for_bit() {
     assert_eq!(assert_tiled_equals_untiled(&cloud, &quick(), TileLayout::Side(10.0)), 1);
 }
 
+/// `PointsPerTile` fills tiles as asked on a surface that fills little of its bounding box
+/// (a sphere: a box-filling estimate gives tiles of about a third of the points asked).
+#[test]
+fn points_per_tile_follows_the_occupancy() {
+    let cloud = bumpy(20_000, 0.01, 5);
+    let params = DenoiseParams { dictionary: DictionaryChoice::PlaneProjection, passes: 1, ..quick() };
+    let denoiser = Denoiser::new(params).unwrap();
+    for asked in [1500, 4000] {
+        let tiled = denoiser.denoise_tiled(&cloud, TileLayout::PointsPerTile(asked), &mut go).unwrap();
+        let per_tile = 20_000.0 / tiled.tiles as f64;
+        let ratio = per_tile / asked as f64;
+        assert!(
+            (0.6..1.6).contains(&ratio),
+            "asked {asked}, got {per_tile:.0} per tile over {} tiles",
+            tiled.tiles
+        );
+    }
+}
+
 #[test]
 fn every_stage_combination_is_exact() {
     let cloud = bumpy(3000, 0.015, 7);
@@ -149,7 +168,7 @@ fn the_bunny_tiled_equals_the_bunny_untiled() {
     let noisy = add_noise(&points, 0.001, 3);
     let cloud = PointCloud::new(noisy).unwrap();
     let tiles =
-        assert_tiled_equals_untiled(&cloud, &DenoiseParams::default(), TileLayout::PointsPerTile(3000));
+        assert_tiled_equals_untiled(&cloud, &DenoiseParams::default(), TileLayout::PointsPerTile(2000));
     assert!(tiles >= 16, "{tiles} tiles");
 }
 

@@ -82,8 +82,9 @@ impl DenoisePlan {
 pub enum TileLayout {
     /// Cubes of this side, in the cloud's units (finite, `> 0`).
     Side(f64),
-    /// Cubes sized for about this many points each on a surface filling the bounding box
-    /// (side `extent · √(points / n)`), at least 1.
+    /// Cubes sized for about this many points per occupied cube, at least 1: the side is
+    /// refined from the occupancy it gives (points per occupied cube grow with the side
+    /// squared on a surface), whatever part of the bounding box the surface fills.
     PointsPerTile(usize),
 }
 
@@ -104,6 +105,9 @@ pub struct TiledReport {
     /// halos' overhead (1 without halos).
     pub load_factor: f64,
 }
+
+/// Refinements of a [`TileLayout::PointsPerTile`] side by the occupancy it gives.
+const OCCUPANCY_ROUNDS: usize = 4;
 
 /// Halos grow by this factor when a tile's points read beyond them.
 const HALO_GROWTH: f64 = 1.5;
@@ -129,19 +133,39 @@ impl Tiles {
     fn new(cloud: &PointCloud<f64>, layout: TileLayout) -> Result<Self> {
         let (low, high) = cloud.bounding_box();
         let extent = (0..3).map(|a| high[a] - low[a]).fold(0.0, f64::max);
+        let cell =
+            |p: &Point3<f64>, side: f64| -> [u64; 3] { [0, 1, 2].map(|a| ((p[a] - low[a]) / side) as u64) };
         let side = match layout {
             TileLayout::Side(s) => s,
             TileLayout::PointsPerTile(count) => {
                 check_count("points_per_tile", count, usize::MAX)?;
-                extent * (count as f64 / cloud.n_points() as f64).sqrt()
+                let n = cloud.n_points() as f64;
+                // First as if the surface filled the box, then corrected by the occupancy;
+                // the side whose occupancy came closest wins (cube counts are discrete).
+                let mut side = extent * (count as f64 / n).sqrt();
+                let mut best = (f64::INFINITY, side);
+                for _ in 0..OCCUPANCY_ROUNDS {
+                    if !(side.is_finite() && side > 0.0) {
+                        break;
+                    }
+                    let occupied: std::collections::HashSet<[u64; 3]> =
+                        cloud.points().iter().map(|p| cell(p, side)).collect();
+                    let per_cube = n / occupied.len().max(1) as f64;
+                    let miss = (per_cube / count as f64).ln().abs();
+                    if miss < best.0 {
+                        best = (miss, side);
+                    }
+                    side *= (count as f64 / per_cube).sqrt().clamp(0.5, 2.0);
+                }
+                best.1
             }
         };
         if !(side.is_finite() && side > 0.0) {
             return Err(Error::invalid("tile side", side, "must be finite and > 0"));
         }
         let side = if extent > 0.0 { side } else { 1.0 };
-        let cell = |p: &Point3<f64>| -> [u64; 3] { [0, 1, 2].map(|a| ((p[a] - low[a]) / side) as u64) };
-        let mut keyed: Vec<([u64; 3], usize)> = cloud.points().iter().map(cell).zip(0..).collect();
+        let mut keyed: Vec<([u64; 3], usize)> =
+            cloud.points().iter().map(|p| cell(p, side)).zip(0..).collect();
         keyed.sort_unstable();
         let mut tiles: Vec<Tile> = Vec::new();
         let mut current: Option<[u64; 3]> = None;

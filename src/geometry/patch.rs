@@ -357,7 +357,61 @@ impl<T: Real> PatchExtractor<T> {
             return Err(Error::DimensionMismatch { what: "centre index vs points", expected: n, found: bad });
         }
         self.check_orientation(cloud)?;
+        let local = matches!(self.params.neighbourhood, Neighbourhood::Geodesic { .. })
+            && !matches!(self.params.orientation, NormalOrientation::Normals(_))
+            && centres.len().saturating_mul(LOCAL_EXTRACTION_FACTOR) < n;
+        if local {
+            if let Some(set) = self.extract_locally(cloud, centres)? {
+                return Ok(set);
+            }
+        }
         Ok(self.extract_with(cloud, self.graph(cloud).as_ref(), centres))
+    }
+
+    /// [`extract_at`](Self::extract_at) for a few centres of a large cloud: the patches
+    /// extracted from the sub-cloud of the points within two radii of a centre (in the
+    /// cloud's order), its neighbourhood graph built on those points only. `None` when
+    /// that sub-cloud holds half the cloud or more (the whole cloud's graph is then as
+    /// cheap).
+    ///
+    /// The patches are those of the whole cloud. A geodesic path within the radius `r`
+    /// stays in the ball `B(c, r)`, and every edge of the whole graph between two of its
+    /// points is in the sub-cloud's graph (a neighbour keeps its rank among fewer
+    /// candidates, ties broken by the same order). An edge `u–w` that only the sub-cloud
+    /// makes needs a true neighbour of `u` outside the sub-cloud, so it is at least as long
+    /// as `u`'s true `k`-th neighbour distance, which exceeds `2r − |u − c|`; a path of
+    /// length at most `r` that used it would make `|u − w| ≤ r − |u − c|` (reached at `u`)
+    /// or `|u − w| ≤ r` with `|u − c| ≤ r` (reached at `w`): both impossible.
+    fn extract_locally(&self, cloud: &PointCloud<T>, centres: &[usize]) -> Result<Option<PatchSet<T>>> {
+        let points = cloud.points();
+        let radius = self.params.radius;
+        let (mut near, mut ball) = (Vec::new(), Vec::new());
+        for &c in centres {
+            cloud.within_into(&points[c], radius + radius, &mut ball);
+            near.extend_from_slice(&ball);
+        }
+        near.sort_unstable();
+        near.dedup();
+        if near.len().saturating_mul(2) >= cloud.n_points() {
+            return Ok(None);
+        }
+        let sub = PointCloud::new(near.iter().map(|&i| points[i]).collect())?;
+        let local_centres: Vec<usize> =
+            centres.iter().map(|c| near.binary_search(c).unwrap_or_default()).collect();
+        let set = self.extract_with(&sub, self.graph(&sub).as_ref(), &local_centres);
+        let global = |k: usize| near[k];
+        let patches = set
+            .patches
+            .into_iter()
+            .map(|p| Patch {
+                centre: global(p.centre),
+                indices: p.indices.into_iter().map(global).collect(),
+                ..p
+            })
+            .collect();
+        let skipped =
+            set.skipped.into_iter().map(|s| SkippedPatch { centre: global(s.centre), ..s }).collect();
+        Ok(Some(PatchSet { patches, skipped }))
     }
 
     /// Per-point normals must match the cloud.
@@ -503,6 +557,10 @@ impl<T: Real> PatchSource<'_, T> {
         set
     }
 }
+
+/// [`PatchExtractor::extract_at`] extracts around fewer centres than the points divided by
+/// this from their neighbourhoods only.
+const LOCAL_EXTRACTION_FACTOR: usize = 64;
 
 /// Farthest-point sampling from a seeded start until the farthest point is within `radius`
 /// of a centre. Distances only shrink, so a lazy max-heap finds the farthest point; adding a
@@ -677,6 +735,38 @@ mod tests {
     fn plane(n: usize) -> PointCloud<f64> {
         PointCloud::new((0..n * n).map(|i| Point3::new((i % n) as f64, (i / n) as f64, 0.0)).collect())
             .unwrap()
+    }
+
+    /// A few centres of a large cloud are extracted from their neighbourhoods only, with
+    /// exactly the patches the whole cloud's graph gives (a sparse strip, duplicates and a
+    /// far point included).
+    #[test]
+    fn few_centres_are_extracted_locally_with_the_same_patches() {
+        let mut rng = Rng::new(9);
+        let mut points: Vec<Point3<f64>> = (0..30_000)
+            .map(|_| {
+                let (x, y) = (rng.uniform_in(0.0, 10.0), rng.uniform_in(0.0, 10.0));
+                Point3::new(x, y, 0.3 * (x * 0.7).sin() + 0.02 * rng.normal())
+            })
+            .collect();
+        // A sparse strip, exact duplicates and a far point with neighbours far away.
+        points.extend((0..40).map(|i| Point3::new(12.0 + 0.4 * i as f64, 5.0, 0.0)));
+        points.extend(points[..20].to_vec());
+        points.push(Point3::new(30.0, 30.0, 30.0));
+        let cloud = PointCloud::new(points).unwrap();
+        let n = cloud.n_points();
+        let mut centres: Vec<usize> = (0..80).map(|k| (k * 7919) % 30_000).collect();
+        centres.extend([30_000, 30_020, 30_039, 30_040, n - 1]);
+        let extractor = PatchExtractor::new(PatchParams {
+            neighbourhood: Neighbourhood::Geodesic { neighbours: 6 },
+            ..PatchParams::with_radius(0.2)
+        })
+        .unwrap();
+        let local = extractor.extract_locally(&cloud, &centres).unwrap().expect("a local extraction");
+        let whole = extractor.extract_with(&cloud, extractor.graph(&cloud).as_ref(), &centres);
+        assert_eq!(local, whole);
+        assert_eq!(extractor.extract_at(&cloud, &centres).unwrap(), whole);
+        assert!(!whole.skipped.is_empty() && whole.patches.len() > 70);
     }
 
     #[test]
