@@ -226,12 +226,64 @@ struct Before<'a> {
 /// The code and fit weight of the patch centred on a point (`None`: skipped).
 type PatchCode = Option<(SparseCode<f64>, f64)>;
 
+/// A pass's [`PatchCode`] for every point, compactly: a weight per point (0 for none: fit
+/// weights are positive) and an index into the non-empty codes, which are few (most
+/// patches code as their plane): 12 bytes per point instead of 64.
+struct PatchCodes {
+    weights: Vec<f64>,
+    code_of: Vec<u32>,
+    codes: Vec<SparseCode<f64>>,
+}
+
+impl PatchCodes {
+    /// No patch at any of `n` points.
+    fn new(n: usize) -> Self {
+        Self { weights: vec![0.0; n], code_of: vec![u32::MAX; n], codes: Vec::new() }
+    }
+
+    fn set(&mut self, i: usize, code: PatchCode) {
+        let Some((code, weight)) = code else { return };
+        self.weights[i] = weight;
+        if !code.is_empty() {
+            // At most one code per point, and points fit in `u32` (`in_spatial_order`).
+            self.code_of[i] = self.codes.len() as u32;
+            self.codes.push(code);
+        }
+    }
+
+    fn get(&self, i: usize) -> PatchCode {
+        let weight = self.weights[i];
+        (weight > 0.0).then(|| {
+            let code = self.codes.get(self.code_of[i] as usize).cloned().unwrap_or_default();
+            (code, weight)
+        })
+    }
+
+    fn has(&self, i: usize) -> bool {
+        self.weights[i] > 0.0
+    }
+
+    /// The mean number of atoms per patch, and the points without a patch.
+    fn summary(&self) -> (f64, usize) {
+        let coded = self.weights.iter().filter(|&&w| w > 0.0).count();
+        let atoms: usize = self.codes.iter().map(|c| c.support.len()).sum();
+        (atoms as f64 / coded.max(1) as f64, self.weights.len() - coded)
+    }
+}
+
 /// One tile's share of a stage: its points' new positions and coverage, and after a pass
 /// the code and weight of the patch centred on each.
 struct PassShare {
     points: Vec<Point3<f64>>,
     coverage: Vec<u32>,
     codes: Vec<PatchCode>,
+}
+
+/// A pass's output over the whole cloud.
+struct PassOut {
+    points: Vec<Point3<f64>>,
+    coverage: Vec<u32>,
+    codes: PatchCodes,
 }
 
 /// A tile stage's patch fits with the points whose results they make inexact.
@@ -430,17 +482,17 @@ impl TiledRun<'_> {
         let stages = passes + usize::from(relax.is_some());
         // The pass before the current one (its neighbourhoods) and the current one.
         let (mut neighbourhoods, mut neighbourhood_moved): (Option<Vec<Point3<f64>>>, f64) = (None, 0.0);
-        let mut current: Option<PassShare> = None;
+        let mut current: Option<PassOut> = None;
         let mut moved = 0.0;
         let mut code_sizes = Vec::with_capacity(passes);
         for pass in 1..=passes {
-            if let Some(PassShare { points, .. }) = current.take() {
+            if let Some(PassOut { points, .. }) = current.take() {
                 (neighbourhoods, neighbourhood_moved) = (Some(points), moved);
             }
             let before = Before { positions: neighbourhoods.as_deref(), moved: neighbourhood_moved };
             let mut points = vec![Point3::origin(); n];
             let mut coverage = vec![0u32; n];
-            let mut codes: Vec<PatchCode> = vec![None; n];
+            let mut codes = PatchCodes::new(n);
             for (t, tile) in self.tiles.tiles.iter().enumerate() {
                 let share = self.with_growing_halo(self.pass_halo(pass, &before), |run, halo| {
                     run.pass_tile(pass, tile, halo, &before)
@@ -450,23 +502,19 @@ impl TiledRun<'_> {
                     coverage[i] = share.coverage[k];
                 }
                 for (k, code) in share.codes.into_iter().enumerate() {
-                    codes[tile.points[k]] = code;
+                    codes.set(tile.points[k], code);
                 }
                 let total = self.tiles.tiles.len();
                 report(progress, Progress::Tile { stage: pass, stages, done: t + 1, total })?;
             }
-            let (atoms, coded) = codes
-                .iter()
-                .flatten()
-                .fold((0usize, 0usize), |(a, c), (code, _)| (a + code.support.len(), c + 1));
-            code_sizes.push(atoms as f64 / coded.max(1) as f64);
+            code_sizes.push(codes.summary().0);
             moved = displacement(self.cloud.points(), &points);
-            current = Some(PassShare { points, coverage, codes });
+            current = Some(PassOut { points, coverage, codes });
         }
-        let Some(PassShare { points, coverage, codes }) = current else {
+        let Some(PassOut { points, coverage, codes }) = current else {
             return Err(Error::invalid("passes", 0, "must be at least 1"));
         };
-        let skipped = codes.iter().filter(|c| c.is_none()).count();
+        let skipped = codes.summary().1;
         let Some(relax) = relax else { return Ok(StagesOut { points, coverage, skipped, code_sizes }) };
         let mut out_points = vec![Point3::origin(); n];
         let mut out_coverage = vec![0u32; n];
@@ -644,10 +692,7 @@ impl TiledRun<'_> {
         let input: Vec<Point3<f64>> = loaded.iter().map(|&i| self.cloud.points()[i]).collect();
         // The last pass's codes and weights; a patch that exists here but not in the pass
         // (or the reverse) is inexact.
-        let given = |centre: usize| match &last.codes[loaded[centre]] {
-            Some((code, w)) => (code.clone(), *w),
-            None => (SparseCode::new(), 1.0),
-        };
+        let given = |centre: usize| last.codes.get(loaded[centre]).unwrap_or((SparseCode::new(), 1.0));
         // Patches deeper in the halo than a radius could not be exact: a point without one
         // counts as inexact.
         let margin = halo - self.radius(pass);
@@ -658,13 +703,13 @@ impl TiledRun<'_> {
             return Ok(None);
         };
         for (fit, points) in patches.fits.iter() {
-            if last.codes[loaded[fit.centre as usize]].is_none() {
+            if !last.codes.has(loaded[fit.centre as usize]) {
                 patches.own_exact[fit.centre as usize] = false;
                 points.for_each(|q| patches.tainted[q] = true);
             }
         }
         for skip in &patches.fits.skipped {
-            if last.codes[loaded[skip.centre]].is_some() {
+            if last.codes.has(loaded[skip.centre]) {
                 patches.own_exact[skip.centre] = false;
             }
         }
@@ -716,7 +761,7 @@ struct Last<'a> {
     points: &'a [Point3<f64>],
     moved: f64,
     neighbourhoods: Before<'a>,
-    codes: &'a [PatchCode],
+    codes: &'a PatchCodes,
 }
 
 /// How far a relaxation neighbour can be.
