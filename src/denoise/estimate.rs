@@ -46,17 +46,7 @@ impl Estimates {
     /// that is cross-validated), then the cross-validated radii knowing the noise.
     pub(crate) fn measure(params: &DenoiseParams, cloud: &PointCloud<f64>) -> Result<Self> {
         let spacing = cloud.spacing()?;
-        let probe = match params.radius {
-            RadiusChoice::Fixed(r) => r,
-            RadiusChoice::PointsPerPatch(n) => spacing.radius_for_points(n)?,
-            RadiusChoice::CrossValidated => spacing.radius_for_points(NOISE_POINTS_PER_PATCH)?,
-        };
-        let noise = NoiseLevel::in_cloud_units(match params.noise {
-            NoiseChoice::Fixed(s) => s,
-            // Euclidean balls: geodesic ones shrink with the noise and clip it (measured on
-            // the bunny: 0.0103 / 0.0190 / 0.0258 for 0.01 / 0.02 / 0.03, worse scores).
-            NoiseChoice::Automatic => estimate_noise(cloud, probe, Neighbourhood::Euclidean, params.seed)?,
-        });
+        let (noise, probe) = Self::noise(params, cloud, &spacing)?;
         // The cross-validation's dictionary is built only if a radius is cross-validated.
         let cross_validated = || RadiusSelection::new(params)?.select(cloud, &spacing, noise);
         let radius = match params.radius {
@@ -73,6 +63,27 @@ impl Estimates {
             (_, RadiusChoice::Fixed(r)) => Some(r),
         };
         Ok(Self { spacing, noise, radius, refine_radius })
+    }
+
+    /// The noise level of `params` (estimated unless fixed) and the first pass's radius
+    /// when it is not cross-validated (the probe radius of the estimate otherwise).
+    pub(crate) fn noise(
+        params: &DenoiseParams,
+        cloud: &PointCloud<f64>,
+        spacing: &Spacing<f64>,
+    ) -> Result<(NoiseLevel, f64)> {
+        let probe = match params.radius {
+            RadiusChoice::Fixed(r) => r,
+            RadiusChoice::PointsPerPatch(n) => spacing.radius_for_points(n)?,
+            RadiusChoice::CrossValidated => spacing.radius_for_points(NOISE_POINTS_PER_PATCH)?,
+        };
+        let noise = NoiseLevel::in_cloud_units(match params.noise {
+            NoiseChoice::Fixed(s) => s,
+            // Euclidean balls: geodesic ones shrink with the noise and clip it (measured on
+            // the bunny: 0.0103 / 0.0190 / 0.0258 for 0.01 / 0.02 / 0.03, worse scores).
+            NoiseChoice::Automatic => estimate_noise(cloud, probe, Neighbourhood::Euclidean, params.seed)?,
+        });
+        Ok((noise, probe))
     }
 }
 

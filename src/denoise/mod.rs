@@ -558,6 +558,19 @@ impl Denoiser {
         )
     }
 
+    /// The noise level a run of this denoiser uses on `cloud`, in the cloud's units:
+    /// [`estimate_noise`] at the first pass's radius (or the probe radius when that is
+    /// cross-validated) under [`NoiseChoice::Automatic`], the given value under
+    /// [`NoiseChoice::Fixed`].
+    ///
+    /// # Errors
+    /// [`Error::Empty`](crate::Error::Empty) for a cloud too small to estimate a spacing or
+    /// without patches to fit.
+    pub fn estimated_noise(&self, cloud: &PointCloud<f64>) -> Result<f64> {
+        let spacing = cloud.spacing()?;
+        Ok(Estimates::noise(&self.params, cloud, &spacing)?.0.cloud())
+    }
+
     /// The points whose first-pass patches a run learns its dictionary on, ascending:
     /// the `training_patches` points of `cloud` with the smallest position keys under the
     /// seed ([`PointCloud::sample_by_position`]). A run works on the cloud in

@@ -82,9 +82,9 @@ impl DenoisePlan {
 pub enum TileLayout {
     /// Cubes of this side, in the cloud's units (finite, `> 0`).
     Side(f64),
-    /// Cubes sized for about this many points per occupied cube, at least 1: the side is
-    /// refined from the occupancy it gives (points per occupied cube grow with the side
-    /// squared on a surface), whatever part of the bounding box the surface fills.
+    /// Cubes sized for about this many points each, at least 1: the side is refined from
+    /// the occupancy it gives (the mean size of the cube a point falls in, which grows with
+    /// the side squared on a surface), whatever part of the bounding box the surface fills.
     PointsPerTile(usize),
 }
 
@@ -148,9 +148,13 @@ impl Tiles {
                     if !(side.is_finite() && side > 0.0) {
                         break;
                     }
-                    let occupied: std::collections::HashSet<[u64; 3]> =
-                        cloud.points().iter().map(|p| cell(p, side)).collect();
-                    let per_cube = n / occupied.len().max(1) as f64;
+                    // Weighted by points, so that slivers of the surface in a corner cube
+                    // do not count as tiles of their own.
+                    let mut counts: std::collections::HashMap<[u64; 3], usize> = Default::default();
+                    for p in cloud.points() {
+                        *counts.entry(cell(p, side)).or_default() += 1;
+                    }
+                    let per_cube = counts.values().map(|&c| (c * c) as f64).sum::<f64>() / n;
                     let miss = (per_cube / count as f64).ln().abs();
                     if miss < best.0 {
                         best = (miss, side);
