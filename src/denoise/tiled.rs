@@ -35,6 +35,7 @@ use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{check_count, Error, Result};
 use crate::geometry::{relax_tangentially, CentreStrategy, PointCloud, RelaxParams};
+use crate::support::parallel::map_indices;
 use nalgebra::Point3;
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -728,17 +729,15 @@ impl TiledRun<'_> {
             let cloud = PointCloud::new(current)?;
             let moved = last.moved + iteration as f64 * relax.step * reach;
             let at = cloud.points();
-            let next: Vec<bool> = (0..loaded.len())
-                .map(|j| {
-                    exact[j]
-                        && (mobility[j] <= 0.0
-                            || room.holds(&at[j], reach, moved)
-                                && cloud
-                                    .nearest(&at[j], relax.neighbours + 1)
-                                    .iter()
-                                    .all(|&(q, d)| d > reach || exact[q]))
-                })
-                .collect();
+            let next: Vec<bool> = map_indices(loaded.len(), |j| {
+                exact[j]
+                    && (mobility[j] <= 0.0
+                        || room.holds(&at[j], reach, moved)
+                            && cloud
+                                .nearest(&at[j], relax.neighbours + 1)
+                                .iter()
+                                .all(|&(q, d)| d > reach || exact[q]))
+            });
             exact = next;
             current = relax_tangentially(at, &normals, &mobility, spacing, &step)?;
         }
