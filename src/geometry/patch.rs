@@ -341,7 +341,7 @@ impl<T: Real> PatchExtractor<T> {
     /// cloud's.
     pub(crate) fn bind<'a>(&'a self, cloud: &'a PointCloud<T>) -> Result<PatchSource<'a, T>> {
         self.check_orientation(cloud)?;
-        Ok(PatchSource { extractor: self, cloud, graph: self.graph(cloud) })
+        Ok(PatchSource { extractor: self, cloud, graph: self.graph(cloud), scratches: Default::default() })
     }
 
     /// The patches around the given centres, in order (in parallel under the `parallel`
@@ -371,8 +371,8 @@ impl<T: Real> PatchExtractor<T> {
     /// [`extract_at`](Self::extract_at) for a few centres of a large cloud: the patches
     /// extracted from the sub-cloud of the points within two radii of a centre (in the
     /// cloud's order), its neighbourhood graph built on those points only. `None` when
-    /// that sub-cloud holds half the cloud or more (the whole cloud's graph is then as
-    /// cheap).
+    /// that sub-cloud holds three quarters of the cloud or more (the whole cloud's graph is
+    /// then about as cheap).
     ///
     /// The patches are those of the whole cloud. A geodesic path within the radius `r`
     /// stays in the ball `B(c, r)`, and every edge of the whole graph between two of its
@@ -392,7 +392,7 @@ impl<T: Real> PatchExtractor<T> {
         }
         near.sort_unstable();
         near.dedup();
-        if near.len().saturating_mul(2) >= cloud.n_points() {
+        if near.len().saturating_mul(4) >= cloud.n_points().saturating_mul(3) {
             return Ok(None);
         }
         let sub = PointCloud::new(near.iter().map(|&i| points[i]).collect())?;
@@ -502,6 +502,9 @@ pub(crate) struct PatchSource<'a, T: Real> {
     extractor: &'a PatchExtractor<T>,
     cloud: &'a PointCloud<T>,
     graph: Option<KnnGraph<T>>,
+    /// Search scratches (one per point each) returned by finished blocks for the next:
+    /// at most one per block running at once, instead of one allocated per block.
+    scratches: std::sync::Mutex<Vec<Scratch<T>>>,
 }
 
 impl<T: Real> PatchSource<'_, T> {
@@ -515,13 +518,18 @@ impl<T: Real> PatchSource<'_, T> {
         if let Some(&bad) = centres.iter().find(|&&i| i >= n) {
             return Err(Error::DimensionMismatch { what: "centre index vs points", expected: n, found: bad });
         }
-        let mut scratch = Scratch::new(n);
+        // A scratch is reset by every search, so which one a block gets changes nothing.
+        let pooled = self.scratches.lock().ok().and_then(|mut pool| pool.pop());
+        let mut scratch = pooled.unwrap_or_else(|| Scratch::new(n));
         let mut set = PatchSet { patches: Vec::with_capacity(centres.len()), skipped: Vec::new() };
         for &centre in centres {
             match self.extractor.patch_at(self.cloud, self.graph.as_ref(), centre, &mut scratch) {
                 Ok(patch) => set.patches.push(patch),
                 Err(skip) => set.skipped.push(skip),
             }
+        }
+        if let Ok(mut pool) = self.scratches.lock() {
+            pool.push(scratch);
         }
         Ok(set)
     }
