@@ -402,19 +402,33 @@ impl<T: Real> RobustMean<T> {
         // Blocks record their estimates in parallel; each is summed into the total in
         // block order as soon as it is done, so memory is in one wave of blocks, not in
         // blocks times points, and the sums are those of adding every patch in order.
+        // Merged blocks go back to a pool, emptied: their buffers serve the next blocks
+        // instead of growing fresh ones for every block.
         let recorder = template.recorder();
+        let pool = std::sync::Mutex::new(Vec::new());
         let mut total = template;
         fold_blocks(
             n_patches,
             PATCH_BLOCK,
             |range| -> Result<Accumulator<T>> {
-                let mut block = recorder.clone();
+                let pooled = pool.lock().ok().and_then(|mut p| p.pop());
+                let mut block = pooled.unwrap_or_else(|| recorder.clone());
                 for k in range {
                     add(&mut block, k)?;
                 }
                 Ok(block)
             },
-            |block| total.merge(&block?),
+            |block| {
+                let mut block = block?;
+                total.merge(&block)?;
+                if let Some(recorded) = &mut block.recorded {
+                    recorded.clear();
+                }
+                if let Ok(mut p) = pool.lock() {
+                    p.push(block);
+                }
+                Ok(())
+            },
         )?;
         total.finish_with(fallback)
     }
