@@ -5,7 +5,7 @@
 //! itself (self-similarity, as in the paper's experiment), codes a geodesic patch around
 //! every point (stage `coding`), averages the patch estimates with fit and robust weights
 //! ([`RobustMean`]), refines at a cross-validated radius in the first estimate's frames,
-//! and evens the points out along the surface ([`relax_along_patches`]), then re-projects
+//! and evens the points out along the surface ([`relax_tangentially`]), then re-projects
 //! them onto the continuous patch fits (`docs/algorithm.md`). The parameters and their
 //! choices live in stage `params`, the noise's units in `units`; [`Denoiser`] only
 //! composes the stages. It works on the cloud in spatial order
