@@ -71,37 +71,33 @@ fn main() -> cloud_dictionary::Result<()> {
     let args = Args::parse();
     println!("| input | points | true σ | estimate | estimate / true |");
     println!("|---|---:|---:|---:|---:|");
-    let mut summary = Vec::new();
-    let mut worst = 0.0;
-    file_rows("bunny", &args.bench.join("inputs"), &mut worst)?;
-    summary.push(("bunny", worst));
+    // The largest relative error of each group.
+    let mut groups = [
+        ("bunny", 0.0),
+        ("dev vertices", 0.0),
+        ("dev poisson50k", 0.0),
+        ("sphere even", 0.0),
+        ("sphere uneven 10x", 0.0),
+    ];
+    file_rows("bunny", &args.bench.join("inputs"), &mut groups[0].1)?;
     for shape in ["boot", "cat", "scorpion"] {
-        for (track, sub) in [("vertices", ""), ("poisson50k", "poisson50k")] {
-            let mut worst = 0.0;
+        for (group, track, sub) in [(1, "vertices", ""), (2, "poisson50k", "poisson50k")] {
             let dir = args.bench.join("dev/inputs").join(shape).join(sub);
-            file_rows(&format!("{shape} {track}"), &dir, &mut worst)?;
-            summary.push((if track == "vertices" { "dev vertices" } else { "dev poisson50k" }, worst));
+            file_rows(&format!("{shape} {track}"), &dir, &mut groups[group].1)?;
         }
     }
-    for (name, uneven) in [("sphere even", false), ("sphere uneven 10x", true)] {
-        let mut worst = 0.0;
+    for (group, uneven) in [(3, false), (4, true)] {
+        let name = groups[group].0;
         for (k, sigma) in LEVELS.into_iter().enumerate() {
             let seed = 11 + k as u64;
             let clean = if uneven { uneven_sphere(30_000, seed) } else { BumpySphere.sample(30_000, seed) };
-            row(&format!("{name} {sigma:.2}"), add_noise(&clean, sigma, seed + 100), sigma, &mut worst)?;
+            let noisy = add_noise(&clean, sigma, seed + 100);
+            row(&format!("{name} {sigma:.2}"), noisy, sigma, &mut groups[group].1)?;
         }
-        summary.push((name, worst));
     }
     println!();
     println!("| group | largest relative error |");
     println!("|---|---:|");
-    let mut groups: Vec<(&str, f64)> = Vec::new();
-    for (name, w) in summary {
-        match groups.iter_mut().find(|(g, _)| *g == name) {
-            Some((_, g)) => *g = g.max(w),
-            None => groups.push((name, w)),
-        }
-    }
     for (name, w) in groups {
         println!("| {name} | {:.1}% |", 100.0 * w);
     }

@@ -11,7 +11,7 @@
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{Error, Result};
-use crate::geometry::{grid_offset, mobility_at_offset, Accumulator, LocalFrame, Patch, SkippedPatch};
+use crate::geometry::{centre_motion, grid_offset, Accumulator, LocalFrame, Patch, SkippedPatch};
 use nalgebra::{Point2, Point3, Vector3};
 
 /// One coded patch.
@@ -142,26 +142,28 @@ impl Fits {
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
         acc: &mut Accumulator<f64>,
     ) -> Result<()> {
-        let (fit, points) = self.get(k);
-        let mut grid = Vec::new();
-        for i in points.clone() {
+        let (fit, mut points) = self.get(k);
+        let in_plane = |i: usize| -> Result<Point2<f64>> {
             let p = at.get(i).ok_or(Error::DimensionMismatch {
                 what: "patch point vs points",
                 expected: at.len(),
                 found: i,
             })?;
             let l = fit.frame.to_local(p);
-            grid.push(Point2::new(l.x, l.y));
-        }
-        let mut heights = vec![0.0; grid.len()];
-        if let Some(d) = dictionary.filter(|_| !fit.code.is_empty()) {
-            d.synthesize_into(&grid, &fit.code, &mut Vec::new(), &mut heights)?;
-        }
-        for ((i, g), &h) in points.zip(&grid).zip(&heights) {
+            Ok(Point2::new(l.x, l.y))
+        };
+        let mut add = |i: usize, g: Point2<f64>, h: f64| {
             let world = fit.frame.to_world(&Point3::new(g.x, g.y, h));
-            acc.add_estimate_of(i, world, g.coords.norm_squared(), fit.weight)?;
-        }
-        Ok(())
+            acc.add_estimate_of(i, world, g.coords.norm_squared(), fit.weight)
+        };
+        let Some(d) = dictionary.filter(|_| !fit.code.is_empty()) else {
+            // The plane (most codes): heights 0, nothing to evaluate or hold.
+            return points.try_for_each(|i| add(i, in_plane(i)?, 0.0));
+        };
+        let grid = points.clone().map(in_plane).collect::<Result<Vec<_>>>()?;
+        let mut heights = vec![0.0; grid.len()];
+        d.synthesize_into(&grid, &fit.code, &mut Vec::new(), &mut heights)?;
+        points.zip(grid).zip(heights).try_for_each(|((i, g), h)| add(i, g, h))
     }
 
     /// The normal and mobility ([`patch_mobility`](crate::geometry::patch_mobility) with
@@ -171,21 +173,8 @@ impl Fits {
     /// # Errors
     /// [`Error::DimensionMismatch`] for a centre outside the points.
     pub(crate) fn centre_motion(&self, n_points: usize, guard: f64) -> Result<(Vec<Vector3<f64>>, Vec<f64>)> {
-        let mut normals = vec![Vector3::zeros(); n_points];
-        let mut mobility = vec![0.0; n_points];
-        for fit in &self.fits {
-            let c = fit.centre as usize;
-            if c >= n_points {
-                return Err(Error::DimensionMismatch {
-                    what: "patch centre vs points",
-                    expected: n_points,
-                    found: c,
-                });
-            }
-            normals[c] = fit.frame.normal();
-            mobility[c] = mobility_at_offset(fit.offset, guard);
-        }
-        Ok((normals, mobility))
+        let centred = self.fits.iter().map(|f| (f.centre as usize, f.frame.normal(), f.offset));
+        centre_motion(n_points, centred, guard)
     }
 
     /// Mean number of atoms per code.
@@ -201,7 +190,8 @@ mod tests {
     use crate::basis::CosineBasis;
     use crate::dictionary::BasisDictionary;
     use crate::geometry::{
-        patch_mobility, CentreStrategy, PatchExtractor, PatchParams, PointCloud, Weighting,
+        mobility_at_offset, patch_mobility, CentreStrategy, PatchExtractor, PatchParams, PointCloud,
+        Weighting,
     };
 
     #[test]

@@ -419,10 +419,7 @@ impl Denoiser {
     /// The fits of `set`'s patches (relocated onto `signal` if given), in order.
     fn fit_set(&self, set: PatchSet<f64>, signal: Option<&[Point3<f64>]>, codes: &Codes<'_>) -> Result<Fits> {
         let mut fits = Fits::default();
-        let mut coder = match codes {
-            Codes::Coded { coding, pursuit } => Some(Coder::new(coding.dictionary, *pursuit)),
-            Codes::Given(_) => None,
-        };
+        let mut coder = None;
         for patch in &set.patches {
             let relocated;
             let patch = match signal {
@@ -432,13 +429,13 @@ impl Denoiser {
                 }
                 None => patch,
             };
-            let (code, weight) = match (codes, coder.as_mut()) {
-                (Codes::Coded { coding, .. }, Some(coder)) => {
+            let (code, weight) = match codes {
+                Codes::Coded { coding, pursuit } => {
+                    let coder = coder.get_or_insert_with(|| Coder::new(coding.dictionary, *pursuit));
                     let (code, mse) = coder.code(patch)?;
                     (code, fit_weight(mse, coding.noise, coding.radius, self.params.fit_weight_exponent))
                 }
-                (Codes::Given(of), _) => of(patch.centre),
-                (Codes::Coded { .. }, None) => unreachable!("a coder is made for coded patches"),
+                Codes::Given(of) => of(patch.centre),
             };
             fits.push(patch, code, weight)?;
         }
@@ -596,14 +593,13 @@ impl Denoiser {
         Rng::new(self.params.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
         chosen.truncate(self.params.training_patches);
         chosen.sort_unstable();
-        let chosen: Vec<Patch<f64>> = chosen.iter().map(|&k| patches[k].clone()).collect();
-        self.learn(&chosen, sigma, &mut |_| ControlFlow::Continue(()))
+        self.learn(chosen.iter().map(|&k| &patches[k]), sigma, &mut |_| ControlFlow::Continue(()))
     }
 
     /// Learns on every patch of `patches`, reporting each sweep to `progress`.
-    fn learn(
+    fn learn<'p>(
         &self,
-        patches: &[Patch<f64>],
+        patches: impl IntoIterator<Item = &'p Patch<f64>>,
         sigma: f64,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DynDictionary> {

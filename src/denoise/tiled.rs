@@ -134,35 +134,12 @@ impl Tiles {
     fn new(cloud: &PointCloud<f64>, layout: TileLayout) -> Result<Self> {
         let (low, high) = cloud.bounding_box();
         let extent = (0..3).map(|a| high[a] - low[a]).fold(0.0, f64::max);
-        let cell =
-            |p: &Point3<f64>, side: f64| -> [u64; 3] { [0, 1, 2].map(|a| ((p[a] - low[a]) / side) as u64) };
+        let cell = |p: &Point3<f64>, side: f64| cube_of(p, low, side);
         let side = match layout {
             TileLayout::Side(s) => s,
             TileLayout::PointsPerTile(count) => {
                 check_count("points_per_tile", count, usize::MAX)?;
-                let n = cloud.n_points() as f64;
-                // First as if the surface filled the box, then corrected by the occupancy;
-                // the side whose occupancy came closest wins (cube counts are discrete).
-                let mut side = extent * (count as f64 / n).sqrt();
-                let mut best = (f64::INFINITY, side);
-                for _ in 0..OCCUPANCY_ROUNDS {
-                    if !(side.is_finite() && side > 0.0) {
-                        break;
-                    }
-                    // Weighted by points, so that slivers of the surface in a corner cube
-                    // do not count as tiles of their own.
-                    let mut counts: std::collections::HashMap<[u64; 3], usize> = Default::default();
-                    for p in cloud.points() {
-                        *counts.entry(cell(p, side)).or_default() += 1;
-                    }
-                    let per_cube = counts.values().map(|&c| (c * c) as f64).sum::<f64>() / n;
-                    let miss = (per_cube / count as f64).ln().abs();
-                    if miss < best.0 {
-                        best = (miss, side);
-                    }
-                    side *= (count as f64 / per_cube).sqrt().clamp(0.5, 2.0);
-                }
-                best.1
+                side_for(cloud, low, extent, count)
             }
         };
         if !(side.is_finite() && side > 0.0) {
@@ -186,7 +163,41 @@ impl Tiles {
         }
         Ok(Self { tiles, low, high })
     }
+}
 
+/// The cube of side `side` holding `p`, counted from `low`.
+fn cube_of(p: &Point3<f64>, low: [f64; 3], side: f64) -> [u64; 3] {
+    [0, 1, 2].map(|a| ((p[a] - low[a]) / side) as u64)
+}
+
+/// The cube side for about `count` points per cube ([`TileLayout::PointsPerTile`]): first as
+/// if the surface filled the box (`extent` its largest side), then corrected by the
+/// occupancy, the mean size of the cube a point falls in (weighted by points, so slivers of
+/// the surface in a corner cube do not count as tiles of their own); the side whose
+/// occupancy came closest wins (cube counts are discrete).
+fn side_for(cloud: &PointCloud<f64>, low: [f64; 3], extent: f64, count: usize) -> f64 {
+    let (n, count) = (cloud.n_points() as f64, count as f64);
+    let mut side = extent * (count / n).sqrt();
+    let mut best = (f64::INFINITY, side);
+    for _ in 0..OCCUPANCY_ROUNDS {
+        if !(side.is_finite() && side > 0.0) {
+            break;
+        }
+        let mut counts: std::collections::HashMap<[u64; 3], usize> = Default::default();
+        for p in cloud.points() {
+            *counts.entry(cube_of(p, low, side)).or_default() += 1;
+        }
+        let per_cube = counts.values().map(|&c| (c * c) as f64).sum::<f64>() / n;
+        let miss = (per_cube / count).ln().abs();
+        if miss < best.0 {
+            best = (miss, side);
+        }
+        side *= (count / per_cube).sqrt().clamp(0.5, 2.0);
+    }
+    best.1
+}
+
+impl Tiles {
     /// The points within `halo` of `tile` (ascending) and the box they fill.
     fn load(&self, cloud: &PointCloud<f64>, tile: &Tile, halo: f64) -> (Vec<usize>, Room) {
         let low = tile.low.map(|c| c - halo);
@@ -529,8 +540,8 @@ impl TiledRun<'_> {
             neighbourhoods: Before { positions: neighbourhoods.as_deref(), moved: neighbourhood_moved },
             codes: &codes,
         };
+        let halo = self.relax_halo(passes, &last, &relax);
         for (t, tile) in self.tiles.tiles.iter().enumerate() {
-            let halo = self.relax_halo(passes, &last, &relax);
             let share =
                 self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, tile, halo, &last, &relax))?;
             for (k, &i) in tile.points.iter().enumerate() {

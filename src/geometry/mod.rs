@@ -18,5 +18,7 @@ pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
 pub(crate) use patch::PatchSource;
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
-pub(crate) use tangential::{grid_offset, mobility_at_offset};
+#[cfg(test)]
+pub(crate) use tangential::mobility_at_offset;
+pub(crate) use tangential::{centre_motion, grid_offset};
 pub use tangential::{patch_mobility, relax_along_patches, relax_tangentially, RelaxParams};

@@ -518,20 +518,28 @@ impl<T: Real> PatchSource<'_, T> {
         if let Some(&bad) = centres.iter().find(|&&i| i >= n) {
             return Err(Error::DimensionMismatch { what: "centre index vs points", expected: n, found: bad });
         }
-        // A scratch is reset by every search, so which one a block gets changes nothing.
-        let pooled = self.scratches.lock().ok().and_then(|mut pool| pool.pop());
-        let mut scratch = pooled.unwrap_or_else(|| Scratch::new(n));
-        let mut set = PatchSet { patches: Vec::with_capacity(centres.len()), skipped: Vec::new() };
-        for &centre in centres {
-            match self.extractor.patch_at(self.cloud, self.graph.as_ref(), centre, &mut scratch) {
-                Ok(patch) => set.patches.push(patch),
-                Err(skip) => set.skipped.push(skip),
+        Ok(self.with_scratch(|scratch| {
+            let mut set = PatchSet { patches: Vec::with_capacity(centres.len()), skipped: Vec::new() };
+            for &centre in centres {
+                match self.extractor.patch_at(self.cloud, self.graph.as_ref(), centre, scratch) {
+                    Ok(patch) => set.patches.push(patch),
+                    Err(skip) => set.skipped.push(skip),
+                }
             }
-        }
+            set
+        }))
+    }
+
+    /// `job` with a search scratch from the pool (a new one if none is free), returned
+    /// after. A scratch is reset by every search, so which one a job gets changes nothing.
+    fn with_scratch<R>(&self, job: impl FnOnce(&mut Scratch<T>) -> R) -> R {
+        let pooled = self.scratches.lock().ok().and_then(|mut pool| pool.pop());
+        let mut scratch = pooled.unwrap_or_else(|| Scratch::new(self.cloud.n_points()));
+        let out = job(&mut scratch);
         if let Ok(mut pool) = self.scratches.lock() {
             pool.push(scratch);
         }
-        Ok(set)
+        out
     }
 
     /// For geodesic neighbourhoods, each point's distance to its `neighbours`-th nearest
@@ -545,24 +553,25 @@ impl<T: Real> PatchSource<'_, T> {
     /// The [`CentreStrategy::FarthestPointCover`] fix-up: a patch around every point not
     /// yet `covered`, in index order, each new patch covering its points.
     pub(crate) fn cover_rest(&self, covered: &mut [bool]) -> PatchSet<T> {
-        let mut set = PatchSet { patches: Vec::new(), skipped: Vec::new() };
-        let mut scratch = Scratch::new(self.cloud.n_points());
-        for i in 0..covered.len().min(self.cloud.n_points()) {
-            if covered[i] {
-                continue;
-            }
-            covered[i] = true;
-            match self.extractor.patch_at(self.cloud, self.graph.as_ref(), i, &mut scratch) {
-                Ok(patch) => {
-                    for &j in &patch.indices {
-                        covered[j] = true;
-                    }
-                    set.patches.push(patch);
+        self.with_scratch(|scratch| {
+            let mut set = PatchSet { patches: Vec::new(), skipped: Vec::new() };
+            for i in 0..covered.len().min(self.cloud.n_points()) {
+                if covered[i] {
+                    continue;
                 }
-                Err(skip) => set.skipped.push(skip),
+                covered[i] = true;
+                match self.extractor.patch_at(self.cloud, self.graph.as_ref(), i, scratch) {
+                    Ok(patch) => {
+                        for &j in &patch.indices {
+                            covered[j] = true;
+                        }
+                        set.patches.push(patch);
+                    }
+                    Err(skip) => set.skipped.push(skip),
+                }
             }
-        }
-        set
+            set
+        })
     }
 }
 

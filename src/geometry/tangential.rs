@@ -190,29 +190,31 @@ pub fn relax_along_patches<T: Real>(
     spacing: T,
     params: &RelaxParams,
 ) -> Result<Vec<Point3<T>>> {
-    let (normals, mobility) = centre_motion(points.len(), patches, params)?;
+    let centred = patches.iter().map(|p| (p.centre, p.frame.normal(), grid_offset(p)));
+    let (normals, mobility) = centre_motion(points.len(), centred, cst(params.boundary_guard))?;
     relax_tangentially(points, &normals, &mobility, spacing, params)
 }
 
-/// The normal and [`patch_mobility`] of the patch centred on each of `n_points` points
-/// (zero for points that centre no patch).
+/// The normal and mobility ([`patch_mobility`] with `guard`) of the patch centred on each
+/// of `n_points` points, from each patch's `(centre, normal, grid offset)` (zero for points
+/// that centre no patch).
 ///
 /// # Errors
 /// [`Error::DimensionMismatch`] for a patch centre outside the points.
-fn centre_motion<T: Real>(
+pub(crate) fn centre_motion<T: Real>(
     n_points: usize,
-    patches: &[Patch<T>],
-    params: &RelaxParams,
+    patches: impl IntoIterator<Item = (usize, Vector3<T>, T)>,
+    guard: T,
 ) -> Result<(Vec<Vector3<T>>, Vec<T>)> {
     let mut normals = vec![Vector3::zeros(); n_points];
     let mut mobility = vec![T::zero(); n_points];
-    for patch in patches {
-        if patch.centre >= n_points {
-            let (expected, found) = (n_points, patch.centre);
+    for (centre, normal, offset) in patches {
+        if centre >= n_points {
+            let (expected, found) = (n_points, centre);
             return Err(Error::DimensionMismatch { what: "patch centre vs points", expected, found });
         }
-        normals[patch.centre] = patch.frame.normal();
-        mobility[patch.centre] = patch_mobility(patch, cst(params.boundary_guard));
+        normals[centre] = normal;
+        mobility[centre] = mobility_at_offset(offset, guard);
     }
     Ok((normals, mobility))
 }
