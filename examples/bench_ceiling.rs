@@ -87,7 +87,7 @@ fn main() -> cloud_dictionary::Result<()> {
             found: clean.len(),
         });
     }
-    let mesh = TriangleMesh::new(&clean, &zipper.triangles)?;
+    let mesh = TriangleMesh::new(&clean, &zipper.triangles())?;
     let defaults = DenoiseParams::default();
     let first_pass = DenoiseParams { passes: 1, tangential: None, ..defaults.clone() };
     let learner = Denoiser::new(defaults.clone())?;

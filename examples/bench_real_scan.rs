@@ -68,7 +68,7 @@ fn main() -> cloud_dictionary::Result<()> {
     };
     let (t, q) = transform(&conf, "bun000.ply").unwrap_or((Vector3::zeros(), UnitQuaternion::identity()));
     let points: Vec<Point3<f64>> = scan.points.iter().map(|p| q * p + t).collect();
-    let mesh = TriangleMesh::new(&reference.points, &reference.triangles)?;
+    let mesh = TriangleMesh::new(&reference.points, &reference.triangles())?;
     let cloud = PointCloud::new(points.clone())?;
     println!(
         "bun000.ply: {} points; reference bun_zipper.ply: {} triangles\n",

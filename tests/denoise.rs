@@ -186,7 +186,7 @@ fn the_stanford_bunny_parses() {
     let Some(path) = common::shared_bunny() else { return };
     let file = io::read(&path).unwrap();
     assert_eq!(file.points.len(), 35_947);
-    assert_eq!(file.triangles.len(), 69_451);
+    assert_eq!(file.triangles().len(), 69_451);
 }
 
 #[test]

@@ -10,7 +10,9 @@
 mod capped;
 
 use capped::{capped, lift, reader_budget};
-use cloud_dictionary::io::{parse_ply, parse_xyz, ply_bytes, xyz_bytes, PlyFormat};
+use cloud_dictionary::io::{
+    parse_ply, parse_xyz, parse_xyz_file, ply_bytes, xyz_bytes, FileFormat, PlyFormat,
+};
 use cloud_dictionary::rng::Rng;
 use std::path::Path;
 
@@ -120,7 +122,14 @@ fn mutated_files_are_read_or_refused_cleanly() {
 }
 
 fn ply() {
-    let seeds = seeds("ply", &[b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n"]);
+    let seeds = seeds(
+        "ply",
+        &[
+            b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n",
+            // Attributes of several types, a list, faces and comments: what is kept.
+            b"ply\nformat ascii 1.0\ncomment c\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty short s\nproperty double q\nelement face 1\nproperty list uchar uint vertex_indices\nproperty int tag\nend_header\n0 0 0 1 -2 0.5\n1 0 0 2 3 1e-9\n0 1 0 3 4 7\n3 0 1 2 -5\n",
+        ],
+    );
     run("ply", &seeds, |data| {
         let Ok(file) = parse_ply(data) else { return Ok(false) };
         lift(); // the round trip allocates for its own copies
@@ -129,6 +138,17 @@ fn ply() {
                 parse_ply(&ply_bytes(&file.points, format)).map_err(|e| format!("{format:?}: {e}"))?;
             if again.points != file.points {
                 return Err(format!("{format:?} round trip changed the points"));
+            }
+            // The whole file (every element, property and comment), written in `format`
+            // and read back, writes the same bytes again.
+            let mut whole = file.clone();
+            if let Some(document) = whole.ply_mut() {
+                document.format = format;
+            }
+            let bytes = whole.to_bytes(FileFormat::Ply).map_err(|e| format!("{format:?}: {e}"))?;
+            let back = parse_ply(&bytes).map_err(|e| format!("{format:?} whole file: {e}"))?;
+            if back.points != file.points || back.to_bytes(FileFormat::Ply).ok() != Some(bytes) {
+                return Err(format!("{format:?} round trip changed the whole file"));
             }
         }
         Ok(true)
@@ -141,10 +161,18 @@ fn xyz() {
         let Ok(points) = parse_xyz(data) else { return Ok(false) };
         lift();
         match parse_xyz(&xyz_bytes(&points)) {
-            Ok(again) if again == points => Ok(true),
-            Ok(_) => Err("round trip changed the points".into()),
-            Err(e) => Err(e.to_string()),
+            Ok(again) if again == points => {}
+            Ok(_) => return Err("round trip changed the points".into()),
+            Err(e) => return Err(e.to_string()),
         }
+        // With the rest of each line kept, a second write gives the same bytes.
+        let file = parse_xyz_file(data).map_err(|e| e.to_string())?;
+        let bytes = file.to_bytes(FileFormat::Xyz).map_err(|e| e.to_string())?;
+        let back = parse_xyz_file(&bytes).map_err(|e| format!("whole file: {e}"))?;
+        if back.points != points || back.to_bytes(FileFormat::Xyz).ok() != Some(bytes) {
+            return Err("round trip changed the whole file".into());
+        }
+        Ok(true)
     });
 }
 
