@@ -273,3 +273,42 @@ fn the_output_does_not_depend_on_the_point_order() {
         assert_eq!(b.coverage[k], a.coverage[i]);
     }
 }
+
+/// Issue 16: normals from the last pass's frames, consistently oriented: on a noisy
+/// sphere every one points outward and lies within a few degrees of the true normal, the
+/// same whatever the point order; tiled runs refuse them.
+#[test]
+fn normals_point_outward_and_follow_the_surface() {
+    let mut rng = cloud_dictionary::rng::Rng::new(21);
+    let clean: Vec<Point3<f64>> = (0..6000)
+        .map(|_| {
+            let v = nalgebra::Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+            Point3::from(v)
+        })
+        .collect();
+    let noisy = add_noise(&clean, 0.01, 22);
+    let params =
+        DenoiseParams { normals: true, training_patches: 500, learning_iterations: 3, ..Default::default() };
+    let denoiser = Denoiser::new(params).unwrap();
+    let report = denoiser.denoise(&PointCloud::new(noisy.clone()).unwrap()).unwrap();
+    let normals = report.normals.expect("normals asked for");
+    let mut angles: Vec<f64> =
+        normals.iter().zip(&clean).map(|(n, c)| n.dot(&c.coords).clamp(-1.0, 1.0).acos().to_degrees()).collect();
+    angles.sort_by(f64::total_cmp);
+    assert!(angles[angles.len() - 1] < 90.0, "a normal points inward: {}°", angles[angles.len() - 1]);
+    assert!(angles[angles.len() / 2] < 5.0, "median angle {}°", angles[angles.len() / 2]);
+    assert!(normals.iter().all(|n| (n.norm() - 1.0).abs() < 1e-9));
+    let mut order: Vec<usize> = (0..noisy.len()).collect();
+    cloud_dictionary::rng::Rng::new(23).shuffle(&mut order);
+    let shuffled: Vec<Point3<f64>> = order.iter().map(|&i| noisy[i]).collect();
+    let again = denoiser.denoise(&PointCloud::new(shuffled).unwrap()).unwrap().normals.unwrap();
+    assert!(order.iter().enumerate().all(|(k, &i)| again[k] == normals[i]));
+    let none = Denoiser::default().denoise(&PointCloud::new(noisy.clone()).unwrap()).unwrap();
+    assert!(none.normals.is_none());
+    let tiled = denoiser.denoise_tiled(
+        &PointCloud::new(noisy).unwrap(),
+        cloud_dictionary::TileLayout::Side(0.5),
+        &mut |_| std::ops::ControlFlow::Continue(()),
+    );
+    assert!(matches!(tiled, Err(Error::InvalidParameter { name: "normals", .. })));
+}

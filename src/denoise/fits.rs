@@ -123,6 +123,26 @@ impl Fits {
         (0..self.len()).map(|k| self.get(k))
     }
 
+    /// Each point's normal: that of the patch whose centre is nearest to it (first in
+    /// patch order on ties), zero where no patch holds the point; `positions` gives the
+    /// points and centres their places.
+    pub(crate) fn nearest_centre_normals(&self, positions: &[Point3<f64>]) -> Vec<Vector3<f64>> {
+        let mut normals = vec![Vector3::zeros(); positions.len()];
+        let mut nearest = vec![f64::INFINITY; positions.len()];
+        for (fit, points) in self.iter() {
+            let centre = positions[fit.centre as usize];
+            let normal = fit.frame.rotation * Vector3::z();
+            for i in points {
+                let d2 = (positions[i] - centre).norm_squared();
+                if d2 < nearest[i] {
+                    nearest[i] = d2;
+                    normals[i] = normal;
+                }
+            }
+        }
+        normals
+    }
+
     /// The fits, their points dropped.
     pub(crate) fn into_fits(self) -> Vec<Fit> {
         self.fits

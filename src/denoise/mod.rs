@@ -33,14 +33,14 @@ use crate::error::Result;
 use crate::geometry::{
     relax_tangentially, Patch, PatchExtractor, PatchParams, PatchSet, PatchSource, PointCloud,
 };
-use crate::geometry::{CentreStrategy, Reconstruction, RobustMean};
+use crate::geometry::{orient_normals, CentreStrategy, Reconstruction, RobustMean, ORIENTATION_NEIGHBOURS};
 use crate::learn::{Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams, TrainingSet};
 use crate::support::parallel::{fold_blocks, PATCH_BLOCK};
 use crate::support::rng::Rng;
 use coding::{fit_weight, Coder};
 use estimate::{Estimates, RadiusSelection};
 use fits::Fits;
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 use units::NoiseLevel;
@@ -178,6 +178,10 @@ pub struct DenoiseReport {
     pub dictionary: Option<DynDictionary>,
     /// Wall times.
     pub timings: Timings,
+    /// With [`DenoiseParams::normals`]: each point's unit normal, in input order: the
+    /// normal of the last pass's patch whose centre is nearest to the point (zero for a
+    /// point no patch covered), oriented consistently ([`orient_normals`]).
+    pub normals: Option<Vec<Vector3<f64>>>,
 }
 
 /// Denoises point clouds with continuous dictionaries (see the [module docs](self)).
@@ -289,6 +293,7 @@ impl Denoiser {
         let mut out = self.denoise_sorted(&sorted, &centres, start, progress)?;
         out.points = to_input_order(&order, &out.points);
         out.coverage = to_input_order(&order, &out.coverage);
+        out.normals = out.normals.map(|normals| to_input_order(&order, &normals));
         out.timings.total = start.elapsed();
         Ok(out)
     }
@@ -306,6 +311,14 @@ impl Denoiser {
         let code_start = Instant::now();
         let atoms = dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>);
         let (last, mean_code_sizes) = self.passes(cloud, centres, &estimates, atoms, progress)?;
+        let normals = match self.params.normals {
+            true => {
+                let mut normals = last.fits.nearest_centre_normals(cloud.points());
+                orient_normals(cloud, &mut normals, ORIENTATION_NEIGHBOURS)?;
+                Some(normals)
+            }
+            false => None,
+        };
         let points = match &self.params.tangential {
             Some(relax) => {
                 report(progress, Progress::Relaxing)?;
@@ -324,6 +337,7 @@ impl Denoiser {
             noise: estimates.noise.cloud(),
             dictionary,
             timings: Timings { estimate, learn, code, total: start.elapsed() },
+            normals,
         })
     }
 

@@ -175,6 +175,7 @@ impl PatchPursuit {
 /// | `refine_radius` | patch radius of the refinement passes | cross-validated |
 /// | `tangential` | tangential relaxation after the last pass (`None`: off) | on, [`RelaxParams::default`] |
 /// | `seed` | every random choice | 0 |
+/// | `normals` | also return each point's normal ([`DenoiseReport::normals`](super::DenoiseReport::normals)) | off |
 ///
 /// Build it with struct update syntax from [`Default`]
 /// (`DenoiseParams { passes: 1, ..Default::default() }`), so code keeps compiling when
@@ -223,6 +224,9 @@ pub struct DenoiseParams {
     pub tangential: Option<RelaxParams>,
     /// Seed of every random choice.
     pub seed: u64,
+    /// Also return each point's normal, from the last pass's patch frames, consistently
+    /// oriented ([`DenoiseReport::normals`](super::DenoiseReport::normals)).
+    pub normals: bool,
 }
 
 impl Default for DenoiseParams {
@@ -246,6 +250,7 @@ impl Default for DenoiseParams {
             refine_radius: RadiusChoice::CrossValidated,
             tangential: Some(RelaxParams::default()),
             seed: 0,
+            normals: false,
         }
     }
 }

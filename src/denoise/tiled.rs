@@ -370,7 +370,8 @@ impl Denoiser {
     /// # Errors
     /// As [`denoise`](Self::denoise); [`Error::InvalidParameter`] for centres other than
     /// [`CentreStrategy::Every`] (the other strategies choose centres over the whole
-    /// cloud) or an invalid layout.
+    /// cloud), [`DenoiseParams::normals`](super::DenoiseParams::normals) (oriented over
+    /// the whole cloud) or an invalid layout.
     pub fn denoise_tiled(
         &self,
         cloud: &PointCloud<f64>,
@@ -416,6 +417,13 @@ impl Denoiser {
                 "a tiled run centres a patch on every point (CentreStrategy::Every)",
             ));
         }
+        if self.params.normals {
+            return Err(Error::invalid(
+                "normals",
+                true,
+                "are oriented over the whole cloud, which a tiled run does not hold",
+            ));
+        }
         let (order, sorted) = in_spatial_order(cloud)?;
         let tiles = Tiles::new(&sorted, layout)?;
         let plan = self.plan_sorted(&sorted, progress)?;
@@ -438,6 +446,7 @@ impl Denoiser {
             noise: plan.noise(),
             dictionary: plan.dictionary.clone(),
             timings: Timings { total: start.elapsed(), ..plan.timings },
+            normals: None,
         };
         report.timings.code = report.timings.total.saturating_sub(plan.timings.estimate + plan.timings.learn);
         let stats = run.stats;

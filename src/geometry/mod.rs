@@ -11,6 +11,7 @@ mod frame;
 mod patch;
 mod reconstruct;
 mod tangential;
+mod orient;
 
 pub use cloud::{PointCloud, Spacing};
 pub(crate) use frame::{fit_frame, split_local};
@@ -21,4 +22,5 @@ pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
 #[cfg(test)]
 pub(crate) use tangential::mobility_at_offset;
 pub(crate) use tangential::{centre_motion, grid_offset};
+pub use orient::{orient_normals, ORIENTATION_NEIGHBOURS};
 pub use tangential::{patch_mobility, relax_along_patches, relax_tangentially, RelaxParams};
