@@ -31,8 +31,8 @@ pub use dictionary::{BasisDictionary, ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};
 pub use geometry::{
     Accumulator, CentreStrategy, Degeneracy, LocalFrame, Neighbourhood, NormalOrientation, Patch,
-    PatchExtractor, PatchParams, PatchSet, PointCloud, Reconstruction, RobustMean, SkippedPatch, Spacing,
-    Weighting,
+    PatchExtractor, PatchParams, PatchSet, PointCloud, Reconstruction, RelaxParams, RobustMean, SkippedPatch,
+    Spacing, Weighting,
 };
 pub use learn::{Fitted, KSvd, KSvdParams, Learner, LearnerParams, OnlineLearner, OnlineParams, TrainingSet};
 /// The linear-algebra crate of the public API (`DMatrix`, `DVector`, `Point2`, `Point3`):

@@ -71,7 +71,8 @@ fn modules_import_only_earlier_modules() {
         let relative = file.strip_prefix(&src).expect("inside src");
         let first = relative.components().next().expect("a path").as_os_str().to_string_lossy();
         let module = first.trim_end_matches(".rs").to_string();
-        if module == "lib" {
+        // Binaries are clients of the library, not modules of it.
+        if module == "lib" || module == "bin" {
             continue;
         }
         let own = rank(&module).unwrap_or_else(|| panic!("{} is in no module of lib.rs", relative.display()));

@@ -292,8 +292,11 @@ fn normals_point_outward_and_follow_the_surface() {
     let denoiser = Denoiser::new(params).unwrap();
     let report = denoiser.denoise(&PointCloud::new(noisy.clone()).unwrap()).unwrap();
     let normals = report.normals.expect("normals asked for");
-    let mut angles: Vec<f64> =
-        normals.iter().zip(&clean).map(|(n, c)| n.dot(&c.coords).clamp(-1.0, 1.0).acos().to_degrees()).collect();
+    let mut angles: Vec<f64> = normals
+        .iter()
+        .zip(&clean)
+        .map(|(n, c)| n.dot(&c.coords).clamp(-1.0, 1.0).acos().to_degrees())
+        .collect();
     angles.sort_by(f64::total_cmp);
     assert!(angles[angles.len() - 1] < 90.0, "a normal points inward: {}°", angles[angles.len() - 1]);
     assert!(angles[angles.len() / 2] < 5.0, "median angle {}°", angles[angles.len() / 2]);

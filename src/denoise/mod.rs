@@ -30,10 +30,10 @@ use crate::basis::AnyBasis;
 use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::check_at_most;
 use crate::error::Result;
+use crate::geometry::{orient_normals, CentreStrategy, Reconstruction, RobustMean, ORIENTATION_NEIGHBOURS};
 use crate::geometry::{
     relax_tangentially, Patch, PatchExtractor, PatchParams, PatchSet, PatchSource, PointCloud,
 };
-use crate::geometry::{orient_normals, CentreStrategy, Reconstruction, RobustMean, ORIENTATION_NEIGHBOURS};
 use crate::learn::{Initialization, IterationReport, KSvd, KSvdParams, Learner, LearnerParams, TrainingSet};
 use crate::support::parallel::{fold_blocks, PATCH_BLOCK};
 use crate::support::rng::Rng;

@@ -16,11 +16,11 @@ mod orient;
 pub use cloud::{PointCloud, Spacing};
 pub(crate) use frame::{fit_frame, split_local};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
+pub use orient::{orient_normals, ORIENTATION_NEIGHBOURS};
 pub(crate) use patch::PatchSource;
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
 #[cfg(test)]
 pub(crate) use tangential::mobility_at_offset;
 pub(crate) use tangential::{centre_motion, grid_offset};
-pub use orient::{orient_normals, ORIENTATION_NEIGHBOURS};
 pub use tangential::{patch_mobility, relax_along_patches, relax_tangentially, RelaxParams};

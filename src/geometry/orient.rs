@@ -18,7 +18,9 @@ pub const ORIENTATION_NEIGHBOURS: usize = 10;
 /// symmetric): in each part, the point highest along `z` (first in index order on ties)
 /// keeps the side with `n_z ≥ 0`, and the side propagates along the maximum spanning tree
 /// of `|nᵢ · nⱼ|`. On a closed surface whose top point's normal points up, every normal
-/// then points outward. The result does not depend on the thread count.
+/// then points outward. Where the neighbours reach across a part thinner than their
+/// distance, the two sides can take the same orientation. The result does not depend on
+/// the thread count.
 ///
 /// Costs a `k`-nearest-neighbour query per point and `O(n k log n)` for the tree; holds
 /// `8 k` bytes per point.

@@ -176,13 +176,43 @@ impl CloudFile {
         Ok(())
     }
 
+    /// Checks that `format` can hold everything the file holds (not faces or list
+    /// properties in XYZ, nor text columns in PLY), as [`to_bytes`](Self::to_bytes)
+    /// will, without writing anything: to refuse an output before a long run.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming what `format` cannot hold.
+    pub fn check_format(&self, format: FileFormat) -> Result<()> {
+        match (format, &self.source) {
+            (FileFormat::Ply, Source::Xyz(extras))
+                if extras.has_columns() && extras.numeric_columns().is_none() =>
+            {
+                Err(Error::invalid("format", "ply", TEXT_COLUMNS))
+            }
+            (FileFormat::Xyz, Source::Ply(document)) => {
+                if document.elements().iter().any(|e| e.name() != "vertex" && !e.is_empty()) {
+                    return Err(Error::invalid("format", "xyz", OTHER_ELEMENTS));
+                }
+                let lists = document
+                    .element("vertex")
+                    .is_some_and(|v| v.properties().iter().any(|p| p.scalars().is_none()));
+                if lists {
+                    return Err(Error::invalid("format", "xyz", VERTEX_LISTS));
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// The file's bytes in `format`.
     ///
     /// # Errors
     /// [`Error::NonFinite`] for a non-finite point; [`Error::InvalidParameter`] if the
     /// points are not one per vertex (or line) of the file read, or if `format` cannot hold
-    /// what the file holds (faces or list properties in XYZ, text columns in PLY).
+    /// what the file holds ([`check_format`](Self::check_format)).
     pub fn to_bytes(&self, format: FileFormat) -> Result<Vec<u8>> {
+        self.check_format(format)?;
         check_finite("points", self.points.iter().flat_map(|p| p.coords.iter()))?;
         let expected = match &self.source {
             Source::Points => self.points.len(),
@@ -257,10 +287,6 @@ impl CloudFile {
                 out.push_str(rest);
             })),
             Source::Ply(document) => {
-                let cannot = |what| Err(Error::invalid("format", "xyz", what));
-                if document.elements().iter().any(|e| e.name() != "vertex" && !e.is_empty()) {
-                    return cannot("an XYZ file cannot hold the PLY file's other elements (faces): write .ply, or drop them (points_only)");
-                }
                 let no_normals = Vec::new();
                 let overrides: Vec<(&str, PropertyData)> = match &self.normals {
                     Some(normals) => ["nx", "ny", "nz"]
@@ -280,7 +306,7 @@ impl CloudFile {
                                 _ if is_axis(name) => {}
                                 PropertyData::Scalar(values) => columns.push((name, values)),
                                 PropertyData::List { .. } => {
-                                    return cannot("an XYZ file cannot hold list properties of vertices: write .ply, or drop them (points_only)")
+                                    return Err(Error::invalid("format", "xyz", VERTEX_LISTS))
                                 }
                             }
                         }
@@ -309,6 +335,14 @@ impl CloudFile {
     }
 }
 
+/// What one format cannot hold of another.
+const TEXT_COLUMNS: &str =
+    "the XYZ file's further columns are not numbers on every line: write .xyz, or drop them (points only)";
+const OTHER_ELEMENTS: &str =
+    "an XYZ file cannot hold the PLY file's other elements (faces): write .ply, or drop them (points only)";
+const VERTEX_LISTS: &str =
+    "an XYZ file cannot hold list properties of vertices: write .ply, or drop them (points only)";
+
 /// Whether a vertex property is a coordinate.
 fn is_axis(name: &str) -> bool {
     matches!(name, "x" | "y" | "z")
@@ -330,11 +364,7 @@ fn xyz_as_ply(extras: &XyzExtras, points: &[Point3<f64>]) -> Result<PlyDocument>
         .extend(extras.header.iter().map(|h| format!("comment {}", h.trim_start_matches('#').trim())));
     if extras.has_columns() {
         let Some(columns) = extras.numeric_columns() else {
-            return Err(Error::invalid(
-                "format",
-                "ply",
-                "the XYZ file's further columns are not all numbers on every line: write .xyz, or drop them (points_only)",
-            ));
+            return Err(Error::invalid("format", "ply", TEXT_COLUMNS));
         };
         let names = extras
             .column_names(columns.len())

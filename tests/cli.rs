@@ -1,0 +1,264 @@
+//! The `cloud-dictionary` command line (issue 16): help, exit status, checks before any
+//! work, attributes carried through, reports, dictionaries, and the same bytes whatever
+//! the thread count.
+
+use cloud_dictionary::io::{self, PlyFormat, Values};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn cli(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_cloud-dictionary")).args(args).output().expect("the binary runs")
+}
+
+fn folder(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cloud-dictionary-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A bumpy sphere of 3000 noisy points as binary PLY with colours, an intensity, faces
+/// (one per 3 vertices) and a comment.
+fn scan(dir: &Path) -> PathBuf {
+    let mut rng = cloud_dictionary::rng::Rng::new(4);
+    let n = 3000;
+    let mut text = format!("ply\nformat ascii 1.0\ncomment made by the cli test\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty ushort intensity\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n", n / 3);
+    for i in 0..n {
+        let v = nalgebra::Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+        let p = v * (1.0 + 0.05 * (4.0 * v.x).sin())
+            + 0.01 * nalgebra::Vector3::new(rng.normal(), rng.normal(), rng.normal());
+        text.push_str(&format!(
+            "{} {} {} {} {} {} {}\n",
+            p.x as f32,
+            p.y as f32,
+            p.z as f32,
+            i % 256,
+            (i * 7) % 256,
+            255 - i % 256,
+            i
+        ));
+    }
+    for f in 0..n / 3 {
+        text.push_str(&format!("3 {} {} {}\n", 3 * f, 3 * f + 1, 3 * f + 2));
+    }
+    let mut file = io::parse_ply(text.as_bytes()).unwrap();
+    file.ply_mut().unwrap().format = PlyFormat::BinaryLittleEndian;
+    let path = dir.join("scan.ply");
+    io::write_file(&path, &file).unwrap();
+    path
+}
+
+const QUICK: [&str; 5] = ["--training-patches", "300", "--learning-iterations", "2", "-q"];
+
+fn status(out: &Output) -> i32 {
+    out.status.code().expect("an exit status")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn help_documents_every_flag_and_the_exit_status() {
+    let out = cli(&["--help"]);
+    assert_eq!(status(&out), 0);
+    let text = String::from_utf8_lossy(&out.stdout);
+    for word in ["denoise", "learn", "info", "Exit status"] {
+        assert!(text.contains(word), "{word} missing from --help:\n{text}");
+    }
+    let out = cli(&["denoise", "--help"]);
+    assert_eq!(status(&out), 0);
+    let text = String::from_utf8_lossy(&out.stdout);
+    for flag in [
+        "--output",
+        "--radius",
+        "--noise",
+        "--dictionary",
+        "--passes",
+        "--no-relax",
+        "--normals",
+        "--report",
+        "--threads",
+        "--seed",
+        "--points-only",
+        "--quiet",
+        "Exit status",
+    ] {
+        assert!(text.contains(flag), "{flag} missing from denoise --help");
+    }
+    assert_eq!(status(&cli(&[])), 2, "no command is a usage error");
+}
+
+#[test]
+fn bad_command_lines_fail_with_status_2_before_any_work() {
+    let dir = folder("usage");
+    let input = scan(&dir);
+    let input = input.to_str().unwrap();
+    let missing_folder = dir.join("no/such/out.ply");
+    let cases: Vec<(&str, Vec<String>)> = vec![
+        (
+            "missing input",
+            vec![
+                "denoise".into(),
+                dir.join("none.ply").display().to_string(),
+                "-o".into(),
+                dir.join("o.ply").display().to_string(),
+            ],
+        ),
+        (
+            "unknown output extension",
+            vec!["denoise".into(), input.into(), "-o".into(), dir.join("o.obj").display().to_string()],
+        ),
+        (
+            "output in a missing folder",
+            vec!["denoise".into(), input.into(), "-o".into(), missing_folder.display().to_string()],
+        ),
+        ("output is the input", vec!["denoise".into(), input.into(), "-o".into(), input.into()]),
+        (
+            "output is a folder",
+            vec!["denoise".into(), input.into(), "-o".into(), format!("{}/x.ply/", dir.display())],
+        ),
+        (
+            "negative noise",
+            vec![
+                "denoise".into(),
+                input.into(),
+                "-o".into(),
+                dir.join("o.ply").display().to_string(),
+                "--noise".into(),
+                "-1".into(),
+            ],
+        ),
+        (
+            "zero radius",
+            vec![
+                "denoise".into(),
+                input.into(),
+                "-o".into(),
+                dir.join("o.ply").display().to_string(),
+                "--radius".into(),
+                "0".into(),
+            ],
+        ),
+        (
+            "unknown basis",
+            vec![
+                "denoise".into(),
+                input.into(),
+                "-o".into(),
+                dir.join("o.ply").display().to_string(),
+                "--basis".into(),
+                "wavelet:3".into(),
+            ],
+        ),
+        (
+            "faces into XYZ",
+            vec!["denoise".into(), input.into(), "-o".into(), dir.join("o.xyz").display().to_string()],
+        ),
+        (
+            "dictionary output not JSON",
+            vec!["learn".into(), input.into(), "-o".into(), dir.join("d.txt").display().to_string()],
+        ),
+    ];
+    std::fs::create_dir_all(dir.join("x.ply")).unwrap();
+    for (what, args) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = cli(&args);
+        assert_eq!(status(&out), 2, "{what}: {}", stderr(&out));
+        assert!(stderr(&out).starts_with("error"), "{what}: {}", stderr(&out));
+    }
+    // Faces into XYZ work once dropped on purpose.
+    let xyz = dir.join("o.xyz");
+    let out = cli(&[&["denoise", input, "-o", xyz.to_str().unwrap(), "--points-only"][..], &QUICK].concat());
+    assert_eq!(status(&out), 0, "{}", stderr(&out));
+    assert_eq!(io::read(&xyz).unwrap().points.len(), 3000);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn malformed_input_fails_with_status_1_naming_the_file() {
+    let dir = folder("malformed");
+    let path = dir.join("bad.ply");
+    std::fs::write(&path, "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n").unwrap();
+    let out = cli(&["denoise", path.to_str().unwrap(), "-o", dir.join("o.ply").to_str().unwrap(), "-q"]);
+    assert_eq!(status(&out), 1);
+    assert!(stderr(&out).contains("bad.ply"), "{}", stderr(&out));
+    assert!(!dir.join("o.ply").exists(), "nothing written");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn denoising_keeps_every_attribute_and_face_and_writes_normals_and_a_report() {
+    let dir = folder("denoise");
+    let input = scan(&dir);
+    let (one, two, report) = (dir.join("one.ply"), dir.join("two.ply"), dir.join("report.json"));
+    let run = |output: &Path, threads: &str, extra: &[&str]| {
+        let args = [
+            &["denoise", input.to_str().unwrap(), "-o", output.to_str().unwrap(), "--threads", threads][..],
+            extra,
+            &QUICK,
+        ]
+        .concat();
+        let out = cli(&args);
+        assert_eq!(status(&out), 0, "{}", stderr(&out));
+    };
+    run(&one, "1", &["--normals", "--report", report.to_str().unwrap()]);
+    run(&two, "2", &["--normals"]);
+    assert_eq!(
+        std::fs::read(&one).unwrap(),
+        std::fs::read(&two).unwrap(),
+        "the same bytes on 1 and 2 threads"
+    );
+    let (before, after) = (io::read(&input).unwrap(), io::read(&one).unwrap());
+    let (a, b) = (before.ply().unwrap(), after.ply().unwrap());
+    assert_eq!(b.format, PlyFormat::BinaryLittleEndian);
+    assert_eq!(a.comments, b.comments);
+    assert_eq!(a.element("face"), b.element("face"));
+    for name in ["red", "green", "blue", "intensity"] {
+        let property = |d: &io::PlyDocument| d.element("vertex").unwrap().property(name).unwrap().clone();
+        assert_eq!(property(a), property(b), "{name}");
+    }
+    let x = b.element("vertex").unwrap().property("x").unwrap().scalars().unwrap();
+    assert!(matches!(x, Values::F32(_)), "positions keep their type");
+    assert_eq!(after.attributes(), ["red", "green", "blue", "intensity", "nx", "ny", "nz"]);
+    let moved = before.points.iter().zip(&after.points).filter(|(p, q)| p != q).count();
+    assert!(moved > 2900, "only {moved} points moved");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(report["points"], 3000);
+    assert!(
+        report["noise"].as_f64().unwrap() > 0.003 && report["noise"].as_f64().unwrap() < 0.03,
+        "{report}"
+    );
+    assert!(report["tangential_move_in_spacings"]["median"].as_f64().is_some());
+    assert!(report["left_in_place"].is_array());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_learned_dictionary_is_saved_and_used_and_info_describes_files() {
+    let dir = folder("learn");
+    let input = scan(&dir);
+    let json = dir.join("dictionary.json");
+    let out = cli(&[&["learn", input.to_str().unwrap(), "-o", json.to_str().unwrap()][..], &QUICK].concat());
+    assert_eq!(status(&out), 0, "{}", stderr(&out));
+    let dictionary =
+        cloud_dictionary::BasisDictionary::<f64, cloud_dictionary::AnyBasis>::load(&json).unwrap();
+    assert_eq!(cloud_dictionary::ContinuousDictionary::n_atoms(&dictionary), 25);
+    let output = dir.join("out.ply");
+    let out = cli(&[
+        "denoise",
+        input.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+        "--dictionary",
+        json.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(status(&out), 0, "{}", stderr(&out));
+    let out = cli(&["info", output.to_str().unwrap()]);
+    assert_eq!(status(&out), 0);
+    let text = String::from_utf8_lossy(&out.stdout);
+    for word in ["points     3000", "uchar red", "ushort intensity", "face × 1000", "made by the cli test"] {
+        assert!(text.contains(word), "{word} missing from info:\n{text}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
