@@ -41,8 +41,8 @@ fn main() -> cloud_dictionary::Result<()> {
     }
     std::fs::create_dir_all(&args.out).map_err(|e| cloud_dictionary::Error::io("create", &args.out, e))?;
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
-    println!("| input | points | radius | refine radius | estimated noise | seconds (threads: {threads}) | estimate / learn / code | atoms per patch (per pass) | output |");
-    println!("|---|---:|---:|---:|---:|---:|---|---:|---|");
+    println!("| input | points | radius | refine radius | estimated noise | seconds (threads: {threads}) | estimate / learn / code | atoms per patch (per pass) | tangential move, median / p99 (spacings) | output |");
+    println!("|---|---:|---:|---:|---:|---:|---|---:|---:|---|");
     for sigma in ["0.01", "0.02", "0.03"] {
         let input = args.data.join(format!("inputs/noisy_s{sigma}.xyz"));
         let points = match io::read(&input) {
@@ -53,12 +53,13 @@ fn main() -> cloud_dictionary::Result<()> {
             }
         };
         let cloud = PointCloud::new(points)?;
-        let report = Denoiser::new(params.clone())?.denoise(&cloud)?;
+        // Normals (for the tangential move) leave the points as they are.
+        let report = Denoiser::new(DenoiseParams { normals: true, ..params.clone() })?.denoise(&cloud)?;
         let output = args.out.join(format!("denoised_s{sigma}.xyz"));
         io::write(&output, &report.points)?;
         let t = report.timings;
         println!(
-            "| noisy_s{sigma} | {} | {:.5} | {} | {:.5} | {:.2} | {:.2} / {:.2} / {:.2} | {} | {} |",
+            "| noisy_s{sigma} | {} | {:.5} | {} | {:.5} | {:.2} | {:.2} / {:.2} / {:.2} | {} | {} | {} |",
             cloud.n_points(),
             report.radius,
             report.refine_radius.map_or("-".into(), |r| format!("{r:.5}")),
@@ -68,10 +69,35 @@ fn main() -> cloud_dictionary::Result<()> {
             t.learn.as_secs_f64(),
             t.code.as_secs_f64(),
             atoms(&report.mean_code_sizes),
+            tangential_move(&cloud, &report)?,
             output.display()
         );
     }
     Ok(())
+}
+
+/// The median and 99th percentile of how far points moved along the surface (the
+/// displacement without its component along the output normal), in units of the input's
+/// mean spacing: how far a point's attributes end up from the place they describe.
+fn tangential_move(
+    cloud: &PointCloud<f64>,
+    report: &cloud_dictionary::DenoiseReport,
+) -> cloud_dictionary::Result<String> {
+    let spacing = cloud.spacing()?.mean_nearest();
+    let Some(normals) = &report.normals else { return Ok("-".into()) };
+    let mut moves: Vec<f64> = cloud
+        .points()
+        .iter()
+        .zip(&report.points)
+        .zip(normals)
+        .map(|((a, b), n)| {
+            let d = b - a;
+            (d - n * d.dot(n)).norm() / spacing
+        })
+        .collect();
+    moves.sort_by(f64::total_cmp);
+    let at = |q: f64| moves[((moves.len() - 1) as f64 * q).round() as usize];
+    Ok(format!("{:.3} / {:.3}", at(0.5), at(0.99)))
 }
 
 /// The same configuration on the crate's synthetic surface (the input the defaults were

@@ -5,6 +5,11 @@ use crate::error::{Error, Result};
 use crate::scalar::Real;
 use nalgebra::{DMatrix, DVector};
 
+// The `lapack` feature's library: the system OpenBLAS, which holds BLAS and LAPACK.
+#[cfg(feature = "lapack")]
+#[link(name = "openblas")]
+extern "C" {}
+
 /// `Σ a_i b_i` with four accumulators, so the compiler vectorises it.
 #[inline]
 pub(crate) fn dot<T: Real>(a: &[T], b: &[T]) -> T {
