@@ -262,3 +262,61 @@ fn a_learned_dictionary_is_saved_and_used_and_info_describes_files() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// LAZ in, LAZ out, at survey coordinates: every field and the scale and offset kept, the
+/// positions denoised as they would be near the origin (the work is done in a local frame).
+#[test]
+fn survey_coordinates_in_laz_are_denoised_in_a_local_frame() {
+    let dir = folder("laz");
+    let scan = io::read(scan(&dir)).unwrap().points_only();
+    let shift = nalgebra::Vector3::new(500_000.0, 4_000_000.0, 200.0);
+    let text = |points: &[nalgebra::Point3<f64>]| {
+        let mut t = format!("ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty ushort intensity\nend_header\n", points.len());
+        for (i, p) in points.iter().enumerate() {
+            t.push_str(&format!("{:?} {:?} {:?} {} {} {} {}\n", p.x, p.y, p.z, i % 256, 3, 200, i));
+        }
+        t
+    };
+    let survey: Vec<_> = scan.points.iter().map(|p| p + shift).collect();
+    let laz = dir.join("survey.laz");
+    std::fs::write(
+        &laz,
+        io::parse_ply(text(&survey).as_bytes()).unwrap().to_bytes(io::FileFormat::Laz).unwrap(),
+    )
+    .unwrap();
+    let near = dir.join("near.ply");
+    let read_back = io::read(&laz).unwrap();
+    let local: Vec<_> = read_back.points.iter().map(|p| p - shift).collect();
+    io::write(&near, &local).unwrap();
+    let (out, out_near) = (dir.join("out.laz"), dir.join("out_near.ply"));
+    for (input, output) in [(&laz, &out), (&near, &out_near)] {
+        let o = cli(
+            &[&["denoise", input.to_str().unwrap(), "-o", output.to_str().unwrap()][..], &QUICK].concat()
+        );
+        assert_eq!(status(&o), 0, "{}", stderr(&o));
+    }
+    let (before, after, reference) = (read_back, io::read(&out).unwrap(), io::read(&out_near).unwrap());
+    assert_eq!(before.attributes(), after.attributes());
+    let before_ply = io::parse_ply(&before.to_bytes(io::FileFormat::Ply).unwrap()).unwrap();
+    let after_ply = io::parse_ply(&after.to_bytes(io::FileFormat::Ply).unwrap()).unwrap();
+    for name in ["red", "green", "blue", "intensity", "gps_time", "classification"] {
+        let field = |f: &io::CloudFile| f.ply().unwrap().element("vertex").unwrap().property(name).cloned();
+        assert_eq!(field(&before_ply), field(&after_ply), "{name}");
+    }
+    let scale = 1e-7 * 2.2; // the file's quantisation is below a ten-millionth of the extent
+    let worst =
+        after.points.iter().zip(&reference.points).map(|(a, b)| (a - shift - b).norm()).fold(0.0, f64::max);
+    assert!(worst < 10.0 * scale, "survey and local runs differ by {worst}");
+    let moved = before.points.iter().zip(&after.points).filter(|(a, b)| (*a - *b).norm() > 1e-4).count();
+    assert!(moved > 2900, "{moved}");
+    let o = cli(&[
+        "denoise",
+        laz.to_str().unwrap(),
+        "-o",
+        dir.join("n.laz").to_str().unwrap(),
+        "--normals",
+        "-q",
+    ]);
+    assert_eq!(status(&o), 2, "normals into LAS are refused before the work: {}", stderr(&o));
+    std::fs::remove_dir_all(&dir).ok();
+}

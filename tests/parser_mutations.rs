@@ -93,13 +93,25 @@ fn seeds(target: &str, built_in: &[&[u8]]) -> Vec<Vec<u8>> {
 /// one it does not handle aborts the test). The cap is process-wide, so the readers run
 /// one after the other in one test.
 fn run(target: &str, seeds: &[Vec<u8>], read: impl Fn(&[u8]) -> Result<bool, String>) {
+    run_with_budget(target, seeds, reader_budget, read)
+}
+
+/// [`run`] with `budget(input length)` as the allocation cap.
+fn run_with_budget(
+    target: &str,
+    seeds: &[Vec<u8>],
+    budget: impl Fn(usize) -> usize,
+    read: impl Fn(&[u8]) -> Result<bool, String>,
+) {
     let mut rng = Rng::new(0x6d75_7461);
     let (mut failures, mut accepted) = (Vec::new(), 0usize);
     let inputs =
         seeds.iter().cloned().chain((0..MUTANTS).map(|_| mutate(&seeds[rng.below(seeds.len())], &mut rng)));
-    std::panic::set_hook(Box::new(|_| {}));
+    if std::env::var_os("SHOW_PANICS").is_none() {
+        std::panic::set_hook(Box::new(|_| {}));
+    }
     for (k, input) in inputs.enumerate() {
-        match capped(reader_budget(input.len()), || read(&input)) {
+        match capped(budget(input.len()), || read(&input)) {
             Ok(Ok(true)) => accepted += 1,
             Ok(Ok(false)) => {}
             Ok(Err(why)) => failures.push(format!("input {k}: {why}: {:?}", String::from_utf8_lossy(&input))),
@@ -119,6 +131,8 @@ fn mutated_files_are_read_or_refused_cleanly() {
     xyz();
     #[cfg(feature = "serde")]
     dictionary_json();
+    #[cfg(feature = "las")]
+    las();
 }
 
 fn ply() {
@@ -174,6 +188,39 @@ fn xyz() {
         }
         Ok(true)
     });
+}
+
+/// LAS and LAZ (feature `las`): seeds written by the crate itself (points with colours
+/// and intensities, compressed and not), read under a budget of 64 bytes per input byte
+/// plus 4 MiB for the decoder's fixed buffers; what is read must write back and read
+/// back with the same points.
+#[cfg(feature = "las")]
+fn las() {
+    use cloud_dictionary::io::{parse_las, CloudFile};
+    let ply = b"ply\nformat ascii 1.0\nelement vertex 4\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty ushort intensity\nend_header\n500000.5 4000000.25 12 255 0 1 900\n500001 4000000 13.5 0 128 2 7\n500002.125 4000003 11 9 9 9 0\n500000 4000001 12.25 1 2 3 65535\n";
+    let coloured = parse_ply(ply).unwrap();
+    let plain = CloudFile::from_points(coloured.points.clone());
+    let seeds: Vec<Vec<u8>> = [FileFormat::Las, FileFormat::Laz]
+        .into_iter()
+        .flat_map(|format| [coloured.to_bytes(format).unwrap(), plain.to_bytes(format).unwrap()])
+        .collect();
+    run_with_budget(
+        "las",
+        &seeds,
+        |len| capped::reader_budget(len) + (4 << 20),
+        |data| {
+            let Ok(file) = parse_las(data.to_vec()) else { return Ok(false) };
+            lift();
+            for format in [FileFormat::Las, FileFormat::Laz] {
+                let bytes = file.to_bytes(format).map_err(|e| format!("{format:?}: {e}"))?;
+                let back = parse_las(bytes).map_err(|e| format!("{format:?} read back: {e}"))?;
+                if back.points != file.points {
+                    return Err(format!("{format:?} round trip changed the points"));
+                }
+            }
+            Ok(true)
+        },
+    );
 }
 
 #[cfg(feature = "serde")]

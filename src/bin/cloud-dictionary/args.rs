@@ -26,8 +26,8 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Denoise a point cloud (PLY or XYZ), keeping every attribute, face and comment of
-    /// the file.
+    /// Denoise a point cloud (PLY, XYZ, LAS or LAZ), keeping every attribute, face and
+    /// comment of the file.
     #[command(after_help = EXIT_CODES)]
     Denoise(DenoiseArgs),
     /// Learn the dictionary a denoising run would use on a cloud and save it as JSON
@@ -81,10 +81,11 @@ pub struct Method {
 
 #[derive(Args, Debug)]
 pub struct DenoiseArgs {
-    /// The cloud to denoise (.ply, .xyz or .txt).
+    /// The cloud to denoise (.ply, .xyz, .txt, .las or .laz).
     pub input: PathBuf,
-    /// Where to write the denoised cloud (.ply, .xyz or .txt); the input's attributes,
-    /// faces and comments come along.
+    /// Where to write the denoised cloud (.ply, .xyz, .txt, .las or .laz); the input's
+    /// attributes, faces, comments (and a LAS file's header: scale, offset, coordinate
+    /// system) come along.
     #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
     #[command(flatten)]
@@ -117,7 +118,7 @@ pub struct DenoiseArgs {
 
 #[derive(Args, Debug)]
 pub struct LearnArgs {
-    /// The cloud to learn on (.ply, .xyz or .txt).
+    /// The cloud to learn on (.ply, .xyz, .txt, .las or .laz).
     pub input: PathBuf,
     /// Where to save the dictionary (.json).
     #[arg(short, long, value_name = "FILE")]
@@ -128,7 +129,7 @@ pub struct LearnArgs {
 
 #[derive(Args, Debug)]
 pub struct InfoArgs {
-    /// The file to describe (.ply, .xyz or .txt).
+    /// The file to describe (.ply, .xyz, .txt, .las or .laz).
     pub input: PathBuf,
 }
 

@@ -132,9 +132,20 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
     file.check_format(output_format).map_err(|e| {
         Failure::Usage(format!("--output `{}`: {e}; or pass --points-only", args.output.display()))
     })?;
-    let cloud = PointCloud::new(file.points.clone())?;
+    if args.normals && matches!(output_format, FileFormat::Las | FileFormat::Laz) {
+        return Err(Failure::Usage(
+            "--normals: a LAS file has no field for normals; write .ply or .xyz".into(),
+        ));
+    }
+    // The work happens in a frame centred on the cloud, so that survey coordinates
+    // (UTM-like, 10⁵–10⁷) keep the precision of small ones.
+    let centre = local_origin(&file.points);
+    let cloud = PointCloud::new(file.points.iter().map(|p| p - centre).collect())?;
     bars.step("estimating noise and radii");
-    let report = denoiser.denoise_with_progress(&cloud, &mut |p| bars.report(p))?;
+    let mut report = denoiser.denoise_with_progress(&cloud, &mut |p| bars.report(p))?;
+    for p in &mut report.points {
+        *p += centre;
+    }
     let input = std::mem::replace(&mut file.points, report.points.clone());
     if let Some(normals) = &report.normals {
         file.set_normals(normals.clone())?;
@@ -159,6 +170,19 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
         );
     }
     Ok(())
+}
+
+/// The centre of the points' bounding box, rounded to whole units (zero when the cloud
+/// lies near the origin already).
+fn local_origin(points: &[nalgebra::Point3<f64>]) -> nalgebra::Vector3<f64> {
+    let mut centre = nalgebra::Vector3::zeros();
+    for a in 0..3 {
+        let low = points.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
+        let high = points.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
+        let middle = 0.5 * (low + high);
+        centre[a] = if middle.is_finite() && middle.abs() >= 1.0 { middle.round() } else { 0.0 };
+    }
+    centre
 }
 
 /// The JSON report: estimates, timings, what moved how far, the points left in place.
@@ -280,6 +304,10 @@ fn info(args: &InfoArgs) -> Outcome {
             if triangles > 0 {
                 println!("triangles  {triangles}");
             }
+        }
+        (FileFormat::Las | FileFormat::Laz, _) => {
+            println!("format     {}", if format == FileFormat::Laz { "LAZ (compressed LAS)" } else { "LAS" });
+            println!("fields     {}", file.attributes().join(" "));
         }
         _ => {
             println!("format     XYZ text");

@@ -38,21 +38,29 @@
 
 mod ply;
 mod xyz;
+#[cfg(feature = "las")]
+mod las;
 
 pub use ply::{parse_document, Element, PlyDocument, PlyFormat, Property, PropertyData, ScalarType, Values};
 pub use xyz::XyzExtras;
 
 use crate::error::{check_finite, Error, Result};
 use nalgebra::{Point3, Vector3};
+use std::borrow::Cow;
 use std::path::Path;
 
 /// The file formats, by extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum FileFormat {
     /// `.ply`.
     Ply,
     /// `.xyz` or `.txt`.
     Xyz,
+    /// `.las` (feature `las`).
+    Las,
+    /// `.laz`, compressed LAS (feature `las`).
+    Laz,
 }
 
 impl FileFormat {
@@ -65,7 +73,13 @@ impl FileFormat {
         match path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).as_deref() {
             Some("ply") => Ok(FileFormat::Ply),
             Some("xyz") | Some("txt") => Ok(FileFormat::Xyz),
-            _ => Err(Error::invalid("path", path.display(), "extension must be .ply, .xyz or .txt")),
+            Some("las") => Ok(FileFormat::Las),
+            Some("laz") => Ok(FileFormat::Laz),
+            _ => Err(Error::invalid(
+                "path",
+                path.display(),
+                "extension must be .ply, .xyz, .txt, .las or .laz",
+            )),
         }
     }
 }
@@ -86,6 +100,14 @@ enum Source {
     Points,
     Ply(PlyDocument),
     Xyz(XyzExtras),
+    #[cfg(feature = "las")]
+    Las(Box<las::LasData>),
+}
+
+/// The error for LAS and LAZ without the `las` feature.
+#[cfg(not(feature = "las"))]
+fn no_las() -> Error {
+    Error::invalid("format", "las", "LAS and LAZ files need the crate's `las` feature")
 }
 
 impl CloudFile {
@@ -144,6 +166,10 @@ impl CloudFile {
     pub fn attributes(&self) -> Vec<String> {
         match &self.source {
             Source::Points => Vec::new(),
+            #[cfg(feature = "las")]
+            Source::Las(data) => las::columns(data)
+                .map(|c| c.into_iter().map(|(name, _)| name).collect())
+                .unwrap_or_else(|| vec!["(LAS records with waveforms or extra bytes)".into()]),
             Source::Ply(document) => document
                 .element("vertex")
                 .map(|v| {
@@ -201,6 +227,46 @@ impl CloudFile {
                 }
                 Ok(())
             }
+            #[cfg(feature = "las")]
+            (FileFormat::Ply | FileFormat::Xyz, Source::Las(data)) if las::columns(data).is_none() => {
+                Err(Error::invalid("format", "ply or xyz", LAS_RECORDS))
+            }
+            (FileFormat::Las | FileFormat::Laz, source) => {
+                #[cfg(not(feature = "las"))]
+                {
+                    let _ = source;
+                    Err(no_las())
+                }
+                #[cfg(feature = "las")]
+                {
+                    if self.normals.is_some() {
+                        return Err(Error::invalid(
+                            "format",
+                            "las",
+                            "a LAS file has no field for normals: write .ply or .xyz",
+                        ));
+                    }
+                    if matches!(source, Source::Las(_)) {
+                        return Ok(());
+                    }
+                    let document = self.document()?;
+                    if document.elements().iter().any(|e| e.name() != "vertex" && !e.is_empty()) {
+                        return Err(Error::invalid("format", "las", LAS_OTHER));
+                    }
+                    let kept = ["red", "green", "blue", "intensity"];
+                    let vertex = document.element("vertex");
+                    let held = |p: &Property| {
+                        is_axis(p.name()) || (kept.contains(&p.name()) && p.scalars().is_some())
+                    };
+                    let other = vertex.is_some_and(|v| !v.properties().iter().all(held));
+                    let colours =
+                        kept[..3].iter().filter(|c| vertex.and_then(|v| v.property(c)).is_some()).count();
+                    if other || colours % 3 != 0 {
+                        return Err(Error::invalid("format", "las", LAS_OTHER));
+                    }
+                    Ok(())
+                }
+            }
             _ => Ok(()),
         }
     }
@@ -218,6 +284,8 @@ impl CloudFile {
             Source::Points => self.points.len(),
             Source::Ply(document) => document.element("vertex").map_or(0, Element::len),
             Source::Xyz(extras) => extras.lines(),
+            #[cfg(feature = "las")]
+            Source::Las(data) => data.records.len(),
         };
         if expected != self.points.len() {
             return Err(Error::invalid(
@@ -229,22 +297,53 @@ impl CloudFile {
         match format {
             FileFormat::Ply => self.ply_bytes(),
             FileFormat::Xyz => self.xyz_bytes(),
+            FileFormat::Las | FileFormat::Laz => self.las_bytes(format == FileFormat::Laz),
         }
     }
 
-    fn ply_bytes(&self) -> Result<Vec<u8>> {
-        let built;
-        let document = match &self.source {
-            Source::Ply(document) => document,
-            Source::Points => {
-                built = ply::points_document(&self.points, PlyFormat::BinaryLittleEndian);
-                &built
-            }
-            Source::Xyz(extras) => {
-                built = xyz_as_ply(extras, &self.points)?;
-                &built
-            }
+    #[cfg(not(feature = "las"))]
+    fn las_bytes(&self, _compressed: bool) -> Result<Vec<u8>> {
+        Err(no_las())
+    }
+
+    /// LAS or LAZ: the file's own records with new positions, or new records with the
+    /// points' colours and intensities ([`check_format`](Self::check_format) allows no
+    /// other attribute).
+    #[cfg(feature = "las")]
+    fn las_bytes(&self, compressed: bool) -> Result<Vec<u8>> {
+        if let Source::Las(data) = &self.source {
+            return las::bytes(data, &self.points, compressed);
+        }
+        let document = self.document()?;
+        let vertex = document.element("vertex");
+        let scalars = |name: &str| vertex.and_then(|v| v.property(name)).and_then(Property::scalars);
+        let colours = match (scalars("red"), scalars("green"), scalars("blue")) {
+            (Some(r), Some(g), Some(b)) => Some([r, g, b]),
+            _ => None,
         };
+        las::new_file(&self.points, colours, scalars("intensity"), compressed)
+    }
+
+    /// The file as a PLY document: its own, or one made of its points and columns.
+    fn document(&self) -> Result<Cow<'_, PlyDocument>> {
+        Ok(match &self.source {
+            Source::Ply(document) => Cow::Borrowed(document),
+            Source::Points => Cow::Owned(ply::points_document(&self.points, PlyFormat::BinaryLittleEndian)),
+            Source::Xyz(extras) => Cow::Owned(xyz_as_ply(extras, &self.points)?),
+            #[cfg(feature = "las")]
+            Source::Las(data) => {
+                let mut document = ply::points_document(&self.points, PlyFormat::BinaryLittleEndian);
+                let columns =
+                    las::columns(data).ok_or_else(|| Error::invalid("format", "ply", LAS_RECORDS))?;
+                document.add_vertex_columns(columns.into_iter());
+                Cow::Owned(document)
+            }
+        })
+    }
+
+    fn ply_bytes(&self) -> Result<Vec<u8>> {
+        let document = self.document()?;
+        let document = document.as_ref();
         let float = |name: &str| {
             let declared =
                 document.element("vertex").and_then(|v| v.property(name)).and_then(Property::scalars);
@@ -286,7 +385,9 @@ impl CloudFile {
                 }
                 out.push_str(rest);
             })),
-            Source::Ply(document) => {
+            _ => {
+                let document = self.document()?;
+                let document = document.as_ref();
                 let no_normals = Vec::new();
                 let overrides: Vec<(&str, PropertyData)> = match &self.normals {
                     Some(normals) => ["nx", "ny", "nz"]
@@ -336,6 +437,11 @@ impl CloudFile {
 }
 
 /// What one format cannot hold of another.
+#[cfg(feature = "las")]
+const LAS_RECORDS: &str =
+    "the LAS records hold waveforms or extra bytes, which have no columns: write .las or .laz, or drop them (points only)";
+#[cfg(feature = "las")]
+const LAS_OTHER: &str = "a LAS file holds colours (red, green and blue) and intensities of the points, not their other attributes or faces: write .ply, or drop them (points only)";
 const TEXT_COLUMNS: &str =
     "the XYZ file's further columns are not numbers on every line: write .xyz, or drop them (points only)";
 const OTHER_ELEMENTS: &str =
@@ -386,12 +492,33 @@ pub fn read(path: impl AsRef<Path>) -> Result<CloudFile> {
     match format {
         FileFormat::Ply => parse_ply(&bytes),
         FileFormat::Xyz => parse_xyz_file(&bytes),
+        FileFormat::Las | FileFormat::Laz => parse_las(bytes),
     }
     .map_err(|e| e.in_file(path))
 }
 
-/// Writes `points` alone as `.ply` (binary little endian, `double` coordinates) or `.xyz`,
-/// chosen by the extension; the file is replaced in one step.
+/// Parses a LAS or LAZ file (feature `las`) into its points, keeping every record (all
+/// its fields) and the header (scale, offset, VLRs) to write it back.
+///
+/// # Errors
+/// [`Error::MalformedBinary`] for a file the `las` crate cannot read, or one with fewer
+/// records than its header declares; without the feature, [`Error::InvalidParameter`].
+pub fn parse_las(bytes: Vec<u8>) -> Result<CloudFile> {
+    #[cfg(feature = "las")]
+    {
+        let (points, data) = las::parse(bytes)?;
+        Ok(CloudFile { points, normals: None, source: Source::Las(Box::new(data)) })
+    }
+    #[cfg(not(feature = "las"))]
+    {
+        let _ = bytes;
+        Err(no_las())
+    }
+}
+
+/// Writes `points` alone as `.ply` (binary little endian, `double` coordinates), `.xyz`,
+/// or `.las`/`.laz` (feature `las`: offset at the low corner, scale a ten-millionth of the
+/// extent), chosen by the extension; the file is replaced in one step.
 ///
 /// # Errors
 /// [`Error::Io`] if the file cannot be written; [`Error::InvalidParameter`] for another
@@ -402,6 +529,9 @@ pub fn write(path: impl AsRef<Path>, points: &[Point3<f64>]) -> Result<()> {
     let bytes = match FileFormat::of(path)? {
         FileFormat::Ply => ply_bytes(points, PlyFormat::BinaryLittleEndian),
         FileFormat::Xyz => xyz_bytes(points),
+        format @ (FileFormat::Las | FileFormat::Laz) => {
+            CloudFile::from_points(points.to_vec()).to_bytes(format)?
+        }
     };
     super::write_atomically(path, &bytes)
 }
@@ -704,6 +834,127 @@ mod tests {
         let mut fewer = file.clone();
         fewer.points.pop();
         assert!(matches!(fewer.to_bytes(FileFormat::Ply), Err(Error::InvalidParameter { .. })));
+    }
+
+    /// A LAS file with UTM-like offsets, a coordinate-system VLR and every field of point
+    /// format 3 (GPS time and colour) varied over its records.
+    #[cfg(feature = "las")]
+    fn survey(compressed: bool) -> Vec<u8> {
+        let mut builder = ::las::Builder::from((1, 2));
+        builder.point_format = ::las::point::Format::new(3).unwrap();
+        builder.point_format.is_compressed = compressed;
+        builder.transforms.x = ::las::Transform { scale: 0.001, offset: 500_000.0 };
+        builder.transforms.y = ::las::Transform { scale: 0.001, offset: 4_000_000.0 };
+        builder.transforms.z = ::las::Transform { scale: 0.01, offset: 0.0 };
+        builder.vlrs.push(::las::Vlr {
+            user_id: "LASF_Projection".into(),
+            record_id: 2112,
+            description: "OGC WKT".into(),
+            data: b"PROJCS[\"WGS 84 / UTM zone 32N\"]\0".to_vec(),
+        });
+        let mut writer =
+            ::las::Writer::new(std::io::Cursor::new(Vec::new()), builder.into_header().unwrap()).unwrap();
+        for i in 0..200u16 {
+            let f = f64::from(i);
+            writer
+                .write_point(::las::Point {
+                    x: 500_123.0 + 0.125 * f,
+                    y: 4_000_456.5 + 0.25 * (f * 0.1).sin(),
+                    z: 100.0 + 0.01 * f64::from(i % 37),
+                    intensity: i * 300,
+                    return_number: (i % 5 + 1) as u8,
+                    number_of_returns: 5,
+                    scan_direction: if i % 2 == 0 {
+                        ::las::point::ScanDirection::LeftToRight
+                    } else {
+                        ::las::point::ScanDirection::RightToLeft
+                    },
+                    is_edge_of_flight_line: i % 7 == 0,
+                    classification: ::las::point::Classification::new((i % 10) as u8).unwrap(),
+                    is_synthetic: i % 3 == 0,
+                    is_key_point: i % 4 == 0,
+                    is_withheld: i % 5 == 0,
+                    scan_angle: f32::from((i % 90) as u8) - 45.0,
+                    user_data: (i % 256) as u8,
+                    point_source_id: 7 + i,
+                    gps_time: Some(1.5e8 + f * 1e-3),
+                    color: Some(::las::Color::new(i, 65535 - i, i * 3)),
+                    ..Default::default()
+                })
+                .unwrap();
+        }
+        writer.into_inner().unwrap().into_inner()
+    }
+
+    #[cfg(feature = "las")]
+    #[test]
+    fn las_and_laz_keep_every_field_and_the_header_with_new_positions() {
+        for compressed in [false, true] {
+            let mut file = parse_las(survey(compressed)).unwrap();
+            assert_eq!(file.points.len(), 200);
+            assert!(file.attributes().contains(&"gps_time".to_string()));
+            for p in &mut file.points {
+                p.z += 0.25; // a multiple of the file's z scale: exact
+            }
+            for (format, as_compressed) in [(FileFormat::Las, false), (FileFormat::Laz, true)] {
+                let back = parse_las(file.to_bytes(format).unwrap()).unwrap();
+                let (Source::Las(a), Source::Las(b)) = (&file.source, &back.source) else {
+                    panic!("LAS sources")
+                };
+                let own = |h: &::las::Header| -> Vec<::las::Vlr> {
+                    h.vlrs().iter().filter(|v| !las::is_laszip(v)).cloned().collect()
+                };
+                assert_eq!(own(&b.header), own(&a.header), "the coordinate system and other VLRs");
+                assert_eq!(own(&a.header).len(), 1);
+                assert_eq!(b.header.transforms(), a.header.transforms(), "scale and offset");
+                assert_eq!(b.header.point_format().is_compressed, as_compressed);
+                for ((old, new), p) in a.records.iter().zip(&b.records).zip(&file.points) {
+                    assert_eq!(
+                        &::las::Point { x: old.x, y: old.y, z: p.z, ..new.clone() },
+                        &::las::Point { z: p.z, ..old.clone() }
+                    );
+                    assert_eq!((new.x.to_bits(), new.y.to_bits()), (old.x.to_bits(), old.y.to_bits()));
+                    assert!((new.z - p.z).abs() < 1e-9);
+                }
+            }
+            // To PLY: the fields as typed properties.
+            let ply = parse_ply(&file.to_bytes(FileFormat::Ply).unwrap()).unwrap();
+            let vertex = ply.ply().unwrap().element("vertex").unwrap();
+            assert_eq!(vertex.property("intensity").unwrap().scalars().unwrap().get(3), Some(900.0));
+            assert_eq!(vertex.property("classification").unwrap().scalars().unwrap().get(13), Some(3.0));
+            assert_eq!(vertex.property("gps_time").unwrap().scalars().unwrap().get(2), Some(1.5e8 + 2e-3));
+            // No normals in LAS.
+            let mut with_normals = file.clone();
+            with_normals.set_normals(vec![Vector3::z(); 200]).unwrap();
+            assert!(matches!(with_normals.to_bytes(FileFormat::Las), Err(Error::InvalidParameter { .. })));
+        }
+    }
+
+    #[cfg(feature = "las")]
+    #[test]
+    fn other_files_become_las_with_their_colours_or_are_refused() {
+        let text = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n0 0 0 255 0 1\n1 2 3 0 128 2\n";
+        let file = parse_ply(text.as_bytes()).unwrap();
+        let las = parse_las(file.to_bytes(FileFormat::Laz).unwrap()).unwrap();
+        let Source::Las(data) = &las.source else { panic!("a LAS source") };
+        assert_eq!(data.records[0].color, Some(::las::Color::new(65535, 0, 257)));
+        assert!((las.points[1] - Point3::new(1.0, 2.0, 3.0)).norm() < 1e-6);
+        assert!(matches!(
+            parse_ply(&rich_ply("ascii")).unwrap().to_bytes(FileFormat::Las),
+            Err(Error::InvalidParameter { .. })
+        ));
+        let plain = CloudFile::from_points(points());
+        let back = parse_las(plain.to_bytes(FileFormat::Las).unwrap()).unwrap();
+        let error = back.points.iter().zip(points()).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+        assert!(error < 1e-7, "quantised to a ten-millionth of the extent: {error}");
+        // Corrupt files are errors, not panics.
+        let bytes = survey(true);
+        for cut in [0, 10, 200, bytes.len() / 2, bytes.len() - 1] {
+            assert!(parse_las(bytes[..cut].to_vec()).is_err(), "cut at {cut}");
+        }
+        let mut flipped = survey(false);
+        flipped[110] ^= 0xff;
+        let _ = parse_las(flipped); // read or refused, without a panic
     }
 
     /// Issue 12, item 7: a file is replaced in one step, through a temporary file beside it.

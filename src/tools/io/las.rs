@@ -1,0 +1,277 @@
+//! LAS and LAZ files (feature `las`, through the `las` crate and its LAZ codec): every
+//! point record kept with all its fields, and the header (scale, offset, VLRs and
+//! extended VLRs with the coordinate reference system) kept to write the file back.
+
+use super::ply::Values;
+use crate::error::{Error, Result};
+use nalgebra::Point3;
+
+/// A LAS file's header and point records.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct LasData {
+    pub(super) header: las::Header,
+    pub(super) records: Vec<las::Point>,
+}
+
+fn failed(reason: &'static str) -> impl Fn(las::Error) -> Error {
+    move |_| Error::malformed_binary(0, reason)
+}
+
+/// Most compressed points per byte of a LAZ file accepted (a bound on what a hostile
+/// header can make the decoder allocate; real files hold a few points per 10 bytes).
+const MOST_POINTS_PER_LAZ_BYTE: u64 = 64;
+
+/// Checks the sizes a LAS header declares against the file before the `las` crate reads
+/// it (its readers reserve what the header says): the header, VLRs, extended VLRs, point
+/// records and, for LAZ, the chunk table must fit the file.
+fn check_sizes(bytes: &[u8]) -> Result<()> {
+    let bad = |offset: usize, reason| Err(Error::malformed_binary(offset, reason));
+    let le = |at: usize, n: usize| -> Option<u64> {
+        let b = bytes.get(at..at + n)?;
+        Some(b.iter().rev().fold(0u64, |v, &x| (v << 8) | u64::from(x)))
+    };
+    let len = bytes.len() as u64;
+    if bytes.len() < 227 || &bytes[..4] != b"LASF" {
+        return bad(0, "not a LAS file (too short, or no `LASF` signature)");
+    }
+    let header_size = le(94, 2).unwrap_or(0);
+    let data_start = le(96, 4).unwrap_or(0);
+    if header_size < 227 || header_size > data_start || data_start > len {
+        return bad(94, "header or point data offset outside the file");
+    }
+    // VLRs: a 54-byte header (user id at 2, record id at 18, length at 20), then data.
+    let mut at = header_size;
+    for _ in 0..le(100, 4).unwrap_or(0) {
+        let Some(length) = le(at as usize + 20, 2) else { return bad(at as usize, "VLR outside the file") };
+        let data = at as usize + 54;
+        if at + 54 + length > data_start {
+            return bad(at as usize, "VLRs overlap the point data");
+        }
+        // The LAZ codec's record: at least one item, 34 bytes then 6 per item.
+        if bytes.get(at as usize + 2..at as usize + 16) == Some(&b"laszip encoded"[..]) {
+            let items = le(data + 32, 2).unwrap_or(0);
+            if items == 0 || length != 34 + 6 * items {
+                return bad(data, "LAZ codec record without items, or of the wrong size");
+            }
+        }
+        at += 54 + length;
+    }
+    let compressed = bytes[104] & 0xc0 != 0;
+    let record = le(105, 2).unwrap_or(0);
+    let mut count = le(107, 4).unwrap_or(0);
+    if bytes[25] >= 4 && header_size >= 375 {
+        count = count.max(le(247, 8).unwrap_or(0));
+        let (mut evlr, n) = (le(235, 8).unwrap_or(0), le(243, 4).unwrap_or(0));
+        for _ in 0..n {
+            let Some(length) = le(evlr as usize + 20, 8) else {
+                return bad(evlr as usize, "extended VLR outside the file");
+            };
+            evlr = evlr.saturating_add(60).saturating_add(length);
+            if evlr > len {
+                return bad(235, "extended VLR outside the file");
+            }
+        }
+    }
+    let data = len - data_start;
+    if !compressed && count.saturating_mul(record) > data {
+        return bad(107, "point count exceeds the file size");
+    }
+    if compressed {
+        if count > data.saturating_mul(MOST_POINTS_PER_LAZ_BYTE) {
+            return bad(107, "point count exceeds what the compressed file can hold");
+        }
+        // The chunk table: its offset first in the point data, then version and count.
+        if let Some(table) = le(data_start as usize, 8).filter(|&t| t > data_start && t < len) {
+            let chunks = le(table as usize + 4, 4).unwrap_or(0);
+            if chunks > count.saturating_add(1) {
+                return bad(table as usize, "more LAZ chunks than points");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Reads a LAS or LAZ file: its positions (scaled and offset) and its records.
+pub(super) fn parse(bytes: Vec<u8>) -> Result<(Vec<Point3<f64>>, LasData)> {
+    check_sizes(&bytes)?;
+    let mut reader =
+        las::Reader::new(std::io::Cursor::new(bytes)).map_err(failed("not a readable LAS/LAZ header"))?;
+    let header = reader.header().clone();
+    let declared = header.number_of_points();
+    let mut records = Vec::new();
+    for point in reader.points() {
+        records.push(point.map_err(failed("unreadable point record (truncated or corrupt)"))?);
+    }
+    if records.len() as u64 != declared {
+        return Err(Error::malformed_binary(0, "fewer point records than the header declares"));
+    }
+    // What cannot be written back is refused now, not after a long run.
+    if !writable(&header, &records) {
+        return Err(Error::malformed_binary(
+            0,
+            "records the file's LAS version or scale cannot hold (written back, they would not fit)",
+        ));
+    }
+    let points: Vec<Point3<f64>> = records.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect();
+    if points.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(Error::malformed_binary(0, "non-finite point position"));
+    }
+    Ok((points, LasData { header, records }))
+}
+
+/// The file's bytes with `points` as the positions (quantised by the header's scale and
+/// offset), compressed (LAZ) or not.
+pub(super) fn bytes(data: &LasData, points: &[Point3<f64>], compressed: bool) -> Result<Vec<u8>> {
+    let mut builder = las::Builder::from(data.header.clone());
+    builder.point_format.is_compressed = compressed;
+    // The codec's own record describes the compression read, not the one written: the
+    // writer adds its own for LAZ.
+    builder.vlrs.retain(|vlr| !is_laszip(vlr));
+    write(
+        builder,
+        data.records
+            .iter()
+            .zip(points)
+            .map(|(r, p)| las::Point { x: p.x, y: p.y, z: p.z, ..r.clone() })
+            .collect(),
+    )
+}
+
+/// Whether `vlr` is the LAZ codec's own record.
+pub(super) fn is_laszip(vlr: &las::Vlr) -> bool {
+    vlr.user_id == "laszip encoded"
+}
+
+/// A LAS file of `points` alone, with colours and intensities when given: point format 2
+/// (with colours) or 0, the offset at the low corner and a scale of a ten-millionth of
+/// the extent, rounded down to a power of ten.
+pub(super) fn new_file(
+    points: &[Point3<f64>],
+    colours: Option<[&Values; 3]>,
+    intensity: Option<&Values>,
+    compressed: bool,
+) -> Result<Vec<u8>> {
+    let mut builder = las::Builder::from((1, 2));
+    builder.point_format = las::point::Format::new(if colours.is_some() { 2 } else { 0 })
+        .map_err(|_| Error::invalid("format", "las", "point format unavailable"))?;
+    builder.point_format.is_compressed = compressed;
+    builder.generating_software = "cloud-dictionary".into();
+    for (a, transform) in [&mut builder.transforms.x, &mut builder.transforms.y, &mut builder.transforms.z]
+        .into_iter()
+        .enumerate()
+    {
+        let low = points.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
+        let high = points.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
+        let extent = (high - low).max(f64::MIN_POSITIVE);
+        let scale = 10f64.powf((extent * 1e-7).log10().floor()).max(1e-12);
+        *transform = las::Transform { scale, offset: if low.is_finite() { low } else { 0.0 } };
+    }
+    // Colour channels of any integer type to 16 bits (8-bit ones stretched by 257).
+    let channel = |values: &Values, i: usize| {
+        let v = values.get(i).unwrap_or(0.0);
+        let v = if values.kind() == super::ply::ScalarType::U8 { v * 257.0 } else { v };
+        v.clamp(0.0, 65535.0).round() as u16
+    };
+    write(
+        builder,
+        points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| las::Point {
+                x: p.x,
+                y: p.y,
+                z: p.z,
+                color: colours.map(|[r, g, b]| las::Color::new(channel(r, i), channel(g, i), channel(b, i))),
+                intensity: intensity
+                    .map_or(0, |v| v.get(i).unwrap_or(0.0).clamp(0.0, 65535.0).round() as u16),
+                ..Default::default()
+            })
+            .collect(),
+    )
+}
+
+fn write(builder: las::Builder, records: Vec<las::Point>) -> Result<Vec<u8>> {
+    let unwritable = |_| Error::invalid("format", "las", "the header cannot be written");
+    let header = builder.into_header().map_err(unwritable)?;
+    // A writer that meets an error panics when it is dropped, so what it will check is
+    // checked first: each record, then the header it finishes with (counts by return,
+    // bounds).
+    if !writable(&header, &records) {
+        return Err(Error::invalid("points", "las", RECORD_MISFIT));
+    }
+    let mut writer = las::Writer::new(std::io::Cursor::new(Vec::new()), header).map_err(unwritable)?;
+    for record in records {
+        writer.write_point(record).map_err(|_| Error::invalid("points", "las", RECORD_MISFIT))?;
+    }
+    writer.into_inner().map(std::io::Cursor::into_inner).map_err(unwritable)
+}
+
+/// Whether a writer given `header` can write `records` and finish the file: each record
+/// in the point format, and the final header (counts by return, bounds).
+fn writable(header: &las::Header, records: &[las::Point]) -> bool {
+    let (transforms, format) = (*header.transforms(), *header.point_format());
+    let mut finished = header.clone();
+    finished.clear();
+    let mut scratch = Vec::new();
+    for record in records {
+        scratch.clear();
+        if record.clone().into_raw(&transforms).and_then(|raw| raw.write_to(&mut scratch, &format)).is_err() {
+            return false;
+        }
+        finished.add_point(record);
+    }
+    finished.into_raw().is_ok()
+}
+
+/// Why a record cannot be written.
+const RECORD_MISFIT: &str = "a record does not fit the file: a position beyond the 32-bit range of its scale and offset, or a field its version cannot hold";
+
+/// The records' fields as named columns (for PLY or XYZ): the standard fields, and GPS
+/// time, colour and near infrared when the point format has them; `None` when the
+/// records hold what columns cannot (waveforms, extra bytes).
+pub(super) fn columns(data: &LasData) -> Option<Vec<(String, Values)>> {
+    let records = &data.records;
+    let format = data.header.point_format();
+    if format.has_waveform || format.extra_bytes > 0 {
+        return None;
+    }
+    let u8s = |f: fn(&las::Point) -> u8| Values::U8(records.iter().map(f).collect());
+    let u16s = |f: fn(&las::Point) -> u16| Values::U16(records.iter().map(f).collect());
+    let mut out = vec![
+        ("intensity".to_string(), u16s(|p| p.intensity)),
+        ("return_number".into(), u8s(|p| p.return_number)),
+        ("number_of_returns".into(), u8s(|p| p.number_of_returns)),
+        ("classification".into(), u8s(|p| u8::from(p.classification))),
+        (
+            "scan_direction".into(),
+            u8s(|p| u8::from(p.scan_direction == las::point::ScanDirection::LeftToRight)),
+        ),
+        ("edge_of_flight_line".into(), u8s(|p| u8::from(p.is_edge_of_flight_line))),
+        ("synthetic".into(), u8s(|p| u8::from(p.is_synthetic))),
+        ("key_point".into(), u8s(|p| u8::from(p.is_key_point))),
+        ("withheld".into(), u8s(|p| u8::from(p.is_withheld))),
+        ("overlap".into(), u8s(|p| u8::from(p.is_overlap))),
+        ("scanner_channel".into(), u8s(|p| p.scanner_channel)),
+        ("scan_angle".into(), Values::F32(records.iter().map(|p| p.scan_angle).collect())),
+        ("user_data".into(), u8s(|p| p.user_data)),
+        ("point_source_id".into(), u16s(|p| p.point_source_id)),
+    ];
+    if format.has_gps_time {
+        out.push((
+            "gps_time".into(),
+            Values::F64(records.iter().map(|p| p.gps_time.unwrap_or(0.0)).collect()),
+        ));
+    }
+    if format.has_color {
+        let channel = |f: fn(&las::Color) -> u16| {
+            Values::U16(records.iter().map(|p| p.color.as_ref().map_or(0, f)).collect())
+        };
+        out.push(("red".into(), channel(|c| c.red)));
+        out.push(("green".into(), channel(|c| c.green)));
+        out.push(("blue".into(), channel(|c| c.blue)));
+    }
+    if format.has_nir {
+        out.push(("nir".into(), u16s(|p| p.nir.unwrap_or(0))));
+    }
+    Some(out)
+}
