@@ -3,7 +3,7 @@
 //! times; medians.
 //!
 //! ```sh
-//! cargo run --release --example bench_io -- [--points 2000000]
+//! cargo run --release --example bench_io --features las -- [--points 2000000]
 //! ```
 
 use clap::Parser;
@@ -65,5 +65,17 @@ fn main() -> cloud_dictionary::Result<()> {
         bytes.len() / 1_000_000,
         n as f64 / read / 1e6
     );
+    #[cfg(feature = "las")]
+    for format in [FileFormat::Las, FileFormat::Laz] {
+        let bytes = points_only.to_bytes(format)?;
+        let read_back = io::parse_las(bytes.clone())?;
+        let read = median(|| io::parse_las(bytes.clone()).map(drop))?;
+        let write = median(|| read_back.to_bytes(format).map(drop))?;
+        let rate = n as f64 / read / 1e6;
+        println!(
+            "| {format:?} (points only) | {} | {read:.3} | {rate:.1} | {write:.3} |",
+            bytes.len() / 1_000_000
+        );
+    }
     Ok(())
 }
