@@ -112,10 +112,19 @@ fn main() -> cloud_dictionary::Result<()> {
     let scale = 3.0 * (before.iter().sum::<f64>() / before.len() as f64).sqrt();
     let colours = |d: &[f64]| d.iter().map(|v| support::colour(v.sqrt() / scale)).collect::<Vec<_>>();
     let view = support::View::framing(&points, 0.0, 0.0, Vector3::y(), 520);
-    let mut image = support::Image::new(1080, 580, [255, 255, 255]);
-    image.blit(&view.render(&points, &colours(&before), 1.5), 15, 15);
-    image.blit(&view.render(&results[0].0.points, &colours(&results[0].1), 1.5), 545, 15);
-    image.blit(&support::colour_bar(1050, 20, support::colour), 15, 548);
+    let mut image = support::Image::new(1080, 660, [255, 255, 255]);
+    let ink = [30, 30, 30];
+    image.text_centred(275, 12, "range scan bun000.ply", 2, ink);
+    image.text_centred(805, 12, "denoised (defaults)", 2, ink);
+    image.blit(&view.render(&points, &colours(&before), 1.5), 15, 35);
+    image.blit(&view.render(&results[0].0.points, &colours(&results[0].1), 1.5), 545, 35);
+    let bar = support::text::labelled_colour_bar(
+        1050,
+        "colour: distance to bun_zipper.ply",
+        (0.0, scale),
+        support::colour,
+    );
+    image.blit(&bar, 15, 570);
     let png = out.join("scan_before_after.png");
     image.save(&png).map_err(|e| cloud_dictionary::Error::io("write", &png, e))?;
     io::write(out.join("bun000_denoised.ply"), &results[0].0.points)?;

@@ -177,11 +177,15 @@ fn run_default(args: &Args) -> cloud_dictionary::Result<()> {
     let clean_d = mesh.squared_distances(&report.points)?;
     let scale = 2.5 * sigma;
     let colours = |d: &[f64]| d.iter().map(|v| support::colour(v.sqrt() / scale)).collect::<Vec<_>>();
-    let mut panels = support::Image::new(1640, 860, [255, 255, 255]);
+    let mut panels = support::Image::new(1640, 900, [255, 255, 255]);
+    let ink = [30, 30, 30];
     for (k, yaw) in [0.6, 2.2].into_iter().enumerate() {
         let view = support::View::framing(&clean, yaw, 0.35, nalgebra::Vector3::z(), 400);
-        panels.blit(&view.render(&noisy, &colours(&noisy_d), 2.4), 20, 20 + k * 410);
-        panels.blit(&view.render(&report.points, &colours(&clean_d), 2.4), 440, 20 + k * 410);
+        let top = 40 + k * 440;
+        panels.text_centred(220, top - 22, &format!("noisy input, sigma {sigma}"), 2, ink);
+        panels.text_centred(640, top - 22, "denoised (learned dictionary)", 2, ink);
+        panels.blit(&view.render(&noisy, &colours(&noisy_d), 2.4), 20, top);
+        panels.blit(&view.render(&report.points, &colours(&clean_d), 2.4), 440, top);
     }
     // Close-up of one region, same colouring.
     let window = |p: &Point3<f64>| p.z > 0.55;
@@ -200,9 +204,17 @@ fn run_default(args: &Args) -> cloud_dictionary::Result<()> {
     let sub = |d: &[f64], idx: &[usize]| {
         idx.iter().map(|&i| support::colour(d[i].sqrt() / scale)).collect::<Vec<_>>()
     };
-    panels.blit(&view.render(&pick(&noisy, &near_noisy), &sub(&noisy_d, &near_noisy), 2.2), 860, 20);
-    panels.blit(&view.render(&pick(&report.points, &near_clean), &sub(&clean_d, &near_clean), 2.2), 1240, 20);
-    panels.blit(&support::colour_bar(760, 24, support::colour), 860, 440);
+    panels.text_centred(1055, 18, "noisy, close-up (z > 0.55)", 2, ink);
+    panels.text_centred(1435, 18, "denoised, close-up", 2, ink);
+    panels.blit(&view.render(&pick(&noisy, &near_noisy), &sub(&noisy_d, &near_noisy), 2.2), 860, 40);
+    panels.blit(&view.render(&pick(&report.points, &near_clean), &sub(&clean_d, &near_clean), 2.2), 1240, 40);
+    let bar = support::text::labelled_colour_bar(
+        760,
+        "colour: distance to the true surface (radius about 1)",
+        (0.0, scale),
+        support::colour,
+    );
+    panels.blit(&bar, 860, 480);
     let png = args.out.join("noisy_vs_denoised.png");
     panels.save(&png).map_err(|e| cloud_dictionary::Error::io("write", &png, e))?;
     written.push(png);

@@ -27,13 +27,19 @@ use std::path::PathBuf;
 
 /// A 5x5 grid of atom images, each atom evaluated on `cell x cell` points of the unit disk
 /// (outside the disk: white), coloured blue–white–red by value, scaled per atom.
-fn atom_grid(coefficients: &DMatrix<f64>, cell: usize) -> cloud_dictionary::Result<support::Image> {
+fn atom_grid(
+    coefficients: &DMatrix<f64>,
+    cell: usize,
+    caption: &str,
+) -> cloud_dictionary::Result<support::Image> {
     let dict = BasisDictionary::new(CosineBasis::new(5)?, coefficients.clone())?;
     let columns = 5;
     let rows = dict.n_atoms().div_ceil(columns);
-    let gap = 6;
-    let mut image =
-        support::Image::new(columns * (cell + gap) + gap, rows * (cell + gap) + gap, [255, 255, 255]);
+    let (gap, head) = (6, 44);
+    let width = columns * (cell + gap) + gap;
+    let mut image = support::Image::new(width, head + rows * (cell + gap) + gap, [255, 255, 255]);
+    image.text_centred(width / 2, 6, caption, 2, [30, 30, 30]);
+    image.text_centred(width / 2, 24, "blue -, red +, per atom", 2, [30, 30, 30]);
     let grid: Vec<Point2<f64>> = (0..cell * cell)
         .map(|k| {
             Point2::new(
@@ -49,7 +55,7 @@ fn atom_grid(coefficients: &DMatrix<f64>, cell: usize) -> cloud_dictionary::Resu
             .filter(|&k| grid[k].coords.norm() <= 1.0)
             .map(|k| column[k].abs())
             .fold(1e-12, f64::max);
-        let (x0, y0) = (gap + (m % columns) * (cell + gap), gap + (m / columns) * (cell + gap));
+        let (x0, y0) = (gap + (m % columns) * (cell + gap), head + gap + (m / columns) * (cell + gap));
         for (k, g) in grid.iter().enumerate() {
             let c =
                 if g.coords.norm() <= 1.0 { support::diverging(column[k] / peak) } else { [255, 255, 255] };
@@ -59,22 +65,36 @@ fn atom_grid(coefficients: &DMatrix<f64>, cell: usize) -> cloud_dictionary::Resu
     Ok(image)
 }
 
-/// Error per sweep as a line plot with tick marks (values are printed to the console).
+/// Error per sweep as a line plot: a title, both axes with their values, the y-axis
+/// from zero so that the drop looks as large as it is.
 fn error_plot(errors: &[f64]) -> support::Image {
-    let (w, h, margin) = (640usize, 400usize, 40.0);
+    use support::text::{number, width};
+    let (w, h) = (720usize, 440usize);
+    let (left, right, top, bottom) = (100.0, 40.0, 50.0, 60.0);
     let mut image = support::Image::new(w, h, [255, 255, 255]);
-    let (lo, hi) = errors.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &e| (a.min(e), b.max(e)));
-    let (lo, hi) = (lo - 0.05 * (hi - lo).max(1e-12), hi + 0.05 * (hi - lo).max(1e-12));
-    let x = |i: usize| margin + (w as f64 - 2.0 * margin) * i as f64 / (errors.len() - 1).max(1) as f64;
-    let y = |e: f64| h as f64 - margin - (h as f64 - 2.0 * margin) * (e - lo) / (hi - lo);
+    let ink = [30, 30, 30];
+    image.text_centred(w / 2, 14, "K-SVD: total representation error per sweep", 2, ink);
+    let hi = errors.iter().fold(0.0f64, |a, &e| a.max(e)).max(1e-12) * 1.05;
+    let (plot_w, plot_h) = (w as f64 - left - right, h as f64 - top - bottom);
+    let x = |i: usize| left + plot_w * i as f64 / (errors.len() - 1).max(1) as f64;
+    let y = |e: f64| top + plot_h * (1.0 - e / hi);
     let axis = [60, 60, 60];
-    image.line((margin, h as f64 - margin), (w as f64 - margin, h as f64 - margin), axis);
-    image.line((margin, margin), (margin, h as f64 - margin), axis);
-    for i in 0..errors.len() {
-        image.line((x(i), h as f64 - margin), (x(i), h as f64 - margin + 5.0), axis);
+    image.line((left, top + plot_h), (left + plot_w, top + plot_h), axis);
+    image.line((left, top), (left, top + plot_h), axis);
+    // Sweeps along x (every one if few, else every fifth), error values along y.
+    let step = if errors.len() <= 12 { 1 } else { 5 };
+    for i in (0..errors.len()).filter(|i| (i + 1) % step == 0 || *i == 0) {
+        image.line((x(i), top + plot_h), (x(i), top + plot_h + 5.0), axis);
+        image.text_centred(x(i) as usize, (top + plot_h + 10.0) as usize, &format!("{}", i + 1), 2, ink);
     }
-    for w2 in errors.windows(2).enumerate() {
-        let (i, pair) = w2;
+    image.text_centred((left + plot_w / 2.0) as usize, h - 22, "sweep", 2, ink);
+    for k in 0..=4 {
+        let v = hi * k as f64 / 4.0;
+        let label = number(v, 3);
+        image.line((left - 5.0, y(v)), (left, y(v)), axis);
+        image.text((left as usize).saturating_sub(10 + width(&label, 2)), y(v) as usize - 7, &label, 2, ink);
+    }
+    for (i, pair) in errors.windows(2).enumerate() {
         image.line((x(i), y(pair[0])), (x(i + 1), y(pair[1])), [200, 40, 40]);
     }
     for (i, &e) in errors.iter().enumerate() {
@@ -138,8 +158,11 @@ fn main() -> cloud_dictionary::Result<()> {
         Ok(path)
     };
     let written = [
-        save(atom_grid(start.coefficients(), 64)?, "atoms_before.png")?,
-        save(atom_grid(fitted.dictionary.coefficients(), 64)?, "atoms_after.png")?,
+        save(atom_grid(start.coefficients(), 64, "atoms before learning (random)")?, "atoms_before.png")?,
+        save(
+            atom_grid(fitted.dictionary.coefficients(), 64, "atoms after 20 K-SVD sweeps")?,
+            "atoms_after.png",
+        )?,
         save(error_plot(&errors), "error_per_iteration.png")?,
     ];
     println!(

@@ -5,6 +5,7 @@
 #![allow(dead_code)]
 
 pub mod flags;
+pub mod text;
 
 use nalgebra::{Point3, Rotation3, Vector3};
 use std::path::Path;
