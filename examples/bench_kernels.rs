@@ -14,8 +14,8 @@ use cloud_dictionary::synthetic::disk_points;
 #[path = "../tests/common/planted.rs"]
 mod planted;
 use cloud_dictionary::{
-    BasisDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode,
-    Workspace,
+    BasisDictionary, CosineBasis, GridSampler, Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit,
+    SparseCode, Workspace,
 };
 use nalgebra::{DMatrix, Point2};
 use planted::planted_code;
@@ -173,6 +173,29 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     let t_lasso = skip(lasso_rows, &mut || {
         std::hint::black_box(lasso.encode_batch(&atoms, &few).unwrap());
     });
+    // To the exact solution: FISTA to a relative duality gap of 1e-6, and the homotopy.
+    let exact = |algorithm, tolerance| {
+        Lasso::new(LassoParams { lambda: 0.156, algorithm, max_iterations: 100_000, tolerance }).unwrap()
+    };
+    let (fista_exact, lars) = (exact(LassoAlgorithm::Fista, 1e-6), exact(LassoAlgorithm::Lars, 0.0));
+    let (mut fista_codes, mut lars_codes) = (Vec::new(), Vec::new());
+    let t_fista_exact =
+        skip(lasso_rows, &mut || fista_codes = fista_exact.encode_batch(&atoms, &few).unwrap());
+    let t_lars = skip(lasso_rows, &mut || lars_codes = lars.encode_batch(&atoms, &few).unwrap());
+    let atoms_per_code =
+        lars_codes.iter().map(|c| c.support.len()).sum::<usize>() as f64 / n_lasso.max(1) as f64;
+    let objective = |code: &SparseCode<f64>, k: usize| {
+        let mut r = few.column(k).into_owned();
+        for (&a, &v) in code.support.iter().zip(&code.values) {
+            r -= atoms.column(a) * v;
+        }
+        0.5 * r.norm_squared() + 0.156 * code.values.iter().map(|v| v.abs()).sum::<f64>()
+    };
+    let worst_gap = (0..lars_codes.len().min(fista_codes.len()))
+        .map(|k| {
+            (objective(&fista_codes[k], k) - objective(&lars_codes[k], k)) / objective(&lars_codes[k], k)
+        })
+        .fold(f64::NEG_INFINITY, f64::max);
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     println!("## Standard size: n = 64, M = 256, fixed D, threads: {threads}");
     println!("| kernel | signals | median s | signals/s |");
@@ -182,7 +205,16 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
         "| batch FISTA, λ = 0.156, 200 iterations | {n_lasso} | {t_lasso:.4} | {:.0} |",
         n_lasso as f64 / t_lasso
     );
+    println!(
+        "| batch FISTA to a duality gap of 1e-6, λ = 0.156 | {n_lasso} | {t_fista_exact:.4} | {:.0} |",
+        n_lasso as f64 / t_fista_exact
+    );
+    println!(
+        "| batch LARS (exact LASSO), λ = 0.156 | {n_lasso} | {t_lars:.4} | {:.0} |",
+        n_lasso as f64 / t_lars
+    );
     println!("support recovery (batch OMP): {:.2}%", 100.0 * recovered as f64 / count as f64);
+    println!("LARS: {atoms_per_code:.1} atoms per code; FISTA's objective above LARS's by at most {worst_gap:.1e} (relative)");
 }
 
 fn main() {

@@ -949,6 +949,17 @@ fn pursuit_cases(suite: &mut Suite) {
                     as Box<dyn Pursuit<f64>>)
             }),
         ),
+        (
+            "Lasso (LARS)",
+            Box::new(|| {
+                let params = LassoParams {
+                    lambda: 0.01,
+                    algorithm: cloud_dictionary::LassoAlgorithm::Lars,
+                    ..Default::default()
+                };
+                Ok(Box::new(Lasso::new(params)?) as Box<dyn Pursuit<f64>>)
+            }),
+        ),
     ];
     for (solver, make) in solvers {
         let make = std::rc::Rc::new(make);

@@ -1,4 +1,4 @@
-//! LASSO by proximal gradient: ISTA and FISTA.
+//! LASSO by proximal gradient (ISTA and FISTA) or exactly (LARS, `lars.rs`).
 
 use super::scratch::LassoScratch;
 use super::{batch_gram, zeroed, NormalEquations, Pursuit, Scratch, Workspace};
@@ -9,7 +9,7 @@ use crate::scalar::{cst, Real};
 use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
 use nalgebra::{DMatrix, DMatrixView};
 
-/// Which proximal-gradient method [`Lasso`] runs.
+/// Which method [`Lasso`] runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LassoAlgorithm {
     /// Iterative soft thresholding: monotone, `O(1/k)`.
@@ -17,6 +17,11 @@ pub enum LassoAlgorithm {
     /// Beck–Teboulle's accelerated variant: `O(1/k²)`. The default.
     #[default]
     Fista,
+    /// The exact solution by the homotopy (LARS with the LASSO modification): follows the
+    /// solution path from `λ = max |Dᵀy|` down to `λ`, one breakpoint per atom that
+    /// enters or leaves, each a Cholesky update. `max_iterations` and `tolerance` do not
+    /// apply; [`Lasso::path`] returns the breakpoints.
+    Lars,
 }
 
 /// Parameters of [`Lasso`].
@@ -110,6 +115,34 @@ impl<T: Real> Lasso<T> {
         &self.params
     }
 
+    /// The exact solution path for one signal (whatever the algorithm chosen): the code
+    /// at every breakpoint of the homotopy from `λ = max |Dᵀy|` down to the parameters'
+    /// `λ`, as `(λ, code)` with `λ` descending, the last one the solution at `λ`.
+    ///
+    /// # Example
+    /// ```
+    /// use cloud_dictionary::{Lasso, LassoParams};
+    /// use nalgebra::{DMatrix, DVector};
+    /// let lasso = Lasso::new(LassoParams { lambda: 0.5f64, ..Default::default() })?;
+    /// let path = lasso.path(DMatrix::identity(3, 3).as_view(), &[2.0, -0.2, -1.0])?;
+    /// // Atom 0 enters at λ = 2, atom 2 at λ = 1; atom 1 never (|−0.2| < 0.5).
+    /// let lambdas: Vec<f64> = path.iter().map(|(l, _)| *l).collect();
+    /// assert_eq!(lambdas, vec![2.0, 1.0, 0.5]);
+    /// assert!(path[0].1.is_empty());
+    /// assert_eq!(path[2].1.support, vec![0, 2]);
+    /// # Ok::<(), cloud_dictionary::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`encode_into`](Pursuit::encode_into).
+    pub fn path(&self, atoms: DMatrixView<'_, T>, signal: &[T]) -> Result<Vec<(T, SparseCode<T>)>> {
+        let mut work = Workspace::new();
+        let problem = work.problem.for_atoms(atoms, signal)?;
+        let (mut path, mut code) = (Vec::new(), SparseCode::new());
+        super::lars::solve(&problem, self.params.lambda, &mut work.scratch.lars, &mut code, Some(&mut path));
+        Ok(path)
+    }
+
     /// Like [`encode_into`](Pursuit::encode_into), starting the iteration from `warm`
     /// instead of zero (for example the code of the previous learning sweep).
     ///
@@ -139,6 +172,10 @@ impl<T: Real> Lasso<T> {
         scratch: &mut Scratch<T>,
         code: &mut SparseCode<T>,
     ) {
+        if self.params.algorithm == LassoAlgorithm::Lars {
+            super::lars::solve(problem, self.params.lambda, &mut scratch.lars, code, None);
+            return;
+        }
         let LassoScratch { z, z_previous, x, gradient, power, gram } = &mut scratch.lasso;
         let gram = problem.gram_matrix(gram);
         let m = problem.n_atoms();
@@ -321,6 +358,10 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
     /// (`Dᵀ(D X) − DᵀY` when `2n < M`, else `G X − DᵀY`). A signal whose duality gap has
     /// met the tolerance is frozen while the rest of its block goes on.
     fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
+        if self.params.algorithm == LassoAlgorithm::Lars {
+            // Signal by signal on the shared Gram matrix: each follows its own path.
+            return super::batch_by_signal(self, atoms, signals);
+        }
         let (atoms_t, gram) = batch_gram(atoms, signals)?;
         let lipschitz = max_eigenvalue_symmetric(&gram)? * cst::<T>(1.000_001);
         let problem = BlockProblem {

@@ -11,6 +11,7 @@
 mod normal;
 mod scratch;
 mod omp;
+mod lars;
 mod lasso;
 
 pub use lasso::{Lasso, LassoAlgorithm, LassoParams};
@@ -129,30 +130,7 @@ pub trait Pursuit<T: Real>: Send + Sync {
     /// # Errors
     /// As [`encode_into`](Pursuit::encode_into), for the first failing column.
     fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
-        let (atoms_t, gram) = batch_gram(atoms, signals)?;
-        let norms2: Vec<T> = gram.diagonal().iter().copied().collect();
-        try_concat_blocks(signals.ncols(), SIGNAL_BLOCK, |range| {
-            let block = signals.columns(range.start, range.len());
-            let correlations = &atoms_t * block;
-            let mut scratch = Scratch::new();
-            range
-                .enumerate()
-                .map(|(b, i)| {
-                    let energy = signals.column(i).norm_squared();
-                    let c = correlations.column(b);
-                    let problem = NormalEquations::new_unchecked(
-                        Gram::Full(gram.as_slice()),
-                        c.as_slice(),
-                        &norms2,
-                        energy,
-                        atoms.nrows(),
-                    );
-                    let mut code = SparseCode::new();
-                    self.encode_normal(&problem, &mut scratch, &mut code)?;
-                    Ok(code)
-                })
-                .collect()
-        })
+        batch_by_signal(self, atoms, signals)
     }
 }
 
@@ -184,4 +162,37 @@ impl<T: Real, P: Pursuit<T> + ?Sized> Pursuit<T> for Box<P> {
     fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
         (**self).encode_batch(atoms, signals)
     }
+}
+
+/// [`Pursuit::encode_batch`] signal by signal: `DᵀD` once, `DᵀY` by blocks, then each
+/// signal's [`encode_normal`](Pursuit::encode_normal).
+pub(crate) fn batch_by_signal<T: Real, P: Pursuit<T> + ?Sized>(
+    pursuit: &P,
+    atoms: &DMatrix<T>,
+    signals: &DMatrix<T>,
+) -> Result<Vec<SparseCode<T>>> {
+    let (atoms_t, gram) = batch_gram(atoms, signals)?;
+    let norms2: Vec<T> = gram.diagonal().iter().copied().collect();
+    try_concat_blocks(signals.ncols(), SIGNAL_BLOCK, |range| {
+        let block = signals.columns(range.start, range.len());
+        let correlations = &atoms_t * block;
+        let mut scratch = Scratch::new();
+        range
+            .enumerate()
+            .map(|(b, i)| {
+                let energy = signals.column(i).norm_squared();
+                let c = correlations.column(b);
+                let problem = NormalEquations::new_unchecked(
+                    Gram::Full(gram.as_slice()),
+                    c.as_slice(),
+                    &norms2,
+                    energy,
+                    atoms.nrows(),
+                );
+                let mut code = SparseCode::new();
+                pursuit.encode_normal(&problem, &mut scratch, &mut code)?;
+                Ok(code)
+            })
+            .collect()
+    })
 }

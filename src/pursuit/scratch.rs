@@ -31,13 +31,19 @@ impl<T> Workspace<T> {
 pub struct Scratch<T> {
     pub(crate) omp: OmpScratch<T>,
     pub(crate) lasso: LassoScratch<T>,
+    pub(crate) lars: LarsScratch<T>,
     free: Vec<T>,
 }
 
 impl<T> Scratch<T> {
     /// Empty buffers; they grow to the largest problem seen.
     pub fn new() -> Self {
-        Self { omp: OmpScratch::default(), lasso: LassoScratch::default(), free: Vec::new() }
+        Self {
+            omp: OmpScratch::default(),
+            lasso: LassoScratch::default(),
+            lars: LarsScratch::default(),
+            free: Vec::new(),
+        }
     }
 
     /// A buffer of the caller's own (for solvers outside the crate).
@@ -61,6 +67,43 @@ pub(crate) struct OmpScratch<T> {
     pub(crate) correlations: Vec<T>,
     /// Gram columns of the chosen atoms, `M` each.
     pub(crate) columns: Vec<T>,
+}
+
+/// The exact LASSO's buffers ([`LassoAlgorithm::Lars`](super::LassoAlgorithm::Lars)).
+#[derive(Debug, Clone)]
+pub(crate) struct LarsScratch<T> {
+    /// The code, all `M` coefficients.
+    pub(crate) z: Vec<T>,
+    /// Correlations `Dᵀ(y − D z)` and their rate along the current segment.
+    pub(crate) c: Vec<T>,
+    pub(crate) a: Vec<T>,
+    /// The direction on the active set.
+    pub(crate) d: Vec<T>,
+    /// The active atoms and the signs of their correlations.
+    pub(crate) active: Vec<usize>,
+    pub(crate) signs: Vec<T>,
+    /// Gram columns of the active atoms, `M` each.
+    pub(crate) columns: Vec<T>,
+    /// The Cholesky factor of `G_AA`, packed by rows.
+    pub(crate) cholesky: Vec<T>,
+    /// Atoms that may not enter (zero norm, or dependent on the active ones).
+    pub(crate) excluded: Vec<bool>,
+}
+
+impl<T> Default for LarsScratch<T> {
+    fn default() -> Self {
+        Self {
+            z: Vec::new(),
+            c: Vec::new(),
+            a: Vec::new(),
+            d: Vec::new(),
+            active: Vec::new(),
+            signs: Vec::new(),
+            columns: Vec::new(),
+            cholesky: Vec::new(),
+            excluded: Vec::new(),
+        }
+    }
 }
 
 /// [`Lasso`](super::Lasso)'s buffers.

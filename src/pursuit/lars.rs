@@ -1,0 +1,383 @@
+//! The exact LASSO: LARS with the LASSO modification (the homotopy), in coefficient space.
+//!
+//! The LASSO solution `z(λ)` of `½‖y − D z‖² + λ‖z‖₁` is piecewise linear in `λ`. From
+//! `λ = max |Dᵀy|`, where `z = 0`, the homotopy follows it down: on an active set `A`
+//! with signs `s`, the correlations `c = Dᵀ(y − D z)` satisfy `c_A = λ s`, and `z_A` moves
+//! along `d = G_AA⁻¹ s` (`G = DᵀD`) while every correlation moves along `a = G_{:A} d`.
+//! The next breakpoint is the first of: an inactive correlation reaching `±λ` (the atom
+//! enters), an active coefficient reaching zero (it leaves), or the target `λ`. The
+//! Cholesky factor of `G_AA` is extended by one row when an atom enters and rebuilt when
+//! one leaves (rarely). At the target the code satisfies the optimality conditions up to
+//! rounding: `c_A = λ s`, `|c_j| ≤ λ` elsewhere.
+//!
+//! ## Reference
+//! Efron, Hastie, Johnstone, Tibshirani, "Least angle regression", Annals of Statistics,
+//! 2004; Osborne, Presnell, Turlach, "A new approach to variable selection in least
+//! squares problems", IMA J. Numerical Analysis, 2000.
+
+use super::normal::NormalEquations;
+use super::scratch::LarsScratch;
+use crate::code::SparseCode;
+use crate::linalg::dot;
+use crate::scalar::{cst, Real};
+
+/// Breakpoints at most, in units of the number of atoms (a guard against cycling on
+/// degenerate problems; the homotopy rarely takes more than the final support's size).
+const MOST_STEPS_PER_ATOM: usize = 8;
+
+/// What ends a homotopy step.
+enum Event {
+    /// The target `λ` is reached.
+    Target,
+    /// An inactive atom's correlation reaches `±λ`.
+    Enter(usize),
+    /// The active coefficient at this position reaches zero.
+    Leave(usize),
+}
+
+/// Solves the LASSO at `lambda` exactly into `code`; with `path`, also records the code
+/// at every breakpoint, `λ` descending: from `max |Dᵀy|` (the empty code, when above
+/// `lambda`) to the target.
+pub(crate) fn solve<T: Real>(
+    problem: &NormalEquations<'_, T>,
+    lambda: T,
+    scratch: &mut LarsScratch<T>,
+    code: &mut SparseCode<T>,
+    mut path: Option<&mut Vec<(T, SparseCode<T>)>>,
+) {
+    let m = problem.n_atoms();
+    let b = problem.correlations();
+    let norms2 = problem.atom_norms2();
+    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, excluded } = scratch;
+    z.clear();
+    z.resize(m, T::zero());
+    c.clear();
+    c.extend_from_slice(b);
+    a.clear();
+    a.resize(m, T::zero());
+    active.clear();
+    signs.clear();
+    columns.clear();
+    cholesky.clear();
+    excluded.clear();
+    // Atoms of (numerically) zero norm never enter.
+    let largest_norm = norms2.iter().fold(T::zero(), |acc, &v| acc.max(v));
+    let negligible = largest_norm * cst::<T>(1e-14);
+    excluded.extend(norms2.iter().map(|&v| v <= negligible));
+    let eps = cst::<T>(1e-12);
+
+    // The start: λ = max |b_j|, the first atom the one that reaches it.
+    let first = (0..m).filter(|&j| !excluded[j]).fold(None, |best: Option<usize>, j| match best {
+        Some(k) if c[k].abs() >= c[j].abs() => Some(k),
+        _ => Some(j),
+    });
+    let mut current = first.map_or(T::zero(), |j| c[j].abs());
+    let mut entering = first.filter(|_| current > lambda);
+    if let (Some(path), Some(_)) = (path.as_deref_mut(), entering) {
+        let mut start = SparseCode::new();
+        write_code(z, b, c, problem.energy(), &mut start);
+        path.push((current, start));
+    }
+    let most_steps = MOST_STEPS_PER_ATOM * m + 16;
+    for _ in 0..most_steps {
+        if let Some(j) = entering.take() {
+            if !enter(problem, j, c[j], active, signs, columns, cholesky) {
+                // Dependent on the active atoms: it can never move the fit.
+                excluded[j] = true;
+            }
+        }
+        if active.is_empty() {
+            break;
+        }
+        // Direction d = G_AA⁻¹ s and the correlations' rate a = G_{:A} d.
+        d.clear();
+        d.extend_from_slice(signs);
+        cholesky_solve(cholesky, d);
+        a.iter_mut().for_each(|v| *v = T::zero());
+        for (k, &dk) in d.iter().enumerate() {
+            for (aj, &g) in a.iter_mut().zip(&columns[k * m..(k + 1) * m]) {
+                *aj += dk * g;
+            }
+        }
+        // The first event along the segment.
+        let mut gamma = current - lambda;
+        let mut event = Event::Target;
+        let slack = eps * current.max(T::one());
+        for j in 0..m {
+            if excluded[j] || active.contains(&j) {
+                continue;
+            }
+            for (numerator, denominator) in
+                [(current - c[j], T::one() - a[j]), (current + c[j], T::one() + a[j])]
+            {
+                if denominator > eps {
+                    let g = numerator / denominator;
+                    if g > slack && g < gamma {
+                        gamma = g;
+                        event = Event::Enter(j);
+                    }
+                }
+            }
+        }
+        for (k, &dk) in d.iter().enumerate() {
+            if dk != T::zero() {
+                let g = -z[active[k]] / dk;
+                if g > slack && g < gamma {
+                    gamma = g;
+                    event = Event::Leave(k);
+                }
+            }
+        }
+        let gamma = gamma.max(T::zero());
+        for (k, &dk) in d.iter().enumerate() {
+            z[active[k]] += gamma * dk;
+        }
+        for (cj, &aj) in c.iter_mut().zip(a.iter()) {
+            *cj -= gamma * aj;
+        }
+        current -= gamma;
+        match event {
+            Event::Target => break,
+            Event::Enter(j) => entering = Some(j),
+            Event::Leave(k) => {
+                z[active[k]] = T::zero();
+                leave(k, m, active, signs, columns, cholesky);
+            }
+        }
+        if let Some(path) = path.as_deref_mut() {
+            let mut point = SparseCode::new();
+            write_code(z, b, c, problem.energy(), &mut point);
+            path.push((current, point));
+        }
+    }
+    write_code(z, b, c, problem.energy(), code);
+    if let Some(path) = path {
+        path.push((lambda, code.clone()));
+    }
+}
+
+/// Adds atom `j` (correlation `cj`) to the active set: its Gram column and a new row of
+/// the Cholesky factor. `false` (nothing added) when `G_jj` minus what the active atoms
+/// explain of it is negligible.
+fn enter<T: Real>(
+    problem: &NormalEquations<'_, T>,
+    j: usize,
+    cj: T,
+    active: &mut Vec<usize>,
+    signs: &mut Vec<T>,
+    columns: &mut Vec<T>,
+    cholesky: &mut Vec<T>,
+) -> bool {
+    let m = problem.n_atoms();
+    let start = columns.len();
+    columns.resize(start + m, T::zero());
+    problem.gram().column_into(j, &mut columns[start..]);
+    let k = active.len();
+    // Row k of L: L w = G_{A j} by forward substitution, then the diagonal.
+    let mut row: Vec<T> = active.iter().map(|&i| columns[start + i]).collect();
+    for r in 0..k {
+        let offset = r * (r + 1) / 2;
+        let sum = dot(&cholesky[offset..offset + r], &row[..r]);
+        row[r] = (row[r] - sum) / cholesky[offset + r];
+    }
+    let gjj = columns[start + j];
+    let rest = gjj - dot(&row, &row);
+    // Also refuses a non-finite remainder.
+    let independent = rest > cst::<T>(1e-10) * gjj;
+    if !independent {
+        columns.truncate(start);
+        return false;
+    }
+    row.push(rest.sqrt());
+    cholesky.extend_from_slice(&row);
+    active.push(j);
+    signs.push(if cj >= T::zero() { T::one() } else { -T::one() });
+    true
+}
+
+/// Removes the active atom at position `k` and refactors `G_AA` from the kept columns.
+fn leave<T: Real>(
+    k: usize,
+    m: usize,
+    active: &mut Vec<usize>,
+    signs: &mut Vec<T>,
+    columns: &mut Vec<T>,
+    cholesky: &mut Vec<T>,
+) {
+    active.remove(k);
+    signs.remove(k);
+    columns.drain(k * m..(k + 1) * m);
+    cholesky.clear();
+    for r in 0..active.len() {
+        let mut row: Vec<T> = (0..=r).map(|i| columns[r * m + active[i]]).collect();
+        for q in 0..r {
+            let offset = q * (q + 1) / 2;
+            let sum = dot(&cholesky[offset..offset + q], &row[..q]);
+            row[q] = (row[q] - sum) / cholesky[offset + q];
+        }
+        // The kept atoms were independent with the removed one among them, so they stay so.
+        let gjj = row[r];
+        let rest = gjj - dot(&row[..r], &row[..r]);
+        row[r] = rest.max(cst::<T>(1e-12) * gjj).sqrt();
+        cholesky.extend_from_slice(&row);
+    }
+}
+
+/// Solves `L Lᵀ x = v` in place, `L` packed by rows.
+fn cholesky_solve<T: Real>(cholesky: &[T], v: &mut [T]) {
+    let n = v.len();
+    for r in 0..n {
+        let offset = r * (r + 1) / 2;
+        let sum = dot(&cholesky[offset..offset + r], &v[..r]);
+        v[r] = (v[r] - sum) / cholesky[offset + r];
+    }
+    for r in (0..n).rev() {
+        let mut sum = T::zero();
+        for q in r + 1..n {
+            sum += cholesky[q * (q + 1) / 2 + r] * v[q];
+        }
+        v[r] = (v[r] - sum) / cholesky[r * (r + 1) / 2 + r];
+    }
+}
+
+/// The sparse code of `z`, with `‖y − D z‖² = ‖y‖² − bᵀz − zᵀc` (as `G z = b − c`).
+fn write_code<T: Real>(z: &[T], b: &[T], c: &[T], energy: T, code: &mut SparseCode<T>) {
+    code.clear();
+    for (i, &v) in z.iter().enumerate() {
+        if v != T::zero() {
+            code.support.push(i);
+            code.values.push(v);
+        }
+    }
+    code.residual_norm = (energy - dot(b, z) - dot(z, c)).max(T::zero()).sqrt();
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::pursuit::{Lasso, LassoAlgorithm, LassoParams, Pursuit};
+    use crate::support::rng::Rng;
+    use crate::SparseCode;
+    use nalgebra::{DMatrix, DVector};
+
+    fn lars(lambda: f64) -> Lasso<f64> {
+        Lasso::new(LassoParams { lambda, algorithm: LassoAlgorithm::Lars, ..Default::default() }).unwrap()
+    }
+
+    fn random_problem(rng: &mut Rng, n: usize, m: usize) -> (DMatrix<f64>, DVector<f64>) {
+        let d = DMatrix::from_fn(n, m, |_, _| rng.normal());
+        let y = DVector::from_fn(n, |_, _| rng.normal());
+        (d, y)
+    }
+
+    /// The optimality conditions checked by brute force: `c = Dᵀ(y − D z)` equals
+    /// `λ sign(z_j)` on the support and is at most `λ` in size elsewhere.
+    fn kkt_violation(d: &DMatrix<f64>, y: &DVector<f64>, code: &SparseCode<f64>, lambda: f64) -> f64 {
+        let mut z = DVector::zeros(d.ncols());
+        for (&j, &v) in code.support.iter().zip(&code.values) {
+            z[j] = v;
+        }
+        let c = d.transpose() * (y - d * &z);
+        (0..d.ncols())
+            .map(|j| {
+                if z[j] != 0.0 {
+                    (c[j] - lambda * z[j].signum()).abs()
+                } else {
+                    (c[j].abs() - lambda).max(0.0)
+                }
+            })
+            .fold(0.0, f64::max)
+            / lambda
+    }
+
+    fn objective(d: &DMatrix<f64>, y: &DVector<f64>, code: &SparseCode<f64>, lambda: f64) -> f64 {
+        let mut z = DVector::zeros(d.ncols());
+        for (&j, &v) in code.support.iter().zip(&code.values) {
+            z[j] = v;
+        }
+        0.5 * (y - d * &z).norm_squared() + lambda * z.iter().map(|v| v.abs()).sum::<f64>()
+    }
+
+    #[test]
+    fn solutions_meet_the_optimality_conditions_and_match_fista() {
+        let mut rng = Rng::new(11);
+        for (n, m) in [(20, 10), (20, 40), (64, 256), (8, 8)] {
+            for trial in 0..5 {
+                let (d, y) = random_problem(&mut rng, n, m);
+                let max_c = (d.transpose() * &y).amax();
+                let lambda = max_c * [0.02, 0.1, 0.3, 0.7, 0.95][trial];
+                let code = lars(lambda).encode(&d, &y).unwrap();
+                let violation = kkt_violation(&d, &y, &code, lambda);
+                assert!(violation < 1e-9, "{n}x{m}, λ {lambda}: KKT violation {violation}");
+                // The residual the solver reports is the true one.
+                let true_residual = {
+                    let mut z = DVector::zeros(m);
+                    for (&j, &v) in code.support.iter().zip(&code.values) {
+                        z[j] = v;
+                    }
+                    (&y - &d * z).norm()
+                };
+                assert!((code.residual_norm - true_residual).abs() <= 1e-8 * (1.0 + true_residual));
+                let fista = Lasso::new(LassoParams {
+                    lambda,
+                    max_iterations: 200_000,
+                    tolerance: 1e-13,
+                    ..Default::default()
+                })
+                .unwrap()
+                .encode(&d, &y)
+                .unwrap();
+                let (a, b) = (objective(&d, &y, &code, lambda), objective(&d, &y, &fista, lambda));
+                assert!(a <= b * (1.0 + 1e-9), "{n}x{m}: LARS {a} vs FISTA {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn orthonormal_atoms_give_the_soft_threshold_and_large_lambda_gives_zero() {
+        let y = DVector::from_vec(vec![2.0, -0.2, -1.0, 0.7]);
+        let code = lars(0.5).encode(&DMatrix::identity(4, 4), &y).unwrap();
+        assert_eq!(code.support, vec![0, 2, 3]);
+        for (v, want) in code.values.iter().zip([1.5, -0.5, 0.2]) {
+            assert!((v - want).abs() < 1e-12, "{v} vs {want}");
+        }
+        let zero = lars(2.5).encode(&DMatrix::identity(4, 4), &y).unwrap();
+        assert!(zero.is_empty());
+        assert!((zero.residual_norm - y.norm()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn duplicate_and_zero_atoms_do_not_break_the_path() {
+        let mut rng = Rng::new(5);
+        let (mut d, y) = random_problem(&mut rng, 15, 12);
+        let copy = d.column(3).into_owned();
+        d.set_column(7, &copy);
+        d.set_column(9, &(copy * -2.0));
+        d.column_mut(11).fill(0.0);
+        let lambda = 0.05 * (d.transpose() * &y).amax();
+        let code = lars(lambda).encode(&d, &y).unwrap();
+        assert!(kkt_violation(&d, &y, &code, lambda) < 1e-8);
+        assert!(!code.support.contains(&11));
+    }
+
+    #[test]
+    fn the_path_descends_to_lambda_with_optimal_codes_at_every_breakpoint() {
+        let mut rng = Rng::new(8);
+        let (d, y) = random_problem(&mut rng, 30, 20);
+        let lambda = 0.01 * (d.transpose() * &y).amax();
+        let path = lars(lambda).path(d.as_view(), y.as_slice()).unwrap();
+        assert!(path.len() >= 5, "{} breakpoints", path.len());
+        assert!(path.windows(2).all(|w| w[0].0 >= w[1].0), "λ descends");
+        assert!((path.last().unwrap().0 - lambda).abs() < 1e-15);
+        for (l, code) in &path {
+            assert!(kkt_violation(&d, &y, code, *l) < 1e-8, "at λ {l}");
+        }
+        // Batches agree with single signals.
+        let signals = DMatrix::from_fn(30, 7, |_, _| rng.normal());
+        let batch = lars(lambda).encode_batch(&d, &signals).unwrap();
+        for (k, code) in batch.iter().enumerate() {
+            let one = lars(lambda).encode(&d, &signals.column(k).into_owned()).unwrap();
+            assert_eq!(code.support, one.support);
+            assert!(code.values.iter().zip(&one.values).all(|(a, b)| (a - b).abs() < 1e-10));
+        }
+    }
+}
