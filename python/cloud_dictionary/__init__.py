@@ -1,0 +1,116 @@
+"""Denoise point clouds with sparse codes over continuous dictionaries.
+
+NumPy arrays in and out: ``points`` is an ``(n, 3)`` float64 array (any strides)::
+
+    import numpy as np
+    import cloud_dictionary as cd
+
+    noisy = np.loadtxt("scan.xyz")[:, :3]
+    result = cd.denoise(noisy)
+    print(result.noise, result.radius)
+    np.savetxt("denoised.xyz", result.points)
+
+Every keyword is a choice of the Rust crate's ``DenoiseParams``; ``None`` keeps its
+automatic default. Errors of the crate (bad input or parameters) raise
+:class:`Error`, a ``ValueError``, with the crate's message. The work runs with the GIL
+released, on :func:`threads` threads, and gives the same result on any thread count.
+"""
+
+from dataclasses import dataclass
+from typing import List, Optional
+
+import numpy as np
+
+from . import _native
+
+__all__ = ["DenoiseReport", "Error", "denoise", "estimated_noise", "threads", "__version__"]
+
+Error = _native.Error
+__version__ = _native.__version__
+
+
+@dataclass(frozen=True)
+class DenoiseReport:
+    """The result of :func:`denoise`."""
+
+    points: np.ndarray
+    """Denoised positions, ``(n, 3)`` float64, in input order."""
+    coverage: np.ndarray
+    """Patch estimates per point in the last pass (0: the point kept its position)."""
+    normals: Optional[np.ndarray]
+    """With ``normals=True``: unit normals ``(n, 3)``, consistently oriented."""
+    noise: float
+    """The noise level used (standard deviation, the cloud's units)."""
+    radius: float
+    """The first pass's patch radius."""
+    refine_radius: Optional[float]
+    """The later passes' patch radius (``None`` with one pass)."""
+    skipped_patches: int
+    """Degenerate patches skipped in the last pass."""
+    mean_code_sizes: List[float]
+    """Mean atoms per patch code, per pass."""
+    seconds: float
+    """Wall time of the run."""
+
+
+def denoise(
+    points: np.ndarray,
+    *,
+    radius: Optional[float] = None,
+    points_per_patch: Optional[int] = None,
+    noise: Optional[float] = None,
+    dictionary: str = "learned",
+    passes: Optional[int] = None,
+    refine_radius: Optional[float] = None,
+    relax: bool = True,
+    normals: bool = False,
+    atoms: Optional[int] = None,
+    training_patches: Optional[int] = None,
+    learning_iterations: Optional[int] = None,
+    seed: int = 0,
+) -> DenoiseReport:
+    """Denoises ``points``, an ``(n, 3)`` float64 array.
+
+    radius: the first pass's patch radius (cloud units); default: sized for
+        ``points_per_patch`` points (100).
+    noise: the noise level; default: estimated from the cloud.
+    dictionary: ``"learned"`` (on the cloud), ``"axiomatic"`` or ``"plane"``
+        (PCA-plane projection).
+    passes: coding passes (default 2); refine_radius: their radius after the first
+        (default: cross-validated).
+    relax: tangential relaxation after the last pass (``False``: points move only along
+        their normals, so attributes stay with them).
+    normals: also return consistently oriented normals.
+    atoms, training_patches, learning_iterations: the learned dictionary's size and
+        training; seed: every random choice.
+
+    Raises :class:`Error` for bad input (shape, NaN, too few points) or parameters,
+    ``TypeError`` for an array that is not float64.
+    """
+    report = _native.denoise(
+        points,
+        radius=radius,
+        points_per_patch=points_per_patch,
+        noise=noise,
+        dictionary=dictionary,
+        passes=passes,
+        refine_radius=refine_radius,
+        relax=relax,
+        normals=normals,
+        atoms=atoms,
+        training_patches=training_patches,
+        learning_iterations=learning_iterations,
+        seed=seed,
+    )
+    return DenoiseReport(**report)
+
+
+def estimated_noise(points: np.ndarray) -> float:
+    """The noise level an automatic :func:`denoise` would use on ``points``."""
+    return _native.estimated_noise(points)
+
+
+def threads(count: Optional[int] = None) -> int:
+    """The threads the work uses; ``threads(n)`` sets them, once, before any work
+    (0: one per core). Results do not depend on it."""
+    return _native.threads(count)

@@ -1,0 +1,117 @@
+"""The Python package (issue 17): NumPy in and out, the crate's results, clear errors."""
+
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+import pytest
+
+import cloud_dictionary as cd
+
+QUICK = dict(training_patches=300, learning_iterations=2)
+
+
+def sphere(n=3000, sigma=0.01, seed=1):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    return v, v + sigma * rng.normal(size=v.shape)
+
+
+def test_a_noisy_sphere_is_denoised_with_the_automatic_estimates():
+    clean, noisy = sphere()
+    result = cd.denoise(noisy, **QUICK)
+    assert result.points.shape == (3000, 3) and result.points.dtype == np.float64
+    assert 0.007 < result.noise < 0.014, result.noise
+    before = np.abs(np.linalg.norm(noisy, axis=1) - 1).mean()
+    after = np.abs(np.linalg.norm(result.points, axis=1) - 1).mean()
+    assert after < before / 2, (before, after)
+    assert result.coverage.shape == (3000,) and result.normals is None
+    assert len(result.mean_code_sizes) == 2 and result.refine_radius is not None
+    assert abs(cd.estimated_noise(noisy) - result.noise) < 1e-12
+
+
+def test_normals_are_unit_and_point_outward():
+    _, noisy = sphere()
+    result = cd.denoise(noisy, normals=True, **QUICK)
+    assert result.normals.shape == (3000, 3)
+    assert np.allclose(np.linalg.norm(result.normals, axis=1), 1.0)
+    assert (np.einsum("ij,ij->i", result.normals, result.points) > 0).all()
+
+
+def test_strided_arrays_give_the_same_result_as_contiguous_ones():
+    _, noisy = sphere()
+    wide = np.zeros((3000, 6))
+    wide[:, ::2] = noisy
+    strided = wide[:, ::2]
+    assert not strided.flags["C_CONTIGUOUS"]
+    a = cd.denoise(noisy, **QUICK).points
+    b = cd.denoise(strided, **QUICK).points
+    assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    "points, error",
+    [
+        (np.zeros((10, 2)), cd.Error),  # not (n, 3)
+        (np.array([[0.0, 0.0, np.nan]] * 50), cd.Error),  # NaN
+        (np.zeros((0, 3)), cd.Error),  # empty
+        (np.zeros((50, 3), dtype=np.int64), TypeError),  # not float64
+        (np.zeros(30), TypeError),  # one-dimensional
+        ([[0.0, 0.0, 0.0]], TypeError),  # not an array
+    ],
+)
+def test_bad_input_raises_a_clear_exception(points, error):
+    with pytest.raises(error):
+        cd.denoise(points)
+
+
+@pytest.mark.parametrize(
+    "keywords",
+    [dict(dictionary="wavelets"), dict(radius=-1.0), dict(noise=float("nan")), dict(passes=0), dict(atoms=0)],
+)
+def test_bad_parameters_raise_the_crates_message(keywords):
+    _, noisy = sphere(500)
+    with pytest.raises(cd.Error) as caught:
+        cd.denoise(noisy, **keywords)
+    assert str(caught.value)
+
+
+def run_script(code, env):
+    return subprocess.run([sys.executable, "-c", code], env={**os.environ, **env}, check=True, capture_output=True)
+
+
+def test_the_same_bytes_on_one_and_two_threads():
+    with tempfile.TemporaryDirectory() as tmp:
+        outputs = []
+        for threads in ("1", "2"):
+            path = os.path.join(tmp, f"{threads}.npy")
+            run_script(
+                "import numpy as np, cloud_dictionary as cd\n"
+                "rng = np.random.default_rng(1)\n"
+                "v = rng.normal(size=(3000, 3)); v /= np.linalg.norm(v, axis=1)[:, None]\n"
+                "noisy = v + 0.01 * rng.normal(size=v.shape)\n"
+                f"np.save({path!r}, cd.denoise(noisy, training_patches=300, learning_iterations=2).points)\n",
+                {"RAYON_NUM_THREADS": threads},
+            )
+            outputs.append(np.load(path))
+        assert np.array_equal(outputs[0], outputs[1])
+
+
+def test_the_same_points_as_the_command_line():
+    cli = os.environ.get("CLOUD_DICTIONARY_CLI")
+    if not cli:
+        pytest.skip("set CLOUD_DICTIONARY_CLI to the cloud-dictionary binary (CI does) to compare with it")
+    _, noisy = sphere()
+    with tempfile.TemporaryDirectory() as tmp:
+        source, output = os.path.join(tmp, "noisy.xyz"), os.path.join(tmp, "out.xyz")
+        np.savetxt(source, noisy, fmt="%.17g")
+        subprocess.run(
+            [cli, "denoise", source, "-o", output, "--training-patches", "300", "--learning-iterations", "2", "-q"],
+            check=True,
+        )
+        from_cli = np.loadtxt(output)
+        from_python = cd.denoise(np.loadtxt(source), **QUICK).points
+    assert np.array_equal(from_cli, from_python)
