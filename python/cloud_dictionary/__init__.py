@@ -23,10 +23,60 @@ import numpy as np
 
 from . import _native
 
-__all__ = ["DenoiseReport", "Error", "denoise", "estimated_noise", "threads", "__version__"]
+__all__ = [
+    "DenoiseReport",
+    "Dictionary",
+    "Error",
+    "SparseCode",
+    "denoise",
+    "estimated_noise",
+    "lasso",
+    "omp",
+    "threads",
+    "__version__",
+]
 
 Error = _native.Error
+Dictionary = _native.Dictionary
 __version__ = _native.__version__
+
+
+@dataclass(frozen=True)
+class SparseCode:
+    """A sparse code: ``values[k]`` weighs atom ``support[k]``."""
+
+    support: np.ndarray
+    """Atom indices, ascending."""
+    values: np.ndarray
+    """Their weights."""
+    residual_norm: float
+    """``‖y − D z‖``."""
+
+    def dense(self, n_atoms: int) -> np.ndarray:
+        """The code as a dense vector of ``n_atoms`` values."""
+        z = np.zeros(n_atoms)
+        z[self.support] = self.values
+        return z
+
+
+def omp(atoms: np.ndarray, signal: np.ndarray, sparsity: int, residual_tolerance: float = 0.0) -> SparseCode:
+    """OMP on ``atoms`` (``(l, M)`` float64, e.g. ``Dictionary.sample(grid)``) for
+    ``signal`` (``l`` values): at most ``sparsity`` atoms, stopping once
+    ``‖r‖² ≤ l · residual_tolerance``."""
+    return SparseCode(*_native.omp(atoms, signal, sparsity, residual_tolerance))
+
+
+def lasso(
+    atoms: np.ndarray,
+    signal: np.ndarray,
+    lam: float,
+    algorithm: str = "lars",
+    max_iterations: int = 1000,
+    tolerance: float = 1e-6,
+) -> SparseCode:
+    """LASSO, ``½‖y − D z‖² + lam‖z‖₁``: exactly by the homotopy (``"lars"``) or by
+    ``"fista"``/``"ista"`` to a relative duality gap of ``tolerance``."""
+    return SparseCode(*_native.lasso(atoms, signal, lam, algorithm, max_iterations, tolerance))
 
 
 @dataclass(frozen=True)

@@ -4,12 +4,14 @@
 //! while the work runs. `cloud_dictionary/__init__.py` wraps it.
 #![forbid(unsafe_code)]
 
-use cloud_dictionary::nalgebra::Point3;
+use cloud_dictionary::nalgebra::{DMatrix, Point2, Point3};
 use cloud_dictionary::{
-    DenoiseParams, Denoiser, DictionaryChoice, NoiseChoice, PointCloud, RadiusChoice, RelaxParams,
+    AnyBasis, BasisDescriptor, BasisDictionary, ContinuousDictionary, DenoiseParams, Denoiser,
+    DictionaryChoice, Lasso, LassoAlgorithm, LassoParams, NoiseChoice, Omp, OmpParams, PointCloud, Pursuit,
+    RadiusChoice, RelaxParams, SparseCode,
 };
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -178,8 +180,202 @@ fn cloud_dictionary_threads() -> usize {
     rayon::current_num_threads()
 }
 
+/// A matrix of a NumPy 2-D array (any strides).
+fn matrix_of(array: &PyReadonlyArray2<'_, f64>) -> DMatrix<f64> {
+    let view = array.as_array();
+    DMatrix::from_fn(view.nrows(), view.ncols(), |i, j| view[(i, j)])
+}
+
+/// A NumPy 2-D array of a matrix.
+fn array_of_matrix<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+/// A sparse code as `(support, values, residual_norm)`.
+type Code<'py> = (Bound<'py, PyArray1<usize>>, Bound<'py, PyArray1<f64>>, f64);
+
+fn code_of<'py>(py: Python<'py>, code: SparseCode<f64>) -> Code<'py> {
+    (code.support.into_pyarray(py), code.values.into_pyarray(py), code.residual_norm)
+}
+
+/// A continuous dictionary: atoms `d_m(u) = Σ_i φ_i(u) A_im` over a basis family on the
+/// unit disk (the crate's `BasisDictionary`).
+#[pyclass(module = "cloud_dictionary._native", frozen)]
+struct Dictionary {
+    inner: BasisDictionary<f64, AnyBasis>,
+}
+
+fn basis_of(family: &str, size: usize) -> PyResult<AnyBasis> {
+    let descriptor = match family {
+        "cosine" => BasisDescriptor::Cosine { order: size },
+        "legendre" => BasisDescriptor::Legendre { order: size },
+        "zernike" => BasisDescriptor::Zernike { n_functions: size },
+        other => {
+            return Err(Error::new_err(format!(
+                "basis must be 'cosine', 'legendre' or 'zernike', got {other:?}"
+            )))
+        }
+    };
+    AnyBasis::new(descriptor).map_err(error)
+}
+
+#[pymethods]
+impl Dictionary {
+    /// The dictionary of `coefficients` (`N × M`, `N` the family's functions) over
+    /// the basis `family` of `size` (`cosine`/`legendre`: order `K`, `K²` functions;
+    /// `zernike`: `N` functions).
+    #[new]
+    #[pyo3(signature = (family, size, coefficients))]
+    fn new(family: &str, size: usize, coefficients: PyReadonlyArray2<'_, f64>) -> PyResult<Self> {
+        let inner = BasisDictionary::new(basis_of(family, size)?, matrix_of(&coefficients)).map_err(error)?;
+        Ok(Self { inner })
+    }
+
+    /// The basis functions themselves as `atoms` atoms (the axiomatic dictionary).
+    #[staticmethod]
+    #[pyo3(signature = (family="cosine", size=5, atoms=None))]
+    fn axiomatic(family: &str, size: usize, atoms: Option<usize>) -> PyResult<Self> {
+        let basis = basis_of(family, size)?;
+        let n = atoms.unwrap_or_else(|| cloud_dictionary::Basis::<f64>::n_functions(&basis));
+        Ok(Self { inner: BasisDictionary::identity(basis, n).map_err(error)? })
+    }
+
+    /// The dictionary an automatic `denoise` would learn on `points` (`(n, 3)` float64).
+    #[staticmethod]
+    #[pyo3(signature = (points, *, atoms=None, training_patches=None, learning_iterations=None, seed=0))]
+    fn learn(
+        py: Python<'_>,
+        points: PyReadonlyArray2<'_, f64>,
+        atoms: Option<usize>,
+        training_patches: Option<usize>,
+        learning_iterations: Option<usize>,
+        seed: u64,
+    ) -> PyResult<Self> {
+        let defaults = DenoiseParams::default();
+        let params = DenoiseParams {
+            n_atoms: atoms.unwrap_or(defaults.n_atoms),
+            training_patches: training_patches.unwrap_or(defaults.training_patches),
+            learning_iterations: learning_iterations.unwrap_or(defaults.learning_iterations),
+            seed,
+            ..defaults
+        };
+        let denoiser = Denoiser::new(params).map_err(error)?;
+        let points = points_of(&points)?;
+        let plan = py
+            .allow_threads(move || PointCloud::new(points).and_then(|cloud| denoiser.plan(&cloud)))
+            .map_err(error)?;
+        let inner = plan.dictionary().cloned().ok_or_else(|| Error::new_err("the plan has no dictionary"))?;
+        Ok(Self { inner })
+    }
+
+    /// A dictionary saved by `save` (or the crate's `BasisDictionary::save`).
+    #[staticmethod]
+    fn load(path: std::path::PathBuf) -> PyResult<Self> {
+        Ok(Self { inner: BasisDictionary::load(&path).map_err(error)? })
+    }
+
+    /// Saves the dictionary as JSON (the file is replaced in one step).
+    fn save(&self, path: std::path::PathBuf) -> PyResult<()> {
+        self.inner.save(&path).map_err(error)
+    }
+
+    /// The dictionary as a JSON document.
+    fn to_json(&self) -> String {
+        self.inner.to_json()
+    }
+
+    /// A dictionary from a JSON document.
+    #[staticmethod]
+    fn from_json(text: &str) -> PyResult<Self> {
+        Ok(Self { inner: BasisDictionary::from_json(text).map_err(error)? })
+    }
+
+    /// The number of atoms `M`.
+    #[getter]
+    fn n_atoms(&self) -> usize {
+        self.inner.n_atoms()
+    }
+
+    /// The coefficients `A` (`N × M`).
+    #[getter]
+    fn coefficients<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        array_of_matrix(py, self.inner.coefficients())
+    }
+
+    /// `D(G)`: the atoms at the points `grid` (`(l, 2)`, in the unit disk), `(l, M)`.
+    fn sample<'py>(
+        &self,
+        py: Python<'py>,
+        grid: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let view = grid.as_array();
+        if view.ncols() != 2 {
+            return Err(Error::new_err(format!("grid must have shape (l, 2), got {:?}", view.shape())));
+        }
+        let grid: Vec<Point2<f64>> = view.rows().into_iter().map(|r| Point2::new(r[0], r[1])).collect();
+        Ok(array_of_matrix(py, &self.inner.sample(&grid).map_err(error)?))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Dictionary({:?}, {} atoms)",
+            cloud_dictionary::KnownBasis::descriptor(self.inner.basis()),
+            self.inner.n_atoms()
+        )
+    }
+}
+
+/// OMP: at most `sparsity` atoms of `atoms` (`(l, M)`) for `signal` (`l`), stopping early
+/// once `‖r‖² ≤ l · residual_tolerance`. Returns `(support, values, residual_norm)`.
+#[pyfunction]
+#[pyo3(signature = (atoms, signal, sparsity, residual_tolerance=0.0))]
+fn omp<'py>(
+    py: Python<'py>,
+    atoms: PyReadonlyArray2<'py, f64>,
+    signal: PyReadonlyArray1<'py, f64>,
+    sparsity: usize,
+    residual_tolerance: f64,
+) -> PyResult<Code<'py>> {
+    let solver = Omp::new(OmpParams { sparsity, residual_tolerance, ..Default::default() }).map_err(error)?;
+    let (d, y) = (matrix_of(&atoms), signal.as_array().to_vec());
+    let code = py.allow_threads(move || solver.encode(&d, &y.into())).map_err(error)?;
+    Ok(code_of(py, code))
+}
+
+/// LASSO, `½‖y − D z‖² + λ‖z‖₁`, on `atoms` (`(l, M)`) for `signal` (`l`): exactly by
+/// the homotopy (`algorithm="lars"`, the default) or by `"fista"`/`"ista"` to a relative
+/// duality gap of `tolerance`. Returns `(support, values, residual_norm)`.
+#[pyfunction]
+#[pyo3(signature = (atoms, signal, lam, algorithm="lars", max_iterations=1000, tolerance=1e-6))]
+fn lasso<'py>(
+    py: Python<'py>,
+    atoms: PyReadonlyArray2<'py, f64>,
+    signal: PyReadonlyArray1<'py, f64>,
+    lam: f64,
+    algorithm: &str,
+    max_iterations: usize,
+    tolerance: f64,
+) -> PyResult<Code<'py>> {
+    let algorithm = match algorithm {
+        "lars" => LassoAlgorithm::Lars,
+        "fista" => LassoAlgorithm::Fista,
+        "ista" => LassoAlgorithm::Ista,
+        other => {
+            return Err(Error::new_err(format!("algorithm must be 'lars', 'fista' or 'ista', got {other:?}")))
+        }
+    };
+    let solver =
+        Lasso::new(LassoParams { lambda: lam, algorithm, max_iterations, tolerance }).map_err(error)?;
+    let (d, y) = (matrix_of(&atoms), signal.as_array().to_vec());
+    let code = py.allow_threads(move || solver.encode(&d, &y.into())).map_err(error)?;
+    Ok(code_of(py, code))
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Dictionary>()?;
+    m.add_function(wrap_pyfunction!(omp, m)?)?;
+    m.add_function(wrap_pyfunction!(lasso, m)?)?;
     m.add_function(wrap_pyfunction!(denoise, m)?)?;
     m.add_function(wrap_pyfunction!(estimated_noise, m)?)?;
     m.add_function(wrap_pyfunction!(threads, m)?)?;
