@@ -69,7 +69,7 @@ impl Bars {
         };
         if self.current.as_ref().is_none_or(|(s, _)| *s != stage) {
             self.finish();
-            let bar = ProgressBar::new(total as u64).with_style(bar_style());
+            let bar = ProgressBar::new(total as u64).with_style(bar_style()).with_message(label.clone());
             self.current = Some((stage, bar));
         }
         if let Some((_, bar)) = &self.current {
