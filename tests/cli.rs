@@ -158,6 +158,21 @@ fn bad_command_lines_fail_with_status_2_before_any_work() {
             "dictionary output not JSON",
             vec!["learn".into(), input.into(), "-o".into(), dir.join("d.txt").display().to_string()],
         ),
+        (
+            "report is the output",
+            vec![
+                "denoise".into(),
+                input.into(),
+                "-o".into(),
+                dir.join("o.ply").display().to_string(),
+                "--report".into(),
+                dir.join("o.ply").display().to_string(),
+            ],
+        ),
+        (
+            "output where nothing can be written",
+            vec!["denoise".into(), input.into(), "-o".into(), "/proc/cloud-dictionary-test.ply".into()],
+        ),
     ];
     std::fs::create_dir_all(dir.join("x.ply")).unwrap();
     for (what, args) in cases {
@@ -183,6 +198,12 @@ fn malformed_input_fails_with_status_1_naming_the_file() {
     assert_eq!(status(&out), 1);
     assert!(stderr(&out).contains("bad.ply"), "{}", stderr(&out));
     assert!(!dir.join("o.ply").exists(), "nothing written");
+    // A cloud too small to denoise: the message names the file.
+    let tiny = dir.join("tiny.xyz");
+    std::fs::write(&tiny, "0 0 0\n1 0 0\n").unwrap();
+    let out = cli(&["denoise", tiny.to_str().unwrap(), "-o", dir.join("o.xyz").to_str().unwrap(), "-q"]);
+    assert_eq!(status(&out), 1);
+    assert!(stderr(&out).contains("tiny.xyz"), "{}", stderr(&out));
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -190,10 +190,16 @@ fn xyz() {
     });
 }
 
+/// What a LAS/LAZ read may hold per input byte beyond the readers' common budget: a LAZ
+/// file may declare up to 1,024 points per byte, each held as a record of about 150
+/// bytes in a vector that may have doubled.
+#[cfg(feature = "las")]
+const LAS_BYTES_PER_INPUT_BYTE: usize = 1024 * 320;
+
 /// LAS and LAZ (feature `las`): seeds written by the crate itself (points with colours
-/// and intensities, compressed and not), read under a budget of 64 bytes per input byte
-/// plus 4 MiB for the decoder's fixed buffers; what is read must write back and read
-/// back with the same points.
+/// and intensities, compressed and not), read under the common budget plus
+/// `LAS_BYTES_PER_INPUT_BYTE` and 4 MiB for the decoder's fixed buffers; what is read
+/// must write back and read back with the same points.
 #[cfg(feature = "las")]
 fn las() {
     use cloud_dictionary::io::{parse_las, CloudFile};
@@ -207,7 +213,7 @@ fn las() {
     run_with_budget(
         "las",
         &seeds,
-        |len| capped::reader_budget(len) + (4 << 20),
+        |len| capped::reader_budget(len) + len * LAS_BYTES_PER_INPUT_BYTE + (4 << 20),
         |data| {
             let Ok(file) = parse_las(data.to_vec()) else { return Ok(false) };
             lift();

@@ -69,7 +69,10 @@ fn params(
     };
     Ok(DenoiseParams {
         radius: match (radius, points_per_patch) {
-            (Some(r), _) => RadiusChoice::Fixed(r),
+            (Some(_), Some(_)) => {
+                return Err(Error::new_err("give radius or points_per_patch, not both"));
+            }
+            (Some(r), None) => RadiusChoice::Fixed(r),
             (None, Some(k)) => RadiusChoice::PointsPerPatch(k),
             (None, None) => defaults.radius,
         },
@@ -159,25 +162,29 @@ fn estimated_noise(py: Python<'_>, points: PyReadonlyArray2<'_, f64>) -> PyResul
     .map_err(error)
 }
 
-/// The threads the work uses; `threads(n)` sets them once, before any work (0: one per core).
+/// The thread count set by `threads(n)`.
+static CHOSEN_THREADS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+
+/// The threads the work uses; `threads(n)` sets them once, before any work (0: one per
+/// core). Asking does not fix them: the pool is made by the first work or by `threads(n)`.
 #[pyfunction]
 #[pyo3(signature = (count=None))]
 fn threads(count: Option<usize>) -> PyResult<usize> {
     if let Some(n) = count {
-        rayon_pool(n)?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| Error::new_err(format!("threads({n}): {e} (set it once, before any work)")))?;
+        let _ = CHOSEN_THREADS.set(rayon::current_num_threads());
     }
-    Ok(cloud_dictionary_threads())
-}
-
-fn rayon_pool(n: usize) -> PyResult<()> {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build_global()
-        .map_err(|e| Error::new_err(format!("threads({n}): {e} (set it once, before any work)")))
-}
-
-fn cloud_dictionary_threads() -> usize {
-    rayon::current_num_threads()
+    // Before the pool exists, what it will have: RAYON_NUM_THREADS, else one per core.
+    Ok(CHOSEN_THREADS.get().copied().unwrap_or_else(|| {
+        std::env::var("RAYON_NUM_THREADS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .filter(|&n: &usize| n > 0)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }))
 }
 
 /// A matrix of a NumPy 2-D array (any strides).

@@ -115,3 +115,19 @@ def test_the_same_points_as_the_command_line():
         from_cli = np.loadtxt(output)
         from_python = cd.denoise(np.loadtxt(source), **QUICK).points
     assert np.array_equal(from_cli, from_python)
+
+
+def test_threads_can_be_asked_then_set_before_any_work():
+    run_script(
+        "import cloud_dictionary as cd\n"
+        "assert cd.threads() >= 1\n"
+        "assert cd.threads(1) == 1\n"
+        "assert cd.threads() == 1\n",
+        {},
+    )
+
+
+def test_radius_and_points_per_patch_are_exclusive():
+    _, noisy = sphere(500)
+    with pytest.raises(cd.Error):
+        cd.denoise(noisy, radius=0.2, points_per_patch=50)

@@ -29,26 +29,27 @@ const MOST_STEPS_PER_ATOM: usize = 8;
 enum Event {
     /// The target `λ` is reached.
     Target,
-    /// An inactive atom's correlation reaches `±λ`.
-    Enter(usize),
+    /// An inactive atom's correlation reaches `±λ` (it enters at the next step).
+    Enter,
     /// The active coefficient at this position reaches zero.
     Leave(usize),
 }
 
 /// Solves the LASSO at `lambda` exactly into `code`; with `path`, also records the code
 /// at every breakpoint, `λ` descending: from `max |Dᵀy|` (the empty code, when above
-/// `lambda`) to the target.
+/// `lambda`) to the target. `false` if the step cap ended the path before the target, or
+/// if the code found does not meet the optimality conditions (degenerate problems).
 pub(crate) fn solve<T: Real>(
     problem: &NormalEquations<'_, T>,
     lambda: T,
     scratch: &mut LarsScratch<T>,
     code: &mut SparseCode<T>,
     mut path: Option<&mut Vec<(T, SparseCode<T>)>>,
-) {
+) -> bool {
     let m = problem.n_atoms();
     let b = problem.correlations();
     let norms2 = problem.atom_norms2();
-    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, excluded } = scratch;
+    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, excluded, is_active } = scratch;
     z.clear();
     z.resize(m, T::zero());
     c.clear();
@@ -60,33 +61,46 @@ pub(crate) fn solve<T: Real>(
     columns.clear();
     cholesky.clear();
     excluded.clear();
+    is_active.clear();
+    is_active.resize(m, false);
     // Atoms of (numerically) zero norm never enter.
     let largest_norm = norms2.iter().fold(T::zero(), |acc, &v| acc.max(v));
     let negligible = largest_norm * cst::<T>(1e-14);
     excluded.extend(norms2.iter().map(|&v| v <= negligible));
     let eps = cst::<T>(1e-12);
 
-    // The start: λ = max |b_j|, the first atom the one that reaches it.
-    let first = (0..m).filter(|&j| !excluded[j]).fold(None, |best: Option<usize>, j| match best {
-        Some(k) if c[k].abs() >= c[j].abs() => Some(k),
-        _ => Some(j),
-    });
-    let mut current = first.map_or(T::zero(), |j| c[j].abs());
-    let mut entering = first.filter(|_| current > lambda);
-    if let (Some(path), Some(_)) = (path.as_deref_mut(), entering) {
-        let mut start = SparseCode::new();
-        write_code(z, b, c, problem.energy(), &mut start);
-        path.push((current, start));
+    // The start: λ = max |b_j|, where z = 0.
+    let mut current = (0..m).filter(|&j| !excluded[j]).fold(T::zero(), |acc, j| acc.max(c[j].abs()));
+    if current > lambda {
+        if let Some(path) = path.as_deref_mut() {
+            let mut start = SparseCode::new();
+            write_code(z, b, c, problem.energy(), &mut start);
+            path.push((current, start));
+        }
     }
+    // The atom that just left, which sits at |c| = λ and must not re-enter at once.
+    let mut left: Option<usize> = None;
+    let mut converged = current <= lambda;
     let most_steps = MOST_STEPS_PER_ATOM * m + 16;
     for _ in 0..most_steps {
-        if let Some(j) = entering.take() {
-            if !enter(problem, j, c[j], active, signs, columns, cholesky) {
+        if converged {
+            break;
+        }
+        // Every inactive atom at the bound enters (ties enter together).
+        let tie = current * cst::<T>(1e-10);
+        for j in 0..m {
+            if excluded[j] || Some(j) == left || is_active[j] || c[j].abs() < current - tie {
+                continue;
+            }
+            if enter(problem, j, c[j], active, signs, columns, cholesky) {
+                is_active[j] = true;
+            } else {
                 // Dependent on the active atoms: it can never move the fit.
                 excluded[j] = true;
             }
         }
         if active.is_empty() {
+            converged = true;
             break;
         }
         // Direction d = G_AA⁻¹ s and the correlations' rate a = G_{:A} d.
@@ -99,12 +113,13 @@ pub(crate) fn solve<T: Real>(
                 *aj += dk * g;
             }
         }
-        // The first event along the segment.
+        // The first event along the segment (steps of zero length are events of the
+        // atom that just left only, which is skipped).
         let mut gamma = current - lambda;
         let mut event = Event::Target;
-        let slack = eps * current.max(T::one());
+        let slack = eps * current;
         for j in 0..m {
-            if excluded[j] || active.contains(&j) {
+            if excluded[j] || is_active[j] {
                 continue;
             }
             for (numerator, denominator) in
@@ -112,9 +127,10 @@ pub(crate) fn solve<T: Real>(
             {
                 if denominator > eps {
                     let g = numerator / denominator;
-                    if g > slack && g < gamma {
+                    let fresh = Some(j) != left || g > slack;
+                    if fresh && g >= T::zero() && g < gamma {
                         gamma = g;
-                        event = Event::Enter(j);
+                        event = Event::Enter;
                     }
                 }
             }
@@ -136,24 +152,60 @@ pub(crate) fn solve<T: Real>(
             *cj -= gamma * aj;
         }
         current -= gamma;
+        left = None;
         match event {
-            Event::Target => break,
-            Event::Enter(j) => entering = Some(j),
+            Event::Target => converged = true,
+            // It enters with the ties at the top of the loop.
+            Event::Enter => {}
             Event::Leave(k) => {
-                z[active[k]] = T::zero();
+                let j = active[k];
+                z[j] = T::zero();
+                is_active[j] = false;
                 leave(k, m, active, signs, columns, cholesky);
+                left = Some(j);
+                // Atoms the active set explained may not be explained by what is left.
+                for (i, out) in excluded.iter_mut().enumerate() {
+                    *out = norms2[i] <= negligible;
+                }
             }
         }
         if let Some(path) = path.as_deref_mut() {
-            let mut point = SparseCode::new();
-            write_code(z, b, c, problem.energy(), &mut point);
-            path.push((current, point));
+            if !converged {
+                let mut point = SparseCode::new();
+                write_code(z, b, c, problem.energy(), &mut point);
+                path.push((current, point));
+            }
+        }
+    }
+    // A coefficient on the point of leaving can end a rounding error past zero, on the
+    // wrong side of its correlation's sign: it is zero. A larger one on the wrong side
+    // means the path went astray (checked below).
+    let largest = z.iter().fold(T::zero(), |acc, v| acc.max(v.abs()));
+    let mut astray = false;
+    for (k, &j) in active.iter().enumerate() {
+        if z[j] * signs[k] < T::zero() {
+            if z[j].abs() <= eps * largest {
+                z[j] = T::zero();
+            } else {
+                astray = true;
+            }
         }
     }
     write_code(z, b, c, problem.energy(), code);
     if let Some(path) = path {
         path.push((lambda, code.clone()));
     }
+    // The optimality conditions, checked: on degenerate problems (exactly dependent atoms
+    // with tied correlations) the path can choose an active set that is not optimal.
+    let bound = lambda * (T::one() + cst::<T>(1e-8)) + eps * current.max(lambda);
+    let optimal = (0..m).all(|j| {
+        if z[j] == T::zero() {
+            c[j].abs() <= bound
+        } else {
+            (c[j] - lambda * z[j].signum()).abs() <= bound - lambda
+        }
+    });
+    converged && optimal && !astray
 }
 
 /// Adds atom `j` (correlation `cj`) to the active set: its Gram column and a new row of
@@ -343,6 +395,54 @@ mod tests {
         let zero = lars(2.5).encode(&DMatrix::identity(4, 4), &y).unwrap();
         assert!(zero.is_empty());
         assert!((zero.residual_norm - y.norm()).abs() < 1e-12);
+    }
+
+    /// Atoms that reach the bound together enter together (a review found that tied atoms
+    /// were skipped: with `D = I`, `y = (1, 1, 0.5)` one of the two stayed out).
+    #[test]
+    fn tied_atoms_enter_together() {
+        let code =
+            lars(0.2).encode(&DMatrix::identity(3, 3), &DVector::from_vec(vec![1.0, 1.0, 0.5])).unwrap();
+        assert_eq!(code.support, vec![0, 1, 2]);
+        for (v, want) in code.values.iter().zip([0.8, 0.8, 0.3]) {
+            assert!((v - want).abs() < 1e-12, "{v} vs {want}");
+        }
+        // Dictionaries of -1, 0, 1 and whole signals: ties everywhere.
+        let mut rng = Rng::new(17);
+        for trial in 0..300 {
+            let (n, m) = (6 + rng.below(10), 4 + rng.below(16));
+            let d = DMatrix::from_fn(n, m, |_, _| rng.below(3) as f64 - 1.0);
+            let y = DVector::from_fn(n, |_, _| rng.below(7) as f64 - 3.0);
+            let max_c = (d.transpose() * &y).amax();
+            if max_c == 0.0 {
+                continue;
+            }
+            for fraction in [1e-3, 0.3] {
+                let lambda = fraction * max_c;
+                // Degenerate problems finish with FISTA from the homotopy's code.
+                let params = LassoParams {
+                    lambda,
+                    algorithm: LassoAlgorithm::Lars,
+                    max_iterations: 1_000_000,
+                    tolerance: 1e-14,
+                };
+                let code = Lasso::new(params).unwrap().encode(&d, &y).unwrap();
+                let violation = kkt_violation(&d, &y, &code, lambda);
+                assert!(violation < 1e-5, "trial {trial}, λ {lambda}: violation {violation}");
+            }
+        }
+    }
+
+    /// The tolerances are relative: a signal of size 1e-13 is solved like one of size 1.
+    #[test]
+    fn tiny_signals_are_solved_like_large_ones() {
+        let mut rng = Rng::new(23);
+        let (d, y) = random_problem(&mut rng, 20, 10);
+        let y = y * 1e-13;
+        let lambda = 0.01 * (d.transpose() * &y).amax();
+        let code = lars(lambda).encode(&d, &y).unwrap();
+        assert!(kkt_violation(&d, &y, &code, lambda) < 1e-8);
+        assert_eq!(code.support.len(), 10);
     }
 
     #[test]

@@ -19,8 +19,10 @@ pub enum LassoAlgorithm {
     Fista,
     /// The exact solution by the homotopy (LARS with the LASSO modification): follows the
     /// solution path from `λ = max |Dᵀy|` down to `λ`, one breakpoint per atom that
-    /// enters or leaves, each a Cholesky update. `max_iterations` and `tolerance` do not
-    /// apply; [`Lasso::path`] returns the breakpoints.
+    /// enters or leaves, each a Cholesky update, then checks the optimality conditions.
+    /// On a degenerate problem (exactly dependent atoms with tied correlations) where the
+    /// path misses them, FISTA finishes from its code with `max_iterations` and
+    /// `tolerance`. [`Lasso::path`] returns the breakpoints.
     Lars,
 }
 
@@ -87,6 +89,10 @@ pub struct Lasso<T> {
     params: LassoParams<T>,
 }
 
+/// The homotopy's failure on a degenerate problem, for [`Lasso::path`].
+const HOMOTOPY_FAILED: Error =
+    Error::LinearAlgebra { what: "the LASSO homotopy (a degenerate problem: the path is not optimal)" };
+
 /// How often FISTA evaluates the duality gap (it costs one extra `G z`).
 const FISTA_GAP_EVERY: usize = 10;
 
@@ -139,7 +145,15 @@ impl<T: Real> Lasso<T> {
         let mut work = Workspace::new();
         let problem = work.problem.for_atoms(atoms, signal)?;
         let (mut path, mut code) = (Vec::new(), SparseCode::new());
-        super::lars::solve(&problem, self.params.lambda, &mut work.scratch.lars, &mut code, Some(&mut path));
+        if !super::lars::solve(
+            &problem,
+            self.params.lambda,
+            &mut work.scratch.lars,
+            &mut code,
+            Some(&mut path),
+        ) {
+            return Err(HOMOTOPY_FAILED);
+        }
         Ok(path)
     }
 
@@ -159,8 +173,7 @@ impl<T: Real> Lasso<T> {
     ) -> Result<()> {
         warm.check_against(atoms.ncols())?;
         let problem = work.problem.for_atoms(atoms, signal)?;
-        self.solve(&problem, Some(warm), &mut work.scratch, code);
-        Ok(())
+        self.solve(&problem, Some(warm), &mut work.scratch, code)
     }
 
     /// `G` from the problem (or one product), the step bound (the problem's, or a power
@@ -171,10 +184,16 @@ impl<T: Real> Lasso<T> {
         warm: Option<&SparseCode<T>>,
         scratch: &mut Scratch<T>,
         code: &mut SparseCode<T>,
-    ) {
+    ) -> Result<()> {
+        let mut warm = warm;
+        let exact;
         if self.params.algorithm == LassoAlgorithm::Lars {
-            super::lars::solve(problem, self.params.lambda, &mut scratch.lars, code, None);
-            return;
+            if super::lars::solve(problem, self.params.lambda, &mut scratch.lars, code, None) {
+                return Ok(());
+            }
+            // A degenerate problem: FISTA finishes from the homotopy's code.
+            exact = code.clone();
+            warm = Some(&exact);
         }
         let LassoScratch { z, z_previous, x, gradient, power, gram } = &mut scratch.lasso;
         let gram = problem.gram_matrix(gram);
@@ -188,6 +207,7 @@ impl<T: Real> Lasso<T> {
         };
         let b = problem.correlations();
         self.iterate(Problem { gram, b, energy: problem.energy(), lipschitz }, warm, iterates, code);
+        Ok(())
     }
 
     /// Proximal-gradient iterations on `(G, b, ‖y‖²)`.
@@ -216,7 +236,7 @@ impl<T: Real> Lasso<T> {
         }
         let step = T::one() / lipschitz;
         let threshold = lambda * step;
-        let fista = self.params.algorithm == LassoAlgorithm::Fista;
+        let fista = self.params.algorithm != LassoAlgorithm::Ista;
         let mut t = T::one();
         for iteration in 1..=self.params.max_iterations {
             gram_times(gram, x, gradient);
@@ -344,8 +364,7 @@ impl<T: Real> Pursuit<T> for Lasso<T> {
         scratch: &mut Scratch<T>,
         code: &mut SparseCode<T>,
     ) -> Result<()> {
-        self.solve(problem, None, scratch, code);
-        Ok(())
+        self.solve(problem, None, scratch, code)
     }
 
     /// The step bound `1/L` comes from the problem when it has one.

@@ -88,6 +88,8 @@ pub(crate) struct LarsScratch<T> {
     pub(crate) cholesky: Vec<T>,
     /// Atoms that may not enter (zero norm, or dependent on the active ones).
     pub(crate) excluded: Vec<bool>,
+    /// Whether each atom is active.
+    pub(crate) is_active: Vec<bool>,
 }
 
 impl<T> Default for LarsScratch<T> {
@@ -102,6 +104,7 @@ impl<T> Default for LarsScratch<T> {
             columns: Vec::new(),
             cholesky: Vec::new(),
             excluded: Vec::new(),
+            is_active: Vec::new(),
         }
     }
 }

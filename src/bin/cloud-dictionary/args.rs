@@ -84,8 +84,8 @@ pub struct DenoiseArgs {
     /// The cloud to denoise (.ply, .xyz, .txt, .las or .laz).
     pub input: PathBuf,
     /// Where to write the denoised cloud (.ply, .xyz, .txt, .las or .laz); the input's
-    /// attributes, faces, comments (and a LAS file's header: scale, offset, coordinate
-    /// system) come along.
+    /// attributes, faces and comments come along (a LAS input's header, with its scale,
+    /// offset and coordinate system, when the output is LAS or LAZ too).
     #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
     #[command(flatten)]

@@ -22,6 +22,8 @@ enum Failure {
     Usage(String),
     /// The work failed (status 1).
     Work(Error),
+    /// The work failed on a file's content (status 1), named.
+    WorkOn(std::path::PathBuf, Error),
 }
 
 impl From<Error> for Failure {
@@ -56,6 +58,10 @@ fn main() -> ExitCode {
             eprintln!("error: {error}");
             ExitCode::from(1)
         }
+        Err(Failure::WorkOn(path, error)) => {
+            eprintln!("error: `{}`: {error}", path.display());
+            ExitCode::from(1)
+        }
     }
 }
 
@@ -86,7 +92,16 @@ fn check_output(what: &str, path: &Path, input: &Path) -> Outcome {
     if same {
         return usage("is the input: choose another name, so that the input is kept".into());
     }
-    Ok(())
+    // Writable now, not only after the work: a probe file beside it, removed at once.
+    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let probe = parent.join(format!(".{name}.{}.probe", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => usage(format!("cannot be written in `{}`: {e}", parent.display())),
+    }
 }
 
 fn threads(count: u64) -> Outcome {
@@ -107,6 +122,16 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
     check_output("--output", &args.output, &args.input)?;
     if let Some(report) = &args.report {
         check_output("--report", report, &args.input)?;
+        let same = |a: &Path, b: &Path| {
+            a == b
+                || std::fs::canonicalize(a)
+                    .ok()
+                    .zip(std::fs::canonicalize(b).ok())
+                    .is_some_and(|(a, b)| a == b)
+        };
+        if same(report, &args.output) {
+            return Err(Failure::Usage(format!("--report `{}` is the --output file", report.display())));
+        }
     }
     let dictionary = match args.dictionary.to_ascii_lowercase().as_str() {
         "learned" => DictionaryChoice::Learned,
@@ -140,11 +165,15 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
     // The work happens in a frame centred on the cloud, so that survey coordinates
     // (UTM-like, 10⁵–10⁷) keep the precision of small ones.
     let centre = local_origin(&file.points);
-    let cloud = PointCloud::new(file.points.iter().map(|p| p - centre).collect())?;
+    let local: Vec<_> = file.points.iter().map(|p| p - centre).collect();
+    let cloud = PointCloud::new(local).map_err(|e| Failure::WorkOn(args.input.clone(), e))?;
     bars.step("estimating noise and radii");
-    let mut report = denoiser.denoise_with_progress(&cloud, &mut |p| bars.report(p))?;
-    for p in &mut report.points {
-        *p += centre;
+    let mut report = denoiser
+        .denoise_with_progress(&cloud, &mut |p| bars.report(p))
+        .map_err(|e| Failure::WorkOn(args.input.clone(), e))?;
+    // Back to the file's frame; a point the run left where it was keeps its exact input.
+    for ((p, local), input) in report.points.iter_mut().zip(cloud.points()).zip(&file.points) {
+        *p = if p == local { *input } else { *p + centre };
     }
     let input = std::mem::replace(&mut file.points, report.points.clone());
     if let Some(normals) = &report.normals {
@@ -238,9 +267,10 @@ fn learn(args: &LearnArgs) -> Outcome {
     threads(args.method.threads)?;
     let mut bars = Bars::new(args.method.quiet);
     bars.step(&format!("reading {}", args.input.display()));
-    let cloud = PointCloud::new(io::read(&args.input)?.points)?;
+    let cloud =
+        PointCloud::new(io::read(&args.input)?.points).map_err(|e| Failure::WorkOn(args.input.clone(), e))?;
     bars.step("estimating and learning");
-    let plan = denoiser.plan(&cloud)?;
+    let plan = denoiser.plan(&cloud).map_err(|e| Failure::WorkOn(args.input.clone(), e))?;
     let Some(dictionary) = plan.dictionary() else {
         return Err(Failure::Usage("the chosen method uses no dictionary".into()));
     };

@@ -17,17 +17,20 @@ fn failed(reason: &'static str) -> impl Fn(las::Error) -> Error {
     move |_| Error::malformed_binary(0, reason)
 }
 
-/// Most compressed points per byte of a LAZ file accepted (a bound on what a hostile
-/// header can make the decoder allocate; real files hold a few points per 10 bytes).
-const MOST_POINTS_PER_LAZ_BYTE: u64 = 64;
+/// Most compressed points per byte of a LAZ file accepted: a bound on what a hostile
+/// header can make the reader hold (about 100 bytes per point). Survey files hold about a
+/// point per 10 bytes; a flat grid of identical records compresses to about 70 per byte.
+const MOST_POINTS_PER_LAZ_BYTE: u64 = 1024;
 
 /// Checks the sizes a LAS header declares against the file before the `las` crate reads
 /// it (its readers reserve what the header says): the header, VLRs, extended VLRs, point
 /// records and, for LAZ, the chunk table must fit the file.
 fn check_sizes(bytes: &[u8]) -> Result<()> {
     let bad = |offset: usize, reason| Err(Error::malformed_binary(offset, reason));
-    let le = |at: usize, n: usize| -> Option<u64> {
-        let b = bytes.get(at..at + n)?;
+    // A little-endian field of `n` bytes at `at` (any offset: beyond the file, `None`).
+    let le = |at: u64, n: usize| -> Option<u64> {
+        let at = usize::try_from(at).ok()?;
+        let b = bytes.get(at..at.checked_add(n)?)?;
         Some(b.iter().rev().fold(0u64, |v, &x| (v << 8) | u64::from(x)))
     };
     let len = bytes.len() as u64;
@@ -42,19 +45,19 @@ fn check_sizes(bytes: &[u8]) -> Result<()> {
     // VLRs: a 54-byte header (user id at 2, record id at 18, length at 20), then data.
     let mut at = header_size;
     for _ in 0..le(100, 4).unwrap_or(0) {
-        let Some(length) = le(at as usize + 20, 2) else { return bad(at as usize, "VLR outside the file") };
-        let data = at as usize + 54;
-        if at + 54 + length > data_start {
+        let Some(length) = le(at + 20, 2) else { return bad(at as usize, "VLR outside the file") };
+        let data = at + 54;
+        if data + length > data_start {
             return bad(at as usize, "VLRs overlap the point data");
         }
         // The LAZ codec's record: at least one item, 34 bytes then 6 per item.
         if bytes.get(at as usize + 2..at as usize + 16) == Some(&b"laszip encoded"[..]) {
             let items = le(data + 32, 2).unwrap_or(0);
             if items == 0 || length != 34 + 6 * items {
-                return bad(data, "LAZ codec record without items, or of the wrong size");
+                return bad(data as usize, "LAZ codec record without items, or of the wrong size");
             }
         }
-        at += 54 + length;
+        at = data + length;
     }
     let compressed = bytes[104] & 0xc0 != 0;
     let record = le(105, 2).unwrap_or(0);
@@ -63,8 +66,8 @@ fn check_sizes(bytes: &[u8]) -> Result<()> {
         count = count.max(le(247, 8).unwrap_or(0));
         let (mut evlr, n) = (le(235, 8).unwrap_or(0), le(243, 4).unwrap_or(0));
         for _ in 0..n {
-            let Some(length) = le(evlr as usize + 20, 8) else {
-                return bad(evlr as usize, "extended VLR outside the file");
+            let Some(length) = le(evlr.saturating_add(20), 8) else {
+                return bad(235, "extended VLR outside the file");
             };
             evlr = evlr.saturating_add(60).saturating_add(length);
             if evlr > len {
@@ -81,8 +84,8 @@ fn check_sizes(bytes: &[u8]) -> Result<()> {
             return bad(107, "point count exceeds what the compressed file can hold");
         }
         // The chunk table: its offset first in the point data, then version and count.
-        if let Some(table) = le(data_start as usize, 8).filter(|&t| t > data_start && t < len) {
-            let chunks = le(table as usize + 4, 4).unwrap_or(0);
+        if let Some(table) = le(data_start, 8).filter(|&t| t > data_start && t < len) {
+            let chunks = le(table.saturating_add(4), 4).unwrap_or(0);
             if chunks > count.saturating_add(1) {
                 return bad(table as usize, "more LAZ chunks than points");
             }
@@ -166,10 +169,15 @@ pub(super) fn new_file(
         let scale = 10f64.powf((extent * 1e-7).log10().floor()).max(1e-12);
         *transform = las::Transform { scale, offset: if low.is_finite() { low } else { 0.0 } };
     }
-    // Colour channels of any integer type to 16 bits (8-bit ones stretched by 257).
+    // Colour channels to 16 bits: 8-bit ones stretched by 257, floats taken as fractions
+    // of full scale (the PLY convention for float colours).
     let channel = |values: &Values, i: usize| {
         let v = values.get(i).unwrap_or(0.0);
-        let v = if values.kind() == super::ply::ScalarType::U8 { v * 257.0 } else { v };
+        let v = match values.kind() {
+            super::ply::ScalarType::U8 => v * 257.0,
+            super::ply::ScalarType::F32 | super::ply::ScalarType::F64 => v * 65535.0,
+            _ => v,
+        };
         v.clamp(0.0, 65535.0).round() as u16
     };
     write(

@@ -370,21 +370,32 @@ impl CloudFile {
     }
 
     fn xyz_bytes(&self) -> Result<Vec<u8>> {
-        let normal = |i: usize, out: &mut String| {
+        let normal = |i: usize, out: &mut String, separator: &str| {
             if let Some(n) = &self.normals {
-                out.push_str(&format!("{:?} {:?} {:?}", n[i].x, n[i].y, n[i].z));
+                out.push_str(&format!("{:?}{separator}{:?}{separator}{:?}", n[i].x, n[i].y, n[i].z));
             }
         };
         match &self.source {
-            Source::Points => Ok(xyz::bytes(&self.points, &[], false, normal)),
-            Source::Xyz(extras) => Ok(xyz::bytes(&self.points, &extras.header, extras.commas, |i, out| {
-                normal(i, out);
-                let rest = extras.rest(i).unwrap_or("");
-                if !out.is_empty() && !rest.is_empty() {
-                    out.push(if extras.commas { ',' } else { ' ' });
+            Source::Points => Ok(xyz::bytes(&self.points, &[], false, |i, out| normal(i, out, " "))),
+            Source::Xyz(extras) => {
+                // Normals go first among the columns: a header line naming them says so.
+                let mut header = extras.header.clone();
+                if let (Some(_), Some(names)) = (&self.normals, extras.column_names(self.attributes().len()))
+                {
+                    if let Some(line) = header.last_mut() {
+                        *line = format!("# x y z nx ny nz {}", names.join(" ")).trim_end().to_string();
+                    }
                 }
-                out.push_str(rest);
-            })),
+                let separator = if extras.commas { "," } else { " " };
+                Ok(xyz::bytes(&self.points, &header, extras.commas, |i, out| {
+                    normal(i, out, separator);
+                    let rest = extras.rest(i).unwrap_or("");
+                    if !out.is_empty() && !rest.is_empty() {
+                        out.push(if extras.commas { ',' } else { ' ' });
+                    }
+                    out.push_str(rest);
+                }))
+            }
             _ => {
                 let document = self.document()?;
                 let document = document.as_ref();
@@ -415,7 +426,11 @@ impl CloudFile {
                     }
                     None => Vec::new(),
                 };
-                let mut header: Vec<String> = document.comments.iter().map(|c| format!("# {c}")).collect();
+                let mut header: Vec<String> = document
+                    .comments
+                    .iter()
+                    .map(|c| format!("# {}", c.strip_prefix("comment ").unwrap_or(c)))
+                    .collect();
                 if !columns.is_empty() {
                     let names: Vec<&str> = columns.iter().map(|(n, _)| *n).collect();
                     header.push(format!("# x y z {}", names.join(" ")));
@@ -955,6 +970,45 @@ mod tests {
         let mut flipped = survey(false);
         flipped[110] ^= 0xff;
         let _ = parse_las(flipped); // read or refused, without a panic
+    }
+
+    /// Found in review: files the readers accepted but the writers broke or refused.
+    #[test]
+    fn review_cases_read_and_write_consistently() {
+        // Two elements of one name: refused at read (writing one panicked).
+        let twice = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n1 1 1\n";
+        assert!(matches!(parse_ply(twice), Err(Error::Malformed { .. })));
+        // XYZ header names that repeat or rename a coordinate are not used as PLY names.
+        for text in [&b"# x y z x\n1 2 3 4\n"[..], b"# x y z a a\n1 2 3 4 5\n"] {
+            let file = parse_xyz_file(text).unwrap();
+            assert!(parse_ply(&file.to_bytes(FileFormat::Ply).unwrap()).is_ok());
+        }
+        // Normals into an XYZ file whose header names its columns: the names follow.
+        let mut file = parse_xyz_file(b"# x y z intensity\n1,2,3,7\n").unwrap();
+        file.set_normals(vec![Vector3::z()]).unwrap();
+        let text = String::from_utf8(file.to_bytes(FileFormat::Xyz).unwrap()).unwrap();
+        assert_eq!(text, "# x y z nx ny nz intensity\n1.0,2.0,3.0,0.0,0.0,1.0,7\n");
+        assert_eq!(parse_xyz_file(text.as_bytes()).unwrap().attributes(), ["nx", "ny", "nz", "intensity"]);
+        // PLY comments do not pile up through XYZ.
+        let ply = parse_ply(b"ply\nformat ascii 1.0\ncomment scanner A\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n").unwrap();
+        let xyz = String::from_utf8(ply.to_bytes(FileFormat::Xyz).unwrap()).unwrap();
+        assert!(xyz.starts_with("# scanner A\n"), "{xyz}");
+    }
+
+    /// Found in review: float colours are fractions of full scale, and a flat grid's LAZ
+    /// file (about 70 points per byte) reads back.
+    #[cfg(feature = "las")]
+    #[test]
+    fn float_colours_and_very_compressible_laz_files() {
+        let text = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nproperty float red\nproperty float green\nproperty float blue\nend_header\n0 0 0 1.0 0.5 0.25\n";
+        let las = parse_las(parse_ply(text).unwrap().to_bytes(FileFormat::Las).unwrap()).unwrap();
+        let Source::Las(data) = &las.source else { panic!("a LAS source") };
+        assert_eq!(data.records[0].color, Some(::las::Color::new(65535, 32768, 16384)));
+        let grid: Vec<Point3<f64>> =
+            (0..250_000).map(|i| Point3::new((i % 500) as f64, (i / 500) as f64, 0.0)).collect();
+        let bytes = CloudFile::from_points(grid.clone()).to_bytes(FileFormat::Laz).unwrap();
+        assert!(grid.len() > 20 * bytes.len(), "{} bytes", bytes.len());
+        assert_eq!(parse_las(bytes).unwrap().points.len(), grid.len());
     }
 
     /// Issue 12, item 7: a file is replaced in one step, through a temporary file beside it.

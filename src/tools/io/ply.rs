@@ -587,6 +587,11 @@ fn parse_header(bytes: &[u8]) -> Result<(PlyDocument, usize, usize)> {
             return Err(bad(line_no, "two properties of an element have the same name"));
         }
     }
+    let mut names: Vec<&str> = elements.iter().map(|e| e.name.as_str()).collect();
+    names.sort_unstable();
+    if names.windows(2).any(|w| w[0] == w[1]) {
+        return Err(bad(line_no, "two elements have the same name"));
+    }
     Ok((PlyDocument { format, comments, elements }, pos, line_no))
 }
 
@@ -605,8 +610,9 @@ fn read_element(body: &mut Body<'_>, element: &mut Element) -> Result<()> {
             return read_fixed_records(body, element, record, &axes);
         }
     }
-    // Reserved up front only as far as the body could hold (at least a byte per value).
-    let reserve = element.count.min(body.bytes.len() - body.pos);
+    // Reserved up front only as far as the body could hold: each record takes at least a
+    // byte per property.
+    let reserve = element.count.min((body.bytes.len() - body.pos) / element.properties.len().max(1));
     for property in &mut element.properties {
         match &mut property.data {
             PropertyData::Scalar(v) => each!(v, v => v.reserve(reserve)),

@@ -52,13 +52,17 @@ impl XyzExtras {
         columns
     }
 
-    /// The further columns' names, when the last header line names every column
-    /// (`# x y z name…`).
+    /// The further columns' names, when the last header line names every column, each
+    /// once (`# x y z name…`).
     pub(super) fn column_names(&self, further: usize) -> Option<Vec<String>> {
         let line = self.header.last()?.trim_start_matches('#');
         let names: Vec<&str> = fields(line).map(|(_, s)| s).collect();
-        let plain = |s: &&str| s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
-        (names.len() == 3 + further && names.iter().all(plain))
+        let plain = |s: &&str| !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+        let mut sorted = names.clone();
+        sorted.sort_unstable();
+        let distinct = sorted.windows(2).all(|w| w[0] != w[1]);
+        let positions = names.len() >= 3 && names[..3] == ["x", "y", "z"];
+        (names.len() == 3 + further && positions && distinct && names.iter().all(plain))
             .then(|| names[3..].iter().map(|s| s.to_string()).collect())
     }
 }
