@@ -145,17 +145,64 @@ pub(super) fn is_laszip(vlr: &las::Vlr) -> bool {
     vlr.user_id == "laszip encoded"
 }
 
-/// A LAS file of `points` alone, with colours and intensities when given: point format 2
-/// (with colours) or 0, the offset at the low corner and a scale of a ten-millionth of
-/// the extent, rounded down to a power of ten.
-pub(super) fn new_file(
+/// The record fields a point attribute of this name fills ([`new_file`]), as
+/// [`columns`] names them.
+pub(super) const FIELDS: [&str; 18] = [
+    "intensity",
+    "return_number",
+    "number_of_returns",
+    "classification",
+    "scan_direction",
+    "edge_of_flight_line",
+    "synthetic",
+    "key_point",
+    "withheld",
+    "overlap",
+    "scanner_channel",
+    "scan_angle",
+    "user_data",
+    "point_source_id",
+    "gps_time",
+    "red",
+    "green",
+    "blue",
+];
+
+/// A LAS file of `points`, their record fields taken from the attributes `field` gives
+/// by name ([`FIELDS`]; missing ones are zero): the smallest point format that holds
+/// them (LAS 1.2's 0–3, else LAS 1.4's 6 or 7), the offset at the low corner and a scale
+/// of a ten-millionth of the extent, rounded down to a power of ten.
+pub(super) fn new_file<'a>(
     points: &[Point3<f64>],
-    colours: Option<[&Values; 3]>,
-    intensity: Option<&Values>,
+    field: impl Fn(&str) -> Option<&'a Values>,
     compressed: bool,
 ) -> Result<Vec<u8>> {
-    let mut builder = las::Builder::from((1, 2));
-    builder.point_format = las::point::Format::new(if colours.is_some() { 2 } else { 0 })
+    let colours = match (field("red"), field("green"), field("blue")) {
+        (Some(r), Some(g), Some(b)) => Some([r, g, b]),
+        _ => None,
+    };
+    // LAS 1.2's formats 0–3 when they hold every value (no overlap flag or scanner
+    // channel, classes below 32, at most 5 returns, whole scan angles), else LAS 1.4's 6/7.
+    let all = |name: &str, holds: &dyn Fn(f64) -> bool| {
+        field(name).is_none_or(|v| (0..v.len()).all(|i| v.get(i).is_some_and(holds)))
+    };
+    let legacy = all("overlap", &|v| v == 0.0)
+        && all("scanner_channel", &|v| v == 0.0)
+        && all("classification", &|v| v < 32.0)
+        && all("return_number", &|v| v <= 5.0)
+        && all("number_of_returns", &|v| v <= 5.0)
+        && all("scan_angle", &|v| v.fract() == 0.0 && v.abs() <= 90.0);
+    let gps = field("gps_time").is_some();
+    let (version, format) = match (legacy, gps, colours.is_some()) {
+        (true, false, false) => ((1, 2), 0),
+        (true, true, false) => ((1, 2), 1),
+        (true, false, true) => ((1, 2), 2),
+        (true, true, true) => ((1, 2), 3),
+        (false, _, false) => ((1, 4), 6),
+        (false, _, true) => ((1, 4), 7),
+    };
+    let mut builder = las::Builder::from(version);
+    builder.point_format = las::point::Format::new(format)
         .map_err(|_| Error::invalid("format", "las", "point format unavailable"))?;
     builder.point_format.is_compressed = compressed;
     builder.generating_software = "cloud-dictionary".into();
@@ -180,22 +227,41 @@ pub(super) fn new_file(
         };
         v.clamp(0.0, 65535.0).round() as u16
     };
-    write(
-        builder,
-        points
-            .iter()
-            .enumerate()
-            .map(|(i, p)| las::Point {
-                x: p.x,
-                y: p.y,
-                z: p.z,
-                color: colours.map(|[r, g, b]| las::Color::new(channel(r, i), channel(g, i), channel(b, i))),
-                intensity: intensity
-                    .map_or(0, |v| v.get(i).unwrap_or(0.0).clamp(0.0, 65535.0).round() as u16),
-                ..Default::default()
-            })
-            .collect(),
-    )
+    let value = |name: &str, i: usize| field(name).and_then(|v| v.get(i)).unwrap_or(0.0);
+    let byte = |name: &str, i: usize| value(name, i).clamp(0.0, 255.0).round() as u8;
+    let flag = |name: &str, i: usize| value(name, i) != 0.0;
+    let mut records = Vec::with_capacity(points.len());
+    for (i, p) in points.iter().enumerate() {
+        let classification = las::point::Classification::new(byte("classification", i))
+            .map_err(|_| Error::invalid("classification", byte("classification", i), "is not a LAS class"))?;
+        records.push(las::Point {
+            x: p.x,
+            y: p.y,
+            z: p.z,
+            intensity: value("intensity", i).clamp(0.0, 65535.0).round() as u16,
+            return_number: byte("return_number", i),
+            number_of_returns: byte("number_of_returns", i),
+            scan_direction: if flag("scan_direction", i) {
+                las::point::ScanDirection::LeftToRight
+            } else {
+                las::point::ScanDirection::RightToLeft
+            },
+            is_edge_of_flight_line: flag("edge_of_flight_line", i),
+            classification,
+            is_synthetic: flag("synthetic", i),
+            is_key_point: flag("key_point", i),
+            is_withheld: flag("withheld", i),
+            is_overlap: flag("overlap", i),
+            scanner_channel: byte("scanner_channel", i),
+            scan_angle: value("scan_angle", i) as f32,
+            user_data: byte("user_data", i),
+            point_source_id: value("point_source_id", i).clamp(0.0, 65535.0).round() as u16,
+            gps_time: builder.point_format.has_gps_time.then(|| value("gps_time", i)),
+            color: colours.map(|[r, g, b]| las::Color::new(channel(r, i), channel(g, i), channel(b, i))),
+            ..Default::default()
+        });
+    }
+    write(builder, records)
 }
 
 fn write(builder: las::Builder, records: Vec<las::Point>) -> Result<Vec<u8>> {

@@ -16,7 +16,8 @@
 //!
 //! Writing to the other format carries what it can hold: PLY vertex properties become XYZ
 //! columns (named in a `#` header line), numeric XYZ columns become `double` PLY
-//! properties; what it cannot hold (faces in XYZ, text columns in PLY) is an error that
+//! properties, LAS record fields become properties and properties named like them fill
+//! them (`intensity`, `classification`, `gps_time`, `red`, …); what it cannot hold (faces in XYZ, text columns in PLY) is an error that
 //! says so, never a silent loss ([`CloudFile::points_only`] drops it on purpose).
 //!
 //! Malformed input gives [`Error::Malformed`] naming the line (text) or
@@ -253,14 +254,15 @@ impl CloudFile {
                     if document.elements().iter().any(|e| e.name() != "vertex" && !e.is_empty()) {
                         return Err(Error::invalid("format", "las", LAS_OTHER));
                     }
-                    let kept = ["red", "green", "blue", "intensity"];
                     let vertex = document.element("vertex");
                     let held = |p: &Property| {
-                        is_axis(p.name()) || (kept.contains(&p.name()) && p.scalars().is_some())
+                        is_axis(p.name()) || (las::FIELDS.contains(&p.name()) && p.scalars().is_some())
                     };
                     let other = vertex.is_some_and(|v| !v.properties().iter().all(held));
-                    let colours =
-                        kept[..3].iter().filter(|c| vertex.and_then(|v| v.property(c)).is_some()).count();
+                    let colours = ["red", "green", "blue"]
+                        .iter()
+                        .filter(|c| vertex.and_then(|v| v.property(c)).is_some())
+                        .count();
                     if other || colours % 3 != 0 {
                         return Err(Error::invalid("format", "las", LAS_OTHER));
                     }
@@ -317,11 +319,7 @@ impl CloudFile {
         let document = self.document()?;
         let vertex = document.element("vertex");
         let scalars = |name: &str| vertex.and_then(|v| v.property(name)).and_then(Property::scalars);
-        let colours = match (scalars("red"), scalars("green"), scalars("blue")) {
-            (Some(r), Some(g), Some(b)) => Some([r, g, b]),
-            _ => None,
-        };
-        las::new_file(&self.points, colours, scalars("intensity"), compressed)
+        las::new_file(&self.points, scalars, compressed)
     }
 
     /// The file as a PLY document: its own, or one made of its points and columns.
@@ -456,7 +454,7 @@ impl CloudFile {
 const LAS_RECORDS: &str =
     "the LAS records hold waveforms or extra bytes, which have no columns: write .las or .laz, or drop them (points only)";
 #[cfg(feature = "las")]
-const LAS_OTHER: &str = "a LAS file holds colours (red, green and blue) and intensities of the points, not their other attributes or faces: write .ply, or drop them (points only)";
+const LAS_OTHER: &str = "a LAS file holds the attributes named like its record fields (intensity, return_number, classification, gps_time, red, green and blue, ...), not other attributes or faces: write .ply, or drop them (points only)";
 const TEXT_COLUMNS: &str =
     "the XYZ file's further columns are not numbers on every line: write .xyz, or drop them (points only)";
 const OTHER_ELEMENTS: &str =
@@ -938,6 +936,17 @@ mod tests {
             assert_eq!(vertex.property("intensity").unwrap().scalars().unwrap().get(3), Some(900.0));
             assert_eq!(vertex.property("classification").unwrap().scalars().unwrap().get(13), Some(3.0));
             assert_eq!(vertex.property("gps_time").unwrap().scalars().unwrap().get(2), Some(1.5e8 + 2e-3));
+            // Back to LAS from PLY: every field, from the properties named like them.
+            let again = parse_las(ply.to_bytes(FileFormat::Las).unwrap()).unwrap();
+            let (Source::Las(a), Source::Las(b)) = (&file.source, &again.source) else {
+                panic!("LAS sources")
+            };
+            for (old, new) in a.records.iter().zip(&b.records) {
+                assert_eq!(
+                    &::las::Point { x: 0.0, y: 0.0, z: 0.0, ..new.clone() },
+                    &::las::Point { x: 0.0, y: 0.0, z: 0.0, ..old.clone() }
+                );
+            }
             // No normals in LAS.
             let mut with_normals = file.clone();
             with_normals.set_normals(vec![Vector3::z(); 200]).unwrap();
