@@ -40,56 +40,6 @@ fn array_of<'py>(py: Python<'py>, points: &[Point3<f64>]) -> Bound<'py, PyArray2
         .map_or_else(|_| Array2::zeros((0, 3)).into_pyarray(py), |a| a.into_pyarray(py))
 }
 
-/// The denoiser's parameters from keywords (`None`: the default or automatic choice).
-#[allow(clippy::too_many_arguments)]
-fn params(
-    radius: Option<f64>,
-    points_per_patch: Option<usize>,
-    noise: Option<f64>,
-    dictionary: &str,
-    passes: Option<usize>,
-    refine_radius: Option<f64>,
-    relax: bool,
-    normals: bool,
-    atoms: Option<usize>,
-    training_patches: Option<usize>,
-    learning_iterations: Option<usize>,
-    seed: u64,
-) -> PyResult<DenoiseParams> {
-    let defaults = DenoiseParams::default();
-    let dictionary = match dictionary {
-        "learned" => DictionaryChoice::Learned,
-        "axiomatic" => DictionaryChoice::Axiomatic,
-        "plane" => DictionaryChoice::PlaneProjection,
-        other => {
-            return Err(Error::new_err(format!(
-                "dictionary must be 'learned', 'axiomatic' or 'plane', got {other:?}"
-            )))
-        }
-    };
-    Ok(DenoiseParams {
-        radius: match (radius, points_per_patch) {
-            (Some(_), Some(_)) => {
-                return Err(Error::new_err("give radius or points_per_patch, not both"));
-            }
-            (Some(r), None) => RadiusChoice::Fixed(r),
-            (None, Some(k)) => RadiusChoice::PointsPerPatch(k),
-            (None, None) => defaults.radius,
-        },
-        noise: noise.map_or(NoiseChoice::Automatic, NoiseChoice::Fixed),
-        dictionary,
-        passes: passes.unwrap_or(defaults.passes),
-        refine_radius: refine_radius.map_or(defaults.refine_radius, RadiusChoice::Fixed),
-        tangential: relax.then(RelaxParams::default),
-        normals,
-        n_atoms: atoms.unwrap_or(defaults.n_atoms),
-        training_patches: training_patches.unwrap_or(defaults.training_patches),
-        learning_iterations: learning_iterations.unwrap_or(defaults.learning_iterations),
-        seed,
-        ..defaults
-    })
-}
-
 /// Denoises an `(n, 3)` float64 array; returns a dict (`points`, `coverage`, `normals`,
 /// `noise`, `radius`, `refine_radius`, `skipped_patches`, `mean_code_sizes`, `seconds`).
 #[pyfunction]
@@ -115,20 +65,39 @@ fn denoise<'py>(
     learning_iterations: Option<usize>,
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let params = params(
-        radius,
-        points_per_patch,
-        noise,
+    // The keywords; `None` keeps the default or automatic choice.
+    let defaults = DenoiseParams::default();
+    let dictionary = match dictionary {
+        "learned" => DictionaryChoice::Learned,
+        "axiomatic" => DictionaryChoice::Axiomatic,
+        "plane" => DictionaryChoice::PlaneProjection,
+        other => {
+            return Err(Error::new_err(format!(
+                "dictionary must be 'learned', 'axiomatic' or 'plane', got {other:?}"
+            )))
+        }
+    };
+    let params = DenoiseParams {
+        radius: match (radius, points_per_patch) {
+            (Some(_), Some(_)) => {
+                return Err(Error::new_err("give radius or points_per_patch, not both"));
+            }
+            (Some(r), None) => RadiusChoice::Fixed(r),
+            (None, Some(k)) => RadiusChoice::PointsPerPatch(k),
+            (None, None) => defaults.radius,
+        },
+        noise: noise.map_or(NoiseChoice::Automatic, NoiseChoice::Fixed),
         dictionary,
-        passes,
-        refine_radius,
-        relax,
+        passes: passes.unwrap_or(defaults.passes),
+        refine_radius: refine_radius.map_or(defaults.refine_radius, RadiusChoice::Fixed),
+        tangential: relax.then(RelaxParams::default),
         normals,
-        atoms,
-        training_patches,
-        learning_iterations,
+        n_atoms: atoms.unwrap_or(defaults.n_atoms),
+        training_patches: training_patches.unwrap_or(defaults.training_patches),
+        learning_iterations: learning_iterations.unwrap_or(defaults.learning_iterations),
         seed,
-    )?;
+        ..defaults
+    };
     let denoiser = Denoiser::new(params).map_err(error)?;
     let points = points_of(&points)?;
     let report = py

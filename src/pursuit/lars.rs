@@ -227,11 +227,7 @@ fn enter<T: Real>(
     let k = active.len();
     // Row k of L: L w = G_{A j} by forward substitution, then the diagonal.
     let mut row: Vec<T> = active.iter().map(|&i| columns[start + i]).collect();
-    for r in 0..k {
-        let offset = r * (r + 1) / 2;
-        let sum = dot(&cholesky[offset..offset + r], &row[..r]);
-        row[r] = (row[r] - sum) / cholesky[offset + r];
-    }
+    forward_substitute(cholesky, &mut row[..k]);
     let gjj = columns[start + j];
     let rest = gjj - dot(&row, &row);
     // Also refuses a non-finite remainder.
@@ -262,11 +258,7 @@ fn leave<T: Real>(
     cholesky.clear();
     for r in 0..active.len() {
         let mut row: Vec<T> = (0..=r).map(|i| columns[r * m + active[i]]).collect();
-        for q in 0..r {
-            let offset = q * (q + 1) / 2;
-            let sum = dot(&cholesky[offset..offset + q], &row[..q]);
-            row[q] = (row[q] - sum) / cholesky[offset + q];
-        }
+        forward_substitute(cholesky, &mut row[..r]);
         // The kept atoms were independent with the removed one among them, so they stay so.
         let gjj = row[r];
         let rest = gjj - dot(&row[..r], &row[..r]);
@@ -275,14 +267,19 @@ fn leave<T: Real>(
     }
 }
 
-/// Solves `L Lᵀ x = v` in place, `L` packed by rows.
-fn cholesky_solve<T: Real>(cholesky: &[T], v: &mut [T]) {
-    let n = v.len();
-    for r in 0..n {
+/// Solves `L x = v` in place for the first `v.len()` rows of `L`, packed by rows.
+fn forward_substitute<T: Real>(cholesky: &[T], v: &mut [T]) {
+    for r in 0..v.len() {
         let offset = r * (r + 1) / 2;
         let sum = dot(&cholesky[offset..offset + r], &v[..r]);
         v[r] = (v[r] - sum) / cholesky[offset + r];
     }
+}
+
+/// Solves `L Lᵀ x = v` in place, `L` packed by rows.
+fn cholesky_solve<T: Real>(cholesky: &[T], v: &mut [T]) {
+    let n = v.len();
+    forward_substitute(cholesky, v);
     for r in (0..n).rev() {
         let mut sum = T::zero();
         for q in r + 1..n {

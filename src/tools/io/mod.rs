@@ -178,8 +178,7 @@ impl CloudFile {
                 })
                 .unwrap_or_default(),
             Source::Xyz(extras) => {
-                let columns =
-                    extras.rest(0).map_or(0, |r| r.split([' ', '\t', ',']).filter(|s| !s.is_empty()).count());
+                let columns = extras.further_columns();
                 extras
                     .column_names(columns)
                     .unwrap_or_else(|| (4..4 + columns).map(|c| format!("column {c}")).collect())

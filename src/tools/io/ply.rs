@@ -85,6 +85,39 @@ impl ScalarType {
         }
     }
 
+    /// Writes the list length `n` in this type (lists' lengths are integers that fit it:
+    /// they were read in it).
+    fn write(self, n: usize, format: PlyFormat, out: &mut Vec<u8>) {
+        use std::io::Write as _;
+        let little = format == PlyFormat::BinaryLittleEndian;
+        macro_rules! bytes {
+            ($t:ty) => {{
+                let v = n as $t;
+                out.extend_from_slice(&if little { v.to_le_bytes() } else { v.to_be_bytes() })
+            }};
+        }
+        match (format, self) {
+            // Writing into a `Vec` cannot fail.
+            (PlyFormat::Ascii, ScalarType::F32) => {
+                let _ = write!(out, "{:?}", n as f32);
+            }
+            (PlyFormat::Ascii, ScalarType::F64) => {
+                let _ = write!(out, "{:?}", n as f64);
+            }
+            (PlyFormat::Ascii, _) => {
+                let _ = write!(out, "{n}");
+            }
+            (_, ScalarType::I8) => bytes!(i8),
+            (_, ScalarType::U8) => bytes!(u8),
+            (_, ScalarType::I16) => bytes!(i16),
+            (_, ScalarType::U16) => bytes!(u16),
+            (_, ScalarType::I32) => bytes!(i32),
+            (_, ScalarType::U32) => bytes!(u32),
+            (_, ScalarType::F32) => bytes!(f32),
+            (_, ScalarType::F64) => bytes!(f64),
+        }
+    }
+
     /// Whether the type is `float` or `double`.
     pub fn is_float(self) -> bool {
         matches!(self, ScalarType::F32 | ScalarType::F64)
@@ -456,7 +489,7 @@ impl PlyDocument {
                         PropertyData::Scalar(v) => v.write(r, self.format, &mut out),
                         PropertyData::List { count, starts, items } => {
                             let (a, b) = (starts[r], starts[r + 1]);
-                            Values::from_f64(*count, [(b - a) as f64]).write(0, self.format, &mut out);
+                            count.write(b - a, self.format, &mut out);
                             for i in a..b {
                                 if ascii {
                                     out.push(b' ');
@@ -619,14 +652,23 @@ fn read_element(body: &mut Body<'_>, element: &mut Element) -> Result<()> {
             PropertyData::List { starts, .. } => starts.reserve(reserve),
         }
     }
+    // One list length at a time, read into a reused value of its type.
+    let mut lengths: Vec<Values> = element
+        .properties
+        .iter()
+        .map(|p| match &p.data {
+            PropertyData::List { count, .. } => Values::new(*count),
+            PropertyData::Scalar(_) => Values::F64(Vec::new()),
+        })
+        .collect();
     for _ in 0..element.count {
         body.start_record()?;
-        for property in &mut element.properties {
+        for (property, length) in element.properties.iter_mut().zip(&mut lengths) {
             match &mut property.data {
                 PropertyData::Scalar(values) => body.value(values)?,
-                PropertyData::List { count, starts, items } => {
-                    let mut length = Values::new(*count);
-                    body.value(&mut length)?;
+                PropertyData::List { starts, items, .. } => {
+                    each!(length, v => v.clear());
+                    body.value(length)?;
                     let len = length.get(0).unwrap_or(0.0);
                     // Each item takes at least one byte (binary: its size).
                     let item_bytes = if body.format == PlyFormat::Ascii { 1 } else { items.kind().size() };

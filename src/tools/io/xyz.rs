@@ -30,6 +30,11 @@ impl XyzExtras {
         self.ends.len()
     }
 
+    /// The number of columns after the coordinates on the first line.
+    pub(super) fn further_columns(&self) -> usize {
+        self.rest(0).map_or(0, |r| fields(r).count())
+    }
+
     /// Whether any line has more than three columns.
     pub fn has_columns(&self) -> bool {
         !self.rest.is_empty()
