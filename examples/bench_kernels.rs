@@ -9,16 +9,12 @@
 //! RAYON_NUM_THREADS=1 cargo run --release --example bench_kernels
 //! ```
 
-use cloud_dictionary::rng::Rng;
-use cloud_dictionary::synthetic::disk_points;
-#[path = "../tests/common/planted.rs"]
-mod planted;
+#[path = "support/problems.rs"]
+mod problems;
 use cloud_dictionary::{
-    BasisDictionary, CosineBasis, GridSampler, Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit,
-    SparseCode, Workspace,
+    GridSampler, Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace,
 };
-use nalgebra::{DMatrix, Point2};
-use planted::planted_code;
+use problems::{lasso_objective, same_support, PaperProblems, StandardProblems};
 use std::time::Instant;
 
 /// Median wall time of `runs` calls of `f`, in seconds.
@@ -34,46 +30,16 @@ fn median_seconds(runs: usize, mut f: impl FnMut()) -> f64 {
     times[runs / 2]
 }
 
-fn same_support(code: &SparseCode<f64>, truth: &[(usize, f64)]) -> bool {
-    let mut a = code.support.clone();
-    let mut b: Vec<usize> = truth.iter().map(|p| p.0).collect();
-    a.sort_unstable();
-    b.sort_unstable();
-    a == b
-}
-
 fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     if !omp_rows && !lasso_rows {
         return;
     }
     let n_problems = 20_000;
-    let dict = BasisDictionary::random(CosineBasis::new(5).unwrap(), 25, 1).unwrap();
-    let mut rng = Rng::new(2);
-    let grids: Vec<Vec<Point2<f64>>> = (0..n_problems)
-        .map(|_| {
-            let l = 60 + rng.below(141);
-            disk_points(&mut rng, l)
-        })
-        .collect();
-    let truths: Vec<Vec<(usize, f64)>> = (0..n_problems).map(|_| planted_code(&mut rng, 25, 4)).collect();
+    let problems = PaperProblems::new(n_problems);
+    let mean_l = problems.mean_samples();
+    let PaperProblems { dictionary: dict, grids, atoms, signals, truths } = problems;
     let mut sampler = GridSampler::new();
-    let atoms: Vec<DMatrix<f64>> =
-        grids.iter().map(|g| sampler.sample(&dict, g).unwrap().clone_owned()).collect();
-    let signals: Vec<Vec<f64>> = atoms
-        .iter()
-        .zip(&truths)
-        .map(|(d, t)| {
-            let mut y = vec![0.0; d.nrows()];
-            for &(m, v) in t {
-                for (yi, x) in y.iter_mut().zip(d.column(m).iter()) {
-                    *yi += v * x;
-                }
-            }
-            y
-        })
-        .collect();
     let omp = Omp::new(OmpParams { sparsity: 4, ..Default::default() }).unwrap();
-    let mean_l = grids.iter().map(Vec::len).sum::<usize>() as f64 / n_problems as f64;
     let mut work = Workspace::new();
     let mut code = SparseCode::new();
 
@@ -138,22 +104,8 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     if !omp_rows && !lasso_rows {
         return;
     }
-    let (n, m, sparsity, count) = (64, 256, 8, 100_000);
-    let mut rng = Rng::new(3);
-    let mut atoms = DMatrix::from_fn(n, m, |_, _| rng.normal());
-    for mut c in atoms.column_iter_mut() {
-        let norm = c.norm();
-        c /= norm;
-    }
-    let truths: Vec<Vec<(usize, f64)>> = (0..count).map(|_| planted_code(&mut rng, m, sparsity)).collect();
-    let mut signals = DMatrix::zeros(n, count);
-    for (j, t) in truths.iter().enumerate() {
-        for &(a, v) in t {
-            for i in 0..n {
-                signals[(i, j)] += v * atoms[(i, a)];
-            }
-        }
-    }
+    let (count, sparsity) = (100_000, StandardProblems::SHAPE.2);
+    let StandardProblems { atoms, signals, truths } = StandardProblems::new(count);
     let omp = Omp::new(OmpParams { sparsity, ..Default::default() }).unwrap();
     let mut codes = Vec::new();
     let skip = |on: bool, f: &mut dyn FnMut()| {
@@ -184,13 +136,8 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     let t_lars = skip(lasso_rows, &mut || lars_codes = lars.encode_batch(&atoms, &few).unwrap());
     let atoms_per_code =
         lars_codes.iter().map(|c| c.support.len()).sum::<usize>() as f64 / n_lasso.max(1) as f64;
-    let objective = |code: &SparseCode<f64>, k: usize| {
-        let mut r = few.column(k).into_owned();
-        for (&a, &v) in code.support.iter().zip(&code.values) {
-            r -= atoms.column(a) * v;
-        }
-        0.5 * r.norm_squared() + 0.156 * code.values.iter().map(|v| v.abs()).sum::<f64>()
-    };
+    let objective =
+        |code: &SparseCode<f64>, k: usize| lasso_objective(&atoms, few.column(k).as_slice(), code, 0.156);
     let worst_gap = (0..lars_codes.len().min(fista_codes.len()))
         .map(|k| {
             (objective(&fista_codes[k], k) - objective(&lars_codes[k], k)) / objective(&lars_codes[k], k)

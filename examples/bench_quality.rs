@@ -41,7 +41,7 @@ fn main() -> cloud_dictionary::Result<()> {
     }
     std::fs::create_dir_all(&args.out).map_err(|e| cloud_dictionary::Error::io("create", &args.out, e))?;
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
-    println!("| input | points | radius | refine radius | estimated noise | seconds (threads: {threads}) | estimate / learn / code | atoms per patch (per pass) | tangential move, median / p99 (spacings) | output |");
+    println!("| input | points | radius | refine radius | estimated noise | seconds (threads: {threads}) | estimate / learn / extract / code / average / relax | atoms per patch (per pass) | tangential move, median / p99 (spacings) | output |");
     println!("|---|---:|---:|---:|---:|---:|---|---:|---:|---|");
     for sigma in ["0.01", "0.02", "0.03"] {
         let input = args.data.join(format!("inputs/noisy_s{sigma}.xyz"));
@@ -59,15 +59,15 @@ fn main() -> cloud_dictionary::Result<()> {
         io::write(&output, &report.points)?;
         let t = report.timings;
         println!(
-            "| noisy_s{sigma} | {} | {:.5} | {} | {:.5} | {:.2} | {:.2} / {:.2} / {:.2} | {} | {} | {} |",
+            "| noisy_s{sigma} | {} | {:.5} | {} | {:.5} | {:.2} | {} | {} | {} | {} |",
             cloud.n_points(),
             report.radius,
             report.refine_radius.map_or("-".into(), |r| format!("{r:.5}")),
             report.noise,
             t.total.as_secs_f64(),
-            t.estimate.as_secs_f64(),
-            t.learn.as_secs_f64(),
-            t.code.as_secs_f64(),
+            [t.estimate, t.learn, t.extract, t.code, t.average, t.relax]
+                .map(|d| format!("{:.2}", d.as_secs_f64()))
+                .join(" / "),
             atoms(&report.mean_code_sizes),
             tangential_move(&cloud, &report)?,
             output.display()

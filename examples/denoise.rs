@@ -108,14 +108,17 @@ fn run_file(args: &Args) -> cloud_dictionary::Result<()> {
     }
     io::write(&output, &report.points)?;
     println!(
-        "radius {:.6}, noise {:.6} (cloud units), {} patches skipped, {:.2} s (estimate {:.2}, learn {:.2}, code {:.2})",
+        "radius {:.6}, noise {:.6} (cloud units), {} patches skipped, {:.2} s (estimate {:.2}, learn {:.2}, extract {:.2}, code {:.2}, average {:.2}, relax {:.2})",
         report.radius,
         report.noise,
         report.skipped_patches,
         report.timings.total.as_secs_f64(),
         report.timings.estimate.as_secs_f64(),
         report.timings.learn.as_secs_f64(),
-        report.timings.code.as_secs_f64()
+        report.timings.extract.as_secs_f64(),
+        report.timings.code.as_secs_f64(),
+        report.timings.average.as_secs_f64(),
+        report.timings.relax.as_secs_f64()
     );
     println!("wrote {}", output.display());
     Ok(())

@@ -375,10 +375,12 @@ fn relocated_patches_keep_points_and_normal_and_recentre_the_plane() {
     assert!(patch.relocated(&lifted[..3]).is_err());
 }
 
-/// Issue 13: the robust mean's blocks record their estimates and are summed into one total
-/// in order (before, each of the n / 4,096 blocks held a full-size accumulator until the
-/// merge: memory in n²). Its sums are exactly those of one accumulator fed every patch in
-/// order, so the result does not depend on the block size or the number of threads.
+/// Issues 13 and 18: the robust mean averages ranges of points in parallel, each fed the
+/// patches that hold its points in patch order (before issue 13, each of the n / 4,096
+/// blocks of patches held a full-size accumulator until the merge: memory in n²; then
+/// blocks recorded their estimates for a serial merge). Its sums are exactly those of one
+/// accumulator fed every patch in order, so the result does not depend on the number of
+/// threads.
 #[test]
 fn the_robust_mean_equals_adding_every_patch_in_order() {
     use cloud_dictionary::RobustMean;
@@ -391,9 +393,13 @@ fn the_robust_mean_equals_adding_every_patch_in_order() {
     let heights = |k: usize| -> Vec<f64> { set.patches[k].signal.iter().map(|w| 0.5 * w).collect() };
     let mean = RobustMean { weighting: Weighting::DistanceToCentre, scale: None, rounds: 0 };
     let averaged = mean
-        .average(set.patches.len(), cloud.points(), None, |acc, k| {
-            acc.add_weighted_heights(&set.patches[k], &heights(k), 1.0 + (k % 3) as f64)
-        })
+        .average(
+            set.patches.len(),
+            cloud.points(),
+            None,
+            |k| set.patches[k].indices.iter().copied(),
+            |acc, k| acc.add_weighted_heights(&set.patches[k], &heights(k), 1.0 + (k % 3) as f64),
+        )
         .unwrap();
     let mut one = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre).unwrap();
     for (k, patch) in set.patches.iter().enumerate() {

@@ -17,7 +17,7 @@ released, on :func:`threads` threads, and gives the same result on any thread co
 """
 
 from dataclasses import dataclass
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -101,6 +101,8 @@ class DenoiseReport:
     """Mean atoms per patch code, per pass."""
     seconds: float
     """Wall time of the run."""
+    stage_seconds: Dict[str, float]
+    """Wall time per stage: estimate, learn, extract, code, average, relax."""
 
 
 def denoise(

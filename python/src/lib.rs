@@ -118,6 +118,19 @@ fn denoise<'py>(
     out.set_item("skipped_patches", report.skipped_patches)?;
     out.set_item("mean_code_sizes", report.mean_code_sizes.clone())?;
     out.set_item("seconds", report.timings.total.as_secs_f64())?;
+    let t = &report.timings;
+    let stages = PyDict::new(py);
+    for (name, d) in [
+        ("estimate", t.estimate),
+        ("learn", t.learn),
+        ("extract", t.extract),
+        ("code", t.code),
+        ("average", t.average),
+        ("relax", t.relax),
+    ] {
+        stages.set_item(name, d.as_secs_f64())?;
+    }
+    out.set_item("stage_seconds", stages)?;
     Ok(out)
 }
 

@@ -162,7 +162,9 @@ impl Fits {
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
         acc: &mut Accumulator<f64>,
     ) -> Result<()> {
-        let (fit, mut points) = self.get(k);
+        let (fit, points) = self.get(k);
+        // Only the points the accumulator holds (one range of them in a parallel average).
+        let held = acc.held();
         let in_plane = |i: usize| -> Result<Point2<f64>> {
             let p = at.get(i).ok_or(Error::DimensionMismatch {
                 what: "patch point vs points",
@@ -176,14 +178,19 @@ impl Fits {
             let world = fit.frame.to_world(&Point3::new(g.x, g.y, h));
             acc.add_estimate_of(i, world, g.coords.norm_squared(), fit.weight)
         };
+        let held = |i: &usize| held.contains(i);
         let Some(d) = dictionary.filter(|_| !fit.code.is_empty()) else {
             // The plane (most codes): heights 0, nothing to evaluate or hold.
-            return points.try_for_each(|i| add(i, in_plane(i)?, 0.0));
+            return points.filter(held).try_for_each(|i| add(i, in_plane(i)?, 0.0));
         };
-        let grid = points.clone().map(in_plane).collect::<Result<Vec<_>>>()?;
+        let points: Vec<usize> = points.filter(held).collect();
+        if points.is_empty() {
+            return Ok(());
+        }
+        let grid = points.iter().map(|&i| in_plane(i)).collect::<Result<Vec<_>>>()?;
         let mut heights = vec![0.0; grid.len()];
         d.synthesize_into(&grid, &fit.code, &mut Vec::new(), &mut heights)?;
-        points.zip(grid).zip(heights).try_for_each(|((i, g), h)| add(i, g, h))
+        points.into_iter().zip(grid).zip(heights).try_for_each(|((i, g), h)| add(i, g, h))
     }
 
     /// The normal and mobility ([`patch_mobility`](crate::geometry::patch_mobility) with

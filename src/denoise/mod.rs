@@ -142,7 +142,10 @@ fn report(progress: &mut dyn FnMut(Progress) -> ControlFlow<()>, event: Progress
     }
 }
 
-/// Wall times of a run.
+/// Wall times of a run, stage by stage.
+///
+/// Extraction and coding run fused, block by block on every thread; their wall time is
+/// split between them in proportion to the threads' time in each.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[non_exhaustive]
 pub struct Timings {
@@ -150,10 +153,61 @@ pub struct Timings {
     pub estimate: Duration,
     /// Dictionary learning.
     pub learn: Duration,
-    /// Patch extraction, coding, averaging and relaxation, all passes.
+    /// Patch extraction (neighbourhoods, frames, grids and signals), all passes.
+    pub extract: Duration,
+    /// Sparse coding of the patches, all passes.
     pub code: Duration,
-    /// Everything.
+    /// Averaging the patch estimates into points, all passes.
+    pub average: Duration,
+    /// Tangential relaxation and its re-projection onto the fits.
+    pub relax: Duration,
+    /// Everything, with the spatial ordering and what the stages above leave out.
     pub total: Duration,
+}
+
+/// A run's time per stage, added up from every thread ([`Timings`]).
+#[derive(Debug, Default)]
+pub(crate) struct StageClock {
+    /// Nanoseconds: extraction (thread time), coding (thread time), the fused stage's
+    /// wall time, averaging and relaxation (wall times).
+    nanos: [std::sync::atomic::AtomicU64; 5],
+}
+
+/// The stages a [`StageClock`] times.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Stage {
+    Extract,
+    Code,
+    Patches,
+    Average,
+    Relax,
+}
+
+impl StageClock {
+    /// Runs `f`, adding its time to `stage`.
+    pub(crate) fn time<R>(&self, stage: Stage, f: impl FnOnce() -> R) -> R {
+        let start = Instant::now();
+        let out = f();
+        let nanos = u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        self.nanos[stage as usize].fetch_add(nanos, std::sync::atomic::Ordering::Relaxed);
+        out
+    }
+
+    /// `timings` with the stages of this clock filled in.
+    pub(crate) fn fill(&self, timings: Timings) -> Timings {
+        let read = |s: Stage| self.nanos[s as usize].load(std::sync::atomic::Ordering::Relaxed);
+        let (extract, code, patches) = (read(Stage::Extract), read(Stage::Code), read(Stage::Patches));
+        let share = extract as f64 / (extract + code).max(1) as f64;
+        let patches = Duration::from_nanos(patches);
+        let extract = patches.mul_f64(share);
+        Timings {
+            extract,
+            code: patches.saturating_sub(extract),
+            average: Duration::from_nanos(read(Stage::Average)),
+            relax: Duration::from_nanos(read(Stage::Relax)),
+            ..timings
+        }
+    }
 }
 
 /// The result of [`Denoiser::denoise`].
@@ -307,10 +361,9 @@ impl Denoiser {
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DenoiseReport> {
         let DenoisePlan { estimates, dictionary, timings } = self.plan_sorted(cloud, progress)?;
-        let (estimate, learn) = (timings.estimate, timings.learn);
-        let code_start = Instant::now();
+        let clock = StageClock::default();
         let atoms = dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>);
-        let (last, mean_code_sizes) = self.passes(cloud, centres, &estimates, atoms, progress)?;
+        let (last, mean_code_sizes) = self.passes(cloud, centres, &estimates, atoms, &clock, progress)?;
         let normals = match self.params.normals {
             true => {
                 let mut normals = last.fits.nearest_centre_normals(cloud.points());
@@ -322,11 +375,10 @@ impl Denoiser {
         let points = match &self.params.tangential {
             Some(relax) => {
                 report(progress, Progress::Relaxing)?;
-                self.relax(&last, &estimates, atoms, relax)?
+                clock.time(Stage::Relax, || self.relax(&last, &estimates, atoms, relax))?
             }
             None => last.out,
         };
-        let code = code_start.elapsed();
         Ok(DenoiseReport {
             points: points.points,
             coverage: points.coverage,
@@ -336,7 +388,7 @@ impl Denoiser {
             refine_radius: estimates.refine_radius,
             noise: estimates.noise.cloud(),
             dictionary,
-            timings: Timings { estimate, learn, code, total: start.elapsed() },
+            timings: clock.fill(Timings { total: start.elapsed(), ..timings }),
             normals,
         })
     }
@@ -350,10 +402,11 @@ impl Denoiser {
         centres: &CentreStrategy,
         estimates: &Estimates,
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
+        clock: &StageClock,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<(Pass, Vec<f64>)> {
         let coding = Coding { radius: estimates.radius, noise: estimates.noise, dictionary };
-        let mut pass = self.pass(1, cloud, cloud.points(), centres, coding, progress)?;
+        let mut pass = self.pass(1, cloud, cloud.points(), centres, coding, clock, progress)?;
         let mut sizes = vec![pass.fits.mean_code_size()];
         let radius = estimates.refine_radius.unwrap_or(estimates.radius);
         for number in 2..=self.params.passes {
@@ -363,7 +416,7 @@ impl Denoiser {
             drop(fits);
             let current = PointCloud::new(out.points)?;
             let coding = Coding { radius, ..coding };
-            pass = self.pass(number, &current, cloud.points(), centres, coding, progress)?;
+            pass = self.pass(number, &current, cloud.points(), centres, coding, clock, progress)?;
             sizes.push(pass.fits.mean_code_size());
         }
         Ok((pass, sizes))
@@ -379,6 +432,7 @@ impl Denoiser {
         input: &[Point3<f64>],
         strategy: &CentreStrategy,
         coding: Coding<'_>,
+        clock: &StageClock,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Pass> {
         let extractor = self.extractor(coding.radius)?;
@@ -388,21 +442,25 @@ impl Denoiser {
         let pursuit = self.params.pursuit.for_patches(coding.noise, coding.radius)?;
         let codes = Codes::Coded { coding, pursuit: pursuit.as_ref() };
         let total = centres.len();
-        let mut fits = self.fit_centres(&source, &centres, signal, &codes, &mut |done| {
-            report(progress, Progress::Coding { pass: number, done, total })
-        })?;
-        if let CentreStrategy::FarthestPointCover { .. } = strategy {
-            let mut covered = vec![false; neighbourhoods.n_points()];
-            for (_, points) in fits.iter() {
-                points.for_each(|i| covered[i] = true);
+        let fits = clock.time(Stage::Patches, || {
+            let mut fits = self.fit_centres(&source, &centres, signal, &codes, clock, &mut |done| {
+                report(progress, Progress::Coding { pass: number, done, total })
+            })?;
+            if let CentreStrategy::FarthestPointCover { .. } = strategy {
+                let mut covered = vec![false; neighbourhoods.n_points()];
+                for (_, points) in fits.iter() {
+                    points.for_each(|i| covered[i] = true);
+                }
+                let rest = clock.time(Stage::Extract, || source.cover_rest(&mut covered));
+                fits.append(clock.time(Stage::Code, || self.fit_set(rest, signal, &codes))?);
             }
-            let rest = source.cover_rest(&mut covered);
-            fits.append(self.fit_set(rest, signal, &codes)?);
-        }
+            Ok::<_, crate::error::Error>(fits)
+        })?;
         // The neighbourhood graph goes before the averaging's sums are made.
         drop(source);
-        let out =
-            self.average(&fits, input, neighbourhoods.points(), None, coding.noise, coding.dictionary)?;
+        let out = clock.time(Stage::Average, || {
+            self.average(&fits, input, neighbourhoods.points(), None, coding.noise, coding.dictionary)
+        })?;
         Ok(Pass { fits, out })
     }
 
@@ -415,13 +473,17 @@ impl Denoiser {
         centres: &[usize],
         signal: Option<&[Point3<f64>]>,
         codes: &Codes<'_>,
+        clock: &StageClock,
         done: &mut dyn FnMut(usize) -> Result<()>,
     ) -> Result<Fits> {
         let mut fits = Fits::default();
         fold_blocks(
             centres.len(),
             PATCH_BLOCK,
-            |range| self.fit_set(source.patches_at(&centres[range])?, signal, codes),
+            |range| {
+                let set = clock.time(Stage::Extract, || source.patches_at(&centres[range]))?;
+                clock.time(Stage::Code, || self.fit_set(set, signal, codes))
+            },
             |block| {
                 fits.append(block?);
                 done(fits.len() + fits.skipped.len())
@@ -468,8 +530,13 @@ impl Denoiser {
         noise: NoiseLevel,
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
     ) -> Result<Reconstruction<f64>> {
-        self.robust_mean(noise)
-            .average(fits.len(), fallback, reference, |acc, k| fits.add_estimates(k, at, dictionary, acc))
+        self.robust_mean(noise).average(
+            fits.len(),
+            fallback,
+            reference,
+            |k| fits.get(k).1,
+            |acc, k| fits.add_estimates(k, at, dictionary, acc),
+        )
     }
 
     /// Tangential relaxation of the last pass's points, re-projected onto its continuous

@@ -29,7 +29,7 @@ use super::estimate::Estimates;
 use super::fits::Fits;
 use super::{
     in_spatial_order, report, to_input_order, Codes, Coding, DenoiseReport, Denoiser, DynDictionary,
-    Progress, Timings,
+    Progress, Stage, StageClock, Timings,
 };
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
@@ -434,9 +434,10 @@ impl Denoiser {
             tiles: &tiles,
             first_halo,
             stats: Stats::default(),
+            clock: StageClock::default(),
         };
         let out = run.stages(progress)?;
-        let mut report = DenoiseReport {
+        let report = DenoiseReport {
             points: to_input_order(&order, &out.points),
             coverage: to_input_order(&order, &out.coverage),
             skipped_patches: out.skipped,
@@ -445,10 +446,9 @@ impl Denoiser {
             refine_radius: plan.refine_radius(),
             noise: plan.noise(),
             dictionary: plan.dictionary.clone(),
-            timings: Timings { total: start.elapsed(), ..plan.timings },
+            timings: run.clock.fill(Timings { total: start.elapsed(), ..plan.timings }),
             normals: None,
         };
-        report.timings.code = report.timings.total.saturating_sub(plan.timings.estimate + plan.timings.learn);
         let stats = run.stats;
         let stages = self.params.passes + usize::from(self.params.tangential.is_some());
         Ok(TiledReport {
@@ -483,6 +483,7 @@ struct TiledRun<'a> {
     tiles: &'a Tiles,
     first_halo: Option<f64>,
     stats: Stats,
+    clock: StageClock,
 }
 
 impl TiledRun<'_> {
@@ -634,7 +635,9 @@ impl TiledRun<'_> {
         let extractor = self.denoiser.extractor(radius)?;
         let source = extractor.bind(&neighbourhoods)?;
         let signal = (pass > 1).then_some(input);
-        let fits = self.denoiser.fit_centres(&source, &centres, signal, codes, &mut |_| Ok(()))?;
+        let fits = self.clock.time(Stage::Patches, || {
+            self.denoiser.fit_centres(&source, &centres, signal, codes, &self.clock, &mut |_| Ok(()))
+        })?;
         let at = neighbourhoods.points();
         let reach = source.reach();
         // A patch is exact if its ball and every reached point's graph neighbours were held.
@@ -690,8 +693,9 @@ impl TiledRun<'_> {
         else {
             return Ok(None);
         };
-        let out =
-            self.denoiser.average(&fits, &input, neighbourhoods.points(), None, noise, self.dictionary())?;
+        let out = self.clock.time(Stage::Average, || {
+            self.denoiser.average(&fits, &input, neighbourhoods.points(), None, noise, self.dictionary())
+        })?;
         let mut codes: Vec<PatchCode> = vec![None; loaded.len()];
         for fit in fits.into_fits() {
             codes[fit.centre as usize] = Some((fit.code, fit.weight));
@@ -738,7 +742,22 @@ impl TiledRun<'_> {
                 patches.own_exact[skip.centre] = false;
             }
         }
-        // Relaxation, step by step, tracking which points moved exactly.
+        let relaxed =
+            self.clock.time(Stage::Relax, || self.relax_loaded(&loaded, &room, last, relax, patches))?;
+        Ok(relaxed)
+    }
+
+    /// The relaxation of a loaded tile, step by step, tracking which points moved exactly,
+    /// and its re-projection; `None` if a tile point's result may have read beyond the
+    /// halo.
+    fn relax_loaded(
+        &self,
+        loaded: &[usize],
+        room: &Room,
+        last: &Last<'_>,
+        relax: &RelaxParams,
+        mut patches: TileFits,
+    ) -> Result<Option<PassShare>> {
         let (normals, mobility) = patches.fits.centre_motion(loaded.len(), relax.boundary_guard)?;
         let spacing = self.plan.spacing();
         let reach = relax_reach(self.plan, relax);

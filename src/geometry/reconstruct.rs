@@ -8,8 +8,9 @@ use crate::error::{check_finite, try_filled, Error, Result};
 use crate::geometry::Patch;
 use crate::geometry::PointCloud;
 use crate::scalar::{cst, Real};
-use crate::support::parallel::{fold_blocks, PATCH_BLOCK};
+use crate::support::parallel::{map_blocks, map_indices, PATCH_BLOCK};
 use nalgebra::{Point3, Vector3};
+use std::ops::Range;
 use std::sync::Arc;
 
 /// How much each patch's estimate of a point counts.
@@ -55,13 +56,12 @@ pub struct Reconstruction<T: Real> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Accumulator<T: Real> {
     n_points: usize,
+    /// The points whose estimates are summed (all of them, or one range of
+    /// [`RobustMean`]'s); estimates of the others are skipped.
+    held: Range<usize>,
     sums: Vec<Vector3<T>>,
     weights: Vec<T>,
     counts: Vec<u32>,
-    /// Estimates kept in arrival order instead of summed (a block of [`RobustMean`]):
-    /// `(point, w · x, w)`. Merged into a summing accumulator they give exactly the sums
-    /// of adding the same patches to it directly.
-    recorded: Option<Vec<(usize, Vector3<T>, T)>>,
     weighting: Weighting,
     reference: Option<(Arc<Vec<Point3<T>>>, T)>,
 }
@@ -72,29 +72,40 @@ impl<T: Real> Accumulator<T> {
     /// # Errors
     /// [`Error::TooLarge`] if the sums for that many points cannot be allocated.
     pub fn new(n_points: usize, weighting: Weighting) -> Result<Self> {
+        Self::for_range(n_points, 0..n_points, weighting, None)
+    }
+
+    /// An empty accumulator for the points `held` of a cloud of `n_points` points.
+    fn for_range(
+        n_points: usize,
+        held: Range<usize>,
+        weighting: Weighting,
+        reference: Option<(Arc<Vec<Point3<T>>>, T)>,
+    ) -> Result<Self> {
+        let len = held.len();
         Ok(Self {
             n_points,
-            sums: try_filled("accumulator points", n_points, Vector3::zeros())?,
-            weights: try_filled("accumulator points", n_points, T::zero())?,
-            counts: try_filled("accumulator points", n_points, 0)?,
-            recorded: None,
+            held,
+            sums: try_filled("accumulator points", len, Vector3::zeros())?,
+            weights: try_filled("accumulator points", len, T::zero())?,
+            counts: try_filled("accumulator points", len, 0)?,
             weighting,
-            reference: None,
+            reference,
         })
     }
 
-    /// An empty accumulator with the same settings that records its estimates instead of
-    /// summing them: memory in the estimates added, not in the points.
-    fn recorder(&self) -> Self {
-        Self {
-            n_points: self.n_points,
-            sums: Vec::new(),
-            weights: Vec::new(),
-            counts: Vec::new(),
-            recorded: Some(Vec::new()),
-            weighting: self.weighting,
-            reference: self.reference.clone(),
-        }
+    /// Whether estimates of point `i` are summed here. An accumulator made by
+    /// [`Accumulator::new`] holds every point; those [`RobustMean`] passes to its `add`
+    /// hold one range of points each and skip the estimates of the others, which `add`
+    /// may therefore skip computing.
+    #[inline]
+    pub fn holds(&self, i: usize) -> bool {
+        self.held.contains(&i)
+    }
+
+    /// The points whose estimates are summed here ([`holds`](Self::holds)).
+    pub fn held(&self) -> Range<usize> {
+        self.held.clone()
     }
 
     /// Makes the average robust: every estimate of point `i` is also weighted by
@@ -108,18 +119,7 @@ impl<T: Real> Accumulator<T> {
     /// point; [`Error::InvalidParameter`] for a scale that is not finite and positive;
     /// [`Error::NonFinite`] for a non-finite reference point.
     pub fn with_reference(mut self, reference: Vec<Point3<T>>, scale: T) -> Result<Self> {
-        if reference.len() != self.n_points {
-            return Err(Error::DimensionMismatch {
-                what: "reference vs accumulator points",
-                expected: self.n_points,
-                found: reference.len(),
-            });
-        }
-        if !(scale.is_finite() && scale > T::zero()) {
-            return Err(Error::invalid("scale", scale, "must be finite and > 0"));
-        }
-        check_finite("reference", reference.iter().flat_map(|p| p.coords.iter()))?;
-        self.reference = Some((Arc::new(reference), scale));
+        self.reference = Some(checked_reference(self.n_points, reference, scale)?);
         Ok(self)
     }
 
@@ -203,20 +203,17 @@ impl<T: Real> Accumulator<T> {
                 "merged accumulators must agree",
             ));
         }
-        self.replay()?;
-        match &other.recorded {
-            Some(theirs) => {
-                for &(i, weighted, w) in theirs {
-                    self.add_estimate(i, weighted, w);
-                }
-            }
-            None => {
-                for i in 0..self.n_points {
-                    self.sums[i] += other.sums[i];
-                    self.weights[i] += other.weights[i];
-                    self.counts[i] += other.counts[i];
-                }
-            }
+        if other.held != self.held {
+            return Err(Error::invalid(
+                "held points",
+                format_args!("{:?}", other.held),
+                "merged accumulators must hold the same points",
+            ));
+        }
+        for k in 0..self.sums.len() {
+            self.sums[k] += other.sums[k];
+            self.weights[k] += other.weights[k];
+            self.counts[k] += other.counts[k];
         }
         Ok(())
     }
@@ -234,7 +231,7 @@ impl<T: Real> Accumulator<T> {
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] if `fallback` has a different number of points.
-    pub fn finish_with(mut self, fallback: &[Point3<T>]) -> Result<Reconstruction<T>> {
+    pub fn finish_with(self, fallback: &[Point3<T>]) -> Result<Reconstruction<T>> {
         if fallback.len() != self.n_points {
             return Err(Error::DimensionMismatch {
                 what: "cloud vs accumulator points",
@@ -242,13 +239,19 @@ impl<T: Real> Accumulator<T> {
                 found: fallback.len(),
             });
         }
-        self.replay()?;
+        let held = self.held.clone();
+        Ok(self.finish_held(&fallback[held]))
+    }
+
+    /// The weighted means of the held points, `fallback` giving theirs (one per held
+    /// point) to those without estimates.
+    fn finish_held(self, fallback: &[Point3<T>]) -> Reconstruction<T> {
         let points = fallback
             .iter()
             .zip(self.sums.iter().zip(&self.weights))
             .map(|(p, (s, &w))| if w > T::zero() { Point3::from(s / w) } else { *p })
             .collect();
-        Ok(Reconstruction { points, coverage: self.counts })
+        Reconstruction { points, coverage: self.counts }
     }
 
     /// Adds one estimate `world` of point `i` from a patch counting `weight` (checked
@@ -292,6 +295,9 @@ impl<T: Real> Accumulator<T> {
 
     #[inline]
     fn accumulate(&mut self, i: usize, world: Point3<T>, rho2: T, patch_weight: T) {
+        if !self.holds(i) {
+            return;
+        }
         let mut w = patch_weight
             * match self.weighting {
                 Weighting::Uniform => T::one(),
@@ -302,29 +308,10 @@ impl<T: Real> Accumulator<T> {
             let d2 = (world - reference[i]).norm_squared() / (*scale * *scale);
             w *= (-d2).exp().max(cst(1e-30));
         }
-        match &mut self.recorded {
-            Some(recorded) => recorded.push((i, world.coords * w, w)),
-            None => self.add_estimate(i, world.coords * w, w),
-        }
-    }
-
-    #[inline]
-    fn add_estimate(&mut self, i: usize, weighted: Vector3<T>, w: T) {
-        self.sums[i] += weighted;
-        self.weights[i] += w;
-        self.counts[i] += 1;
-    }
-
-    /// Turns a recording accumulator into a summing one, adding its estimates in order.
-    fn replay(&mut self) -> Result<()> {
-        let Some(recorded) = self.recorded.take() else { return Ok(()) };
-        self.sums = try_filled("accumulator points", self.n_points, Vector3::zeros())?;
-        self.weights = try_filled("accumulator points", self.n_points, T::zero())?;
-        self.counts = try_filled("accumulator points", self.n_points, 0)?;
-        for (i, weighted, w) in recorded {
-            self.add_estimate(i, weighted, w);
-        }
-        Ok(())
+        let k = i - self.held.start;
+        self.sums[k] += world.coords * w;
+        self.weights[k] += w;
+        self.counts[k] += 1;
     }
 }
 
@@ -332,10 +319,12 @@ impl<T: Real> Accumulator<T> {
 /// re-weightings around the previous mean ([`Accumulator::with_reference`], scale
 /// `scale`); `scale: None` keeps the plain mean.
 ///
-/// Patches are added in fixed blocks of 4,096 filled in parallel; each block records its
-/// estimates and is summed into the total in block order as it finishes, so the sums are
-/// exactly those of adding every patch in order — the same on any number of threads and
-/// for any block size — and memory grows with one wave of blocks, not with blocks × points.
+/// The points are split into ranges averaged in parallel: each range's accumulator is fed,
+/// in patch order, the patches that hold any of its points (`points(k)` lists patch
+/// `k`'s), and keeps only its own points' estimates ([`Accumulator::holds`]). So every
+/// point's sums are exactly those of adding every patch in order to one accumulator — the
+/// same on any number of threads — with no estimate recorded or merged, and memory in the
+/// points, not in the estimates.
 ///
 /// # Example
 /// ```
@@ -346,10 +335,14 @@ impl<T: Real> Accumulator<T> {
 /// let cloud = PointCloud::new(points)?;
 /// let set = PatchExtractor::new(PatchParams::with_radius(2.0))?.extract(&cloud, &CentreStrategy::Every)?;
 /// let mean = RobustMean { weighting: Weighting::Uniform, scale: Some(0.5), rounds: 2 };
-/// let out = mean.average(set.patches.len(), cloud.points(), None, |acc, k| {
-///     let patch = &set.patches[k];
-///     acc.add_heights(patch, patch.signal.as_slice())
-/// })?;
+/// let patches = &set.patches;
+/// let out = mean.average(
+///     patches.len(),
+///     cloud.points(),
+///     None,
+///     |k| patches[k].indices.iter().copied(),
+///     |acc, k| acc.add_heights(&patches[k], patches[k].signal.as_slice()),
+/// )?;
 /// assert!(out.points.iter().zip(cloud.points()).all(|(a, b)| (a - b).norm() < 1e-12));
 /// # Ok::<(), cloud_dictionary::Error>(())
 /// ```
@@ -363,75 +356,138 @@ pub struct RobustMean<T> {
     pub rounds: usize,
 }
 
+/// Fewest points in one of [`RobustMean`]'s ranges (fewer, larger ranges on small clouds:
+/// a patch that straddles ranges is visited by each of them).
+const RANGE_POINTS: usize = 4096;
+
+/// The ranges of points averaged in parallel and, for each, the patches that hold any of
+/// its points, in patch order.
+struct PointRanges {
+    size: usize,
+    patches: Vec<Vec<usize>>,
+}
+
+impl PointRanges {
+    /// Ranges of `n_points` points for the threads at hand (the result does not depend on
+    /// them), from `points(k)`, the points of each of `n_patches` patches.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a patch point outside the cloud.
+    fn new<I: Iterator<Item = usize>>(
+        n_points: usize,
+        n_patches: usize,
+        points: &(impl Fn(usize) -> I + Sync),
+    ) -> Result<Self> {
+        #[cfg(feature = "parallel")]
+        let threads = rayon::current_num_threads().max(1);
+        #[cfg(not(feature = "parallel"))]
+        let threads = 1;
+        let size = (n_points / (4 * threads)).max(RANGE_POINTS);
+        let count = n_points.div_ceil(size).max(1);
+        let mut patches = vec![Vec::new(); count];
+        // Blocks of patches list theirs in parallel; the lists are joined in block order.
+        for block in map_blocks(n_patches, PATCH_BLOCK, |range| -> Result<Vec<Vec<usize>>> {
+            let mut lists = vec![Vec::new(); count];
+            for k in range {
+                for i in points(k) {
+                    if i >= n_points {
+                        return Err(Error::DimensionMismatch {
+                            what: "patch point vs accumulator points",
+                            expected: n_points,
+                            found: i,
+                        });
+                    }
+                    let list: &mut Vec<usize> = &mut lists[i / size];
+                    if list.last() != Some(&k) {
+                        list.push(k);
+                    }
+                }
+            }
+            Ok(lists)
+        }) {
+            for (all, some) in patches.iter_mut().zip(block?) {
+                all.extend(some);
+            }
+        }
+        Ok(Self { size, patches })
+    }
+}
+
 impl<T: Real> RobustMean<T> {
-    /// Averages the estimates of `n_patches` patches, `add(acc, k)` adding patch `k`'s;
+    /// Averages the estimates of `n_patches` patches, `add(acc, k)` adding patch `k`'s to
+    /// the points `points(k)` (every point it may give an estimate; others are ignored);
     /// the first round is weighted around `reference` if given (otherwise plain); points
     /// without estimates keep `fallback`'s position.
     ///
     /// # Errors
     /// `add`'s errors; [`Error::DimensionMismatch`] if `reference` does not have one point
-    /// per `fallback` point; [`Error::InvalidParameter`] for a scale that is not finite and
-    /// positive.
-    pub fn average(
+    /// per `fallback` point or a patch lists a point outside them;
+    /// [`Error::InvalidParameter`] for a scale that is not finite and positive.
+    pub fn average<I: Iterator<Item = usize>>(
         &self,
         n_patches: usize,
         fallback: &[Point3<T>],
         reference: Option<Vec<Point3<T>>>,
+        points: impl Fn(usize) -> I + Sync,
         add: impl Fn(&mut Accumulator<T>, usize) -> Result<()> + Sync,
     ) -> Result<Reconstruction<T>> {
-        let Some(scale) = self.scale else { return self.round(n_patches, fallback, None, &add) };
-        let mut out = self.round(n_patches, fallback, reference.map(|r| (r, scale)), &add)?;
+        let ranges = PointRanges::new(fallback.len(), n_patches, &points)?;
+        let Some(scale) = self.scale else { return self.round(&ranges, fallback, None, &add) };
+        let mut out = self.round(&ranges, fallback, reference.map(|r| (r, scale)), &add)?;
         for _ in 0..self.rounds {
-            out = self.round(n_patches, fallback, Some((out.points, scale)), &add)?;
+            out = self.round(&ranges, fallback, Some((out.points, scale)), &add)?;
         }
         Ok(out)
     }
 
-    /// One weighted mean, robust around `reference` if given.
+    /// One weighted mean, robust around `reference` if given: the ranges in parallel,
+    /// each fed its patches in order.
     fn round(
         &self,
-        n_patches: usize,
+        ranges: &PointRanges,
         fallback: &[Point3<T>],
         reference: Option<(Vec<Point3<T>>, T)>,
         add: &(impl Fn(&mut Accumulator<T>, usize) -> Result<()> + Sync),
     ) -> Result<Reconstruction<T>> {
-        let mut template = Accumulator::new(fallback.len(), self.weighting)?;
-        if let Some((points, scale)) = reference {
-            template = template.with_reference(points, scale)?;
+        let n = fallback.len();
+        // Checked once, shared by every range.
+        let reference = reference.map(|(points, scale)| checked_reference(n, points, scale)).transpose()?;
+        let parts = map_indices(ranges.patches.len(), |r| -> Result<Reconstruction<T>> {
+            let held = (r * ranges.size).min(n)..((r + 1) * ranges.size).min(n);
+            let mut acc = Accumulator::for_range(n, held.clone(), self.weighting, reference.clone())?;
+            for &k in &ranges.patches[r] {
+                add(&mut acc, k)?;
+            }
+            Ok(acc.finish_held(&fallback[held]))
+        });
+        let mut out = Reconstruction { points: Vec::with_capacity(n), coverage: Vec::with_capacity(n) };
+        for part in parts {
+            let part = part?;
+            out.points.extend(part.points);
+            out.coverage.extend(part.coverage);
         }
-        // Blocks record their estimates in parallel; each is summed into the total in
-        // block order as soon as it is done, so memory is in one wave of blocks, not in
-        // blocks times points, and the sums are those of adding every patch in order.
-        // Merged blocks go back to a pool, emptied: their buffers serve the next blocks
-        // instead of growing fresh ones for every block.
-        let recorder = template.recorder();
-        let pool = std::sync::Mutex::new(Vec::new());
-        let mut total = template;
-        fold_blocks(
-            n_patches,
-            PATCH_BLOCK,
-            |range| -> Result<Accumulator<T>> {
-                let pooled = pool.lock().ok().and_then(|mut p| p.pop());
-                let mut block = pooled.unwrap_or_else(|| recorder.clone());
-                for k in range {
-                    add(&mut block, k)?;
-                }
-                Ok(block)
-            },
-            |block| {
-                let mut block = block?;
-                total.merge(&block)?;
-                if let Some(recorded) = &mut block.recorded {
-                    recorded.clear();
-                }
-                if let Ok(mut p) = pool.lock() {
-                    p.push(block);
-                }
-                Ok(())
-            },
-        )?;
-        total.finish_with(fallback)
+        Ok(out)
     }
+}
+
+/// A robust reference of `n_points` finite points and a finite positive scale.
+fn checked_reference<T: Real>(
+    n_points: usize,
+    reference: Vec<Point3<T>>,
+    scale: T,
+) -> Result<(Arc<Vec<Point3<T>>>, T)> {
+    if reference.len() != n_points {
+        return Err(Error::DimensionMismatch {
+            what: "reference vs accumulator points",
+            expected: n_points,
+            found: reference.len(),
+        });
+    }
+    if !(scale.is_finite() && scale > T::zero()) {
+        return Err(Error::invalid("scale", scale, "must be finite and > 0"));
+    }
+    check_finite("reference", reference.iter().flat_map(|p| p.coords.iter()))?;
+    Ok((Arc::new(reference), scale))
 }
 
 /// A patch weight must be finite and positive.
@@ -468,19 +524,20 @@ mod tests {
             let lift = if k == 0 { 5.0 } else { 0.0 };
             acc.add_heights(&patches[k], &vec![lift; patches[k].n_points()])
         };
+        let of = |k: usize| patches[k].indices.iter().copied();
         let plain = RobustMean { weighting: Weighting::Uniform, scale: None, rounds: 2 };
         let robust = RobustMean { scale: Some(0.5), ..plain };
         let point = patches[0].indices[0];
         let (p, r) = (
-            plain.average(patches.len(), cloud.points(), None, add).unwrap(),
-            robust.average(patches.len(), cloud.points(), None, add).unwrap(),
+            plain.average(patches.len(), cloud.points(), None, of, add).unwrap(),
+            robust.average(patches.len(), cloud.points(), None, of, add).unwrap(),
         );
         assert!(p.points[point].z.abs() > 0.1, "the plain mean follows the outlier: {}", p.points[point].z);
         assert!(r.points[point].z.abs() < 1e-6, "the robust mean does not: {}", r.points[point].z);
         assert_eq!(p.coverage, r.coverage);
         // A reference given up front weights the first round around it.
         let far = vec![Point3::new(0.0, 0.0, 100.0); cloud.n_points()];
-        assert!(robust.average(patches.len(), cloud.points(), Some(far[..3].to_vec()), add).is_err());
+        assert!(robust.average(patches.len(), cloud.points(), Some(far[..3].to_vec()), of, add).is_err());
     }
 
     #[test]
@@ -492,9 +549,10 @@ mod tests {
                 (0..patches[k].n_points()).map(|i| ((k * 7 + i) % 5) as f64 * 0.01).collect();
             acc.add_heights(&patches[k], &heights)
         };
-        let all = mean.average(patches.len(), cloud.points(), None, add).unwrap();
+        let of = |k: usize| patches[k].indices.iter().copied();
+        let all = mean.average(patches.len(), cloud.points(), None, of, add).unwrap();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        let one = pool.install(|| mean.average(patches.len(), cloud.points(), None, add).unwrap());
+        let one = pool.install(|| mean.average(patches.len(), cloud.points(), None, of, add).unwrap());
         assert_eq!(all, one);
     }
 }

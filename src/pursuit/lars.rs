@@ -114,7 +114,8 @@ pub(crate) fn solve<T: Real>(
             }
         }
         // The first event along the segment (steps of zero length are events of the
-        // atom that just left only, which is skipped).
+        // atom that just left only, which is skipped). A candidate step `n / q` (q > 0)
+        // is compared as `n < γ q` first: only the few that shorten the step are divided.
         let mut gamma = current - lambda;
         let mut event = Event::Target;
         let slack = eps * current;
@@ -125,10 +126,10 @@ pub(crate) fn solve<T: Real>(
             for (numerator, denominator) in
                 [(current - c[j], T::one() - a[j]), (current + c[j], T::one() + a[j])]
             {
-                if denominator > eps {
+                if denominator > eps && numerator >= T::zero() && numerator < gamma * denominator {
                     let g = numerator / denominator;
                     let fresh = Some(j) != left || g > slack;
-                    if fresh && g >= T::zero() && g < gamma {
+                    if fresh && g < gamma {
                         gamma = g;
                         event = Event::Enter;
                     }
@@ -224,20 +225,22 @@ fn enter<T: Real>(
     let start = columns.len();
     columns.resize(start + m, T::zero());
     problem.gram().column_into(j, &mut columns[start..]);
-    let k = active.len();
-    // Row k of L: L w = G_{A j} by forward substitution, then the diagonal.
-    let mut row: Vec<T> = active.iter().map(|&i| columns[start + i]).collect();
-    forward_substitute(cholesky, &mut row[..k]);
+    // Row k of L: L w = G_{A j} by forward substitution (in place, after the rows so
+    // far), then the diagonal.
+    let offset = cholesky.len();
+    cholesky.extend(active.iter().map(|&i| columns[start + i]));
+    let (factor, row) = cholesky.split_at_mut(offset);
+    forward_substitute(factor, row);
     let gjj = columns[start + j];
-    let rest = gjj - dot(&row, &row);
+    let rest = gjj - dot(row, row);
     // Also refuses a non-finite remainder.
     let independent = rest > cst::<T>(1e-10) * gjj;
     if !independent {
         columns.truncate(start);
+        cholesky.truncate(offset);
         return false;
     }
-    row.push(rest.sqrt());
-    cholesky.extend_from_slice(&row);
+    cholesky.push(rest.sqrt());
     active.push(j);
     signs.push(if cj >= T::zero() { T::one() } else { -T::one() });
     true

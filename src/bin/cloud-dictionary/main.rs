@@ -247,7 +247,10 @@ fn report_json(
         "timings_seconds": {
             "estimate": t.estimate.as_secs_f64(),
             "learn": t.learn.as_secs_f64(),
+            "extract": t.extract.as_secs_f64(),
             "code": t.code.as_secs_f64(),
+            "average": t.average.as_secs_f64(),
+            "relax": t.relax.as_secs_f64(),
             "total": t.total.as_secs_f64(),
         },
         "move_in_spacings": in_spacings(moves.iter().map(|d| d.norm()).collect()),
