@@ -10,7 +10,7 @@ use crate::scalar::{cst, to_f64, Real};
 use crate::support::rng::hash_key;
 use nalgebra::Point3;
 use rstar::primitives::GeomWithData;
-use rstar::RTree;
+use rstar::{PointDistance, RTree};
 
 type Indexed = GeomWithData<[f64; 3], usize>;
 
@@ -203,6 +203,64 @@ impl<T: Real> PointCloud<T> {
         found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         found.truncate(k);
         found.into_iter().map(|(d2, i)| (i, cst(d2.sqrt()))).collect()
+    }
+
+    /// The `k` nearest points to `centre` among those within `radius` of it (inclusive),
+    /// nearest first, ties in index order: the same as [`nearest`](Self::nearest) without
+    /// the points beyond `radius`, found by one ball query instead of a nearest-neighbour
+    /// search. A negative, NaN or non-finite query finds nothing.
+    pub fn nearest_within(&self, centre: &Point3<T>, k: usize, radius: T) -> Vec<(usize, T)> {
+        let mut found = Vec::new();
+        self.nearest_within_into(centre, k, to_f64(radius), &mut found);
+        found.into_iter().map(|(d2, i)| (i, cst(d2.sqrt()))).collect()
+    }
+
+    /// [`nearest_within`](Self::nearest_within) as squared distances into `found`
+    /// (cleared first); `false` if fewer than `k` points lie within `radius`.
+    fn nearest_within_into(
+        &self,
+        centre: &Point3<T>,
+        k: usize,
+        radius: f64,
+        found: &mut Vec<(f64, usize)>,
+    ) -> bool {
+        found.clear();
+        let query = [to_f64(centre.x), to_f64(centre.y), to_f64(centre.z)];
+        if k == 0 || !(radius >= 0.0 && radius.is_finite() && query.iter().all(|c| c.is_finite())) {
+            return k == 0;
+        }
+        // The same squared distances as the nearest-neighbour search computes.
+        found.extend(
+            self.tree.locate_within_distance(query, radius * radius).map(|e| (e.distance_2(&query), e.data)),
+        );
+        found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let enough = found.len() >= k;
+        found.truncate(k);
+        enough
+    }
+
+    /// [`nearest`](Self::nearest) by ball queries: first within `hint` (for example the
+    /// `k`-th distance of a point nearby), the radius doubled until the ball holds `k`
+    /// points, or after a few doublings the full search; the answer is the same whatever
+    /// the hint. Also returns the `k`-th distance (the hint for the next query).
+    pub(crate) fn nearest_hinted(&self, centre: &Point3<T>, k: usize, hint: f64) -> (Vec<(usize, T)>, f64) {
+        let mut found = Vec::with_capacity(4 * k + 8);
+        let mut radius = hint;
+        // A few doublings; beyond them (a point far from the rest) the full search.
+        for _ in 0..4 {
+            if !(radius > 0.0 && radius.is_finite()) {
+                break;
+            }
+            if self.nearest_within_into(centre, k, radius, &mut found) {
+                let kth = found.last().map_or(0.0, |f| f.0.sqrt());
+                let out = found.iter().map(|&(d2, i)| (i, cst(d2.sqrt()))).collect();
+                return (out, kth);
+            }
+            radius *= 2.0;
+        }
+        let out = self.nearest(centre, k);
+        let kth = out.last().map_or(0.0, |f| to_f64(f.1));
+        (out, kth)
     }
 
     /// Mean distance from a point to its `k` nearest other points, averaged over up to

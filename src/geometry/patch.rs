@@ -10,7 +10,7 @@ use crate::error::{check_count, Error, Result};
 use crate::geometry::PointCloud;
 use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
 use crate::scalar::{cst, Real};
-use crate::support::parallel::{map_indices, map_with};
+use crate::support::parallel::{map_blocks, map_with};
 use crate::support::rng::Rng;
 use nalgebra::{DVector, Point2, Point3};
 use std::cmp::Ordering;
@@ -579,6 +579,10 @@ impl<T: Real> PatchSource<'_, T> {
 /// this from their neighbourhoods only.
 const LOCAL_EXTRACTION_FACTOR: usize = 64;
 
+/// Points per block of the neighbourhood graph's queries (each block's queries run in
+/// order, each sized by the one before).
+const GRAPH_BLOCK: usize = 1024;
+
 /// Farthest-point sampling from a seeded start until the farthest point is within `radius`
 /// of a centre. Distances only shrink, so a lazy max-heap finds the farthest point; adding a
 /// centre updates only the points within the current farthest distance of it.
@@ -682,29 +686,69 @@ impl<T: Real> KnnGraph<T> {
         let wanted = k;
         // A point has at most n − 1 others: a larger k must not size the edge list.
         let k = k.min(n.saturating_sub(1));
-        let neighbours = |i: usize| -> Vec<(usize, T)> {
-            cloud.nearest(&cloud.points()[i], k + 1).into_iter().filter(|&(j, _)| j != i).take(k).collect()
-        };
-        let lists = map_indices(n, neighbours);
+        // Blocks of neighbouring points (the cloud is in spatial order), each query's ball
+        // sized by the previous point's k-th distance (the answer does not depend on it).
+        let lists: Vec<Vec<(usize, T)>> = map_blocks(n, GRAPH_BLOCK, |range| {
+            let mut hint = 0.0;
+            range
+                .map(|i| {
+                    let (found, kth) = cloud.nearest_hinted(&cloud.points()[i], k + 1, hint * 1.25);
+                    hint = kth;
+                    found.into_iter().filter(|&(j, _)| j != i).take(k).collect()
+                })
+                .collect::<Vec<_>>()
+        })
+        .into_iter()
+        .flatten()
+        .collect();
         let infinity = T::max_value().unwrap_or_else(|| cst(f64::MAX));
         let kth = lists.iter().map(|l| if l.len() < wanted { infinity } else { l[wanted - 1].1 }).collect();
-        let mut edges: Vec<(usize, usize, T)> = Vec::with_capacity(2 * n * k);
+        // Every edge both ways, row by row (rows sized by counting), then each row sorted by
+        // target with duplicates dropped (an edge found from both ends has one distance:
+        // the squared differences do not depend on the direction).
+        let mut starts = vec![0usize; n + 1];
         for (i, list) in lists.iter().enumerate() {
-            for &(j, d) in list {
-                edges.push((i, j, d));
-                edges.push((j, i, d));
+            starts[i + 1] += list.len();
+            for &(j, _) in list {
+                starts[j + 1] += 1;
             }
         }
-        edges.sort_by_key(|e| (e.0, e.1));
-        edges.dedup_by(|a, b| a.0 == b.0 && a.1 == b.1);
-        let mut offsets = vec![0usize; n + 1];
-        for &(i, _, _) in &edges {
-            offsets[i + 1] += 1;
-        }
         for i in 0..n {
-            offsets[i + 1] += offsets[i];
+            starts[i + 1] += starts[i];
         }
-        let targets = edges.into_iter().map(|(_, j, d)| (j, d)).collect();
+        let mut both = vec![(0usize, T::zero()); starts[n]];
+        let mut next = starts.clone();
+        for (i, list) in lists.iter().enumerate() {
+            for &(j, d) in list {
+                both[next[i]] = (j, d);
+                next[i] += 1;
+                both[next[j]] = (i, d);
+                next[j] += 1;
+            }
+        }
+        let rows = map_blocks(n, GRAPH_BLOCK, |range| {
+            let mut targets = Vec::with_capacity(starts[range.end] - starts[range.start]);
+            let mut lengths = Vec::with_capacity(range.len());
+            let mut row = Vec::new();
+            for i in range {
+                row.clear();
+                row.extend_from_slice(&both[starts[i]..starts[i + 1]]);
+                row.sort_unstable_by_key(|e: &(usize, T)| e.0);
+                row.dedup_by_key(|e| e.0);
+                lengths.push(row.len());
+                targets.extend_from_slice(&row);
+            }
+            (targets, lengths)
+        });
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0);
+        let mut targets = Vec::with_capacity(starts[n]);
+        for (part, lengths) in rows {
+            targets.extend(part);
+            for length in lengths {
+                offsets.push(offsets[offsets.len() - 1] + length);
+            }
+        }
         Self { offsets, targets, kth }
     }
 

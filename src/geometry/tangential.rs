@@ -158,7 +158,9 @@ pub fn relax_tangentially<T: Real>(
                 return p;
             }
             let (mut offset, mut total) = (Vector3::zeros(), T::zero());
-            for (j, d) in cloud.nearest(&p, params.neighbours + 1) {
+            // The neighbours within reach (a ball query; a hair wider, so that the filter
+            // below decides exactly as it does on the plain k-nearest list).
+            for (j, d) in cloud.nearest_within(&p, params.neighbours + 1, reach * cst::<T>(1.0 + 1e-9)) {
                 if j != i && d <= reach {
                     let w = (-(d / width) * (d / width)).exp();
                     offset += (pts[j] - p) * w;
