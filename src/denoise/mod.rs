@@ -153,7 +153,8 @@ pub struct Timings {
     pub estimate: Duration,
     /// Dictionary learning.
     pub learn: Duration,
-    /// Patch extraction (neighbourhoods, frames, grids and signals), all passes.
+    /// Patch extraction (each pass's spatial index and neighbourhood graph, then the
+    /// neighbourhoods, frames, grids and signals), all passes.
     pub extract: Duration,
     /// Sparse coding of the patches, all passes.
     pub code: Duration,
@@ -169,8 +170,9 @@ pub struct Timings {
 #[derive(Debug, Default)]
 pub(crate) struct StageClock {
     /// Nanoseconds: extraction (thread time), coding (thread time), the fused stage's
-    /// wall time, averaging and relaxation (wall times).
-    nanos: [std::sync::atomic::AtomicU64; 5],
+    /// wall time, averaging, relaxation and the passes' spatial indices and neighbourhood
+    /// graphs (wall times).
+    nanos: [std::sync::atomic::AtomicU64; 6],
 }
 
 /// The stages a [`StageClock`] times.
@@ -181,6 +183,7 @@ pub(crate) enum Stage {
     Patches,
     Average,
     Relax,
+    Index,
 }
 
 impl StageClock {
@@ -201,7 +204,7 @@ impl StageClock {
         let patches = Duration::from_nanos(patches);
         let extract = patches.mul_f64(share);
         Timings {
-            extract,
+            extract: extract + Duration::from_nanos(read(Stage::Index)),
             code: patches.saturating_sub(extract),
             average: Duration::from_nanos(read(Stage::Average)),
             relax: Duration::from_nanos(read(Stage::Relax)),
@@ -414,7 +417,7 @@ impl Denoiser {
             // pass's are made.
             let Pass { fits, out } = pass;
             drop(fits);
-            let current = PointCloud::new(out.points)?;
+            let current = clock.time(Stage::Index, || PointCloud::new(out.points))?;
             let coding = Coding { radius, ..coding };
             pass = self.pass(number, &current, cloud.points(), centres, coding, clock, progress)?;
             sizes.push(pass.fits.mean_code_size());
@@ -437,7 +440,7 @@ impl Denoiser {
     ) -> Result<Pass> {
         let extractor = self.extractor(coding.radius)?;
         let centres = extractor.centres(neighbourhoods, strategy)?;
-        let source = extractor.bind(neighbourhoods)?;
+        let source = clock.time(Stage::Index, || extractor.bind(neighbourhoods))?;
         let signal = (number > 1).then_some(input);
         let pursuit = self.params.pursuit.for_patches(coding.noise, coding.radius)?;
         let codes = Codes::Coded { coding, pursuit: pursuit.as_ref() };

@@ -64,6 +64,9 @@ pub struct Accumulator<T: Real> {
     counts: Vec<u32>,
     weighting: Weighting,
     reference: Option<(Arc<Vec<Point3<T>>>, T)>,
+    /// For [`RobustMean`]'s ranges: the estimates kept instead of summed, for every
+    /// round, as `(point − first held point, estimate, weight before the robust factor)`.
+    cache: Option<Vec<(usize, Point3<T>, T)>>,
 }
 
 impl<T: Real> Accumulator<T> {
@@ -72,26 +75,31 @@ impl<T: Real> Accumulator<T> {
     /// # Errors
     /// [`Error::TooLarge`] if the sums for that many points cannot be allocated.
     pub fn new(n_points: usize, weighting: Weighting) -> Result<Self> {
-        Self::for_range(n_points, 0..n_points, weighting, None)
-    }
-
-    /// An empty accumulator for the points `held` of a cloud of `n_points` points.
-    fn for_range(
-        n_points: usize,
-        held: Range<usize>,
-        weighting: Weighting,
-        reference: Option<(Arc<Vec<Point3<T>>>, T)>,
-    ) -> Result<Self> {
-        let len = held.len();
         Ok(Self {
             n_points,
-            held,
-            sums: try_filled("accumulator points", len, Vector3::zeros())?,
-            weights: try_filled("accumulator points", len, T::zero())?,
-            counts: try_filled("accumulator points", len, 0)?,
+            held: 0..n_points,
+            sums: try_filled("accumulator points", n_points, Vector3::zeros())?,
+            weights: try_filled("accumulator points", n_points, T::zero())?,
+            counts: try_filled("accumulator points", n_points, 0)?,
             weighting,
-            reference,
+            reference: None,
+            cache: None,
         })
+    }
+
+    /// An empty accumulator that keeps the estimates of the points `held` (of a cloud of
+    /// `n_points` points) for [`RobustMean`]'s rounds instead of summing them.
+    fn caching(n_points: usize, held: Range<usize>, weighting: Weighting) -> Self {
+        Self {
+            n_points,
+            held,
+            sums: Vec::new(),
+            weights: Vec::new(),
+            counts: Vec::new(),
+            weighting,
+            reference: None,
+            cache: Some(Vec::new()),
+        }
     }
 
     /// Whether estimates of point `i` are summed here. An accumulator made by
@@ -303,16 +311,55 @@ impl<T: Real> Accumulator<T> {
                 Weighting::Uniform => T::one(),
                 Weighting::DistanceToCentre => (-cst::<T>(2.0) * rho2).exp(),
             };
-        if let Some((reference, scale)) = &self.reference {
-            // Floor keeps the mean defined when every estimate is far away.
-            let d2 = (world - reference[i]).norm_squared() / (*scale * *scale);
-            w *= (-d2).exp().max(cst(1e-30));
-        }
         let k = i - self.held.start;
+        if let Some(cache) = &mut self.cache {
+            cache.push((k, world, w));
+            return;
+        }
+        if let Some((reference, scale)) = &self.reference {
+            w *= robust_factor(&world, &reference[i], *scale);
+        }
         self.sums[k] += world.coords * w;
         self.weights[k] += w;
         self.counts[k] += 1;
     }
+}
+
+/// The robust weight of an estimate at `world` of a point whose reference is `reference`:
+/// `exp(−(|world − reference| / scale)²)`, floored at `1e-30` (so that the mean stays
+/// defined when every estimate lies far away).
+#[inline]
+fn robust_factor<T: Real>(world: &Point3<T>, reference: &Point3<T>, scale: T) -> T {
+    let d2 = (world - reference).norm_squared() / (scale * scale);
+    (-d2).exp().max(cst(1e-30))
+}
+
+/// The weighted means of a range's cached estimates (`len` points, `fallback` for those
+/// without any), robust around `reference` (one per range point) with `scale` if given.
+fn cached_mean<T: Real>(
+    cache: &[(usize, Point3<T>, T)],
+    fallback: &[Point3<T>],
+    reference: Option<(&[Point3<T>], T)>,
+) -> Reconstruction<T> {
+    let len = fallback.len();
+    let mut sums = vec![Vector3::zeros(); len];
+    let mut weights = vec![T::zero(); len];
+    let mut counts = vec![0u32; len];
+    for &(k, world, w0) in cache {
+        let w = match reference {
+            Some((reference, scale)) => w0 * robust_factor(&world, &reference[k], scale),
+            None => w0,
+        };
+        sums[k] += world.coords * w;
+        weights[k] += w;
+        counts[k] += 1;
+    }
+    let points = fallback
+        .iter()
+        .zip(sums.iter().zip(&weights))
+        .map(|(p, (s, &w))| if w > T::zero() { Point3::from(s / w) } else { *p })
+        .collect();
+    Reconstruction { points, coverage: counts }
 }
 
 /// The robust weighted mean of patch estimates: a plain weighted mean, then `rounds`
@@ -357,8 +404,13 @@ pub struct RobustMean<T> {
 }
 
 /// Fewest points in one of [`RobustMean`]'s ranges (fewer, larger ranges on small clouds:
-/// a patch that straddles ranges is visited by each of them).
+/// a patch that straddles ranges is visited by each of them), unless its estimates would
+/// exceed [`RANGE_ESTIMATES`].
 const RANGE_POINTS: usize = 4096;
+
+/// Most estimates a range keeps for its rounds (40 bytes each: 40 MiB), which bounds a
+/// range's points by the patches' overlap.
+const RANGE_ESTIMATES: usize = 1 << 20;
 
 /// The ranges of points averaged in parallel and, for each, the patches that hold any of
 /// its points, in patch order.
@@ -382,7 +434,12 @@ impl PointRanges {
         let threads = rayon::current_num_threads().max(1);
         #[cfg(not(feature = "parallel"))]
         let threads = 1;
-        let size = (n_points / (4 * threads)).max(RANGE_POINTS);
+        let estimates: usize =
+            map_blocks(n_patches, PATCH_BLOCK, |range| range.map(|k| points(k).count()).sum::<usize>())
+                .into_iter()
+                .sum();
+        let per_point = estimates.div_ceil(n_points.max(1)).max(1);
+        let size = (n_points / (4 * threads)).max(RANGE_POINTS).min((RANGE_ESTIMATES / per_point).max(64));
         let count = n_points.div_ceil(size).max(1);
         let mut patches = vec![Vec::new(); count];
         // Blocks of patches list theirs in parallel; the lists are joined in block order.
@@ -431,34 +488,29 @@ impl<T: Real> RobustMean<T> {
         points: impl Fn(usize) -> I + Sync,
         add: impl Fn(&mut Accumulator<T>, usize) -> Result<()> + Sync,
     ) -> Result<Reconstruction<T>> {
-        let ranges = PointRanges::new(fallback.len(), n_patches, &points)?;
-        let Some(scale) = self.scale else { return self.round(&ranges, fallback, None, &add) };
-        let mut out = self.round(&ranges, fallback, reference.map(|r| (r, scale)), &add)?;
-        for _ in 0..self.rounds {
-            out = self.round(&ranges, fallback, Some((out.points, scale)), &add)?;
-        }
-        Ok(out)
-    }
-
-    /// One weighted mean, robust around `reference` if given: the ranges in parallel,
-    /// each fed its patches in order.
-    fn round(
-        &self,
-        ranges: &PointRanges,
-        fallback: &[Point3<T>],
-        reference: Option<(Vec<Point3<T>>, T)>,
-        add: &(impl Fn(&mut Accumulator<T>, usize) -> Result<()> + Sync),
-    ) -> Result<Reconstruction<T>> {
         let n = fallback.len();
-        // Checked once, shared by every range.
-        let reference = reference.map(|(points, scale)| checked_reference(n, points, scale)).transpose()?;
+        let ranges = PointRanges::new(n, n_patches, &points)?;
+        let reference = match self.scale {
+            Some(scale) => reference.map(|r| checked_reference(n, r, scale)).transpose()?,
+            None => None,
+        };
+        // A point's rounds read its own estimates and means only: each range does all of
+        // its rounds from its estimates, computed once.
         let parts = map_indices(ranges.patches.len(), |r| -> Result<Reconstruction<T>> {
             let held = (r * ranges.size).min(n)..((r + 1) * ranges.size).min(n);
-            let mut acc = Accumulator::for_range(n, held.clone(), self.weighting, reference.clone())?;
+            let mut acc = Accumulator::caching(n, held.clone(), self.weighting);
             for &k in &ranges.patches[r] {
                 add(&mut acc, k)?;
             }
-            Ok(acc.finish_held(&fallback[held]))
+            let cache = acc.cache.unwrap_or_default();
+            let fallback = &fallback[held.clone()];
+            let Some(scale) = self.scale else { return Ok(cached_mean(&cache, fallback, None)) };
+            let first = reference.as_ref().map(|(points, _)| (&points[held.clone()], scale));
+            let mut out = cached_mean(&cache, fallback, first);
+            for _ in 0..self.rounds {
+                out = cached_mean(&cache, fallback, Some((&out.points, scale)));
+            }
+            Ok(out)
         });
         let mut out = Reconstruction { points: Vec::with_capacity(n), coverage: Vec::with_capacity(n) };
         for part in parts {
