@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{fit_frame, split_local, Neighbourhood, NormalOrientation, Patch, PatchExtractor};
 use crate::geometry::{PatchParams, PointCloud, Spacing};
 use crate::pursuit::Pursuit;
+use crate::support::parallel::map;
 use nalgebra::{DMatrix, DVector, Point2};
 
 /// Patch sizes (points per patch) the radius cross-validation compares.
@@ -150,8 +151,10 @@ impl<'a> RadiusSelection<'a> {
         pursuit: &dyn Pursuit<f64>,
         radius: f64,
     ) -> Result<Option<f64>> {
-        let (mut error, mut count) = (0.0, 0usize);
-        for patch in patches {
+        // Each patch's squared errors in parallel, summed in patch order (the same sum as
+        // one loop over the patches).
+        let terms = map(patches, |patch| -> Result<Vec<f64>> {
+            let mut terms = Vec::new();
             for fold in 0..2 {
                 // The held-out half must not shape the frame either: refit it on the
                 // training half, or small patches would look better than they are.
@@ -174,10 +177,15 @@ impl<'a> RadiusSelection<'a> {
                 let (held_out, truth) = local(&test);
                 let code = pursuit.encode(&self.dictionary.sample(&grid)?, &signal)?;
                 let predicted = self.dictionary.synthesize(&held_out, &code)?;
-                for (t, w) in truth.iter().zip(predicted.iter()) {
-                    error += ((t - w) * radius).powi(2);
-                    count += 1;
-                }
+                terms.extend(truth.iter().zip(predicted.iter()).map(|(t, w)| ((t - w) * radius).powi(2)));
+            }
+            Ok(terms)
+        });
+        let (mut error, mut count) = (0.0, 0usize);
+        for patch_terms in terms {
+            for term in patch_terms? {
+                error += term;
+                count += 1;
             }
         }
         Ok((count > 0).then(|| error / count as f64))

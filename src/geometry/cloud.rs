@@ -7,6 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::scalar::{cst, to_f64, Real};
+use crate::support::parallel::map;
 use crate::support::rng::hash_key;
 use nalgebra::Point3;
 use rstar::primitives::GeomWithData;
@@ -311,9 +312,9 @@ impl<T: Real> PointCloud<T> {
             return Err(Error::Empty { what: "point cloud with more than k points" });
         }
         let sample = self.sample_by_position(SPACING_SAMPLE, 0x5eed);
-        let (mut mean, mut nearest) = (0.0, 0.0);
-        let mut kth = Vec::with_capacity(sample.len());
-        for &i in &sample {
+        // Each sampled point's mean, nearest and k-th distance in parallel; the sums in
+        // sample order.
+        let per_point = map(&sample, |&i| {
             let p = &self.points[i];
             let query = [to_f64(p.x), to_f64(p.y), to_f64(p.z)];
             let distances: Vec<f64> = self
@@ -323,9 +324,14 @@ impl<T: Real> PointCloud<T> {
                 .take(k)
                 .map(|(_, d2)| d2.sqrt())
                 .collect();
-            mean += distances.iter().sum::<f64>() / k as f64;
-            nearest += distances[0];
-            kth.push(distances[k - 1]);
+            (distances.iter().sum::<f64>() / k as f64, distances[0], distances[k - 1])
+        });
+        let (mut mean, mut nearest) = (0.0, 0.0);
+        let mut kth = Vec::with_capacity(sample.len());
+        for (m, first, last) in per_point {
+            mean += m;
+            nearest += first;
+            kth.push(last);
         }
         mean /= sample.len() as f64;
         nearest /= sample.len() as f64;
