@@ -30,7 +30,9 @@ use crate::basis::AnyBasis;
 use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::check_at_most;
 use crate::error::Result;
-use crate::geometry::{orient_normals, CentreStrategy, Reconstruction, RobustMean, ORIENTATION_NEIGHBOURS};
+use crate::geometry::{
+    orient_normals, CentreStrategy, CloudGraph, Reconstruction, RobustMean, ORIENTATION_NEIGHBOURS,
+};
 use crate::geometry::{
     relax_tangentially, Patch, PatchExtractor, PatchParams, PatchSet, PatchSource, PointCloud,
 };
@@ -363,10 +365,14 @@ impl Denoiser {
         start: Instant,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DenoiseReport> {
-        let DenoisePlan { estimates, dictionary, timings } = self.plan_sorted(cloud, progress)?;
+        // The cloud's neighbourhood graph serves the learning and the first pass.
         let clock = StageClock::default();
+        let graph = clock.time(Stage::Index, || CloudGraph::new(cloud, self.params.neighbourhood));
+        let DenoisePlan { estimates, dictionary, timings } =
+            self.plan_sorted(cloud, Some(&graph), progress)?;
         let atoms = dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>);
-        let (last, mean_code_sizes) = self.passes(cloud, centres, &estimates, atoms, &clock, progress)?;
+        let (last, mean_code_sizes) =
+            self.passes(cloud, graph, centres, &estimates, atoms, &clock, progress)?;
         let normals = match self.params.normals {
             true => {
                 let mut normals = last.fits.nearest_centre_normals(cloud.points());
@@ -402,6 +408,7 @@ impl Denoiser {
     fn passes(
         &self,
         cloud: &PointCloud<f64>,
+        graph: CloudGraph<f64>,
         centres: &CentreStrategy,
         estimates: &Estimates,
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
@@ -409,7 +416,7 @@ impl Denoiser {
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<(Pass, Vec<f64>)> {
         let coding = Coding { radius: estimates.radius, noise: estimates.noise, dictionary };
-        let mut pass = self.pass(1, cloud, cloud.points(), centres, coding, clock, progress)?;
+        let mut pass = self.pass(1, cloud, Some(graph), cloud.points(), centres, coding, clock, progress)?;
         let mut sizes = vec![pass.fits.mean_code_size()];
         let radius = estimates.refine_radius.unwrap_or(estimates.radius);
         for number in 2..=self.params.passes {
@@ -419,7 +426,7 @@ impl Denoiser {
             drop(fits);
             let current = clock.time(Stage::Index, || PointCloud::new(out.points))?;
             let coding = Coding { radius, ..coding };
-            pass = self.pass(number, &current, cloud.points(), centres, coding, clock, progress)?;
+            pass = self.pass(number, &current, None, cloud.points(), centres, coding, clock, progress)?;
             sizes.push(pass.fits.mean_code_size());
         }
         Ok((pass, sizes))
@@ -428,10 +435,12 @@ impl Denoiser {
     /// One pass: patches of `neighbourhoods` around the centres of `strategy` (their
     /// signal taken from `input` after the first pass), coded and averaged; points in no
     /// patch keep their position in `neighbourhoods`.
+    #[allow(clippy::too_many_arguments)]
     fn pass(
         &self,
         number: usize,
         neighbourhoods: &PointCloud<f64>,
+        graph: Option<CloudGraph<f64>>,
         input: &[Point3<f64>],
         strategy: &CentreStrategy,
         coding: Coding<'_>,
@@ -440,7 +449,10 @@ impl Denoiser {
     ) -> Result<Pass> {
         let extractor = self.extractor(coding.radius)?;
         let centres = extractor.centres(neighbourhoods, strategy)?;
-        let source = clock.time(Stage::Index, || extractor.bind(neighbourhoods))?;
+        let source = match graph {
+            Some(graph) => extractor.bind_with(neighbourhoods, graph)?,
+            None => clock.time(Stage::Index, || extractor.bind(neighbourhoods))?,
+        };
         let signal = (number > 1).then_some(input);
         let pursuit = self.params.pursuit.for_patches(coding.noise, coding.radius)?;
         let codes = Codes::Coded { coding, pursuit: pursuit.as_ref() };
@@ -591,6 +603,7 @@ impl Denoiser {
         &self,
         cloud: &PointCloud<f64>,
         estimates: &Estimates,
+        graph: Option<&CloudGraph<f64>>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Option<DynDictionary>> {
         let p = &self.params;
@@ -604,7 +617,12 @@ impl Denoiser {
             }
             DictionaryChoice::Learned => {
                 let centres = self.training_centres(cloud);
-                let patches = self.extractor(estimates.radius)?.extract_at(cloud, &centres)?.patches;
+                let extractor = self.extractor(estimates.radius)?;
+                let patches = match graph {
+                    Some(graph) => extractor.extract_at_with(cloud, graph, &centres)?,
+                    None => extractor.extract_at(cloud, &centres)?,
+                }
+                .patches;
                 let sigma = estimates.noise.in_patch_units(estimates.radius);
                 Ok(Some(self.learn(&patches, sigma, progress)?))
             }

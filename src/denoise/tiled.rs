@@ -34,7 +34,7 @@ use super::{
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{check_count, Error, Result};
-use crate::geometry::{relax_tangentially, CentreStrategy, PointCloud, RelaxParams};
+use crate::geometry::{relax_tangentially, CentreStrategy, CloudGraph, PointCloud, RelaxParams};
 use crate::support::parallel::map_indices;
 use nalgebra::Point3;
 use std::ops::ControlFlow;
@@ -323,20 +323,21 @@ impl Denoiser {
     /// As [`denoise`](Self::denoise).
     pub fn plan(&self, cloud: &PointCloud<f64>) -> Result<DenoisePlan> {
         let (_, sorted) = in_spatial_order(cloud)?;
-        self.plan_sorted(&sorted, &mut |_| ControlFlow::Continue(()))
+        self.plan_sorted(&sorted, None, &mut |_| ControlFlow::Continue(()))
     }
 
     /// [`plan`](Self::plan) of a cloud in spatial order.
     pub(crate) fn plan_sorted(
         &self,
         cloud: &PointCloud<f64>,
+        graph: Option<&CloudGraph<f64>>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DenoisePlan> {
         let start = Instant::now();
         let estimates = Estimates::measure(&self.params, cloud)?;
         let estimate = start.elapsed();
         let learn_start = Instant::now();
-        let dictionary = self.dictionary(cloud, &estimates, progress)?;
+        let dictionary = self.dictionary(cloud, &estimates, graph, progress)?;
         let timings = Timings { estimate, learn: learn_start.elapsed(), ..Default::default() };
         Ok(DenoisePlan { estimates, dictionary, timings })
     }
@@ -426,7 +427,7 @@ impl Denoiser {
         }
         let (order, sorted) = in_spatial_order(cloud)?;
         let tiles = Tiles::new(&sorted, layout)?;
-        let plan = self.plan_sorted(&sorted, progress)?;
+        let plan = self.plan_sorted(&sorted, None, progress)?;
         let mut run = TiledRun {
             denoiser: self,
             plan: &plan,

@@ -17,8 +17,8 @@ pub use cloud::{PointCloud, Spacing};
 pub(crate) use frame::{fit_frame, split_local};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
 pub use orient::{orient_normals, ORIENTATION_NEIGHBOURS};
-pub(crate) use patch::PatchSource;
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
+pub(crate) use patch::{CloudGraph, PatchSource};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
 #[cfg(test)]
 pub(crate) use tangential::mobility_at_offset;

@@ -15,6 +15,7 @@ use crate::support::rng::Rng;
 use nalgebra::{DVector, Point2, Point3};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
+use std::sync::Arc;
 
 /// Which points around a centre form its patch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -323,7 +324,7 @@ impl<T: Real> PatchExtractor<T> {
     pub fn extract(&self, cloud: &PointCloud<T>, strategy: &CentreStrategy) -> Result<PatchSet<T>> {
         let centres = self.centres(cloud, strategy)?;
         let source = self.bind(cloud)?;
-        let mut set = self.extract_with(cloud, source.graph.as_ref(), &centres);
+        let mut set = self.extract_with(cloud, source.graph.as_deref(), &centres);
         if let CentreStrategy::FarthestPointCover { .. } = strategy {
             let mut covered: Vec<bool> = set.coverage(cloud.n_points()).iter().map(|&c| c > 0).collect();
             let rest = source.cover_rest(&mut covered);
@@ -340,8 +341,23 @@ impl<T: Real> PatchExtractor<T> {
     /// [`Error::DimensionMismatch`] for per-point normals whose count differs from the
     /// cloud's.
     pub(crate) fn bind<'a>(&'a self, cloud: &'a PointCloud<T>) -> Result<PatchSource<'a, T>> {
+        self.bind_with(cloud, CloudGraph::new(cloud, self.params.neighbourhood))
+    }
+
+    /// [`bind`](Self::bind) with the cloud's neighbourhood graph already built (for this
+    /// extractor's neighbourhood; only the radius may differ, as the graph does not depend
+    /// on it). The graph goes with the source.
+    ///
+    /// # Errors
+    /// As [`bind`](Self::bind).
+    pub(crate) fn bind_with<'a>(
+        &'a self,
+        cloud: &'a PointCloud<T>,
+        graph: CloudGraph<T>,
+    ) -> Result<PatchSource<'a, T>> {
         self.check_orientation(cloud)?;
-        Ok(PatchSource { extractor: self, cloud, graph: self.graph(cloud), scratches: Default::default() })
+        debug_assert_eq!(graph.neighbourhood, self.params.neighbourhood);
+        Ok(PatchSource { extractor: self, cloud, graph: graph.graph, scratches: Default::default() })
     }
 
     /// The patches around the given centres, in order (in parallel under the `parallel`
@@ -366,6 +382,21 @@ impl<T: Real> PatchExtractor<T> {
             }
         }
         Ok(self.extract_with(cloud, self.graph(cloud).as_ref(), centres))
+    }
+
+    /// [`extract_at`](Self::extract_at) on the cloud's neighbourhood graph already built
+    /// (the same patches).
+    ///
+    /// # Errors
+    /// As [`extract_at`](Self::extract_at).
+    pub(crate) fn extract_at_with(
+        &self,
+        cloud: &PointCloud<T>,
+        graph: &CloudGraph<T>,
+        centres: &[usize],
+    ) -> Result<PatchSet<T>> {
+        let shared = CloudGraph { neighbourhood: graph.neighbourhood, graph: graph.graph.clone() };
+        self.bind_with(cloud, shared)?.patches_at(centres)
     }
 
     /// [`extract_at`](Self::extract_at) for a few centres of a large cloud: the patches
@@ -501,7 +532,7 @@ impl<T: Real> PatchExtractor<T> {
 pub(crate) struct PatchSource<'a, T: Real> {
     extractor: &'a PatchExtractor<T>,
     cloud: &'a PointCloud<T>,
-    graph: Option<KnnGraph<T>>,
+    graph: Option<Arc<KnnGraph<T>>>,
     /// Search scratches (one per point each) returned by finished blocks for the next:
     /// at most one per block running at once, instead of one allocated per block.
     scratches: std::sync::Mutex<Vec<Scratch<T>>>,
@@ -521,7 +552,7 @@ impl<T: Real> PatchSource<'_, T> {
         Ok(self.with_scratch(|scratch| {
             let mut set = PatchSet { patches: Vec::with_capacity(centres.len()), skipped: Vec::new() };
             for &centre in centres {
-                match self.extractor.patch_at(self.cloud, self.graph.as_ref(), centre, scratch) {
+                match self.extractor.patch_at(self.cloud, self.graph.as_deref(), centre, scratch) {
                     Ok(patch) => set.patches.push(patch),
                     Err(skip) => set.skipped.push(skip),
                 }
@@ -560,7 +591,7 @@ impl<T: Real> PatchSource<'_, T> {
                     continue;
                 }
                 covered[i] = true;
-                match self.extractor.patch_at(self.cloud, self.graph.as_ref(), i, scratch) {
+                match self.extractor.patch_at(self.cloud, self.graph.as_deref(), i, scratch) {
                     Ok(patch) => {
                         for &j in &patch.indices {
                             covered[j] = true;
@@ -669,6 +700,24 @@ impl<T: Real> Scratch<T> {
             queued: vec![false; n],
             queue: std::collections::VecDeque::new(),
         }
+    }
+}
+
+/// A cloud's neighbourhood graph for one [`Neighbourhood`] (none for Euclidean balls),
+/// built once and shared by the extractors of any radius over that cloud.
+pub(crate) struct CloudGraph<T> {
+    neighbourhood: Neighbourhood,
+    graph: Option<Arc<KnnGraph<T>>>,
+}
+
+impl<T: Real> CloudGraph<T> {
+    /// The graph `neighbourhood` needs on `cloud`.
+    pub(crate) fn new(cloud: &PointCloud<T>, neighbourhood: Neighbourhood) -> Self {
+        let graph = match neighbourhood {
+            Neighbourhood::Geodesic { neighbours } => Some(Arc::new(KnnGraph::new(cloud, neighbours))),
+            Neighbourhood::Euclidean => None,
+        };
+        Self { neighbourhood, graph }
     }
 }
 
