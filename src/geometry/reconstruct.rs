@@ -408,9 +408,11 @@ pub struct RobustMean<T> {
 /// exceed [`RANGE_ESTIMATES`].
 const RANGE_POINTS: usize = 4096;
 
-/// Most estimates a range keeps for its rounds (40 bytes each: 40 MiB), which bounds a
-/// range's points by the patches' overlap.
-const RANGE_ESTIMATES: usize = 1 << 20;
+/// Most estimates a range keeps for its rounds (40 bytes each: 2.5 MiB, so that the rounds
+/// read them from the caches), which bounds a range's points by the patches' overlap. On
+/// the bunny at 3% noise (one thread) the averaging took 0.90 s with 2^20, 0.60–0.70 s
+/// with 2^16–2^18.
+const RANGE_ESTIMATES: usize = 1 << 16;
 
 /// The ranges of points averaged in parallel and, for each, the patches that hold any of
 /// its points, in patch order.
