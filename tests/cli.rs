@@ -251,6 +251,10 @@ fn denoising_keeps_every_attribute_and_face_and_writes_normals_and_a_report() {
     );
     assert!(report["tangential_move_in_spacings"]["median"].as_f64().is_some());
     assert!(report["left_in_place"].is_array());
+    let stages = ["estimate", "learn", "extract", "code", "average", "relax"];
+    let seconds = |key: &str| report["timings_seconds"][key].as_f64().unwrap();
+    assert!(stages.iter().all(|&s| seconds(s) > 0.0), "{report}");
+    assert!(stages.iter().map(|&s| seconds(s)).sum::<f64>() <= seconds("total"), "{report}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

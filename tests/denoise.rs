@@ -50,6 +50,18 @@ fn clouds_with_many_exact_duplicates_are_denoised() {
     assert!(report.points.iter().all(|p| p.coords.iter().all(|c| c.is_finite())));
 }
 
+/// Issue 18: the report times every stage, and the stages (which do not overlap) add up to
+/// no more than the whole run.
+#[test]
+fn the_stage_timings_cover_the_run() {
+    let noisy = add_noise(&BumpySphere.sample(4000, 1), 0.01, 2);
+    let params = DenoiseParams { training_patches: 500, learning_iterations: 2, ..Default::default() };
+    let t = Denoiser::new(params).unwrap().denoise(&PointCloud::new(noisy).unwrap()).unwrap().timings;
+    let stages = [t.estimate, t.learn, t.extract, t.code, t.average, t.relax];
+    assert!(stages.iter().all(|d| !d.is_zero()), "{t:?}");
+    assert!(stages.iter().sum::<std::time::Duration>() <= t.total, "{t:?}");
+}
+
 #[test]
 fn denoising_is_deterministic() {
     let noisy = add_noise(&BumpySphere.sample(4000, 1), 0.01, 2);

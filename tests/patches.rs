@@ -410,3 +410,54 @@ fn the_robust_mean_equals_adding_every_patch_in_order() {
     assert_eq!(averaged.points, sequential.points);
     assert_eq!(averaged.coverage, sequential.coverage);
 }
+
+/// Issue 18: the robust rounds, which each range of points now does from its own cached
+/// estimates, give exactly the rounds of whole accumulators, each weighted around the
+/// previous round's mean (and the first around a given reference).
+#[test]
+fn the_robust_rounds_equal_whole_accumulators_round_by_round() {
+    use cloud_dictionary::RobustMean;
+    let points = surface_points(23, 9000);
+    let cloud = PointCloud::new(points.clone()).unwrap();
+    let radius = cloud.radius_for_points(40).unwrap();
+    let (cloud, set) = extract(points, radius, &(0..9000).collect::<Vec<_>>());
+    let heights = |k: usize| -> Vec<f64> {
+        set.patches[k].signal.iter().enumerate().map(|(i, w)| 0.5 * w + 0.01 * ((k + i) % 3) as f64).collect()
+    };
+    let add = |acc: &mut Accumulator<f64>, k: usize| {
+        acc.add_weighted_heights(&set.patches[k], &heights(k), 1.0 + (k % 3) as f64)
+    };
+    let scale = 0.5 * radius;
+    let reference: Vec<Point3<f64>> =
+        cloud.points().iter().map(|p| p + Vector3::new(0.0, 0.0, 0.1 * radius)).collect();
+    for given in [None, Some(reference)] {
+        let mean = RobustMean { weighting: Weighting::DistanceToCentre, scale: Some(scale), rounds: 2 };
+        let averaged = mean
+            .average(
+                set.patches.len(),
+                cloud.points(),
+                given.clone(),
+                |k| set.patches[k].indices.iter().copied(),
+                add,
+            )
+            .unwrap();
+        // The same rounds by hand, one whole accumulator each.
+        let mut around = given;
+        let mut out = None;
+        for _ in 0..3 {
+            let mut acc = Accumulator::new(cloud.n_points(), Weighting::DistanceToCentre).unwrap();
+            if let Some(r) = around.take() {
+                acc = acc.with_reference(r, scale).unwrap();
+            }
+            for k in 0..set.patches.len() {
+                add(&mut acc, k).unwrap();
+            }
+            let round = acc.finish(&cloud).unwrap();
+            around = Some(round.points.clone());
+            out = Some(round);
+        }
+        let out = out.unwrap();
+        assert_eq!(averaged.points, out.points);
+        assert_eq!(averaged.coverage, out.coverage);
+    }
+}

@@ -405,6 +405,7 @@ impl Denoiser {
     /// Every pass: the first takes neighbourhoods, frames and signal from the input; each
     /// later one takes neighbourhoods and frames from the previous output and the signal
     /// from the input. Returns the last pass and the mean code size of each.
+    #[allow(clippy::too_many_arguments)] // the run's pieces, passed through to each pass
     fn passes(
         &self,
         cloud: &PointCloud<f64>,
@@ -435,7 +436,7 @@ impl Denoiser {
     /// One pass: patches of `neighbourhoods` around the centres of `strategy` (their
     /// signal taken from `input` after the first pass), coded and averaged; points in no
     /// patch keep their position in `neighbourhoods`.
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)] // the run's pieces, as for `passes`
     fn pass(
         &self,
         number: usize,

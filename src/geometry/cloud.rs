@@ -404,6 +404,39 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
+    /// The ball-query searches give the plain k-nearest answers: the same points, order and
+    /// distance bits, ties (exact duplicates, a regular grid) in index order, whatever the
+    /// hint; `nearest_within` drops exactly the points beyond the radius.
+    #[test]
+    fn ball_query_searches_equal_the_nearest_neighbour_search() {
+        let mut rng = crate::support::rng::Rng::new(4);
+        let mut points: Vec<Point3<f64>> =
+            (0..400).map(|i| Point3::new((i % 20) as f64, (i / 20) as f64, 0.0)).collect();
+        points.extend(
+            (0..600).map(|_| Point3::new(rng.uniform_in(0.0, 19.0), rng.uniform_in(0.0, 19.0), rng.normal())),
+        );
+        points.extend(points[..50].to_vec());
+        points.push(Point3::new(100.0, 100.0, 100.0));
+        let cloud = PointCloud::new(points).unwrap();
+        for i in (0..cloud.n_points()).step_by(7) {
+            let p = cloud.points()[i];
+            for k in [1, 5, 11] {
+                let plain = cloud.nearest(&p, k);
+                for hint in [0.0, 1e-3, 0.7, 3.0, 1e3] {
+                    assert_eq!(cloud.nearest_hinted(&p, k, hint).0, plain, "point {i}, k {k}, hint {hint}");
+                }
+                for radius in [0.5, 1.0, 1.5, 4.0] {
+                    let within: Vec<(usize, f64)> =
+                        plain.iter().copied().filter(|&(_, d)| d <= radius).collect();
+                    let ball = cloud.nearest_within(&p, k, radius);
+                    assert_eq!(ball, within, "point {i}, k {k}, radius {radius}");
+                }
+            }
+        }
+        assert!(cloud.nearest_within(&Point3::new(0.0, 0.0, 0.0), 3, -1.0).is_empty());
+        assert!(cloud.nearest_within(&Point3::new(f64::NAN, 0.0, 0.0), 3, 1.0).is_empty());
+    }
+
     #[test]
     fn the_spatial_order_follows_the_z_curve_and_ignores_the_input_order() {
         assert_eq!(spread_bits(0b111), 0b1001001);
