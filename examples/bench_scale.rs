@@ -100,10 +100,14 @@ fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::R
     let after = p2f(&report.points);
     let t = report.timings;
     eprintln!(
-        "{n} points: estimate {:.2} s, learn {:.2} s, code {:.2} s; radius {:.4}, refine {:?}, noise {:.4}",
+        "{n} points: estimate {:.2} s, learn {:.2} s, extract {:.2} s, code {:.2} s, average {:.2} s, relax {:.2} s; \
+         radius {:.4}, refine {:?}, noise {:.4}",
         t.estimate.as_secs_f64(),
         t.learn.as_secs_f64(),
+        t.extract.as_secs_f64(),
         t.code.as_secs_f64(),
+        t.average.as_secs_f64(),
+        t.relax.as_secs_f64(),
         report.radius,
         report.refine_radius,
         report.noise
