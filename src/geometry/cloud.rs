@@ -6,6 +6,7 @@
 //! behind the radius helper.
 
 use crate::error::{Error, Result};
+use crate::geometry::grid::CellGrid;
 use crate::scalar::{cst, to_f64, Real};
 use crate::support::parallel::map;
 use crate::support::rng::hash_key;
@@ -211,15 +212,29 @@ impl<T: Real> PointCloud<T> {
     /// the points beyond `radius`, found by one ball query instead of a nearest-neighbour
     /// search. A negative, NaN or non-finite query finds nothing.
     pub fn nearest_within(&self, centre: &Point3<T>, k: usize, radius: T) -> Vec<(usize, T)> {
+        self.nearest_within_using(None, centre, k, radius)
+    }
+
+    /// [`nearest_within`](Self::nearest_within), the ball found in `grid` (built over this
+    /// cloud's points) when it serves the radius: the same answer.
+    pub(crate) fn nearest_within_using(
+        &self,
+        grid: Option<&CellGrid>,
+        centre: &Point3<T>,
+        k: usize,
+        radius: T,
+    ) -> Vec<(usize, T)> {
         let mut found = Vec::new();
-        self.nearest_within_into(centre, k, to_f64(radius), &mut found);
+        self.nearest_within_into(grid, centre, k, to_f64(radius), &mut found);
         found.into_iter().map(|(d2, i)| (i, cst(d2.sqrt()))).collect()
     }
 
     /// [`nearest_within`](Self::nearest_within) as squared distances into `found`
-    /// (cleared first); `false` if fewer than `k` points lie within `radius`.
+    /// (cleared first), the ball from `grid` when it serves the radius; `false` if fewer
+    /// than `k` points lie within `radius`.
     fn nearest_within_into(
         &self,
+        grid: Option<&CellGrid>,
         centre: &Point3<T>,
         k: usize,
         radius: f64,
@@ -230,10 +245,14 @@ impl<T: Real> PointCloud<T> {
         if k == 0 || !(radius >= 0.0 && radius.is_finite() && query.iter().all(|c| c.is_finite())) {
             return k == 0;
         }
-        // The same squared distances as the nearest-neighbour search computes.
-        found.extend(
-            self.tree.locate_within_distance(query, radius * radius).map(|e| (e.distance_2(&query), e.data)),
-        );
+        // The same points and squared distances from the grid or the tree.
+        if !grid.is_some_and(|g| g.within(&self.points, &query, radius, found)) {
+            found.extend(
+                self.tree
+                    .locate_within_distance(query, radius * radius)
+                    .map(|e| (e.distance_2(&query), e.data)),
+            );
+        }
         found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let enough = found.len() >= k;
         found.truncate(k);
@@ -244,7 +263,13 @@ impl<T: Real> PointCloud<T> {
     /// `k`-th distance of a point nearby), the radius doubled until the ball holds `k`
     /// points, or after a few doublings the full search; the answer is the same whatever
     /// the hint. Also returns the `k`-th distance (the hint for the next query).
-    pub(crate) fn nearest_hinted(&self, centre: &Point3<T>, k: usize, hint: f64) -> (Vec<(usize, T)>, f64) {
+    pub(crate) fn nearest_hinted(
+        &self,
+        grid: Option<&CellGrid>,
+        centre: &Point3<T>,
+        k: usize,
+        hint: f64,
+    ) -> (Vec<(usize, T)>, f64) {
         let mut found = Vec::with_capacity(4 * k + 8);
         let mut radius = hint;
         // A few doublings; beyond them (a point far from the rest) the full search.
@@ -252,7 +277,7 @@ impl<T: Real> PointCloud<T> {
             if !(radius > 0.0 && radius.is_finite()) {
                 break;
             }
-            if self.nearest_within_into(centre, k, radius, &mut found) {
+            if self.nearest_within_into(grid, centre, k, radius, &mut found) {
                 let kth = found.last().map_or(0.0, |f| f.0.sqrt());
                 let out = found.iter().map(|&(d2, i)| (i, cst(d2.sqrt()))).collect();
                 return (out, kth);
@@ -422,8 +447,16 @@ mod tests {
             let p = cloud.points()[i];
             for k in [1, 5, 11] {
                 let plain = cloud.nearest(&p, k);
+                let grid = CellGrid::new(cloud.points(), 0.8);
+                assert!(grid.is_some());
                 for hint in [0.0, 1e-3, 0.7, 3.0, 1e3] {
-                    assert_eq!(cloud.nearest_hinted(&p, k, hint).0, plain, "point {i}, k {k}, hint {hint}");
+                    for g in [None, grid.as_ref()] {
+                        assert_eq!(
+                            cloud.nearest_hinted(g, &p, k, hint).0,
+                            plain,
+                            "point {i}, k {k}, hint {hint}"
+                        );
+                    }
                 }
                 for radius in [0.5, 1.0, 1.5, 4.0] {
                     let within: Vec<(usize, f64)> =

@@ -8,6 +8,7 @@
 
 mod cloud;
 mod frame;
+mod grid;
 mod patch;
 mod reconstruct;
 mod tangential;

@@ -7,9 +7,10 @@
 //! alike to a dictionary).
 
 use crate::error::{check_count, Error, Result};
+use crate::geometry::grid::CellGrid;
 use crate::geometry::PointCloud;
 use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
-use crate::scalar::{cst, Real};
+use crate::scalar::{cst, to_f64, Real};
 use crate::support::parallel::{map_blocks, map_with};
 use crate::support::rng::Rng;
 use nalgebra::{DVector, Point2, Point3};
@@ -703,6 +704,21 @@ impl<T: Real> Scratch<T> {
     }
 }
 
+/// A grid for the `k`-nearest queries of every point of `cloud`: cells 1.25 times the median
+/// `k`-th distance of 64 points spread over the cloud (`None` when that is 0 or the points
+/// are too spread out for a grid).
+fn knn_grid<T: Real>(cloud: &PointCloud<T>, k: usize) -> Option<CellGrid> {
+    let n = cloud.n_points();
+    let mut kth: Vec<f64> = (0..64.min(n))
+        .map(|s| {
+            let i = s * n / 64.min(n);
+            cloud.nearest(&cloud.points()[i], k).last().map_or(0.0, |f| to_f64(f.1))
+        })
+        .collect();
+    kth.sort_by(f64::total_cmp);
+    CellGrid::new(cloud.points(), 1.25 * kth.get(kth.len() / 2).copied().unwrap_or(0.0))
+}
+
 /// A cloud's neighbourhood graph for one [`Neighbourhood`] (none for Euclidean balls),
 /// built once and shared by the extractors of any radius over that cloud.
 pub(crate) struct CloudGraph<T> {
@@ -736,12 +752,15 @@ impl<T: Real> KnnGraph<T> {
         // A point has at most n − 1 others: a larger k must not size the edge list.
         let k = k.min(n.saturating_sub(1));
         // Blocks of neighbouring points (the cloud is in spatial order), each query's ball
-        // sized by the previous point's k-th distance (the answer does not depend on it).
+        // sized by the previous point's k-th distance and found in a grid of cells about
+        // that size (the answers depend on neither).
+        let grid = knn_grid(cloud, k + 1);
         let lists: Vec<Vec<(usize, T)>> = map_blocks(n, GRAPH_BLOCK, |range| {
             let mut hint = 0.0;
             range
                 .map(|i| {
-                    let (found, kth) = cloud.nearest_hinted(&cloud.points()[i], k + 1, hint * 1.25);
+                    let (found, kth) =
+                        cloud.nearest_hinted(grid.as_ref(), &cloud.points()[i], k + 1, hint * 1.25);
                     hint = kth;
                     found.into_iter().filter(|&(j, _)| j != i).take(k).collect()
                 })

@@ -9,9 +9,10 @@
 //! denoiser re-projects them onto its fitted patch surfaces afterwards.
 
 use crate::error::{check_at_most, check_count, check_finite, Error, Result};
+use crate::geometry::grid::CellGrid;
 use crate::geometry::Patch;
 use crate::geometry::PointCloud;
-use crate::scalar::{cst, Real};
+use crate::scalar::{cst, to_f64, Real};
 use crate::support::parallel::map_indices;
 use nalgebra::{Point3, Vector3};
 
@@ -152,6 +153,8 @@ pub fn relax_tangentially<T: Real>(
     for _ in 0..params.iterations {
         let cloud = PointCloud::new(current)?;
         let pts = cloud.points();
+        // Balls of the reach, found in a grid of cells that size (the same neighbours).
+        let grid = CellGrid::new(pts, to_f64(reach));
         let moved = |i: usize| -> Point3<T> {
             let p = pts[i];
             if mobility[i] <= T::zero() {
@@ -160,7 +163,8 @@ pub fn relax_tangentially<T: Real>(
             let (mut offset, mut total) = (Vector3::zeros(), T::zero());
             // The neighbours within reach (a ball query; a hair wider, so that the filter
             // below decides exactly as it does on the plain k-nearest list).
-            for (j, d) in cloud.nearest_within(&p, params.neighbours + 1, reach * cst::<T>(1.0 + 1e-9)) {
+            let ball = reach * cst::<T>(1.0 + 1e-9);
+            for (j, d) in cloud.nearest_within_using(grid.as_ref(), &p, params.neighbours + 1, ball) {
                 if j != i && d <= reach {
                     let w = (-(d / width) * (d / width)).exp();
                     offset += (pts[j] - p) * w;
