@@ -6,9 +6,9 @@
 //! frame, a grid `G` and a signal `y`; an estimate is a height (or a local point) per
 //! patch point.
 
+mod grid;
 mod cloud;
 mod frame;
-mod grid;
 mod patch;
 mod reconstruct;
 mod tangential;
