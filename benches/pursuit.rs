@@ -5,42 +5,16 @@
 //! `cargo bench --bench pursuit` (prefix `RAYON_NUM_THREADS=1` for one thread); figures in
 //! `docs/benchmarks.md`.
 
-use cloud_dictionary::rng::Rng;
-use cloud_dictionary::synthetic::disk_points;
-#[path = "../tests/common/planted.rs"]
-mod planted;
-use cloud_dictionary::{
-    BasisDictionary, ContinuousDictionary, CosineBasis, GridSampler, Lasso, LassoParams, Omp, OmpParams,
-    Pursuit, SparseCode, Workspace,
-};
+#[path = "../examples/support/problems.rs"]
+mod problems;
+use cloud_dictionary::{GridSampler, Lasso, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use nalgebra::{DMatrix, Point2};
-use planted::planted_code;
+use problems::{PaperProblems, StandardProblems};
 use std::hint::black_box;
-
-/// `count` signals, each a random 4- or 8-sparse combination of the columns of `atoms`.
-fn planted_signal(rng: &mut Rng, atoms: &DMatrix<f64>, sparsity: usize) -> Vec<f64> {
-    let mut y = vec![0.0; atoms.nrows()];
-    for (m, v) in planted_code(rng, atoms.ncols(), sparsity) {
-        for (yi, d) in y.iter_mut().zip(atoms.column(m).iter()) {
-            *yi += v * d;
-        }
-    }
-    y
-}
 
 fn paper_regime(c: &mut Criterion) {
     let count = 1000;
-    let dict = BasisDictionary::random(CosineBasis::new(5).unwrap(), 25, 1).unwrap();
-    let mut rng = Rng::new(2);
-    let grids: Vec<Vec<Point2<f64>>> = (0..count)
-        .map(|_| {
-            let l = 60 + rng.below(141);
-            disk_points(&mut rng, l)
-        })
-        .collect();
-    let atoms: Vec<DMatrix<f64>> = grids.iter().map(|g| dict.sample(g).unwrap()).collect();
-    let signals: Vec<Vec<f64>> = atoms.iter().map(|d| planted_signal(&mut rng, d, 4)).collect();
+    let PaperProblems { dictionary: dict, grids, atoms, signals, .. } = PaperProblems::new(count);
     let omp = Omp::new(OmpParams { sparsity: 4, ..Default::default() }).unwrap();
     let (mut work, mut code, mut sampler) = (Workspace::new(), SparseCode::new(), GridSampler::new());
     let mut group = c.benchmark_group("paper regime: 1000 problems, l in 60..200, N = M = 25, L = 4");
@@ -66,16 +40,8 @@ fn paper_regime(c: &mut Criterion) {
 }
 
 fn standard_size(c: &mut Criterion) {
-    let (n, m) = (64, 256);
-    let mut rng = Rng::new(3);
-    let mut atoms = DMatrix::from_fn(n, m, |_, _| rng.normal());
-    for mut col in atoms.column_iter_mut() {
-        let norm = col.norm();
-        col /= norm;
-    }
     let count = 10_000;
-    let columns: Vec<f64> = (0..count).flat_map(|_| planted_signal(&mut rng, &atoms, 8)).collect();
-    let signals = DMatrix::from_column_slice(n, count, &columns);
+    let StandardProblems { atoms, signals, .. } = StandardProblems::new(count);
     let omp = Omp::new(OmpParams { sparsity: 8, ..Default::default() }).unwrap();
     let mut group = c.benchmark_group("standard size: n = 64, M = 256");
     group.throughput(Throughput::Elements(count as u64));

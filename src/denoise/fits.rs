@@ -164,7 +164,8 @@ impl Fits {
     ) -> Result<()> {
         let (fit, points) = self.get(k);
         // Only the points the accumulator holds (one range of them in a parallel average).
-        let held = acc.held();
+        let range = acc.held();
+        let held = |i: &usize| range.contains(i);
         let in_plane = |i: usize| -> Result<Point2<f64>> {
             let p = at.get(i).ok_or(Error::DimensionMismatch {
                 what: "patch point vs points",
@@ -178,7 +179,6 @@ impl Fits {
             let world = fit.frame.to_world(&Point3::new(g.x, g.y, h));
             acc.add_estimate_of(i, world, g.coords.norm_squared(), fit.weight)
         };
-        let held = |i: &usize| held.contains(i);
         let Some(d) = dictionary.filter(|_| !fit.code.is_empty()) else {
             // The plane (most codes): heights 0, nothing to evaluate or hold.
             return points.filter(held).try_for_each(|i| add(i, in_plane(i)?, 0.0));

@@ -417,7 +417,7 @@ impl Denoiser {
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<(Pass, Vec<f64>)> {
         let coding = Coding { radius: estimates.radius, noise: estimates.noise, dictionary };
-        let mut pass = self.pass(1, cloud, Some(graph), cloud.points(), centres, coding, clock, progress)?;
+        let mut pass = self.pass(1, cloud, graph, cloud.points(), centres, coding, clock, progress)?;
         let mut sizes = vec![pass.fits.mean_code_size()];
         let radius = estimates.refine_radius.unwrap_or(estimates.radius);
         for number in 2..=self.params.passes {
@@ -425,23 +425,27 @@ impl Denoiser {
             // pass's are made.
             let Pass { fits, out } = pass;
             drop(fits);
-            let current = clock.time(Stage::Index, || PointCloud::new(out.points))?;
+            let (current, graph) = clock.time(Stage::Index, || {
+                let current = PointCloud::new(out.points)?;
+                let graph = CloudGraph::new(&current, self.params.neighbourhood);
+                Ok::<_, crate::error::Error>((current, graph))
+            })?;
             let coding = Coding { radius, ..coding };
-            pass = self.pass(number, &current, None, cloud.points(), centres, coding, clock, progress)?;
+            pass = self.pass(number, &current, graph, cloud.points(), centres, coding, clock, progress)?;
             sizes.push(pass.fits.mean_code_size());
         }
         Ok((pass, sizes))
     }
 
-    /// One pass: patches of `neighbourhoods` around the centres of `strategy` (their
-    /// signal taken from `input` after the first pass), coded and averaged; points in no
-    /// patch keep their position in `neighbourhoods`.
+    /// One pass: patches of `neighbourhoods` (with its neighbourhood `graph`) around the
+    /// centres of `strategy` (their signal taken from `input` after the first pass), coded
+    /// and averaged; points in no patch keep their position in `neighbourhoods`.
     #[allow(clippy::too_many_arguments)] // the run's pieces, as for `passes`
     fn pass(
         &self,
         number: usize,
         neighbourhoods: &PointCloud<f64>,
-        graph: Option<CloudGraph<f64>>,
+        graph: CloudGraph<f64>,
         input: &[Point3<f64>],
         strategy: &CentreStrategy,
         coding: Coding<'_>,
@@ -450,10 +454,7 @@ impl Denoiser {
     ) -> Result<Pass> {
         let extractor = self.extractor(coding.radius)?;
         let centres = extractor.centres(neighbourhoods, strategy)?;
-        let source = match graph {
-            Some(graph) => extractor.bind_with(neighbourhoods, graph)?,
-            None => clock.time(Stage::Index, || extractor.bind(neighbourhoods))?,
-        };
+        let source = extractor.bind_with(neighbourhoods, graph)?;
         let signal = (number > 1).then_some(input);
         let pursuit = self.params.pursuit.for_patches(coding.noise, coding.radius)?;
         let codes = Codes::Coded { coding, pursuit: pursuit.as_ref() };

@@ -743,9 +743,7 @@ impl TiledRun<'_> {
                 patches.own_exact[skip.centre] = false;
             }
         }
-        let relaxed =
-            self.clock.time(Stage::Relax, || self.relax_loaded(&loaded, &room, last, relax, patches))?;
-        Ok(relaxed)
+        self.clock.time(Stage::Relax, || self.relax_loaded(&loaded, &room, last, relax, patches))
     }
 
     /// The relaxation of a loaded tile, step by step, tracking which points moved exactly,

@@ -204,7 +204,7 @@ impl<T: Real> PointCloud<T> {
         }
         found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         found.truncate(k);
-        found.into_iter().map(|(d2, i)| (i, cst(d2.sqrt()))).collect()
+        with_distances(&found)
     }
 
     /// The `k` nearest points to `centre` among those within `radius` of it (inclusive),
@@ -226,7 +226,7 @@ impl<T: Real> PointCloud<T> {
     ) -> Vec<(usize, T)> {
         let mut found = Vec::new();
         self.nearest_within_into(grid, centre, k, to_f64(radius), &mut found);
-        found.into_iter().map(|(d2, i)| (i, cst(d2.sqrt()))).collect()
+        with_distances(&found)
     }
 
     /// [`nearest_within`](Self::nearest_within) as squared distances into `found`
@@ -279,8 +279,7 @@ impl<T: Real> PointCloud<T> {
             }
             if self.nearest_within_into(grid, centre, k, radius, &mut found) {
                 let kth = found.last().map_or(0.0, |f| f.0.sqrt());
-                let out = found.iter().map(|&(d2, i)| (i, cst(d2.sqrt()))).collect();
-                return (out, kth);
+                return (with_distances(&found), kth);
             }
             radius *= 2.0;
         }
@@ -367,6 +366,11 @@ impl<T: Real> PointCloud<T> {
         }
         Ok(SpacingStats { mean_kth: mean, median_kth: median, mean_nearest: nearest })
     }
+}
+
+/// `(index, distance)` pairs from `(squared distance, index)` ones.
+fn with_distances<T: Real>(found: &[(f64, usize)]) -> Vec<(usize, T)> {
+    found.iter().map(|&(d2, i)| (i, cst(d2.sqrt()))).collect()
 }
 
 /// The 21 low bits of `x` moved to every third bit (bit `k` to bit `3k`).

@@ -342,7 +342,7 @@ impl<T: Real> PatchExtractor<T> {
     /// [`Error::DimensionMismatch`] for per-point normals whose count differs from the
     /// cloud's.
     pub(crate) fn bind<'a>(&'a self, cloud: &'a PointCloud<T>) -> Result<PatchSource<'a, T>> {
-        self.bind_with(cloud, CloudGraph::new(cloud, self.params.neighbourhood))
+        self.bind_with(cloud, self.graph(cloud))
     }
 
     /// [`bind`](Self::bind) with the cloud's neighbourhood graph already built (for this
@@ -382,7 +382,7 @@ impl<T: Real> PatchExtractor<T> {
                 return Ok(set);
             }
         }
-        Ok(self.extract_with(cloud, self.graph(cloud).as_ref(), centres))
+        Ok(self.extract_with(cloud, self.graph(cloud).knn(), centres))
     }
 
     /// [`extract_at`](Self::extract_at) on the cloud's neighbourhood graph already built
@@ -396,8 +396,7 @@ impl<T: Real> PatchExtractor<T> {
         graph: &CloudGraph<T>,
         centres: &[usize],
     ) -> Result<PatchSet<T>> {
-        let shared = CloudGraph { neighbourhood: graph.neighbourhood, graph: graph.graph.clone() };
-        self.bind_with(cloud, shared)?.patches_at(centres)
+        self.bind_with(cloud, graph.clone())?.patches_at(centres)
     }
 
     /// [`extract_at`](Self::extract_at) for a few centres of a large cloud: the patches
@@ -430,7 +429,7 @@ impl<T: Real> PatchExtractor<T> {
         let sub = PointCloud::new(near.iter().map(|&i| points[i]).collect())?;
         let local_centres: Vec<usize> =
             centres.iter().map(|c| near.binary_search(c).unwrap_or_default()).collect();
-        let set = self.extract_with(&sub, self.graph(&sub).as_ref(), &local_centres);
+        let set = self.extract_with(&sub, self.graph(&sub).knn(), &local_centres);
         let global = |k: usize| near[k];
         let patches = set
             .patches
@@ -460,12 +459,9 @@ impl<T: Real> PatchExtractor<T> {
         Ok(())
     }
 
-    /// The k-NN graph of geodesic neighbourhoods (none for Euclidean balls).
-    fn graph(&self, cloud: &PointCloud<T>) -> Option<KnnGraph<T>> {
-        match self.params.neighbourhood {
-            Neighbourhood::Geodesic { neighbours } => Some(KnnGraph::new(cloud, neighbours)),
-            Neighbourhood::Euclidean => None,
-        }
+    /// The neighbourhood graph this extractor needs on `cloud`.
+    fn graph(&self, cloud: &PointCloud<T>) -> CloudGraph<T> {
+        CloudGraph::new(cloud, self.params.neighbourhood)
     }
 
     /// The patches of validated centres, in parallel under `parallel`.
@@ -721,6 +717,7 @@ fn knn_grid<T: Real>(cloud: &PointCloud<T>, k: usize) -> Option<CellGrid> {
 
 /// A cloud's neighbourhood graph for one [`Neighbourhood`] (none for Euclidean balls),
 /// built once and shared by the extractors of any radius over that cloud.
+#[derive(Clone)]
 pub(crate) struct CloudGraph<T> {
     neighbourhood: Neighbourhood,
     graph: Option<Arc<KnnGraph<T>>>,
@@ -734,6 +731,11 @@ impl<T: Real> CloudGraph<T> {
             Neighbourhood::Euclidean => None,
         };
         Self { neighbourhood, graph }
+    }
+
+    /// The k-nearest-neighbour graph, if the neighbourhood needs one.
+    fn knn(&self) -> Option<&KnnGraph<T>> {
+        self.graph.as_deref()
     }
 }
 
@@ -892,7 +894,7 @@ mod tests {
         })
         .unwrap();
         let local = extractor.extract_locally(&cloud, &centres).unwrap().expect("a local extraction");
-        let whole = extractor.extract_with(&cloud, extractor.graph(&cloud).as_ref(), &centres);
+        let whole = extractor.extract_with(&cloud, extractor.graph(&cloud).knn(), &centres);
         assert_eq!(local, whole);
         assert_eq!(extractor.extract_at(&cloud, &centres).unwrap(), whole);
         assert!(!whole.skipped.is_empty() && whole.patches.len() > 70);

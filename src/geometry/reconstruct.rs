@@ -247,19 +247,8 @@ impl<T: Real> Accumulator<T> {
                 found: fallback.len(),
             });
         }
-        let held = self.held.clone();
-        Ok(self.finish_held(&fallback[held]))
-    }
-
-    /// The weighted means of the held points, `fallback` giving theirs (one per held
-    /// point) to those without estimates.
-    fn finish_held(self, fallback: &[Point3<T>]) -> Reconstruction<T> {
-        let points = fallback
-            .iter()
-            .zip(self.sums.iter().zip(&self.weights))
-            .map(|(p, (s, &w))| if w > T::zero() { Point3::from(s / w) } else { *p })
-            .collect();
-        Reconstruction { points, coverage: self.counts }
+        let points = weighted_means(&self.sums, &self.weights, &fallback[self.held]);
+        Ok(Reconstruction { points, coverage: self.counts })
     }
 
     /// Adds one estimate `world` of point `i` from a patch counting `weight` (checked
@@ -354,12 +343,17 @@ fn cached_mean<T: Real>(
         weights[k] += w;
         counts[k] += 1;
     }
-    let points = fallback
+    Reconstruction { points: weighted_means(&sums, &weights, fallback), coverage: counts }
+}
+
+/// Each point's weighted mean `sum / weight`, or its `fallback` position when no estimate
+/// weighs anything.
+fn weighted_means<T: Real>(sums: &[Vector3<T>], weights: &[T], fallback: &[Point3<T>]) -> Vec<Point3<T>> {
+    fallback
         .iter()
-        .zip(sums.iter().zip(&weights))
+        .zip(sums.iter().zip(weights))
         .map(|(p, (s, &w))| if w > T::zero() { Point3::from(s / w) } else { *p })
-        .collect();
-    Reconstruction { points, coverage: counts }
+        .collect()
 }
 
 /// The robust weighted mean of patch estimates: a plain weighted mean, then `rounds`
@@ -414,6 +408,9 @@ const RANGE_POINTS: usize = 4096;
 /// with 2^16–2^18.
 const RANGE_ESTIMATES: usize = 1 << 16;
 
+/// Patches whose sizes estimate the estimates per point that size the ranges.
+const RANGE_SAMPLE: usize = 1024;
+
 /// The ranges of points averaged in parallel and, for each, the patches that hold any of
 /// its points, in patch order.
 struct PointRanges {
@@ -436,10 +433,12 @@ impl PointRanges {
         let threads = rayon::current_num_threads().max(1);
         #[cfg(not(feature = "parallel"))]
         let threads = 1;
-        let estimates: usize =
-            map_blocks(n_patches, PATCH_BLOCK, |range| range.map(|k| points(k).count()).sum::<usize>())
-                .into_iter()
-                .sum();
+        // Estimates per point from a sample of the patches (the sizing does not change the
+        // result, so it need not read them all).
+        let sampled: Vec<usize> =
+            (0..n_patches.min(RANGE_SAMPLE)).map(|s| s * n_patches / n_patches.min(RANGE_SAMPLE)).collect();
+        let sampled_points: usize = sampled.iter().map(|&k| points(k).count()).sum();
+        let estimates = sampled_points.saturating_mul(n_patches) / sampled.len().max(1);
         let per_point = estimates.div_ceil(n_points.max(1)).max(1);
         let size = (n_points / (4 * threads)).max(RANGE_POINTS).min((RANGE_ESTIMATES / per_point).max(64));
         let count = n_points.div_ceil(size).max(1);
@@ -506,11 +505,12 @@ impl<T: Real> RobustMean<T> {
             }
             let cache = acc.cache.unwrap_or_default();
             let fallback = &fallback[held.clone()];
-            let Some(scale) = self.scale else { return Ok(cached_mean(&cache, fallback, None)) };
-            let first = reference.as_ref().map(|(points, _)| (&points[held.clone()], scale));
+            let first = reference.as_ref().map(|(points, scale)| (&points[held], *scale));
             let mut out = cached_mean(&cache, fallback, first);
-            for _ in 0..self.rounds {
-                out = cached_mean(&cache, fallback, Some((&out.points, scale)));
+            if let Some(scale) = self.scale {
+                for _ in 0..self.rounds {
+                    out = cached_mean(&cache, fallback, Some((&out.points, scale)));
+                }
             }
             Ok(out)
         });
