@@ -17,6 +17,7 @@ mod params;
 mod estimate;
 mod coding;
 mod fits;
+mod store;
 mod tiled;
 
 pub use estimate::estimate_noise;

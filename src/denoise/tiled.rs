@@ -27,13 +27,14 @@
 
 use super::estimate::Estimates;
 use super::fits::Fits;
+use super::store::{Loaded, MemoryStore, PatchCode, StageShare, TileStore};
 use super::{
     in_spatial_order, report, to_input_order, Codes, Coding, DenoiseReport, Denoiser, DynDictionary,
     Progress, Stage, StageClock, Timings,
 };
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
-use crate::error::{check_count, Error, Result};
+use crate::error::{Error, Result};
 use crate::geometry::{relax_tangentially, CentreStrategy, CloudGraph, PointCloud, RelaxParams};
 use crate::support::parallel::map_indices;
 use nalgebra::Point3;
@@ -107,110 +108,11 @@ pub struct TiledReport {
     pub load_factor: f64,
 }
 
-/// Refinements of a [`TileLayout::PointsPerTile`] side by the occupancy it gives.
-const OCCUPANCY_ROUNDS: usize = 4;
-
 /// Halos grow by this factor when a tile's points read beyond them.
 const HALO_GROWTH: f64 = 1.5;
 
 /// Relative slack on every completeness check, for the rounding of the distances.
 const SLACK: f64 = 1e-9;
-
-/// The tiles of a cloud in spatial order: each tile's points (ascending) and cube.
-struct Tiles {
-    tiles: Vec<Tile>,
-    /// The cloud's bounding box.
-    low: [f64; 3],
-    high: [f64; 3],
-}
-
-struct Tile {
-    points: Vec<usize>,
-    low: [f64; 3],
-    high: [f64; 3],
-}
-
-impl Tiles {
-    fn new(cloud: &PointCloud<f64>, layout: TileLayout) -> Result<Self> {
-        let (low, high) = cloud.bounding_box();
-        let extent = (0..3).map(|a| high[a] - low[a]).fold(0.0, f64::max);
-        let cell = |p: &Point3<f64>, side: f64| cube_of(p, low, side);
-        let side = match layout {
-            TileLayout::Side(s) => s,
-            TileLayout::PointsPerTile(count) => {
-                check_count("points_per_tile", count, usize::MAX)?;
-                side_for(cloud, low, extent, count)
-            }
-        };
-        if !(side.is_finite() && side > 0.0) {
-            return Err(Error::invalid("tile side", side, "must be finite and > 0"));
-        }
-        let side = if extent > 0.0 { side } else { 1.0 };
-        let mut keyed: Vec<([u64; 3], usize)> =
-            cloud.points().iter().map(|p| cell(p, side)).zip(0..).collect();
-        keyed.sort_unstable();
-        let mut tiles: Vec<Tile> = Vec::new();
-        let mut current: Option<[u64; 3]> = None;
-        for (key, i) in keyed {
-            if current != Some(key) {
-                current = Some(key);
-                let corner = [0, 1, 2].map(|a| low[a] + key[a] as f64 * side);
-                tiles.push(Tile { points: Vec::new(), low: corner, high: corner.map(|c| c + side) });
-            }
-            if let Some(tile) = tiles.last_mut() {
-                tile.points.push(i);
-            }
-        }
-        Ok(Self { tiles, low, high })
-    }
-}
-
-/// The cube of side `side` holding `p`, counted from `low`.
-fn cube_of(p: &Point3<f64>, low: [f64; 3], side: f64) -> [u64; 3] {
-    [0, 1, 2].map(|a| ((p[a] - low[a]) / side) as u64)
-}
-
-/// The cube side for about `count` points per cube ([`TileLayout::PointsPerTile`]): first as
-/// if the surface filled the box (`extent` its largest side), then corrected by the
-/// occupancy, the mean size of the cube a point falls in (weighted by points, so slivers of
-/// the surface in a corner cube do not count as tiles of their own); the side whose
-/// occupancy came closest wins (cube counts are discrete).
-fn side_for(cloud: &PointCloud<f64>, low: [f64; 3], extent: f64, count: usize) -> f64 {
-    let (n, count) = (cloud.n_points() as f64, count as f64);
-    let mut side = extent * (count / n).sqrt();
-    let mut best = (f64::INFINITY, side);
-    for _ in 0..OCCUPANCY_ROUNDS {
-        if !(side.is_finite() && side > 0.0) {
-            break;
-        }
-        let mut counts: std::collections::HashMap<[u64; 3], usize> = Default::default();
-        for p in cloud.points() {
-            *counts.entry(cube_of(p, low, side)).or_default() += 1;
-        }
-        let per_cube = counts.values().map(|&c| (c * c) as f64).sum::<f64>() / n;
-        let miss = (per_cube / count).ln().abs();
-        if miss < best.0 {
-            best = (miss, side);
-        }
-        side *= (count / per_cube).sqrt().clamp(0.5, 2.0);
-    }
-    best.1
-}
-
-impl Tiles {
-    /// The points within `halo` of `tile` (ascending) and the box they fill.
-    fn load(&self, cloud: &PointCloud<f64>, tile: &Tile, halo: f64) -> (Vec<usize>, Room) {
-        let low = tile.low.map(|c| c - halo);
-        let high = tile.high.map(|c| c + halo);
-        let indices = cloud.in_box(low, high);
-        // Beyond the cloud's bounding box there is nothing to miss.
-        let room = Room {
-            low: [0, 1, 2].map(|a| if low[a] <= self.low[a] { f64::NEG_INFINITY } else { low[a] }),
-            high: [0, 1, 2].map(|a| if high[a] >= self.high[a] { f64::INFINITY } else { high[a] }),
-        };
-        (indices, room)
-    }
-}
 
 /// The box whose points a tile stage holds (sides at the cloud's bounds are open).
 struct Room {
@@ -232,82 +134,10 @@ impl Room {
     }
 }
 
-/// What one stage knows of the points: positions of the previous stage (`None`: the input)
-/// and how far they moved from the input at most.
-struct Before<'a> {
-    positions: Option<&'a [Point3<f64>]>,
-    moved: f64,
-}
-
-/// The code and fit weight of the patch centred on a point (`None`: skipped).
-type PatchCode = Option<(SparseCode<f64>, f64)>;
-
-/// A pass's [`PatchCode`] for every point, compactly: a weight per point (0 for none: fit
-/// weights are positive) and an index into the non-empty codes, which are few (most
-/// patches code as their plane): 12 bytes per point instead of 64.
-struct PatchCodes {
-    weights: Vec<f64>,
-    code_of: Vec<u32>,
-    codes: Vec<SparseCode<f64>>,
-}
-
-impl PatchCodes {
-    /// No patch at any of `n` points.
-    fn new(n: usize) -> Self {
-        Self { weights: vec![0.0; n], code_of: vec![u32::MAX; n], codes: Vec::new() }
-    }
-
-    fn set(&mut self, i: usize, code: PatchCode) {
-        let Some((code, weight)) = code else { return };
-        self.weights[i] = weight;
-        if !code.is_empty() {
-            // At most one code per point, and points fit in `u32` (`in_spatial_order`).
-            self.code_of[i] = self.codes.len() as u32;
-            self.codes.push(code);
-        }
-    }
-
-    fn get(&self, i: usize) -> PatchCode {
-        let weight = self.weights[i];
-        (weight > 0.0).then(|| {
-            let code = self.codes.get(self.code_of[i] as usize).cloned().unwrap_or_default();
-            (code, weight)
-        })
-    }
-
-    fn has(&self, i: usize) -> bool {
-        self.weights[i] > 0.0
-    }
-
-    /// The mean number of atoms per patch, and the points without a patch.
-    fn summary(&self) -> (f64, usize) {
-        let coded = self.weights.iter().filter(|&&w| w > 0.0).count();
-        let atoms: usize = self.codes.iter().map(|c| c.support.len()).sum();
-        (atoms as f64 / coded.max(1) as f64, self.weights.len() - coded)
-    }
-}
-
-/// One tile's share of a stage: its points' new positions and coverage, and after a pass
-/// the code and weight of the patch centred on each.
-struct PassShare {
-    points: Vec<Point3<f64>>,
-    coverage: Vec<u32>,
-    codes: Vec<PatchCode>,
-}
-
-/// A pass's output over the whole cloud.
-struct PassOut {
-    points: Vec<Point3<f64>>,
-    coverage: Vec<u32>,
-    codes: PatchCodes,
-}
-
 /// A tile stage's patch fits with the points whose results they make inexact.
 struct TileFits {
     /// The loaded points at the positions the patches were extracted from.
     neighbourhoods: PointCloud<f64>,
-    /// The positions of the tile's own points among the loaded ones.
-    own: Vec<usize>,
     fits: Fits,
     /// Points some inexact patch (or inexact skip) may have reached.
     tainted: Vec<bool>,
@@ -411,6 +241,31 @@ impl Denoiser {
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<TiledReport> {
         let start = Instant::now();
+        self.check_tiled()?;
+        let (order, sorted) = in_spatial_order(cloud)?;
+        let mut store = MemoryStore::new(&sorted, layout, self.params.passes)?;
+        let plan = self.plan_sorted(&sorted, None, progress)?;
+        let run = self.run_tiles(&plan, &mut store, first_halo, progress)?;
+        let Some((points, coverage)) = store.output() else {
+            return Err(Error::Empty { what: "tiled run output" });
+        };
+        let report = DenoiseReport {
+            points: to_input_order(&order, &points),
+            coverage: to_input_order(&order, &coverage),
+            skipped_patches: run.skipped,
+            mean_code_sizes: run.code_sizes.clone(),
+            radius: plan.radius(),
+            refine_radius: plan.refine_radius(),
+            noise: plan.noise(),
+            dictionary: plan.dictionary.clone(),
+            timings: run.clock.fill(Timings { total: start.elapsed(), ..plan.timings }),
+            normals: None,
+        };
+        Ok(run.report(report))
+    }
+
+    /// The parameters a tiled run refuses: centres other than every point, normals.
+    pub(crate) fn check_tiled(&self) -> Result<()> {
         if self.params.centres != CentreStrategy::Every {
             return Err(Error::invalid(
                 "centres",
@@ -425,40 +280,56 @@ impl Denoiser {
                 "are oriented over the whole cloud, which a tiled run does not hold",
             ));
         }
-        let (order, sorted) = in_spatial_order(cloud)?;
-        let tiles = Tiles::new(&sorted, layout)?;
-        let plan = self.plan_sorted(&sorted, None, progress)?;
-        let mut run = TiledRun {
-            denoiser: self,
-            plan: &plan,
-            cloud: &sorted,
-            tiles: &tiles,
-            first_halo,
-            stats: Stats::default(),
-            clock: StageClock::default(),
-        };
-        let out = run.stages(progress)?;
-        let report = DenoiseReport {
-            points: to_input_order(&order, &out.points),
-            coverage: to_input_order(&order, &out.coverage),
-            skipped_patches: out.skipped,
-            mean_code_sizes: out.code_sizes,
-            radius: plan.radius(),
-            refine_radius: plan.refine_radius(),
-            noise: plan.noise(),
-            dictionary: plan.dictionary.clone(),
-            timings: run.clock.fill(Timings { total: start.elapsed(), ..plan.timings }),
-            normals: None,
-        };
-        let stats = run.stats;
+        Ok(())
+    }
+
+    /// Every stage of a run with `plan`, tile by tile over `store`, each tile stage
+    /// starting from `first_halo` (or one estimated from the radii and the motion).
+    pub(crate) fn run_tiles(
+        &self,
+        plan: &DenoisePlan,
+        store: &mut dyn TileStore,
+        first_halo: Option<f64>,
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
+    ) -> Result<TilesRun> {
+        let mut run =
+            TiledRun { denoiser: self, plan, store, first_halo, stats: Stats::default(), clock: StageClock::default() };
+        let (skipped, code_sizes) = run.stages(progress)?;
         let stages = self.params.passes + usize::from(self.params.tangential.is_some());
-        Ok(TiledReport {
-            report,
-            tiles: tiles.tiles.len(),
-            halo_growths: stats.growths,
-            largest_load: stats.largest,
-            load_factor: stats.loaded as f64 / (sorted.n_points() * stages) as f64,
+        let n = run.store.n_points();
+        Ok(TilesRun {
+            tiles: run.store.tiles().len(),
+            skipped,
+            code_sizes,
+            halo_growths: run.stats.growths,
+            largest_load: run.stats.largest,
+            load_factor: run.stats.loaded as f64 / (n * stages).max(1) as f64,
+            clock: run.clock,
         })
+    }
+}
+
+/// What [`Denoiser::run_tiles`] reports besides what it left in the store.
+pub(crate) struct TilesRun {
+    pub(crate) tiles: usize,
+    pub(crate) skipped: usize,
+    pub(crate) code_sizes: Vec<f64>,
+    pub(crate) halo_growths: usize,
+    pub(crate) largest_load: usize,
+    pub(crate) load_factor: f64,
+    pub(crate) clock: StageClock,
+}
+
+impl TilesRun {
+    /// The [`TiledReport`] of this run with its `report`.
+    pub(crate) fn report(&self, report: DenoiseReport) -> TiledReport {
+        TiledReport {
+            report,
+            tiles: self.tiles,
+            halo_growths: self.halo_growths,
+            largest_load: self.largest_load,
+            load_factor: self.load_factor,
+        }
     }
 }
 
@@ -469,22 +340,27 @@ struct Stats {
     loaded: usize,
 }
 
-/// The outputs of every stage, in spatial order.
-struct StagesOut {
-    points: Vec<Point3<f64>>,
-    coverage: Vec<u32>,
-    skipped: usize,
-    code_sizes: Vec<f64>,
-}
-
 struct TiledRun<'a> {
     denoiser: &'a Denoiser,
     plan: &'a DenoisePlan,
-    cloud: &'a PointCloud<f64>,
-    tiles: &'a Tiles,
+    store: &'a mut dyn TileStore,
     first_halo: Option<f64>,
     stats: Stats,
     clock: StageClock,
+}
+
+/// How far the points of the stages a tile stage reads moved from the input at most: the
+/// positions its patches are extracted from, and for the relaxation the last pass's.
+#[derive(Debug, Clone, Copy, Default)]
+struct Moved {
+    neighbourhoods: f64,
+    last: f64,
+}
+
+/// A tile stage's points and the box they fill.
+struct Load {
+    points: Loaded,
+    room: Room,
 }
 
 impl TiledRun<'_> {
@@ -501,78 +377,60 @@ impl TiledRun<'_> {
         }
     }
 
-    /// Every pass, then the relaxation.
-    fn stages(&mut self, progress: &mut dyn FnMut(Progress) -> ControlFlow<()>) -> Result<StagesOut> {
-        let n = self.cloud.n_points();
+    /// Every pass, then the relaxation; the points without a patch in the last pass and
+    /// each pass's mean code size.
+    fn stages(&mut self, progress: &mut dyn FnMut(Progress) -> ControlFlow<()>) -> Result<(usize, Vec<f64>)> {
+        let n = self.store.n_points();
         let passes = self.denoiser.params.passes;
         let relax = self.denoiser.params.tangential;
         let stages = passes + usize::from(relax.is_some());
-        // The pass before the current one (its neighbourhoods) and the current one.
-        let (mut neighbourhoods, mut neighbourhood_moved): (Option<Vec<Point3<f64>>>, f64) = (None, 0.0);
-        let mut current: Option<PassOut> = None;
-        let mut moved = 0.0;
+        let total = self.store.tiles().len();
+        // How far each pass's output moved from the input (index 0: the input).
+        let mut moved = vec![0.0];
         let mut code_sizes = Vec::with_capacity(passes);
+        let mut skipped = 0;
         for pass in 1..=passes {
-            if let Some(PassOut { points, .. }) = current.take() {
-                (neighbourhoods, neighbourhood_moved) = (Some(points), moved);
-            }
-            let before = Before { positions: neighbourhoods.as_deref(), moved: neighbourhood_moved };
-            let mut points = vec![Point3::origin(); n];
-            let mut coverage = vec![0u32; n];
-            let mut codes = PatchCodes::new(n);
-            for (t, tile) in self.tiles.tiles.iter().enumerate() {
-                let share = self.with_growing_halo(self.pass_halo(pass, &before), |run, halo| {
-                    run.pass_tile(pass, tile, halo, &before)
-                })?;
-                for (k, &i) in tile.points.iter().enumerate() {
-                    points[i] = share.points[k];
-                    coverage[i] = share.coverage[k];
+            let before = Moved { neighbourhoods: moved[pass - 1], last: 0.0 };
+            let (mut atoms, mut coded, mut farthest) = (0usize, 0usize, 0.0f64);
+            for t in 0..total {
+                let halo = self.pass_halo(pass, before.neighbourhoods);
+                let (input, share) =
+                    self.with_growing_halo(halo, |run, halo| run.pass_tile(pass, t, halo, before))?;
+                for (code, (p, q)) in share.codes.iter().zip(input.iter().zip(&share.points)) {
+                    if let Some((code, _)) = code {
+                        atoms += code.support.len();
+                        coded += 1;
+                    }
+                    farthest = farthest.max((p - q).norm());
                 }
-                for (k, code) in share.codes.into_iter().enumerate() {
-                    codes.set(tile.points[k], code);
-                }
-                let total = self.tiles.tiles.len();
+                self.store.keep(t, pass, share)?;
                 report(progress, Progress::Tile { stage: pass, stages, done: t + 1, total })?;
             }
-            code_sizes.push(codes.summary().0);
-            moved = displacement(self.cloud.points(), &points);
-            current = Some(PassOut { points, coverage, codes });
+            code_sizes.push(atoms as f64 / coded.max(1) as f64);
+            skipped = n - coded;
+            moved.push(farthest);
         }
-        let Some(PassOut { points, coverage, codes }) = current else {
-            return Err(Error::invalid("passes", 0, "must be at least 1"));
-        };
-        let skipped = codes.summary().1;
-        let Some(relax) = relax else { return Ok(StagesOut { points, coverage, skipped, code_sizes }) };
-        let mut out_points = vec![Point3::origin(); n];
-        let mut out_coverage = vec![0u32; n];
-        let last = Last {
-            points: &points,
-            moved,
-            neighbourhoods: Before { positions: neighbourhoods.as_deref(), moved: neighbourhood_moved },
-            codes: &codes,
-        };
-        let halo = self.relax_halo(passes, &last, &relax);
-        for (t, tile) in self.tiles.tiles.iter().enumerate() {
-            let share =
-                self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, tile, halo, &last, &relax))?;
-            for (k, &i) in tile.points.iter().enumerate() {
-                out_points[i] = share.points[k];
-                out_coverage[i] = share.coverage[k];
-            }
-            let total = self.tiles.tiles.len();
+        let Some(relax) = relax else { return Ok((skipped, code_sizes)) };
+        let before = Moved { neighbourhoods: moved[passes - 1], last: moved[passes] };
+        let halo = self.relax_halo(passes, before, &relax);
+        for t in 0..total {
+            let (_, share) =
+                self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, t, halo, before, &relax))?;
+            self.store.keep(t, stages, share)?;
             report(progress, Progress::Tile { stage: stages, stages, done: t + 1, total })?;
         }
-        Ok(StagesOut { points: out_points, coverage: out_coverage, skipped, code_sizes })
+        Ok((skipped, code_sizes))
     }
 
-    /// Runs `stage` on `tile` with a halo grown until the tile's points are exact (at the
+    /// Runs `stage` on a tile with a halo grown until the tile's points are exact (at the
     /// latest when the halo holds the whole cloud).
     fn with_growing_halo<R>(
         &mut self,
         mut halo: f64,
         mut stage: impl FnMut(&mut Self, f64) -> Result<Option<R>>,
     ) -> Result<R> {
-        let whole = (0..3).map(|a| self.tiles.high[a] - self.tiles.low[a]).fold(0.0, f64::max);
+        let (low, high) = self.store.bounds();
+        let whole = (0..3).map(|a| high[a] - low[a]).fold(0.0, f64::max);
         loop {
             if let Some(share) = stage(self, halo)? {
                 return Ok(share);
@@ -589,29 +447,38 @@ impl TiledRun<'_> {
 
     /// A first halo for a pass: a patch around each point of the tile, the patches around
     /// its points and their graph neighbours, the previous stage's motion.
-    fn pass_halo(&self, pass: usize, before: &Before<'_>) -> f64 {
+    fn pass_halo(&self, pass: usize, moved: f64) -> f64 {
         if let Some(halo) = self.first_halo {
             return halo;
         }
-        2.0 * self.radius(pass) + 3.0 * before.moved + 4.0 * self.plan.spacing()
+        2.0 * self.radius(pass) + 3.0 * moved + 4.0 * self.plan.spacing()
     }
 
-    fn relax_halo(&self, passes: usize, last: &Last<'_>, relax: &RelaxParams) -> f64 {
+    fn relax_halo(&self, passes: usize, moved: Moved, relax: &RelaxParams) -> f64 {
         if let Some(halo) = self.first_halo {
             return halo;
         }
         let reach = relax_reach(self.plan, relax);
-        self.pass_halo(passes, &last.neighbourhoods)
+        self.pass_halo(passes, moved.neighbourhoods)
             + self.radius(passes)
-            + relax.iterations as f64 * (reach + 2.0 * last.moved)
+            + relax.iterations as f64 * (reach + 2.0 * moved.last)
     }
 
-    /// Loads a tile with its halo, recording the load.
-    fn load(&mut self, tile: &Tile, halo: f64) -> (Vec<usize>, Room) {
-        let (indices, room) = self.tiles.load(self.cloud, tile, halo);
-        self.stats.loaded += indices.len();
-        self.stats.largest = self.stats.largest.max(indices.len());
-        (indices, room)
+    /// Loads a tile with its halo for `stage`, recording the load.
+    fn load(&mut self, tile: usize, halo: f64, stage: usize) -> Result<Load> {
+        let own = self.store.tiles()[tile];
+        let low = own.low.map(|c| c - halo);
+        let high = own.high.map(|c| c + halo);
+        let points = self.store.load(tile, low, high, stage)?;
+        let (cloud_low, cloud_high) = self.store.bounds();
+        // Beyond the cloud's bounding box there is nothing to miss.
+        let room = Room {
+            low: [0, 1, 2].map(|a| if low[a] <= cloud_low[a] { f64::NEG_INFINITY } else { low[a] }),
+            high: [0, 1, 2].map(|a| if high[a] >= cloud_high[a] { f64::INFINITY } else { high[a] }),
+        };
+        self.stats.loaded += points.input.len();
+        self.stats.largest = self.stats.largest.max(points.input.len());
+        Ok(Load { points, room })
     }
 
     /// The fits of a pass around the loaded points whose input lies within `margin` of
@@ -620,32 +487,34 @@ impl TiledRun<'_> {
     fn fits(
         &self,
         pass: usize,
-        tile: &Tile,
+        tile: usize,
         margin: f64,
-        (loaded, room, input): (&[usize], &Room, &[Point3<f64>]),
-        before: &Before<'_>,
+        load: &Load,
+        moved: f64,
         codes: &Codes<'_>,
     ) -> Result<Option<TileFits>> {
-        let tile_room = Room { low: tile.low, high: tile.high };
-        let centres: Vec<usize> = (0..loaded.len()).filter(|&k| tile_room.near(&input[k], margin)).collect();
-        let neighbourhoods = PointCloud::new(match before.positions {
-            Some(p) => loaded.iter().map(|&i| p[i]).collect(),
+        let own = self.store.tiles()[tile];
+        let (input, room) = (&load.points.input, &load.room);
+        let tile_room = Room { low: own.low, high: own.high };
+        let centres: Vec<usize> = (0..input.len()).filter(|&k| tile_room.near(&input[k], margin)).collect();
+        let neighbourhoods = PointCloud::new(match &load.points.neighbourhoods {
+            Some(p) => p.clone(),
             None => input.to_vec(),
         })?;
         let radius = self.radius(pass);
         let extractor = self.denoiser.extractor(radius)?;
         let source = extractor.bind(&neighbourhoods)?;
-        let signal = (pass > 1).then_some(input);
+        let signal = (pass > 1).then_some(input.as_slice());
         let fits = self.clock.time(Stage::Patches, || {
             self.denoiser.fit_centres(&source, &centres, signal, codes, &self.clock, &mut |_| Ok(()))
         })?;
         let at = neighbourhoods.points();
         let reach = source.reach();
         // A patch is exact if its ball and every reached point's graph neighbours were held.
-        let held = |q: usize, within: f64| room.holds(&at[q], within, before.moved);
+        let held = |q: usize, within: f64| room.holds(&at[q], within, moved);
         let graph_held = |q: usize| reach.is_none_or(|k| held(q, k[q]));
-        let mut tainted = vec![false; loaded.len()];
-        let mut own_exact = vec![false; loaded.len()];
+        let mut tainted = vec![false; input.len()];
+        let mut own_exact = vec![false; input.len()];
         for (fit, points) in fits.iter() {
             let centre = fit.centre as usize;
             own_exact[centre] = held(centre, radius) && points.clone().all(graph_held);
@@ -661,25 +530,23 @@ impl TiledRun<'_> {
                 ball.iter().for_each(|&q| tainted[q] = true);
             }
         }
-        let own = own_positions(loaded, &tile.points);
-        if own.iter().any(|&k| tainted[k] || !room.holds(&at[k], radius, before.moved)) {
+        if load.points.own.iter().any(|&k| tainted[k] || !room.holds(&at[k], radius, moved)) {
             return Ok(None);
         }
         drop(source);
-        Ok(Some(TileFits { neighbourhoods, fits, tainted, own_exact, own }))
+        Ok(Some(TileFits { neighbourhoods, fits, tainted, own_exact }))
     }
 
-    /// One pass over one tile; `None` if a tile point's result may have read beyond the
-    /// halo.
+    /// One pass over one tile: its points' input and their share; `None` if a tile point's
+    /// result may have read beyond the halo.
     fn pass_tile(
         &mut self,
         pass: usize,
-        tile: &Tile,
+        tile: usize,
         halo: f64,
-        before: &Before<'_>,
-    ) -> Result<Option<PassShare>> {
-        let (loaded, room) = self.load(tile, halo);
-        let input: Vec<Point3<f64>> = loaded.iter().map(|&i| self.cloud.points()[i]).collect();
+        moved: Moved,
+    ) -> Result<Option<(Vec<Point3<f64>>, StageShare)>> {
+        let load = self.load(tile, halo, pass)?;
         let radius = self.radius(pass);
         let noise = self.plan.estimates.noise;
         let pursuit = self.denoiser.params.pursuit.for_patches(noise, radius)?;
@@ -688,24 +555,29 @@ impl TiledRun<'_> {
             pursuit: pursuit.as_ref(),
         };
         // Centres whose patches may hold a tile point.
-        let margin = radius + 2.0 * before.moved;
-        let Some(TileFits { neighbourhoods, fits, own, .. }) =
-            self.fits(pass, tile, margin, (&loaded, &room, &input), before, &codes)?
+        let margin = radius + 2.0 * moved.neighbourhoods;
+        let Some(TileFits { neighbourhoods, fits, .. }) =
+            self.fits(pass, tile, margin, &load, moved.neighbourhoods, &codes)?
         else {
             return Ok(None);
         };
+        let input = &load.points.input;
         let out = self.clock.time(Stage::Average, || {
-            self.denoiser.average(&fits, &input, neighbourhoods.points(), None, noise, self.dictionary())
+            self.denoiser.average(&fits, input, neighbourhoods.points(), None, noise, self.dictionary())
         })?;
-        let mut codes: Vec<PatchCode> = vec![None; loaded.len()];
+        let mut codes: Vec<PatchCode> = vec![None; input.len()];
         for fit in fits.into_fits() {
             codes[fit.centre as usize] = Some((fit.code, fit.weight));
         }
-        Ok(Some(PassShare {
-            points: own.iter().map(|&k| out.points[k]).collect(),
-            coverage: own.iter().map(|&k| out.coverage[k]).collect(),
-            codes: own.iter().map(|&k| codes[k].take()).collect(),
-        }))
+        let own = &load.points.own;
+        Ok(Some((
+            own.iter().map(|&k| input[k]).collect(),
+            StageShare {
+                points: own.iter().map(|&k| out.points[k]).collect(),
+                coverage: own.iter().map(|&k| out.coverage[k]).collect(),
+                codes: own.iter().map(|&k| codes[k].take()).collect(),
+            },
+        )))
     }
 
     /// The relaxation and re-projection over one tile; `None` if a tile point's result may
@@ -713,37 +585,37 @@ impl TiledRun<'_> {
     fn relax_tile(
         &mut self,
         pass: usize,
-        tile: &Tile,
+        tile: usize,
         halo: f64,
-        last: &Last<'_>,
+        moved: Moved,
         relax: &RelaxParams,
-    ) -> Result<Option<PassShare>> {
-        let (loaded, room) = self.load(tile, halo);
-        let input: Vec<Point3<f64>> = loaded.iter().map(|&i| self.cloud.points()[i]).collect();
+    ) -> Result<Option<((), StageShare)>> {
+        let load = self.load(tile, halo, pass + 1)?;
         // The last pass's codes and weights; a patch that exists here but not in the pass
         // (or the reverse) is inexact.
-        let given = |centre: usize| last.codes.get(loaded[centre]).unwrap_or((SparseCode::new(), 1.0));
+        let last_codes = &load.points.codes;
+        let given = |centre: usize| last_codes[centre].clone().unwrap_or((SparseCode::new(), 1.0));
         // Patches deeper in the halo than a radius could not be exact: a point without one
         // counts as inexact.
         let margin = halo - self.radius(pass);
-        let inputs = (loaded.as_slice(), &room, input.as_slice());
         let Some(mut patches) =
-            self.fits(pass, tile, margin, inputs, &last.neighbourhoods, &Codes::Given(&given))?
+            self.fits(pass, tile, margin, &load, moved.neighbourhoods, &Codes::Given(&given))?
         else {
             return Ok(None);
         };
         for (fit, points) in patches.fits.iter() {
-            if !last.codes.has(loaded[fit.centre as usize]) {
+            if last_codes[fit.centre as usize].is_none() {
                 patches.own_exact[fit.centre as usize] = false;
                 points.for_each(|q| patches.tainted[q] = true);
             }
         }
         for skip in &patches.fits.skipped {
-            if last.codes.has(loaded[skip.centre]) {
+            if last_codes[skip.centre].is_some() {
                 patches.own_exact[skip.centre] = false;
             }
         }
-        self.clock.time(Stage::Relax, || self.relax_loaded(&loaded, &room, last, relax, patches))
+        let share = self.clock.time(Stage::Relax, || self.relax_loaded(&load, moved.last, relax, patches))?;
+        Ok(share.map(|share| ((), share)))
     }
 
     /// The relaxation of a loaded tile, step by step, tracking which points moved exactly,
@@ -751,26 +623,26 @@ impl TiledRun<'_> {
     /// halo.
     fn relax_loaded(
         &self,
-        loaded: &[usize],
-        room: &Room,
-        last: &Last<'_>,
+        load: &Load,
+        moved: f64,
         relax: &RelaxParams,
         mut patches: TileFits,
-    ) -> Result<Option<PassShare>> {
-        let (normals, mobility) = patches.fits.centre_motion(loaded.len(), relax.boundary_guard)?;
+    ) -> Result<Option<StageShare>> {
+        let n = load.points.input.len();
+        let (normals, mobility) = patches.fits.centre_motion(n, relax.boundary_guard)?;
         let spacing = self.plan.spacing();
         let reach = relax_reach(self.plan, relax);
         let step = RelaxParams { iterations: 1, ..*relax };
         let mut exact = patches.own_exact.clone();
-        let mut current: Vec<Point3<f64>> = loaded.iter().map(|&i| last.points[i]).collect();
+        let mut current = load.points.last.clone();
         for iteration in 0..relax.iterations {
             let cloud = PointCloud::new(current)?;
-            let moved = last.moved + iteration as f64 * relax.step * reach;
+            let moved = moved + iteration as f64 * relax.step * reach;
             let at = cloud.points();
-            let next: Vec<bool> = map_indices(loaded.len(), |j| {
+            let next: Vec<bool> = map_indices(n, |j| {
                 exact[j]
                     && (mobility[j] <= 0.0
-                        || room.holds(&at[j], reach, moved)
+                        || load.room.holds(&at[j], reach, moved)
                             && cloud
                                 .nearest(&at[j], relax.neighbours + 1)
                                 .iter()
@@ -784,46 +656,21 @@ impl TiledRun<'_> {
                 points.for_each(|q| patches.tainted[q] = true);
             }
         }
-        if patches.own.iter().any(|&k| patches.tainted[k]) {
+        let own = &load.points.own;
+        if own.iter().any(|&k| patches.tainted[k]) {
             return Ok(None);
         }
         let out =
             self.denoiser.reproject(&patches.fits, &current, self.plan.estimates.noise, self.dictionary())?;
-        Ok(Some(PassShare {
-            points: patches.own.iter().map(|&k| out.points[k]).collect(),
-            coverage: patches.own.iter().map(|&k| out.coverage[k]).collect(),
+        Ok(Some(StageShare {
+            points: own.iter().map(|&k| out.points[k]).collect(),
+            coverage: own.iter().map(|&k| out.coverage[k]).collect(),
             codes: Vec::new(),
         }))
     }
 }
 
-/// What the relaxation reads of the last pass.
-struct Last<'a> {
-    points: &'a [Point3<f64>],
-    moved: f64,
-    neighbourhoods: Before<'a>,
-    codes: &'a PatchCodes,
-}
-
 /// How far a relaxation neighbour can be.
 fn relax_reach(plan: &DenoisePlan, relax: &RelaxParams) -> f64 {
     plan.spacing() * relax.kernel_width * RelaxParams::REACH_IN_WIDTHS
-}
-
-/// The positions in `loaded` (ascending) of `own` (ascending, a subset).
-fn own_positions(loaded: &[usize], own: &[usize]) -> Vec<usize> {
-    let mut out = Vec::with_capacity(own.len());
-    let mut k = 0;
-    for &i in own {
-        while loaded[k] != i {
-            k += 1;
-        }
-        out.push(k);
-    }
-    out
-}
-
-/// The largest distance between matching points.
-fn displacement(a: &[Point3<f64>], b: &[Point3<f64>]) -> f64 {
-    a.iter().zip(b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max)
 }
