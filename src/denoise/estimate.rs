@@ -13,7 +13,7 @@ use crate::support::parallel::map;
 use nalgebra::{DMatrix, DVector, Point2};
 
 /// Patch sizes (points per patch) the radius cross-validation compares.
-const RADIUS_CANDIDATES: [usize; 8] = [16, 24, 36, 48, 64, 80, 100, 130];
+pub(crate) const RADIUS_CANDIDATES: [usize; 8] = [16, 24, 36, 48, 64, 80, 100, 130];
 
 /// Smallest radius the cross-validation considers, in units of the noise level: a ball
 /// narrower than `±3σ` along the normal clips the noise distribution, which shrinks the
@@ -21,10 +21,16 @@ const RADIUS_CANDIDATES: [usize; 8] = [16, 24, 36, 48, 64, 80, 100, 130];
 const MIN_RADIUS_IN_SIGMAS: f64 = 3.0;
 
 /// Patches the cross-validation scores per candidate radius.
-const RADIUS_PATCHES: usize = 300;
+pub(crate) const RADIUS_PATCHES: usize = 300;
+
+/// The seed (xor the run's) of the radius cross-validation's centres.
+pub(crate) const RADIUS_SEED: u64 = 0x7261_6469_7573;
 
 /// Centres the noise estimate fits.
-const NOISE_PATCHES: usize = 1000;
+pub(crate) const NOISE_PATCHES: usize = 1000;
+
+/// The seed (xor the run's) of the noise estimate's centres.
+pub(crate) const NOISE_SEED: u64 = 0x006e_6f69_7365;
 
 /// Points per patch of the noise estimate when the radius is not fixed.
 const NOISE_POINTS_PER_PATCH: usize = 100;
@@ -66,6 +72,22 @@ impl Estimates {
         Ok(Self { spacing, noise, radius, refine_radius })
     }
 
+    /// The first pass's radius when it is not cross-validated, else the noise estimate's
+    /// (100 points per patch).
+    pub(crate) fn probe(params: &DenoiseParams, spacing: &Spacing<f64>) -> Result<f64> {
+        match params.radius {
+            RadiusChoice::Fixed(r) => Ok(r),
+            RadiusChoice::PointsPerPatch(n) => spacing.radius_for_points(n),
+            RadiusChoice::CrossValidated => spacing.radius_for_points(NOISE_POINTS_PER_PATCH),
+        }
+    }
+
+    /// Whether `params` cross-validate a radius (the first pass's or the later passes').
+    pub(crate) fn cross_validates(params: &DenoiseParams) -> bool {
+        params.radius == RadiusChoice::CrossValidated
+            || params.passes > 1 && params.refine_radius == RadiusChoice::CrossValidated
+    }
+
     /// The noise level of `params` (estimated unless fixed) and the first pass's radius
     /// when it is not cross-validated (the probe radius of the estimate otherwise).
     pub(crate) fn noise(
@@ -73,11 +95,7 @@ impl Estimates {
         cloud: &PointCloud<f64>,
         spacing: &Spacing<f64>,
     ) -> Result<(NoiseLevel, f64)> {
-        let probe = match params.radius {
-            RadiusChoice::Fixed(r) => r,
-            RadiusChoice::PointsPerPatch(n) => spacing.radius_for_points(n)?,
-            RadiusChoice::CrossValidated => spacing.radius_for_points(NOISE_POINTS_PER_PATCH)?,
-        };
+        let probe = Self::probe(params, spacing)?;
         let noise = NoiseLevel::in_cloud_units(match params.noise {
             NoiseChoice::Fixed(s) => s,
             // Euclidean balls: geodesic ones shrink with the noise and clip it (measured on
@@ -113,7 +131,7 @@ impl<'a> RadiusSelection<'a> {
         spacing: &Spacing<f64>,
         noise: NoiseLevel,
     ) -> Result<f64> {
-        let centres = cloud.sample_by_position(RADIUS_PATCHES, self.seed ^ 0x7261_6469_7573);
+        let centres = cloud.sample_by_position(RADIUS_PATCHES, self.seed ^ RADIUS_SEED);
         let fold_seed = self.seed ^ 0x666f_6c64;
         let folds: Vec<u8> = cloud.position_keys(fold_seed).into_iter().map(|k| (k & 1) as u8).collect();
         let smallest = noise.times(MIN_RADIUS_IN_SIGMAS);
@@ -220,7 +238,7 @@ pub fn estimate_noise(
         neighbourhood,
         ..PatchParams::with_radius(radius)
     })?;
-    let centres = cloud.sample_by_position(NOISE_PATCHES, seed ^ 0x006e_6f69_7365);
+    let centres = cloud.sample_by_position(NOISE_PATCHES, seed ^ NOISE_SEED);
     let patches = extractor.extract_at(cloud, &centres)?;
     let mut residuals = Vec::new();
     let mut samples = 0usize;

@@ -19,6 +19,7 @@ mod coding;
 mod fits;
 mod store;
 mod tiled;
+mod sample;
 
 pub use estimate::estimate_noise;
 pub use params::{
@@ -47,6 +48,9 @@ use nalgebra::{Point3, Vector3};
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 use units::NoiseLevel;
+
+/// The seed (xor the run's) of the training patches' centres.
+const TRAINING_SEED: u64 = 0x006c_6561_726e;
 
 /// Robust re-weightings after the plain mean (see [`DenoiseParams::robust_scale`]).
 const ROBUST_ROUNDS: usize = 2;
@@ -679,7 +683,7 @@ impl Denoiser {
     /// [spatial order](PointCloud::spatial_order), so pass it that way to get the run's own.
     pub fn training_centres(&self, cloud: &PointCloud<f64>) -> Vec<usize> {
         let p = &self.params;
-        let mut centres = cloud.sample_by_position(p.training_patches, p.seed ^ 0x006c_6561_726e);
+        let mut centres = cloud.sample_by_position(p.training_patches, p.seed ^ TRAINING_SEED);
         centres.sort_unstable();
         centres
     }
@@ -695,7 +699,7 @@ impl Denoiser {
     /// The learner's errors, e.g. [`Error::Empty`](crate::Error::Empty) for no patches.
     pub fn learn_dictionary(&self, patches: &[Patch<f64>], sigma: f64) -> Result<DynDictionary> {
         let mut chosen: Vec<usize> = (0..patches.len()).collect();
-        Rng::new(self.params.seed ^ 0x006c_6561_726e).shuffle(&mut chosen);
+        Rng::new(self.params.seed ^ TRAINING_SEED).shuffle(&mut chosen);
         chosen.truncate(self.params.training_patches);
         chosen.sort_unstable();
         self.learn(chosen.iter().map(|&k| &patches[k]), sigma, &mut |_| ControlFlow::Continue(()))

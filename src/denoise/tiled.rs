@@ -292,8 +292,14 @@ impl Denoiser {
         first_halo: Option<f64>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<TilesRun> {
-        let mut run =
-            TiledRun { denoiser: self, plan, store, first_halo, stats: Stats::default(), clock: StageClock::default() };
+        let mut run = TiledRun {
+            denoiser: self,
+            plan,
+            store,
+            first_halo,
+            stats: Stats::default(),
+            clock: StageClock::default(),
+        };
         let (skipped, code_sizes) = run.stages(progress)?;
         let stages = self.params.passes + usize::from(self.params.tangential.is_some());
         let n = run.store.n_points();

@@ -71,8 +71,7 @@ impl<T: Real> PointCloud<T> {
     /// A key per point made from its coordinates and `seed` alone (`-0` counts as `0`):
     /// the same point gets the same key in any cloud, wherever it is stored.
     pub fn position_keys(&self, seed: u64) -> Vec<u64> {
-        let bits = |x: T| (to_f64(x) + 0.0).to_bits();
-        self.points.iter().map(|p| hash_key(seed, &[bits(p.x), bits(p.y), bits(p.z)])).collect()
+        self.points.iter().map(|p| position_key(seed, [to_f64(p.x), to_f64(p.y), to_f64(p.z)])).collect()
     }
 
     /// The indices of the `count` points with the smallest [`position_keys`](Self::position_keys)
@@ -95,22 +94,11 @@ impl<T: Real> PointCloud<T> {
     /// same points in another order give the same sequence of positions.
     pub fn spatial_order(&self) -> Vec<usize> {
         let f = |p: &Point3<T>| [to_f64(p.x), to_f64(p.y), to_f64(p.z)];
-        let (low, high) = self.bounding_box();
-        let cells = f64::from((1u32 << 21) - 1);
-        let code = |p: &Point3<T>| {
-            let mut code = 0u64;
-            for (a, x) in f(p).into_iter().enumerate() {
-                let extent = high[a] - low[a];
-                let cell = if extent > 0.0 { ((x - low[a]) / extent * cells) as u64 } else { 0 };
-                code |= spread_bits(cell.min((1 << 21) - 1)) << a;
-            }
-            code
-        };
-        let bits = |p: &Point3<T>| f(p).map(|x| (x + 0.0).to_bits());
-        let mut keyed: Vec<(u64, [u64; 3], usize)> =
-            self.points.iter().enumerate().map(|(i, p)| (code(p), bits(p), i)).collect();
+        let bounds = self.bounding_box();
+        let mut keyed: Vec<OrderKey> =
+            self.points.iter().enumerate().map(|(i, p)| OrderKey::new(f(p), bounds, i as u64)).collect();
         keyed.sort_unstable();
-        keyed.into_iter().map(|(_, _, i)| i).collect()
+        keyed.into_iter().map(|k| k.id as usize).collect()
     }
 
     /// The low and high corners of the points' axis-aligned bounding box.
@@ -335,7 +323,7 @@ impl<T: Real> PointCloud<T> {
         if self.n_points() <= k {
             return Err(Error::Empty { what: "point cloud with more than k points" });
         }
-        let sample = self.sample_by_position(SPACING_SAMPLE, 0x5eed);
+        let sample = self.sample_by_position(SPACING_SAMPLE, SPACING_SEED);
         // Each sampled point's mean, nearest and k-th distance in parallel; the sums in
         // sample order.
         let per_point = map(&sample, |&i| {
@@ -384,12 +372,52 @@ fn spread_bits(x: u64) -> u64 {
     x
 }
 
+/// A point's place in the [spatial order](PointCloud::spatial_order) of a cloud with
+/// bounding box `bounds`: its Morton code, then its coordinates' bits, then its identity
+/// among equal positions. Keys compare as the order does, so any part of a cloud sorted by
+/// them is in the cloud's order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub(crate) struct OrderKey {
+    morton: u64,
+    bits: [u64; 3],
+    /// The point's identity (its index in the cloud, or in the input).
+    pub(crate) id: u64,
+}
+
+impl OrderKey {
+    /// The key of the point at `p` named `id`.
+    pub(crate) fn new(p: [f64; 3], (low, high): ([f64; 3], [f64; 3]), id: u64) -> Self {
+        let cells = f64::from((1u32 << 21) - 1);
+        let mut morton = 0u64;
+        for (a, x) in p.into_iter().enumerate() {
+            let extent = high[a] - low[a];
+            let cell = if extent > 0.0 { ((x - low[a]) / extent * cells) as u64 } else { 0 };
+            morton |= spread_bits(cell.min((1 << 21) - 1)) << a;
+        }
+        Self { morton, bits: p.map(|x| (x + 0.0).to_bits()), id }
+    }
+
+    /// The point's position (a zero coordinate as `+0`).
+    pub(crate) fn point(&self) -> Point3<f64> {
+        let [x, y, z] = self.bits.map(f64::from_bits);
+        Point3::new(x, y, z)
+    }
+}
+
+/// The [`PointCloud::position_keys`] key of one position.
+pub(crate) fn position_key(seed: u64, p: [f64; 3]) -> u64 {
+    hash_key(seed, &p.map(|x| (x + 0.0).to_bits()))
+}
+
 /// Points whose neighbour distances give the spacing statistics.
-const SPACING_SAMPLE: usize = 10_000;
+pub(crate) const SPACING_SAMPLE: usize = 10_000;
+
+/// The seed of the spacing sample's position keys.
+pub(crate) const SPACING_SEED: u64 = 0x5eed;
 
 /// `k` of the radius helper: patch radii scale from the median distance to the 8th
 /// nearest neighbour.
-const RADIUS_NEIGHBOURS: usize = 8;
+pub(crate) const RADIUS_NEIGHBOURS: usize = 8;
 
 /// What one pass of spacing queries measures.
 struct SpacingStats {

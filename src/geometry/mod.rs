@@ -14,6 +14,7 @@ mod reconstruct;
 mod tangential;
 mod orient;
 
+pub(crate) use cloud::{position_key, OrderKey, RADIUS_NEIGHBOURS, SPACING_SAMPLE, SPACING_SEED};
 pub use cloud::{PointCloud, Spacing};
 pub(crate) use frame::{fit_frame, split_local};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
