@@ -26,6 +26,8 @@ pub use params::{
     DenoiseParams, DictionaryChoice, DynDictionary, NoiseChoice, PatchPursuit, PursuitRule, RadiusChoice,
     StoppingRule,
 };
+pub(crate) use sample::PointStream;
+pub(crate) use store::{cube_of, tile_side, Loaded, PatchCode, StageShare, TileBox, TileStore};
 pub use tiled::{DenoisePlan, TileLayout, TiledReport};
 
 use crate::basis::AnyBasis;

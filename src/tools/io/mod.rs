@@ -39,9 +39,12 @@
 
 mod ply;
 mod xyz;
+mod stream;
+mod out_of_core;
 #[cfg(feature = "las")]
 mod las;
 
+pub use out_of_core::{denoise_out_of_core, OutOfCore, OutOfCoreReport};
 pub use ply::{parse_document, Element, PlyDocument, PlyFormat, Property, PropertyData, ScalarType, Values};
 pub use xyz::XyzExtras;
 

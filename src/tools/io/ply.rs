@@ -540,6 +540,12 @@ pub fn parse_document(bytes: &[u8]) -> Result<PlyDocument> {
 /// Reads the header lines up to `end_header`: the document without records, where the
 /// body starts and the header's line count.
 fn parse_header(bytes: &[u8]) -> Result<(PlyDocument, usize, usize)> {
+    parse_header_of(bytes, bytes.len())
+}
+
+/// [`parse_header`] of the first bytes of a file of `file_len` bytes (the header's at
+/// least).
+pub(super) fn parse_header_of(bytes: &[u8], file_len: usize) -> Result<(PlyDocument, usize, usize)> {
     let bad = |line: usize, reason| Error::malformed(line, 0, reason);
     let mut pos = 0;
     let mut line_no = 0;
@@ -606,7 +612,7 @@ fn parse_header(bytes: &[u8]) -> Result<(PlyDocument, usize, usize)> {
     let format = format.ok_or(bad(line_no, "missing `format` line"))?;
     // Every record takes at least one byte, so no element can hold more records than the
     // body has bytes; an element without properties would have records of no bytes at all.
-    let body = bytes.len() - pos;
+    let body = file_len.saturating_sub(pos);
     for element in &elements {
         if element.count > 0 && element.properties.is_empty() {
             return Err(bad(line_no, "element with records but no properties"));

@@ -73,7 +73,7 @@ impl XyzExtras {
 }
 
 /// The fields of a line (split at white space and commas) with their end offsets.
-fn fields(line: &str) -> impl Iterator<Item = (usize, &str)> {
+pub(super) fn fields(line: &str) -> impl Iterator<Item = (usize, &str)> {
     let separator = |c: char| c.is_whitespace() || c == ',';
     let mut pos = 0;
     std::iter::from_fn(move || {

@@ -1,0 +1,592 @@
+//! Out-of-core runs: a point file denoised tile by tile through files on disk, in memory
+//! bounded by the tile size, with every output point identical to the in-memory run's.
+//!
+//! [`denoise_out_of_core`] streams the input twice: once for the bounding box and a sample
+//! that sizes the tiles, once to bucket every point (its index and position) into one file
+//! per tile. Each tile file is then sorted in the cloud's spatial order. The plan
+//! (spacing, noise, radii, dictionary) is measured on a bounded sample gathered from the
+//! tile files (`denoise::sample`), and the stages of a tiled run
+//! ([`Denoiser::denoise_tiled`]) read each tile and its halo from the tile files and write
+//! their results to one file per tile and stage (removed once no later stage reads it). A
+//! last stream writes the output in the input's order, the file's other content kept.
+
+use super::stream::PointFile;
+use super::FileFormat;
+use crate::code::SparseCode;
+use crate::denoise::{
+    cube_of, tile_side, Denoiser, DynDictionary, Loaded, PatchCode, PointStream, Progress, StageShare,
+    TileBox, TileLayout, TileStore, Timings,
+};
+use crate::error::{check_at_most, check_count, Error, Result};
+use crate::geometry::OrderKey;
+use crate::support::rng::hash_key;
+use nalgebra::{Point3, Vector3};
+use std::collections::{BinaryHeap, HashMap};
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::ops::ControlFlow;
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How [`denoise_out_of_core`] works.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutOfCore {
+    /// The folder the tile files go in (inside a new folder of their own, removed at the
+    /// end). Needs free space for about 60 bytes per point.
+    pub work_dir: PathBuf,
+    /// About this many points per tile ([`TileLayout::PointsPerTile`]); memory grows with
+    /// it, the halos' overhead shrinks.
+    pub points_per_tile: usize,
+}
+
+impl Default for OutOfCore {
+    /// The system's temporary folder, 500,000 points per tile.
+    fn default() -> Self {
+        Self { work_dir: std::env::temp_dir(), points_per_tile: 500_000 }
+    }
+}
+
+/// What [`denoise_out_of_core`] did.
+#[derive(Debug, Clone)]
+#[non_exhaustive]
+pub struct OutOfCoreReport {
+    /// Points read and written.
+    pub points: usize,
+    /// Tiles holding points.
+    pub tiles: usize,
+    /// The noise level (file units).
+    pub noise: f64,
+    /// The first pass's patch radius.
+    pub radius: f64,
+    /// The later passes' patch radius.
+    pub refine_radius: Option<f64>,
+    /// The dictionary (`None` for plane projection).
+    pub dictionary: Option<DynDictionary>,
+    /// Points without a patch in the last pass.
+    pub skipped_patches: usize,
+    /// Each pass's mean number of atoms per patch.
+    pub mean_code_sizes: Vec<f64>,
+    /// Points no patch covered, written where they were.
+    pub left_in_place: usize,
+    /// Tile stages run again with a wider halo.
+    pub halo_growths: usize,
+    /// The most points one tile stage loaded.
+    pub largest_load: usize,
+    /// Points loaded over all tile stages, divided by the points times the stages.
+    pub load_factor: f64,
+    /// The stages' wall times (`total` includes reading, bucketing and writing).
+    pub timings: Timings,
+}
+
+/// Bytes of a tile file's record: the point's index in the input and its position.
+const INPUT_RECORD: usize = 32;
+
+/// Points whose cubes size the tiles.
+const SIDE_SAMPLE: usize = 1 << 16;
+
+/// Bucketed records held before they are appended to the tile files.
+const BUCKET_BUFFER: usize = 64 << 20;
+
+/// Denoises the point file `input` into `output` (the same format) as
+/// [`Denoiser::denoise_tiled`] does with [`TileLayout::PointsPerTile`], through tile files
+/// on disk: memory is bounded by the tile size (the largest tile with its halo, and the
+/// plan's sample), not by the cloud. Every output point is identical, bit for bit, to
+/// the in-memory run's ([`Denoiser::denoise`] on the file's points taken relative to the
+/// rounded centre of their bounding box, as the command line does); points no patch
+/// covered keep their input exactly. The output keeps everything else the input holds
+/// (XYZ columns and header comments, every PLY property and element) and is written in
+/// the input's order. Reads XYZ and binary PLY (`vertex` first, fixed-size records, float
+/// or double positions). Progress is reported after each tile of each stage.
+///
+/// # Errors
+/// As [`Denoiser::denoise_tiled`]; [`Error::InvalidParameter`] for an output of another
+/// format than the input, a format that cannot be streamed or 0 points per tile;
+/// [`Error::Io`] for files that cannot be read or written; the readers' errors, naming
+/// the file.
+pub fn denoise_out_of_core(
+    denoiser: &Denoiser,
+    input: &Path,
+    output: &Path,
+    options: &OutOfCore,
+    progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
+) -> Result<OutOfCoreReport> {
+    let start = Instant::now();
+    denoiser.check_tiled()?;
+    check_count("points_per_tile", options.points_per_tile, usize::MAX)?;
+    let file = PointFile::open(input)?;
+    if FileFormat::of(output)? != file.format() {
+        return Err(Error::invalid("output", output.display(), "must have the input's format"));
+    }
+    let survey = Survey::of(&file)?;
+    let work = WorkDir::new(&options.work_dir)?;
+    let mut store =
+        DiskStore::bucket(&file, &survey, options.points_per_tile, &work, denoiser.params().passes)?;
+    let plan = denoiser.plan_streamed(&mut store, progress)?;
+    let run = denoiser.run_tiles(&plan, &mut store, None, progress)?;
+    let results = work.path.join("results");
+    store.write_results(&results)?;
+    let left_in_place = store.left_in_place;
+    drop(store);
+    write_output(&file, output, &results, survey.centre)?;
+    let timings = run.clock.fill(Timings { total: start.elapsed(), ..plan.timings });
+    Ok(OutOfCoreReport {
+        points: survey.n,
+        tiles: run.tiles,
+        noise: plan.noise(),
+        radius: plan.radius(),
+        refine_radius: plan.refine_radius(),
+        dictionary: plan.dictionary().cloned(),
+        skipped_patches: run.skipped,
+        mean_code_sizes: run.code_sizes.clone(),
+        left_in_place,
+        halo_growths: run.halo_growths,
+        largest_load: run.largest_load,
+        load_factor: run.load_factor,
+        timings,
+    })
+}
+
+/// What the first stream finds: the count, the local frame and the bounding box in it,
+/// and a sample of the points for the tile side.
+struct Survey {
+    n: usize,
+    /// The rounded centre of the bounding box: the run works on `p − centre`.
+    centre: Vector3<f64>,
+    /// The local bounding box.
+    bounds: ([f64; 3], [f64; 3]),
+    sample: Vec<Point3<f64>>,
+}
+
+impl Survey {
+    fn of(file: &PointFile) -> Result<Self> {
+        let (mut low, mut high) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        let mut heap: BinaryHeap<(u64, [u64; 3])> = BinaryHeap::new();
+        let n = file.for_each(&mut |p| {
+            for a in 0..3 {
+                low[a] = low[a].min(p[a]);
+                high[a] = high[a].max(p[a]);
+            }
+            let bits = [p.x, p.y, p.z].map(|x| (x + 0.0).to_bits());
+            let entry = (hash_key(0x7469_6c65, &bits), bits);
+            if heap.len() < SIDE_SAMPLE {
+                heap.push(entry);
+            } else if heap.peek().is_some_and(|top| entry < *top) {
+                heap.pop();
+                heap.push(entry);
+            }
+            Ok(())
+        })?;
+        let n = usize::try_from(n).unwrap_or(usize::MAX);
+        if n == 0 {
+            return Err(Error::Empty { what: "point file" });
+        }
+        // A run names points with 32 bits in its per-patch records.
+        check_at_most("points", n, u32::MAX as usize)?;
+        // As the command line: survey coordinates keep the precision of small ones.
+        let mut centre = Vector3::zeros();
+        for a in 0..3 {
+            let middle = 0.5 * (low[a] + high[a]);
+            centre[a] = if middle.is_finite() && middle.abs() >= 1.0 { middle.round() } else { 0.0 };
+        }
+        // `x − c` rounds monotonically in `x`: the local box is the shifted box.
+        let bounds = ([0, 1, 2].map(|a| low[a] - centre[a]), [0, 1, 2].map(|a| high[a] - centre[a]));
+        let sample = heap.into_iter().map(|(_, b)| Point3::from(b.map(f64::from_bits)) - centre).collect();
+        Ok(Self { n, centre, bounds, sample })
+    }
+}
+
+/// The run's own folder inside the work folder, removed with everything in it when
+/// dropped.
+struct WorkDir {
+    path: PathBuf,
+}
+
+impl WorkDir {
+    fn new(parent: &Path) -> Result<Self> {
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        let path = parent.join(format!("cloud-dictionary-{}-{nanos}", std::process::id()));
+        std::fs::create_dir(&path).map_err(|e| Error::io("create", &path, e))?;
+        Ok(Self { path })
+    }
+}
+
+impl Drop for WorkDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+/// The [`TileStore`] of tile files: each tile's points (index and local position, in
+/// spatial order) in one file, each stage's results for them in another.
+struct DiskStore {
+    dir: PathBuf,
+    tiles: Vec<TileBox>,
+    sizes: Vec<usize>,
+    bounds: ([f64; 3], [f64; 3]),
+    n: usize,
+    passes: usize,
+    /// The newest stage kept so far.
+    newest: usize,
+    left_in_place: usize,
+}
+
+/// One point of a tile file with what a stage reads of it.
+struct Record {
+    key: OrderKey,
+    input: Point3<f64>,
+    neighbourhood: Point3<f64>,
+    last: Point3<f64>,
+    code: PatchCode,
+}
+
+/// One point of a stage file.
+struct StageRecord {
+    point: Point3<f64>,
+    coverage: u32,
+    code: PatchCode,
+}
+
+impl DiskStore {
+    /// Buckets the points of `file` into tiles of about `points_per_tile`, each tile file
+    /// sorted in spatial order.
+    fn bucket(
+        file: &PointFile,
+        survey: &Survey,
+        points_per_tile: usize,
+        work: &WorkDir,
+        passes: usize,
+    ) -> Result<Self> {
+        let layout = TileLayout::PointsPerTile(points_per_tile);
+        let side = tile_side(layout, &survey.sample, survey.n, survey.bounds)?;
+        let low = survey.bounds.0;
+        let mut ids: HashMap<[u64; 3], usize> = HashMap::new();
+        let mut buffers: Vec<Vec<u8>> = Vec::new();
+        let mut buffered = 0usize;
+        let dir = work.path.clone();
+        let flush = |buffers: &mut Vec<Vec<u8>>| -> Result<()> {
+            for (t, buffer) in buffers.iter_mut().enumerate().filter(|(_, b)| !b.is_empty()) {
+                let path = dir.join(format!("tile-{t}"));
+                let mut f = std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&path)
+                    .map_err(|e| Error::io("write", &path, e))?;
+                f.write_all(buffer).map_err(|e| Error::io("write", &path, e))?;
+                buffer.clear();
+            }
+            Ok(())
+        };
+        let mut index = 0u64;
+        file.for_each(&mut |p| {
+            let p = p - survey.centre;
+            let cube = cube_of(&p, low, side);
+            let next = ids.len();
+            let t = *ids.entry(cube).or_insert(next);
+            if t == buffers.len() {
+                buffers.push(Vec::new());
+            }
+            let buffer = &mut buffers[t];
+            buffer.extend_from_slice(&index.to_le_bytes());
+            for x in [p.x, p.y, p.z] {
+                buffer.extend_from_slice(&x.to_le_bytes());
+            }
+            index += 1;
+            buffered += INPUT_RECORD;
+            if buffered >= BUCKET_BUFFER {
+                buffered = 0;
+                flush(&mut buffers)?;
+            }
+            Ok(())
+        })?;
+        flush(&mut buffers)?;
+        drop(buffers);
+        // Tiles in the order of their cubes, each file sorted in spatial order.
+        let mut cubes: Vec<([u64; 3], usize)> = ids.into_iter().collect();
+        cubes.sort_unstable();
+        let mut tiles = Vec::with_capacity(cubes.len());
+        let mut sizes = Vec::with_capacity(cubes.len());
+        for (t, &(cube, bucket)) in cubes.iter().enumerate() {
+            let from = dir.join(format!("tile-{bucket}"));
+            let mut records = read_input(&from, survey.bounds)?;
+            records.sort_unstable_by_key(|r| r.0);
+            let mut bytes = Vec::with_capacity(records.len() * INPUT_RECORD);
+            for (key, p) in &records {
+                bytes.extend_from_slice(&key.id.to_le_bytes());
+                for x in [p.x, p.y, p.z] {
+                    bytes.extend_from_slice(&x.to_le_bytes());
+                }
+            }
+            let to = dir.join(format!("input-{t}"));
+            std::fs::write(&to, bytes).map_err(|e| Error::io("write", &to, e))?;
+            std::fs::remove_file(&from).map_err(|e| Error::io("remove", &from, e))?;
+            let corner = [0, 1, 2].map(|a| low[a] + cube[a] as f64 * side);
+            tiles.push(TileBox { low: corner, high: corner.map(|c| c + side) });
+            sizes.push(records.len());
+        }
+        Ok(Self {
+            dir,
+            tiles,
+            sizes,
+            bounds: survey.bounds,
+            n: survey.n,
+            passes,
+            newest: 0,
+            left_in_place: 0,
+        })
+    }
+
+    fn input_path(&self, tile: usize) -> PathBuf {
+        self.dir.join(format!("input-{tile}"))
+    }
+
+    fn stage_path(&self, tile: usize, stage: usize) -> PathBuf {
+        self.dir.join(format!("stage-{stage}-{tile}"))
+    }
+
+    /// A tile's stage file, in the order of its points.
+    fn read_stage(&self, tile: usize, stage: usize) -> Result<Vec<StageRecord>> {
+        let path = self.stage_path(tile, stage);
+        let bytes = std::fs::read(&path).map_err(|e| Error::io("read", &path, e))?;
+        let mut reader = Bytes { bytes: &bytes, pos: 0, path: &path };
+        let mut records = Vec::with_capacity(self.sizes[tile]);
+        for _ in 0..self.sizes[tile] {
+            let point = Point3::new(reader.f64()?, reader.f64()?, reader.f64()?);
+            let coverage = reader.u32()?;
+            let weight = reader.f64()?;
+            let len = reader.u32()? as usize;
+            let code = if weight > 0.0 {
+                let residual_norm = reader.f64()?;
+                let mut code = SparseCode { residual_norm, ..SparseCode::new() };
+                for _ in 0..len {
+                    code.support.push(reader.u32()? as usize);
+                    code.values.push(reader.f64()?);
+                }
+                Some((code, weight))
+            } else {
+                None
+            };
+            records.push(StageRecord { point, coverage, code });
+        }
+        Ok(records)
+    }
+
+    /// The last stage's positions by input index into `path` (24 bytes a point), and the
+    /// count of points no patch covered.
+    fn write_results(&mut self, path: &Path) -> Result<()> {
+        let last = self.newest;
+        let file = File::create(path).map_err(|e| Error::io("create", path, e))?;
+        file.set_len(self.n as u64 * 24).map_err(|e| Error::io("write", path, e))?;
+        for tile in 0..self.tiles.len() {
+            let ids = read_input(&self.input_path(tile), self.bounds)?;
+            let results = self.read_stage(tile, last)?;
+            let mut rows: Vec<(u64, Point3<f64>)> =
+                ids.iter().zip(&results).map(|((key, _), r)| (key.id, r.point)).collect();
+            self.left_in_place += results.iter().filter(|r| r.coverage == 0).count();
+            rows.sort_unstable_by_key(|r| r.0);
+            // Runs of consecutive indices in one write each.
+            let mut k = 0;
+            while k < rows.len() {
+                let mut end = k + 1;
+                while end < rows.len() && rows[end].0 == rows[end - 1].0 + 1 {
+                    end += 1;
+                }
+                let mut bytes = Vec::with_capacity((end - k) * 24);
+                for (_, p) in &rows[k..end] {
+                    for x in [p.x, p.y, p.z] {
+                        bytes.extend_from_slice(&x.to_le_bytes());
+                    }
+                }
+                file.write_all_at(&bytes, rows[k].0 * 24).map_err(|e| Error::io("write", path, e))?;
+                k = end;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Little-endian values read one after the other from a file's bytes.
+struct Bytes<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    path: &'a Path,
+}
+
+impl Bytes<'_> {
+    fn take<const N: usize>(&mut self) -> Result<[u8; N]> {
+        let end = self.pos + N;
+        let chunk = self.bytes.get(self.pos..end).and_then(|b| <[u8; N]>::try_from(b).ok());
+        self.pos = end;
+        chunk.ok_or_else(|| Error::malformed_binary(self.pos, "tile file ends early").in_file(self.path))
+    }
+
+    fn f64(&mut self) -> Result<f64> {
+        self.take::<8>().map(f64::from_le_bytes)
+    }
+
+    fn u32(&mut self) -> Result<u32> {
+        self.take::<4>().map(u32::from_le_bytes)
+    }
+
+    fn u64(&mut self) -> Result<u64> {
+        self.take::<8>().map(u64::from_le_bytes)
+    }
+}
+
+/// A tile file's points: each one's key in the cloud's spatial order and its position.
+fn read_input(path: &Path, bounds: ([f64; 3], [f64; 3])) -> Result<Vec<(OrderKey, Point3<f64>)>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io("read", path, e))?;
+    let mut reader = Bytes { bytes: &bytes, pos: 0, path };
+    let mut out = Vec::with_capacity(bytes.len() / INPUT_RECORD);
+    while reader.pos < bytes.len() {
+        let id = reader.u64()?;
+        let p = Point3::new(reader.f64()?, reader.f64()?, reader.f64()?);
+        out.push((OrderKey::new([p.x, p.y, p.z], bounds, id), p));
+    }
+    Ok(out)
+}
+
+impl PointStream for DiskStore {
+    fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        self.bounds
+    }
+
+    fn n_points(&self) -> usize {
+        self.n
+    }
+
+    fn stream(&mut self, visit: &mut dyn FnMut(OrderKey)) -> Result<()> {
+        for tile in 0..self.tiles.len() {
+            for (key, _) in read_input(&self.input_path(tile), self.bounds)? {
+                visit(key);
+            }
+        }
+        Ok(())
+    }
+}
+
+impl TileStore for DiskStore {
+    fn tiles(&self) -> &[TileBox] {
+        &self.tiles
+    }
+
+    fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        self.bounds
+    }
+
+    fn n_points(&self) -> usize {
+        self.n
+    }
+
+    fn load(&mut self, tile: usize, low: [f64; 3], high: [f64; 3], stage: usize) -> Result<Loaded> {
+        let relax = stage > self.passes;
+        let neighbourhoods = match stage {
+            s if relax && s > 2 => Some(s - 2),
+            s if !relax && s > 1 => Some(s - 1),
+            _ => None,
+        };
+        let inside = |p: &Point3<f64>| (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a]);
+        let meets = |b: &TileBox| (0..3).all(|a| b.low[a] <= high[a] && low[a] <= b.high[a]);
+        let mut records: Vec<(Record, bool)> = Vec::new();
+        for (u, _) in self.tiles.iter().enumerate().filter(|(_, b)| meets(b)) {
+            let points = read_input(&self.input_path(u), self.bounds)?;
+            let before = neighbourhoods.map(|s| self.read_stage(u, s)).transpose()?;
+            let mut last = if relax { Some(self.read_stage(u, self.passes)?) } else { None };
+            for (k, (key, input)) in points.into_iter().enumerate() {
+                if !inside(&input) {
+                    continue;
+                }
+                let neighbourhood = before.as_ref().map_or(input, |b| b[k].point);
+                let (last, code) = match last.as_mut() {
+                    Some(l) => (l[k].point, l[k].code.take()),
+                    None => (input, None),
+                };
+                records.push((Record { key, input, neighbourhood, last, code }, u == tile));
+            }
+        }
+        records.sort_unstable_by_key(|r| r.0.key);
+        let mut loaded = Loaded::default();
+        let mut before = Vec::new();
+        for (k, (record, own)) in records.into_iter().enumerate() {
+            loaded.input.push(record.input);
+            before.push(record.neighbourhood);
+            if relax {
+                loaded.last.push(record.last);
+                loaded.codes.push(record.code);
+            }
+            if own {
+                loaded.own.push(k);
+            }
+        }
+        loaded.neighbourhoods = neighbourhoods.map(|_| before);
+        Ok(loaded)
+    }
+
+    fn keep(&mut self, tile: usize, stage: usize, share: StageShare) -> Result<()> {
+        if stage > self.newest {
+            // No later stage reads a stage three back.
+            if let Some(old) = stage.checked_sub(3).filter(|&s| s > 0) {
+                for t in 0..self.tiles.len() {
+                    let _ = std::fs::remove_file(self.stage_path(t, old));
+                }
+            }
+            self.newest = stage;
+        }
+        let path = self.stage_path(tile, stage);
+        let file = File::create(&path).map_err(|e| Error::io("create", &path, e))?;
+        let mut out = BufWriter::new(file);
+        let mut bytes = Vec::with_capacity(64);
+        for (k, p) in share.points.iter().enumerate() {
+            bytes.clear();
+            for x in [p.x, p.y, p.z] {
+                bytes.extend_from_slice(&x.to_le_bytes());
+            }
+            bytes.extend_from_slice(&share.coverage[k].to_le_bytes());
+            match share.codes.get(k).and_then(Option::as_ref) {
+                Some((code, weight)) => {
+                    bytes.extend_from_slice(&weight.to_le_bytes());
+                    bytes.extend_from_slice(&(code.support.len() as u32).to_le_bytes());
+                    bytes.extend_from_slice(&code.residual_norm.to_le_bytes());
+                    for (&atom, &value) in code.support.iter().zip(&code.values) {
+                        bytes.extend_from_slice(&(atom as u32).to_le_bytes());
+                        bytes.extend_from_slice(&value.to_le_bytes());
+                    }
+                }
+                None => {
+                    bytes.extend_from_slice(&0.0f64.to_le_bytes());
+                    bytes.extend_from_slice(&0u32.to_le_bytes());
+                }
+            }
+            out.write_all(&bytes).map_err(|e| Error::io("write", &path, e))?;
+        }
+        out.flush().map_err(|e| Error::io("write", &path, e))
+    }
+}
+
+/// Writes `output`: `file` with the positions of `results` (local, by input index) moved
+/// back by `centre`; a point the run left where it was keeps its exact input. Written
+/// beside `output` first and renamed, so a failed run leaves no partial output.
+fn write_output(file: &PointFile, output: &Path, results: &Path, centre: Vector3<f64>) -> Result<()> {
+    let name =
+        output.file_name().ok_or_else(|| Error::invalid("output", output.display(), "must name a file"))?;
+    let mut temporary = name.to_os_string();
+    temporary.push(format!(".{}.tmp", std::process::id()));
+    let temporary = output.with_file_name(temporary);
+    let source = File::open(results).map_err(|e| Error::io("read", results, e))?;
+    let mut reader = BufReader::with_capacity(1 << 20, source);
+    let mut record = [0u8; 24];
+    let written = file.rewrite(&temporary, &mut |input| {
+        reader.read_exact(&mut record).map_err(|e| Error::io("read", results, e))?;
+        let x =
+            |k: usize| f64::from_le_bytes(<[u8; 8]>::try_from(&record[8 * k..8 * k + 8]).unwrap_or_default());
+        let p = Point3::new(x(0), x(1), x(2));
+        Ok(if p == input - centre { input } else { p + centre })
+    });
+    let renamed = written
+        .and_then(|()| std::fs::rename(&temporary, output).map_err(|e| Error::io("rename", output, e)));
+    if renamed.is_err() {
+        let _ = std::fs::remove_file(&temporary);
+    }
+    renamed
+}

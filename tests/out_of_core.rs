@@ -1,0 +1,176 @@
+//! Out-of-core runs (issue 13): a file denoised through tile files on disk gives, point by
+//! point and bit for bit, the in-memory run's output, keeps the file's other content,
+//! leaves nothing behind, and fails clearly on what it cannot read.
+
+use cloud_dictionary::io::{self, denoise_out_of_core, OutOfCore, PlyFormat};
+use cloud_dictionary::synthetic::{add_noise, BumpySphere};
+use cloud_dictionary::{DenoiseParams, Denoiser, Error, PointCloud, Progress};
+use nalgebra::{Point3, Vector3};
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+
+fn go(_: Progress) -> ControlFlow<()> {
+    ControlFlow::Continue(())
+}
+
+fn folder(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cloud-dictionary-ooc-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn quick() -> Denoiser {
+    Denoiser::new(DenoiseParams { training_patches: 400, learning_iterations: 2, ..Default::default() })
+        .unwrap()
+}
+
+/// `n` noisy points of a bumpy sphere far from the origin (survey-like coordinates).
+fn points(n: usize) -> Vec<Point3<f64>> {
+    let offset = Vector3::new(1000.25, -20.5, 3.0);
+    add_noise(&BumpySphere.sample(n, 8), 0.01, 9).into_iter().map(|p| p + offset).collect()
+}
+
+/// The in-memory run on `points`, as the command line does it: in the frame of the
+/// bounding box's rounded centre, untouched points kept exactly.
+fn in_memory(denoiser: &Denoiser, points: &[Point3<f64>]) -> Vec<Point3<f64>> {
+    let mut centre = Vector3::zeros();
+    for a in 0..3 {
+        let low = points.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
+        let high = points.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
+        let middle = 0.5 * (low + high);
+        centre[a] = if middle.abs() >= 1.0 { middle.round() } else { 0.0 };
+    }
+    let local: Vec<_> = points.iter().map(|p| p - centre).collect();
+    let report = denoiser.denoise(&PointCloud::new(local.clone()).unwrap()).unwrap();
+    report
+        .points
+        .iter()
+        .zip(&local)
+        .zip(points)
+        .map(|((p, l), input)| if p == l { *input } else { p + centre })
+        .collect()
+}
+
+fn assert_same(a: &[Point3<f64>], b: &[Point3<f64>]) {
+    assert_eq!(a.len(), b.len());
+    for (i, (p, q)) in a.iter().zip(b).enumerate() {
+        let same = p.coords.iter().zip(q.coords.iter()).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(same, "point {i}: {p} in memory, {q} out of core");
+    }
+}
+
+fn empty(dir: &Path) -> bool {
+    std::fs::read_dir(dir).unwrap().next().is_none()
+}
+
+#[test]
+fn an_xyz_file_through_tile_files_is_the_in_memory_run_bit_for_bit() {
+    let dir = folder("xyz");
+    let work = dir.join("work");
+    std::fs::create_dir(&work).unwrap();
+    let input_points = points(12_000);
+    let mut text = String::from("# a scan\n# x y z intensity\n");
+    for (i, p) in input_points.iter().enumerate() {
+        text.push_str(&format!("{:?} {:?} {:?} {}\n", p.x, p.y, p.z, i % 97));
+    }
+    let input = dir.join("scan.xyz");
+    std::fs::write(&input, &text).unwrap();
+    let output = dir.join("out.xyz");
+    let options = OutOfCore { work_dir: work.clone(), points_per_tile: 1500 };
+    let mut tiles_seen = 0;
+    let report = denoise_out_of_core(&quick(), &input, &output, &options, &mut |p| {
+        if let Progress::Tile { total, .. } = p {
+            tiles_seen = total;
+        }
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    assert!(report.tiles >= 6 && tiles_seen == report.tiles, "{} tiles", report.tiles);
+    assert_eq!(report.points, 12_000);
+    let written = io::read(&output).unwrap();
+    assert_same(&in_memory(&quick(), &input_points), &written.points);
+    // The header and every line's other columns are kept, in the input's order.
+    let out_text = std::fs::read_to_string(&output).unwrap();
+    let lines: Vec<&str> = out_text.lines().collect();
+    assert_eq!(lines[..2], ["# a scan", "# x y z intensity"]);
+    for (i, line) in lines[2..].iter().enumerate() {
+        assert!(line.ends_with(&format!(" {}", i % 97)), "line {i}: {line}");
+    }
+    // The same bytes as the in-memory writer.
+    let mut file = io::read(&input).unwrap();
+    file.points = written.points.clone();
+    assert_eq!(file.to_bytes(io::FileFormat::Xyz).unwrap(), out_text.as_bytes());
+    assert!(empty(&work), "the tile files are removed");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_binary_ply_keeps_its_properties_and_faces_and_matches_the_in_memory_run() {
+    let dir = folder("ply");
+    let input_points = points(6000);
+    let n = input_points.len();
+    // Float positions (the run reads them as the file holds them), colours and faces.
+    let mut text = format!("ply\nformat ascii 1.0\ncomment test scan\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n", n / 3);
+    for (i, p) in input_points.iter().enumerate() {
+        text.push_str(&format!("{} {} {} {}\n", p.x as f32, p.y as f32, p.z as f32, i % 256));
+    }
+    for f in 0..n / 3 {
+        text.push_str(&format!("3 {} {} {}\n", 3 * f, 3 * f + 1, 3 * f + 2));
+    }
+    let mut file = io::parse_ply(text.as_bytes()).unwrap();
+    file.ply_mut().unwrap().format = PlyFormat::BinaryBigEndian;
+    let input = dir.join("scan.ply");
+    io::write_file(&input, &file).unwrap();
+    let output = dir.join("out.ply");
+    let options = OutOfCore { work_dir: dir.clone(), points_per_tile: 1000 };
+    let report = denoise_out_of_core(&quick(), &input, &output, &options, &mut go).unwrap();
+    assert!(report.tiles >= 4, "{} tiles", report.tiles);
+    let written = io::read(&output).unwrap();
+    let expected: Vec<Point3<f64>> =
+        in_memory(&quick(), &file.points).iter().map(|p| p.map(|x| f64::from(x as f32))).collect();
+    assert_same(&expected, &written.points);
+    let (a, b) = (file.ply().unwrap(), written.ply().unwrap());
+    assert_eq!(a.element("face"), b.element("face"));
+    assert_eq!(a.element("vertex").unwrap().property("red"), b.element("vertex").unwrap().property("red"));
+    assert_eq!(a.comments, b.comments);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn what_cannot_be_streamed_or_read_fails_clearly_and_leaves_no_output() {
+    let dir = folder("errors");
+    let options = OutOfCore { work_dir: dir.clone(), points_per_tile: 1000 };
+    let run = |input: &Path, output: &Path| denoise_out_of_core(&quick(), input, output, &options, &mut go);
+    let out = dir.join("out.xyz");
+    // A missing input, another output format, an ASCII PLY, a LAS file.
+    assert!(matches!(run(&dir.join("missing.xyz"), &out), Err(Error::Io { .. })));
+    let xyz = dir.join("in.xyz");
+    std::fs::write(&xyz, "0 0 0\n1 0 0\n0 1 0\n").unwrap();
+    assert!(matches!(run(&xyz, &dir.join("out.ply")), Err(Error::InvalidParameter { .. })));
+    let ascii = dir.join("in.ply");
+    std::fs::write(&ascii, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n").unwrap();
+    let e = run(&ascii, &dir.join("out.ply")).unwrap_err();
+    assert!(e.to_string().contains("binary PLY"), "{e}");
+    assert!(matches!(run(&dir.join("in.las"), &dir.join("out.las")), Err(Error::InvalidParameter { .. })));
+    // A malformed line is reported with its file and line.
+    std::fs::write(&xyz, "0 0 0\n1 0 zero\n").unwrap();
+    let e = run(&xyz, &out).unwrap_err();
+    assert!(matches!(e, Error::Malformed { line: 2, .. }) && e.to_string().contains("in.xyz"), "{e}");
+    // A truncated binary PLY, and no points at all.
+    let truncated = dir.join("cut.ply");
+    let mut bytes = b"ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty double x\nproperty double y\nproperty double z\nend_header\n".to_vec();
+    bytes.extend_from_slice(&[0u8; 80]);
+    std::fs::write(&truncated, &bytes).unwrap();
+    assert!(matches!(run(&truncated, &dir.join("cut-out.ply")), Err(Error::MalformedBinary { .. })));
+    std::fs::write(&xyz, "# nothing\n").unwrap();
+    assert!(matches!(run(&xyz, &out), Err(Error::Empty { .. })));
+    // Zero points per tile.
+    let zero = OutOfCore { points_per_tile: 0, ..options.clone() };
+    assert!(denoise_out_of_core(&quick(), &xyz, &out, &zero, &mut go).is_err());
+    assert!(!out.exists(), "no partial output");
+    let left: Vec<_> =
+        std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
+    assert!(left.iter().all(|n| !n.to_string_lossy().starts_with("cloud-dictionary-")), "{left:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
