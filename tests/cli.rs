@@ -81,6 +81,9 @@ fn help_documents_every_flag_and_the_exit_status() {
         "--seed",
         "--points-only",
         "--quiet",
+        "--out-of-core",
+        "--tile-points",
+        "--work-dir",
         "Exit status",
     ] {
         assert!(text.contains(flag), "{flag} missing from denoise --help");
@@ -344,4 +347,40 @@ fn survey_coordinates_in_laz_are_denoised_in_a_local_frame() {
     ]);
     assert_eq!(status(&o), 2, "normals into LAS are refused before the work: {}", stderr(&o));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--out-of-core` writes the file the in-memory run writes, byte for byte, through tile
+/// files it removes; its own flags are checked before any work.
+#[test]
+fn out_of_core_writes_the_in_memory_output() {
+    let dir = folder("out-of-core");
+    let input = scan(&dir);
+    let memory = dir.join("memory.ply");
+    let tiled = dir.join("tiled.ply");
+    let (i, m, t) = (input.to_str().unwrap(), memory.to_str().unwrap(), tiled.to_str().unwrap());
+    let out = cli(&[&["denoise", i, "-o", m], &QUICK[..]].concat());
+    assert_eq!(status(&out), 0, "{}", stderr(&out));
+    let report = dir.join("tiled.json");
+    let r = report.to_str().unwrap();
+    let out = cli(&[&["denoise", i, "-o", t, "--out-of-core", "--tile-points", "400", "--report", r], &QUICK[..]].concat());
+    assert_eq!(status(&out), 0, "{}", stderr(&out));
+    assert_eq!(std::fs::read(&memory).unwrap(), std::fs::read(&tiled).unwrap(), "the same bytes");
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(json["out_of_core"]["tiles"].as_u64().unwrap() >= 4, "{json}");
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
+    assert!(left.iter().all(|n| !n.to_string_lossy().starts_with("cloud-dictionary-")), "{left:?}");
+    for bad in [
+        vec!["--out-of-core", "--normals"],
+        vec!["--out-of-core", "--points-only"],
+        vec!["--tile-points", "1000"],
+        vec!["--out-of-core", "--tile-points", "0"],
+        vec!["--out-of-core", "--work-dir", "no/such/folder"],
+    ] {
+        let out = cli(&[&["denoise", i, "-o", t], &bad[..], &QUICK[..]].concat());
+        assert_eq!(status(&out), 2, "{bad:?}: {}", stderr(&out));
+    }
+    let xyz = dir.join("tiled.xyz");
+    let out = cli(&[&["denoise", i, "-o", xyz.to_str().unwrap(), "--out-of-core"], &QUICK[..]].concat());
+    assert_eq!(status(&out), 2, "{}", stderr(&out));
+    std::fs::remove_dir_all(&dir).unwrap();
 }

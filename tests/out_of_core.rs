@@ -77,7 +77,7 @@ fn an_xyz_file_through_tile_files_is_the_in_memory_run_bit_for_bit() {
     let input = dir.join("scan.xyz");
     std::fs::write(&input, &text).unwrap();
     let output = dir.join("out.xyz");
-    let options = OutOfCore { work_dir: work.clone(), points_per_tile: 1500 };
+    let options = OutOfCore { work_dir: Some(work.clone()), points_per_tile: 1500 };
     let mut tiles_seen = 0;
     let report = denoise_out_of_core(&quick(), &input, &output, &options, &mut |p| {
         if let Progress::Tile { total, .. } = p {
@@ -123,7 +123,7 @@ fn a_binary_ply_keeps_its_properties_and_faces_and_matches_the_in_memory_run() {
     let input = dir.join("scan.ply");
     io::write_file(&input, &file).unwrap();
     let output = dir.join("out.ply");
-    let options = OutOfCore { work_dir: dir.clone(), points_per_tile: 1000 };
+    let options = OutOfCore { points_per_tile: 1000, ..Default::default() };
     let report = denoise_out_of_core(&quick(), &input, &output, &options, &mut go).unwrap();
     assert!(report.tiles >= 4, "{} tiles", report.tiles);
     let written = io::read(&output).unwrap();
@@ -140,7 +140,7 @@ fn a_binary_ply_keeps_its_properties_and_faces_and_matches_the_in_memory_run() {
 #[test]
 fn what_cannot_be_streamed_or_read_fails_clearly_and_leaves_no_output() {
     let dir = folder("errors");
-    let options = OutOfCore { work_dir: dir.clone(), points_per_tile: 1000 };
+    let options = OutOfCore { work_dir: Some(dir.clone()), points_per_tile: 1000 };
     let run = |input: &Path, output: &Path| denoise_out_of_core(&quick(), input, output, &options, &mut go);
     let out = dir.join("out.xyz");
     // A missing input, another output format, an ASCII PLY, a LAS file.

@@ -114,6 +114,19 @@ pub struct DenoiseArgs {
     /// Write a JSON report: the estimates, timings, and the points no patch covered.
     #[arg(long, value_name = "FILE")]
     pub report: Option<PathBuf>,
+    /// Denoise through tile files on disk, for clouds larger than memory: memory grows
+    /// with --tile-points, not with the cloud; the output is the same, bit for bit.
+    /// Reads .xyz/.txt and binary .ply; not with --normals or --points-only.
+    #[arg(long)]
+    pub out_of_core: bool,
+    /// With --out-of-core: about this many points per tile, default 500000 (more: faster,
+    /// more memory, about 1.5 KB per point of the largest tile with its halo).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=u32::MAX as u64))]
+    pub tile_points: Option<u64>,
+    /// With --out-of-core: the folder for the tile files (about 100 bytes per point),
+    /// default the output's.
+    #[arg(long, value_name = "DIR")]
+    pub work_dir: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]

@@ -151,6 +151,12 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
     let denoiser = denoiser(args.params(dictionary))?;
     threads(args.method.threads)?;
     let mut bars = Bars::new(args.method.quiet);
+    if args.out_of_core {
+        return out_of_core(args, &denoiser, output_format, bars);
+    }
+    if args.work_dir.is_some() || args.tile_points.is_some() {
+        return Err(Failure::Usage("--work-dir and --tile-points need --out-of-core".into()));
+    }
     bars.step(&format!("reading {}", args.input.display()));
     let file = io::read(&args.input)?;
     let mut file = if args.points_only { file.points_only() } else { file };
@@ -195,6 +201,80 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
             report.noise,
             report.radius,
             report.coverage.iter().filter(|&&c| c == 0).count(),
+            args.output.display()
+        );
+    }
+    Ok(())
+}
+
+/// `denoise --out-of-core`: through tile files on disk.
+fn out_of_core(args: &DenoiseArgs, denoiser: &Denoiser, output_format: FileFormat, mut bars: Bars) -> Outcome {
+    let input_format = FileFormat::of(&args.input).map_err(|e| Failure::Usage(format!("input: {e}")))?;
+    if input_format != output_format {
+        return Err(Failure::Usage("--out-of-core writes the input's format: name the output alike".into()));
+    }
+    if matches!(input_format, FileFormat::Las | FileFormat::Laz) {
+        return Err(Failure::Usage("--out-of-core reads .xyz/.txt and binary .ply; run LAS and LAZ in memory".into()));
+    }
+    if args.normals || args.points_only {
+        return Err(Failure::Usage("--out-of-core writes the input's content: not with --normals or --points-only".into()));
+    }
+    if let Some(dir) = &args.work_dir {
+        if !dir.is_dir() {
+            return Err(Failure::Usage(format!("--work-dir `{}` is not an existing folder", dir.display())));
+        }
+    }
+    let defaults = io::OutOfCore::default();
+    let points_per_tile = args.tile_points.map_or(defaults.points_per_tile, |n| n as usize);
+    let options = io::OutOfCore { work_dir: args.work_dir.clone(), points_per_tile };
+    bars.step(&format!("reading and bucketing {}", args.input.display()));
+    let report = io::denoise_out_of_core(denoiser, &args.input, &args.output, &options, &mut |p| bars.report(p))
+        .map_err(|e| match e {
+            Error::Io { .. } => Failure::Work(e),
+            e => Failure::WorkOn(args.input.clone(), e),
+        })?;
+    if let Some(path) = &args.report {
+        let t = &report.timings;
+        let json = serde_json::json!({
+            "input": args.input.display().to_string(),
+            "output": args.output.display().to_string(),
+            "points": report.points,
+            "out_of_core": {
+                "tiles": report.tiles,
+                "tile_points": points_per_tile,
+                "halo_growths": report.halo_growths,
+                "largest_load": report.largest_load,
+                "load_factor": report.load_factor,
+            },
+            "noise": report.noise,
+            "radius": report.radius,
+            "refine_radius": report.refine_radius,
+            "skipped_patches": report.skipped_patches,
+            "mean_code_sizes": report.mean_code_sizes,
+            "timings_seconds": {
+                "estimate": t.estimate.as_secs_f64(),
+                "learn": t.learn.as_secs_f64(),
+                "extract": t.extract.as_secs_f64(),
+                "code": t.code.as_secs_f64(),
+                "average": t.average.as_secs_f64(),
+                "relax": t.relax.as_secs_f64(),
+                "total": t.total.as_secs_f64(),
+            },
+            "left_in_place_count": report.left_in_place,
+        });
+        let text = serde_json::to_string_pretty(&json).map_err(|e| Failure::Usage(e.to_string()))?;
+        std::fs::write(path, text).map_err(|e| Error::io("write", path, e))?;
+    }
+    bars.finish();
+    if !args.method.quiet {
+        eprintln!(
+            "denoised {} points out of core in {} tiles in {:.1} s (noise {:.4e}, radius {:.4e}, {} left in place); wrote {}",
+            report.points,
+            report.tiles,
+            report.timings.total.as_secs_f64(),
+            report.noise,
+            report.radius,
+            report.left_in_place,
             args.output.display()
         );
     }

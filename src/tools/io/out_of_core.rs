@@ -32,18 +32,19 @@ use std::time::Instant;
 /// How [`denoise_out_of_core`] works.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OutOfCore {
-    /// The folder the tile files go in (inside a new folder of their own, removed at the
-    /// end). Needs free space for about 60 bytes per point.
-    pub work_dir: PathBuf,
+    /// The folder the tile files go in, inside a new folder of their own removed at the
+    /// end (`None`: the output's folder; a system temporary folder may be held in memory).
+    /// Needs free space for about 100 bytes per point.
+    pub work_dir: Option<PathBuf>,
     /// About this many points per tile ([`TileLayout::PointsPerTile`]); memory grows with
     /// it, the halos' overhead shrinks.
     pub points_per_tile: usize,
 }
 
 impl Default for OutOfCore {
-    /// The system's temporary folder, 500,000 points per tile.
+    /// The output's folder, 500,000 points per tile.
     fn default() -> Self {
-        Self { work_dir: std::env::temp_dir(), points_per_tile: 500_000 }
+        Self { work_dir: None, points_per_tile: 500_000 }
     }
 }
 
@@ -119,7 +120,8 @@ pub fn denoise_out_of_core(
         return Err(Error::invalid("output", output.display(), "must have the input's format"));
     }
     let survey = Survey::of(&file)?;
-    let work = WorkDir::new(&options.work_dir)?;
+    let beside = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let work = WorkDir::new(options.work_dir.as_deref().unwrap_or(beside))?;
     let mut store =
         DiskStore::bucket(&file, &survey, options.points_per_tile, &work, denoiser.params().passes)?;
     let plan = denoiser.plan_streamed(&mut store, progress)?;
