@@ -6,11 +6,16 @@
 //! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 1000000 --tiled 100000
 //! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 300000 --tiled 30000 --compare
 //! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 35000,1000000 --csv scale.csv
+//! RAYON_NUM_THREADS=2 cargo run --release --example bench_scale -- --points 10000000 --out-of-core 500000 --work-dir DIR
 //! ```
 //!
 //! `--tiled P` runs `Denoiser::denoise_tiled` with tiles of about `P` points instead;
 //! `--compare` also runs the untiled denoiser in the same process and counts the output
 //! points that differ in any bit (the peak memory is then the larger of the two runs').
+//! `--out-of-core P` writes each point set to a binary PLY file in `--work-dir` (a process
+//! of its own), then denoises the file into another with `io::denoise_out_of_core` and
+//! tiles of about `P` points (its tile files in `--work-dir` too): the time and peak memory
+//! are the whole job's, reading and writing included.
 //! `--csv FILE` appends one line per size (`mode,points,seconds,peak_rss_bytes,p2f_before,
 //! p2f_after`, mode `untiled` or `tiled:P`) for `benches/plot_scale.py`.
 //!
@@ -42,6 +47,16 @@ struct Args {
     /// With `--tiled`: also run untiled and count the points that differ.
     #[arg(long, requires = "tiled")]
     compare: bool,
+    /// Denoise a file through tile files of about this many points
+    /// (`io::denoise_out_of_core`).
+    #[arg(long, conflicts_with = "tiled")]
+    out_of_core: Option<usize>,
+    /// With `--out-of-core`: the folder for the input, output and tile files.
+    #[arg(long, default_value = ".")]
+    work_dir: std::path::PathBuf,
+    /// Write the point set of `--one` to this PLY file and stop (used by the driver).
+    #[arg(long, hide = true)]
+    write: Option<std::path::PathBuf>,
     /// Append each size's figures to this CSV file.
     #[arg(long)]
     csv: Option<std::path::PathBuf>,
@@ -71,6 +86,51 @@ fn p2f(points: &[nalgebra::Point3<f64>]) -> f64 {
         })
         .sum();
     sum / points.len() as f64
+}
+
+/// `io::denoise_out_of_core` on the PLY file of `n` points, tiles of about `tile` points.
+fn run_out_of_core(n: usize, tile: usize, dir: &std::path::Path) -> cloud_dictionary::Result<()> {
+    use cloud_dictionary::io;
+    let input = dir.join(format!("scale-{n}.ply"));
+    let output = dir.join(format!("scale-{n}-denoised.ply"));
+    let options = io::OutOfCore { work_dir: Some(dir.to_path_buf()), points_per_tile: tile };
+    let start = Instant::now();
+    let mut last = Instant::now();
+    let report = io::denoise_out_of_core(&Denoiser::default(), &input, &output, &options, &mut |p| {
+        if let cloud_dictionary::Progress::Tile { stage, stages, done, total } = p {
+            if done == total || last.elapsed().as_secs() >= 30 {
+                last = Instant::now();
+                eprintln!(
+                    "  {:.0} s: stage {stage}/{stages}, tile {done}/{total}",
+                    start.elapsed().as_secs_f64()
+                );
+            }
+        }
+        ControlFlow::Continue(())
+    })?;
+    let seconds = start.elapsed().as_secs_f64();
+    let rss = peak_rss();
+    let t = report.timings;
+    eprintln!(
+        "{n} points out of core: {} tiles, largest load {} points, load factor {:.2}, {} halo growths; \
+         estimate {:.2} s, learn {:.2} s, extract {:.2} s, code {:.2} s, average {:.2} s, relax {:.2} s; noise {:.4}",
+        report.tiles,
+        report.largest_load,
+        report.load_factor,
+        report.halo_growths,
+        t.estimate.as_secs_f64(),
+        t.learn.as_secs_f64(),
+        t.extract.as_secs_f64(),
+        t.code.as_secs_f64(),
+        t.average.as_secs_f64(),
+        t.relax.as_secs_f64(),
+        report.noise
+    );
+    let before = p2f(&io::read(&input)?.points);
+    let after = p2f(&io::read(&output)?.points);
+    let _ = std::fs::remove_file(&output);
+    println!("{n} {seconds} {rss} {before} {after}");
+    Ok(())
 }
 
 fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::Result<()> {
@@ -119,6 +179,12 @@ fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::R
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     if let Some(n) = args.one {
+        if let Some(path) = &args.write {
+            return Ok(cloud_dictionary::io::write(path, &add_noise(&BumpySphere.sample(n, 1), SIGMA, 2))?);
+        }
+        if let Some(tile) = args.out_of_core {
+            return Ok(run_out_of_core(n, tile, &args.work_dir)?);
+        }
         return Ok(run_one(n, args.tiled, args.compare)?);
     }
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
@@ -128,15 +194,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &n in &args.points {
         let mut child = Command::new(std::env::current_exe()?);
         child.args(["--one", &n.to_string()]);
+        let input = args.work_dir.join(format!("scale-{n}.ply"));
+        if let Some(tile) = args.out_of_core {
+            let written = Command::new(std::env::current_exe()?)
+                .args(["--one", &n.to_string(), "--write"])
+                .arg(&input)
+                .status()?;
+            if !written.success() {
+                eprintln!("{n} points: writing {} failed", input.display());
+                continue;
+            }
+            child.args(["--out-of-core", &tile.to_string(), "--work-dir"]).arg(&args.work_dir);
+        }
         if let Some(points) = args.tiled {
             child.args(["--tiled", &points.to_string()]);
         }
         if args.compare {
             child.arg("--compare");
         }
-        let out = child.output()?;
-        // The child's stage times (or its error) go to our stderr.
-        eprint!("{}", String::from_utf8_lossy(&out.stderr));
+        // The child's progress, stage times (or its error) go to our stderr.
+        let out = child.stderr(std::process::Stdio::inherit()).output()?;
+        if args.out_of_core.is_some() {
+            let _ = std::fs::remove_file(&input);
+        }
         if !out.status.success() {
             eprintln!("{n} points failed");
             continue;
@@ -151,7 +231,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let ratio = per_point / *first.get_or_insert(per_point);
         if let Some(path) = &args.csv {
             use std::io::Write;
-            let mode = args.tiled.map_or("untiled".to_string(), |p| format!("tiled:{p}"));
+            let mode = match (args.tiled, args.out_of_core) {
+                (Some(p), _) => format!("tiled:{p}"),
+                (_, Some(p)) => format!("out-of-core:{p}"),
+                _ => "untiled".to_string(),
+            };
             let mut file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
             writeln!(file, "{mode},{n},{seconds},{rss},{before},{after}")?;
         }

@@ -362,12 +362,15 @@ fn out_of_core_writes_the_in_memory_output() {
     assert_eq!(status(&out), 0, "{}", stderr(&out));
     let report = dir.join("tiled.json");
     let r = report.to_str().unwrap();
-    let out = cli(&[&["denoise", i, "-o", t, "--out-of-core", "--tile-points", "400", "--report", r], &QUICK[..]].concat());
+    let out =
+        cli(&[&["denoise", i, "-o", t, "--out-of-core", "--tile-points", "400", "--report", r], &QUICK[..]]
+            .concat());
     assert_eq!(status(&out), 0, "{}", stderr(&out));
     assert_eq!(std::fs::read(&memory).unwrap(), std::fs::read(&tiled).unwrap(), "the same bytes");
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert!(json["out_of_core"]["tiles"].as_u64().unwrap() >= 4, "{json}");
-    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
+    let left: Vec<_> =
+        std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
     assert!(left.iter().all(|n| !n.to_string_lossy().starts_with("cloud-dictionary-")), "{left:?}");
     for bad in [
         vec!["--out-of-core", "--normals"],

@@ -22,8 +22,8 @@ pub(crate) struct TileBox {
     pub(crate) high: [f64; 3],
 }
 
-/// What a tile stage reads: the points whose input lies in a box (corners included), in
-/// the cloud's spatial order.
+/// What a tile stage reads: the points whose input, or a position the stage reads, lies in
+/// a box (corners included), in the cloud's spatial order.
 #[derive(Debug, Default)]
 pub(crate) struct Loaded {
     /// Their input positions.
@@ -61,9 +61,17 @@ pub(crate) trait TileStore {
     /// The number of points.
     fn n_points(&self) -> usize;
 
-    /// The points whose input lies in `low..=high` with what `stage` reads, and where the
-    /// points of `tile` are among them.
-    fn load(&mut self, tile: usize, low: [f64; 3], high: [f64; 3], stage: usize) -> Result<Loaded>;
+    /// The points whose input or a position `stage` reads lies in `low..=high`, with what
+    /// the stage reads, and where the points of `tile` are among them; no point whose
+    /// input lies farther than `search` from the box has such a position.
+    fn load(
+        &mut self,
+        tile: usize,
+        low: [f64; 3],
+        high: [f64; 3],
+        search: f64,
+        stage: usize,
+    ) -> Result<Loaded>;
 
     /// Keeps `stage`'s results for the points of `tile` (each tile once per stage).
     fn keep(&mut self, tile: usize, stage: usize, share: StageShare) -> Result<()>;
@@ -202,24 +210,38 @@ impl TileStore for MemoryStore<'_> {
         self.cloud.n_points()
     }
 
-    fn load(&mut self, tile: usize, low: [f64; 3], high: [f64; 3], stage: usize) -> Result<Loaded> {
-        let indices = self.cloud.in_box(low, high);
-        let input = indices.iter().map(|&i| self.cloud.points()[i]).collect();
-        let positions = |s: usize| -> Result<Vec<Point3<f64>>> {
-            let arrays = self.stage(s)?;
-            Ok(indices.iter().map(|&i| arrays.points[i]).collect())
-        };
+    fn load(
+        &mut self,
+        tile: usize,
+        low: [f64; 3],
+        high: [f64; 3],
+        search: f64,
+        stage: usize,
+    ) -> Result<Loaded> {
         let relax = stage > self.passes;
-        let neighbourhoods = match stage {
-            s if relax && s > 2 => Some(positions(s - 2)?),
-            s if !relax && s > 1 => Some(positions(s - 1)?),
+        let before = match stage {
+            s if relax && s > 2 => Some(self.stage(s - 2)?),
+            s if !relax && s > 1 => Some(self.stage(s - 1)?),
             _ => None,
         };
-        let (last, codes) = if relax {
-            let arrays = self.stage(self.passes)?;
-            (positions(self.passes)?, indices.iter().map(|&i| arrays.codes.get(i)).collect())
-        } else {
-            (Vec::new(), Vec::new())
+        let last = if relax { Some(self.stage(self.passes)?) } else { None };
+        let inside = |p: &Point3<f64>| (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a]);
+        let candidates = self.cloud.in_box(low.map(|c| c - search), high.map(|c| c + search));
+        let points = self.cloud.points();
+        let indices: Vec<usize> = candidates
+            .into_iter()
+            .filter(|&i| {
+                inside(&points[i])
+                    || before.is_some_and(|b| inside(&b.points[i]))
+                    || last.is_some_and(|l| inside(&l.points[i]))
+            })
+            .collect();
+        let input = indices.iter().map(|&i| points[i]).collect();
+        let positions = |arrays: &StageArrays| indices.iter().map(|&i| arrays.points[i]).collect();
+        let neighbourhoods = before.map(positions);
+        let (last, codes) = match last {
+            Some(arrays) => (positions(arrays), indices.iter().map(|&i| arrays.codes.get(i)).collect()),
+            None => (Vec::new(), Vec::new()),
         };
         let members = self.members.get(tile).map_or(&[][..], Vec::as_slice);
         let own = own_positions(&indices, members);

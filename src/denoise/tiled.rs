@@ -128,9 +128,30 @@ impl Room {
         (0..3).all(|a| q[a] - self.low[a] > need && self.high[a] - q[a] > need)
     }
 
-    /// Whether `q`, an input position, lies within `margin` of the box (outside at most).
+    /// Whether `q` lies within `margin` of the box (outside at most).
     fn near(&self, q: &Point3<f64>, margin: f64) -> bool {
         (0..3).all(|a| q[a] >= self.low[a] - margin && q[a] <= self.high[a] + margin)
+    }
+
+    /// The box grown by `margin` on every side.
+    fn grown(&self, margin: f64) -> Self {
+        Self { low: self.low.map(|c| c - margin), high: self.high.map(|c| c + margin) }
+    }
+}
+
+/// The bounding box of a load's own points where its patches are extracted from.
+fn own_box(load: &Load) -> Room {
+    let at = load.points.neighbourhoods.as_deref().unwrap_or(&load.points.input);
+    let mut own = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    load.points.own.iter().for_each(|&k| widen(&mut own, &at[k]));
+    Room { low: own.0, high: own.1 }
+}
+
+/// Grows a bounding box to hold `p`.
+fn widen((low, high): &mut ([f64; 3], [f64; 3]), p: &Point3<f64>) {
+    for (a, &x) in p.coords.iter().enumerate() {
+        low[a] = low[a].min(x);
+        high[a] = high[a].max(x);
     }
 }
 
@@ -297,6 +318,8 @@ impl Denoiser {
             plan,
             store,
             first_halo,
+            displacements: Vec::new(),
+            extents: Vec::new(),
             stats: Stats::default(),
             clock: StageClock::default(),
         };
@@ -351,16 +374,20 @@ struct TiledRun<'a> {
     plan: &'a DenoisePlan,
     store: &'a mut dyn TileStore,
     first_halo: Option<f64>,
+    /// How far each pass's output moved from the input at most, tile by tile, and the
+    /// bounding box of its positions (index 0: the input).
+    displacements: Vec<Vec<f64>>,
+    extents: Vec<([f64; 3], [f64; 3])>,
     stats: Stats,
     clock: StageClock,
 }
 
-/// How far the points of the stages a tile stage reads moved from the input at most: the
-/// positions its patches are extracted from, and for the relaxation the last pass's.
+/// The passes whose outputs a tile stage reads (0: the input): the positions its patches
+/// are extracted from, and for the relaxation the last pass's.
 #[derive(Debug, Clone, Copy, Default)]
-struct Moved {
-    neighbourhoods: f64,
-    last: f64,
+struct Reads {
+    neighbourhoods: usize,
+    last: usize,
 }
 
 /// A tile stage's points and the box they fill.
@@ -391,37 +418,43 @@ impl TiledRun<'_> {
         let relax = self.denoiser.params.tangential;
         let stages = passes + usize::from(relax.is_some());
         let total = self.store.tiles().len();
-        // How far each pass's output moved from the input (index 0: the input).
-        let mut moved = vec![0.0];
+        self.displacements = vec![vec![0.0; total]];
+        self.extents = vec![self.store.bounds()];
         let mut code_sizes = Vec::with_capacity(passes);
         let mut skipped = 0;
         for pass in 1..=passes {
-            let before = Moved { neighbourhoods: moved[pass - 1], last: 0.0 };
-            let (mut atoms, mut coded, mut farthest) = (0usize, 0usize, 0.0f64);
+            let reads = Reads { neighbourhoods: pass - 1, last: 0 };
+            let (mut atoms, mut coded) = (0usize, 0usize);
+            let mut farthest = Vec::with_capacity(total);
+            let mut extent = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
             for t in 0..total {
-                let halo = self.pass_halo(pass, before.neighbourhoods);
+                let mut moved = 0.0f64;
+                let halo = self.pass_halo(pass, t, reads);
                 let (input, share) =
-                    self.with_growing_halo(halo, |run, halo| run.pass_tile(pass, t, halo, before))?;
+                    self.with_growing_halo(halo, |run, halo| run.pass_tile(pass, t, halo, reads))?;
                 for (code, (p, q)) in share.codes.iter().zip(input.iter().zip(&share.points)) {
                     if let Some((code, _)) = code {
                         atoms += code.support.len();
                         coded += 1;
                     }
-                    farthest = farthest.max((p - q).norm());
+                    moved = moved.max((p - q).norm());
+                    widen(&mut extent, q);
                 }
+                farthest.push(moved);
                 self.store.keep(t, pass, share)?;
                 report(progress, Progress::Tile { stage: pass, stages, done: t + 1, total })?;
             }
             code_sizes.push(atoms as f64 / coded.max(1) as f64);
             skipped = n - coded;
-            moved.push(farthest);
+            self.displacements.push(farthest);
+            self.extents.push(extent);
         }
         let Some(relax) = relax else { return Ok((skipped, code_sizes)) };
-        let before = Moved { neighbourhoods: moved[passes - 1], last: moved[passes] };
-        let halo = self.relax_halo(passes, before, &relax);
+        let reads = Reads { neighbourhoods: passes - 1, last: passes };
         for t in 0..total {
+            let halo = self.relax_halo(passes, t, reads, &relax);
             let (_, share) =
-                self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, t, halo, before, &relax))?;
+                self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, t, halo, reads, &relax))?;
             self.store.keep(t, stages, share)?;
             report(progress, Progress::Tile { stage: stages, stages, done: t + 1, total })?;
         }
@@ -451,62 +484,85 @@ impl TiledRun<'_> {
         }
     }
 
-    /// A first halo for a pass: a patch around each point of the tile, the patches around
-    /// its points and their graph neighbours, the previous stage's motion.
-    fn pass_halo(&self, pass: usize, moved: f64) -> f64 {
+    /// How far the tile's points moved from the input at most in pass `output`.
+    fn moved(&self, output: usize, tile: usize) -> f64 {
+        self.displacements.get(output).and_then(|d| d.get(tile)).copied().unwrap_or(0.0)
+    }
+
+    /// How far any point moved from the input at most in the passes a stage reads.
+    fn farthest(&self, reads: Reads) -> f64 {
+        let largest = |output: usize| {
+            self.displacements.get(output).map_or(0.0, |d| d.iter().fold(0.0, |a: f64, &b| a.max(b)))
+        };
+        largest(reads.neighbourhoods).max(largest(reads.last))
+    }
+
+    /// A first halo for a pass: a patch around each point of the tile (where the previous
+    /// pass put it), the patches around its points and their graph neighbours.
+    fn pass_halo(&self, pass: usize, tile: usize, reads: Reads) -> f64 {
         if let Some(halo) = self.first_halo {
             return halo;
         }
-        2.0 * self.radius(pass) + 3.0 * moved + 4.0 * self.plan.spacing()
+        2.0 * self.radius(pass) + self.moved(reads.neighbourhoods, tile) + 4.0 * self.plan.spacing()
     }
 
-    fn relax_halo(&self, passes: usize, moved: Moved, relax: &RelaxParams) -> f64 {
+    /// A first halo for the relaxation: a pass's, the patch points of the patches around
+    /// the tile's points, and each step's reach and motion.
+    fn relax_halo(&self, passes: usize, tile: usize, reads: Reads, relax: &RelaxParams) -> f64 {
         if let Some(halo) = self.first_halo {
             return halo;
         }
         let reach = relax_reach(self.plan, relax);
-        self.pass_halo(passes, moved.neighbourhoods)
-            + self.radius(passes)
-            + relax.iterations as f64 * (reach + 2.0 * moved.last)
+        let (before, last) = (self.moved(reads.neighbourhoods, tile), self.moved(reads.last, tile));
+        3.0 * self.radius(passes)
+            + 2.0 * before
+            + last
+            + 4.0 * self.plan.spacing()
+            + relax.iterations as f64 * (1.0 + relax.step) * reach
     }
 
-    /// Loads a tile with its halo for `stage`, recording the load.
-    fn load(&mut self, tile: usize, halo: f64, stage: usize) -> Result<Load> {
+    /// Loads a tile with its halo for `stage` (reading `reads`): every point whose input
+    /// or a position the stage reads lies in the box, recording the load.
+    fn load(&mut self, tile: usize, halo: f64, stage: usize, reads: Reads) -> Result<Load> {
         let own = self.store.tiles()[tile];
         let low = own.low.map(|c| c - halo);
         let high = own.high.map(|c| c + halo);
-        let points = self.store.load(tile, low, high, stage)?;
-        let (cloud_low, cloud_high) = self.store.bounds();
-        // Beyond the cloud's bounding box there is nothing to miss.
+        let points = self.store.load(tile, low, high, self.farthest(reads), stage)?;
+        // Beyond the bounding box of every position the stage reads there is nothing to
+        // miss.
+        let (mut bottom, mut top) = self.extents[0];
+        for output in [reads.neighbourhoods, reads.last] {
+            let (l, h) = self.extents[output];
+            for a in 0..3 {
+                bottom[a] = bottom[a].min(l[a]);
+                top[a] = top[a].max(h[a]);
+            }
+        }
         let room = Room {
-            low: [0, 1, 2].map(|a| if low[a] <= cloud_low[a] { f64::NEG_INFINITY } else { low[a] }),
-            high: [0, 1, 2].map(|a| if high[a] >= cloud_high[a] { f64::INFINITY } else { high[a] }),
+            low: [0, 1, 2].map(|a| if low[a] <= bottom[a] { f64::NEG_INFINITY } else { low[a] }),
+            high: [0, 1, 2].map(|a| if high[a] >= top[a] { f64::INFINITY } else { high[a] }),
         };
         self.stats.loaded += points.input.len();
         self.stats.largest = self.stats.largest.max(points.input.len());
         Ok(Load { points, room })
     }
 
-    /// The fits of a pass around the loaded points whose input lies within `margin` of
-    /// `tile`, with their exactness; `None` if an own point may be in a patch that was not
-    /// made or is inexact.
+    /// The fits of a pass around the loaded points `centre` chooses (by the positions the
+    /// patches are extracted from), with their exactness; `None` if an own point may be
+    /// in a patch that was not made or is inexact.
     fn fits(
         &self,
         pass: usize,
-        tile: usize,
-        margin: f64,
         load: &Load,
-        moved: f64,
+        centre: impl Fn(&Point3<f64>) -> bool,
         codes: &Codes<'_>,
     ) -> Result<Option<TileFits>> {
-        let own = self.store.tiles()[tile];
         let (input, room) = (&load.points.input, &load.room);
-        let tile_room = Room { low: own.low, high: own.high };
-        let centres: Vec<usize> = (0..input.len()).filter(|&k| tile_room.near(&input[k], margin)).collect();
         let neighbourhoods = PointCloud::new(match &load.points.neighbourhoods {
             Some(p) => p.clone(),
             None => input.to_vec(),
         })?;
+        let centres: Vec<usize> = (0..input.len()).filter(|&k| centre(&neighbourhoods.points()[k])).collect();
         let radius = self.radius(pass);
         let extractor = self.denoiser.extractor(radius)?;
         let source = extractor.bind(&neighbourhoods)?;
@@ -516,8 +572,9 @@ impl TiledRun<'_> {
         })?;
         let at = neighbourhoods.points();
         let reach = source.reach();
-        // A patch is exact if its ball and every reached point's graph neighbours were held.
-        let held = |q: usize, within: f64| room.holds(&at[q], within, moved);
+        // A patch is exact if its ball and every reached point's graph neighbours were held
+        // (every point whose position lies in the room was loaded).
+        let held = |q: usize, within: f64| room.holds(&at[q], within, 0.0);
         let graph_held = |q: usize| reach.is_none_or(|k| held(q, k[q]));
         let mut tainted = vec![false; input.len()];
         let mut own_exact = vec![false; input.len()];
@@ -536,7 +593,7 @@ impl TiledRun<'_> {
                 ball.iter().for_each(|&q| tainted[q] = true);
             }
         }
-        if load.points.own.iter().any(|&k| tainted[k] || !room.holds(&at[k], radius, moved)) {
+        if load.points.own.iter().any(|&k| tainted[k] || !room.holds(&at[k], radius, 0.0)) {
             return Ok(None);
         }
         drop(source);
@@ -550,9 +607,9 @@ impl TiledRun<'_> {
         pass: usize,
         tile: usize,
         halo: f64,
-        moved: Moved,
+        reads: Reads,
     ) -> Result<Option<(Vec<Point3<f64>>, StageShare)>> {
-        let load = self.load(tile, halo, pass)?;
+        let load = self.load(tile, halo, pass, reads)?;
         let radius = self.radius(pass);
         let noise = self.plan.estimates.noise;
         let pursuit = self.denoiser.params.pursuit.for_patches(noise, radius)?;
@@ -561,9 +618,9 @@ impl TiledRun<'_> {
             pursuit: pursuit.as_ref(),
         };
         // Centres whose patches may hold a tile point.
-        let margin = radius + 2.0 * moved.neighbourhoods;
+        let near = own_box(&load).grown(radius);
         let Some(TileFits { neighbourhoods, fits, .. }) =
-            self.fits(pass, tile, margin, &load, moved.neighbourhoods, &codes)?
+            self.fits(pass, &load, |p| near.near(p, 0.0), &codes)?
         else {
             return Ok(None);
         };
@@ -593,19 +650,19 @@ impl TiledRun<'_> {
         pass: usize,
         tile: usize,
         halo: f64,
-        moved: Moved,
+        reads: Reads,
         relax: &RelaxParams,
     ) -> Result<Option<((), StageShare)>> {
-        let load = self.load(tile, halo, pass + 1)?;
+        let load = self.load(tile, halo, pass + 1, reads)?;
         // The last pass's codes and weights; a patch that exists here but not in the pass
         // (or the reverse) is inexact.
         let last_codes = &load.points.codes;
         let given = |centre: usize| last_codes[centre].clone().unwrap_or((SparseCode::new(), 1.0));
-        // Patches deeper in the halo than a radius could not be exact: a point without one
+        // Patches whose ball the room does not hold could not be exact: a point without one
         // counts as inexact.
-        let margin = halo - self.radius(pass);
+        let (room, radius) = (&load.room, self.radius(pass));
         let Some(mut patches) =
-            self.fits(pass, tile, margin, &load, moved.neighbourhoods, &Codes::Given(&given))?
+            self.fits(pass, &load, |p| room.holds(p, radius, 0.0), &Codes::Given(&given))?
         else {
             return Ok(None);
         };
@@ -620,7 +677,7 @@ impl TiledRun<'_> {
                 patches.own_exact[skip.centre] = false;
             }
         }
-        let share = self.clock.time(Stage::Relax, || self.relax_loaded(&load, moved.last, relax, patches))?;
+        let share = self.clock.time(Stage::Relax, || self.relax_loaded(&load, relax, patches))?;
         Ok(share.map(|share| ((), share)))
     }
 
@@ -630,7 +687,6 @@ impl TiledRun<'_> {
     fn relax_loaded(
         &self,
         load: &Load,
-        moved: f64,
         relax: &RelaxParams,
         mut patches: TileFits,
     ) -> Result<Option<StageShare>> {
@@ -642,20 +698,23 @@ impl TiledRun<'_> {
         let mut exact = patches.own_exact.clone();
         let mut current = load.points.last.clone();
         for iteration in 0..relax.iterations {
-            let cloud = PointCloud::new(current)?;
-            let moved = moved + iteration as f64 * relax.step * reach;
-            let at = cloud.points();
+            // Every point whose last-pass position lies in the room was loaded.
+            let moved = iteration as f64 * relax.step * reach;
+            // A moving point stays exact if its neighbourhood was loaded and no inexact
+            // point lies within a relaxation neighbour's reach (a superset of the
+            // neighbours it reads): the inexact points are few, near the load's edge.
+            let inexact: Vec<Point3<f64>> = (0..n).filter(|&j| !exact[j]).map(|j| current[j]).collect();
+            let inexact = if inexact.is_empty() { None } else { Some(PointCloud::new(inexact)?) };
             let next: Vec<bool> = map_indices(n, |j| {
                 exact[j]
                     && (mobility[j] <= 0.0
-                        || load.room.holds(&at[j], reach, moved)
-                            && cloud
-                                .nearest(&at[j], relax.neighbours + 1)
-                                .iter()
-                                .all(|&(q, d)| d > reach || exact[q]))
+                        || load.room.holds(&current[j], reach, moved)
+                            && inexact
+                                .as_ref()
+                                .is_none_or(|c| c.nearest(&current[j], 1).iter().all(|&(_, d)| d > reach)))
             });
             exact = next;
-            current = relax_tangentially(at, &normals, &mobility, spacing, &step)?;
+            current = relax_tangentially(&current, &normals, &mobility, spacing, &step)?;
         }
         for (_, points) in patches.fits.iter() {
             if points.clone().any(|q| !exact[q]) {

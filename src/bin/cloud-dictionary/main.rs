@@ -208,16 +208,25 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
 }
 
 /// `denoise --out-of-core`: through tile files on disk.
-fn out_of_core(args: &DenoiseArgs, denoiser: &Denoiser, output_format: FileFormat, mut bars: Bars) -> Outcome {
+fn out_of_core(
+    args: &DenoiseArgs,
+    denoiser: &Denoiser,
+    output_format: FileFormat,
+    mut bars: Bars,
+) -> Outcome {
     let input_format = FileFormat::of(&args.input).map_err(|e| Failure::Usage(format!("input: {e}")))?;
     if input_format != output_format {
         return Err(Failure::Usage("--out-of-core writes the input's format: name the output alike".into()));
     }
     if matches!(input_format, FileFormat::Las | FileFormat::Laz) {
-        return Err(Failure::Usage("--out-of-core reads .xyz/.txt and binary .ply; run LAS and LAZ in memory".into()));
+        return Err(Failure::Usage(
+            "--out-of-core reads .xyz/.txt and binary .ply; run LAS and LAZ in memory".into(),
+        ));
     }
     if args.normals || args.points_only {
-        return Err(Failure::Usage("--out-of-core writes the input's content: not with --normals or --points-only".into()));
+        return Err(Failure::Usage(
+            "--out-of-core writes the input's content: not with --normals or --points-only".into(),
+        ));
     }
     if let Some(dir) = &args.work_dir {
         if !dir.is_dir() {
@@ -228,11 +237,12 @@ fn out_of_core(args: &DenoiseArgs, denoiser: &Denoiser, output_format: FileForma
     let points_per_tile = args.tile_points.map_or(defaults.points_per_tile, |n| n as usize);
     let options = io::OutOfCore { work_dir: args.work_dir.clone(), points_per_tile };
     bars.step(&format!("reading and bucketing {}", args.input.display()));
-    let report = io::denoise_out_of_core(denoiser, &args.input, &args.output, &options, &mut |p| bars.report(p))
-        .map_err(|e| match e {
-            Error::Io { .. } => Failure::Work(e),
-            e => Failure::WorkOn(args.input.clone(), e),
-        })?;
+    let report =
+        io::denoise_out_of_core(denoiser, &args.input, &args.output, &options, &mut |p| bars.report(p))
+            .map_err(|e| match e {
+                Error::Io { .. } => Failure::Work(e),
+                e => Failure::WorkOn(args.input.clone(), e),
+            })?;
     if let Some(path) = &args.report {
         let t = &report.timings;
         let json = serde_json::json!({

@@ -481,7 +481,14 @@ impl TileStore for DiskStore {
         self.n
     }
 
-    fn load(&mut self, tile: usize, low: [f64; 3], high: [f64; 3], stage: usize) -> Result<Loaded> {
+    fn load(
+        &mut self,
+        tile: usize,
+        low: [f64; 3],
+        high: [f64; 3],
+        search: f64,
+        stage: usize,
+    ) -> Result<Loaded> {
         let relax = stage > self.passes;
         let neighbourhoods = match stage {
             s if relax && s > 2 => Some(s - 2),
@@ -489,17 +496,19 @@ impl TileStore for DiskStore {
             _ => None,
         };
         let inside = |p: &Point3<f64>| (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a]);
-        let meets = |b: &TileBox| (0..3).all(|a| b.low[a] <= high[a] && low[a] <= b.high[a]);
+        let meets =
+            |b: &TileBox| (0..3).all(|a| b.low[a] <= high[a] + search && low[a] - search <= b.high[a]);
         let mut records: Vec<(Record, bool)> = Vec::new();
         for (u, _) in self.tiles.iter().enumerate().filter(|(_, b)| meets(b)) {
             let points = read_input(&self.input_path(u), self.bounds)?;
             let before = neighbourhoods.map(|s| self.read_stage(u, s)).transpose()?;
             let mut last = if relax { Some(self.read_stage(u, self.passes)?) } else { None };
             for (k, (key, input)) in points.into_iter().enumerate() {
-                if !inside(&input) {
+                let neighbourhood = before.as_ref().map_or(input, |b| b[k].point);
+                let moved_in = last.as_ref().is_some_and(|l| inside(&l[k].point));
+                if !(inside(&input) || inside(&neighbourhood) || moved_in) {
                     continue;
                 }
-                let neighbourhood = before.as_ref().map_or(input, |b| b[k].point);
                 let (last, code) = match last.as_mut() {
                     Some(l) => (l[k].point, l[k].code.take()),
                     None => (input, None),
