@@ -5,7 +5,7 @@
 
 Reads the lines `mode,points,seconds,peak_rss_bytes,p2f_before,p2f_after` that
 `bench_scale --csv` appends (the last line of each mode and size wins) and draws one
-series per mode, with a dashed line proportional to the points through the smallest
+series per mode (untiled, `--tiled P`, `--out-of-core P`), with a dashed line proportional to the points through the smallest
 untiled run (linear cost).
 """
 
@@ -16,6 +16,15 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+
+def label_of(mode):
+    """The legend of a mode: `untiled`, `tiled:P` or `out-of-core:P`."""
+    if mode == "untiled":
+        return "untiled"
+    kind, points = mode.split(":")
+    where = "tiled in memory" if kind == "tiled" else "out of core (files)"
+    return f"{where}, about {int(points):,} points per tile"
 
 
 def main(source, target):
@@ -29,7 +38,7 @@ def main(source, target):
         for mode in modes:
             sizes = sorted(n for m, n in rows if m == mode)
             values = [rows[(mode, n)][column] for n in sizes]
-            name = "untiled" if mode == "untiled" else f"tiled, about {int(mode.split(':')[1]):,} points per tile"
+            name = label_of(mode)
             axis.plot(sizes, values, marker="o", label=name)
         base = sorted(n for m, n in rows if m == "untiled")
         if base:

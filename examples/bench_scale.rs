@@ -113,7 +113,8 @@ fn run_out_of_core(n: usize, tile: usize, dir: &std::path::Path) -> cloud_dictio
     let t = report.timings;
     eprintln!(
         "{n} points out of core: {} tiles, largest load {} points, load factor {:.2}, {} halo growths; \
-         estimate {:.2} s, learn {:.2} s, extract {:.2} s, code {:.2} s, average {:.2} s, relax {:.2} s; noise {:.4}",
+         estimate {:.2} s, learn {:.2} s, extract {:.2} s, code {:.2} s, average {:.2} s, relax {:.2} s; \
+         radius {:.4}, refine {:?}, noise {:.4}",
         report.tiles,
         report.largest_load,
         report.load_factor,
@@ -124,6 +125,8 @@ fn run_out_of_core(n: usize, tile: usize, dir: &std::path::Path) -> cloud_dictio
         t.code.as_secs_f64(),
         t.average.as_secs_f64(),
         t.relax.as_secs_f64(),
+        report.radius,
+        report.refine_radius,
         report.noise
     );
     let before = p2f(&io::read(&input)?.points);

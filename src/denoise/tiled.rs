@@ -14,16 +14,17 @@
 //!   [spatial order](PointCloud::spatial_order), so every patch holds the same points in
 //!   the same order, every tie between neighbours is broken the same way
 //!   ([`PointCloud::nearest`]) and every point's estimates are summed in the same order;
-//! - **complete neighbourhoods, checked**: a point's result counts only if everything it
-//!   read was loaded and exact — each patch ball, each point's graph neighbours, each
-//!   relaxation neighbour — which the stage checks against the loaded box, allowing for
-//!   how far the points of the previous stage can have moved (the largest displacement,
-//!   measured exactly when that stage ended). A tile whose own points fail the check is run
-//!   again with a halo 1.5 times wider, so the halo adapts to the data (an outlier that
-//!   reaches far widens only the tiles around it).
+//! - **complete neighbourhoods, checked**: a stage loads every point whose input or a
+//!   position the stage reads lies in the box, and a point's result counts only if
+//!   everything it read was loaded and exact — each patch ball, each point's graph
+//!   neighbours, each relaxation neighbour — which the stage checks against the box. A
+//!   tile whose own points fail the check is run again with a halo 1.5 times wider, so the
+//!   halo adapts to the data (an outlier that reaches far widens only the tiles around it).
 //!
-//! Between stages a tiled run keeps one position per point, and after the last pass each
-//! point's patch code and weight: memory in the tile size plus about 100 bytes per point.
+//! Where the points live between stages is a [`TileStore`]'s choice: in memory
+//! ([`Denoiser::denoise_tiled`]: one position per point per stage read, and after the last
+//! pass each point's patch code and weight, about 100 bytes per point beside the tile's
+//! load), or in files (the out-of-core driver, memory in the tile size alone).
 
 use super::estimate::Estimates;
 use super::fits::Fits;

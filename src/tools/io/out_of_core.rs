@@ -234,13 +234,14 @@ struct DiskStore {
     left_in_place: usize,
 }
 
-/// One point of a tile file with what a stage reads of it.
+/// One point of a tile file with what a stage reads of it, and whether it is the loaded
+/// tile's own.
 struct Record {
-    key: OrderKey,
     input: Point3<f64>,
     neighbourhood: Point3<f64>,
     last: Point3<f64>,
     code: PatchCode,
+    own: bool,
 }
 
 /// One point of a stage file.
@@ -436,17 +437,22 @@ impl Bytes<'_> {
     }
 }
 
-/// A tile file's points: each one's key in the cloud's spatial order and its position.
-fn read_input(path: &Path, bounds: ([f64; 3], [f64; 3])) -> Result<Vec<(OrderKey, Point3<f64>)>> {
+/// A tile file's points: each one's input index and position.
+fn read_records(path: &Path) -> Result<Vec<(u64, Point3<f64>)>> {
     let bytes = std::fs::read(path).map_err(|e| Error::io("read", path, e))?;
     let mut reader = Bytes { bytes: &bytes, pos: 0, path };
     let mut out = Vec::with_capacity(bytes.len() / INPUT_RECORD);
     while reader.pos < bytes.len() {
         let id = reader.u64()?;
-        let p = Point3::new(reader.f64()?, reader.f64()?, reader.f64()?);
-        out.push((OrderKey::new([p.x, p.y, p.z], bounds, id), p));
+        out.push((id, Point3::new(reader.f64()?, reader.f64()?, reader.f64()?)));
     }
     Ok(out)
+}
+
+/// A tile file's points: each one's key in the cloud's spatial order and its position.
+fn read_input(path: &Path, bounds: ([f64; 3], [f64; 3])) -> Result<Vec<(OrderKey, Point3<f64>)>> {
+    let records = read_records(path)?;
+    Ok(records.into_iter().map(|(id, p)| (OrderKey::new([p.x, p.y, p.z], bounds, id), p)).collect())
 }
 
 impl PointStream for DiskStore {
@@ -498,12 +504,13 @@ impl TileStore for DiskStore {
         let inside = |p: &Point3<f64>| (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a]);
         let meets =
             |b: &TileBox| (0..3).all(|a| b.low[a] <= high[a] + search && low[a] - search <= b.high[a]);
-        let mut records: Vec<(Record, bool)> = Vec::new();
+        let mut records: Vec<Record> = Vec::new();
+        let mut order: Vec<(OrderKey, u32)> = Vec::new();
         for (u, _) in self.tiles.iter().enumerate().filter(|(_, b)| meets(b)) {
-            let points = read_input(&self.input_path(u), self.bounds)?;
+            let points = read_records(&self.input_path(u))?;
             let before = neighbourhoods.map(|s| self.read_stage(u, s)).transpose()?;
             let mut last = if relax { Some(self.read_stage(u, self.passes)?) } else { None };
-            for (k, (key, input)) in points.into_iter().enumerate() {
+            for (k, (id, input)) in points.into_iter().enumerate() {
                 let neighbourhood = before.as_ref().map_or(input, |b| b[k].point);
                 let moved_in = last.as_ref().is_some_and(|l| inside(&l[k].point));
                 if !(inside(&input) || inside(&neighbourhood) || moved_in) {
@@ -513,20 +520,23 @@ impl TileStore for DiskStore {
                     Some(l) => (l[k].point, l[k].code.take()),
                     None => (input, None),
                 };
-                records.push((Record { key, input, neighbourhood, last, code }, u == tile));
+                // Loads hold fewer points than a run names with 32 bits.
+                order.push((OrderKey::new([input.x, input.y, input.z], self.bounds, id), records.len() as u32));
+                records.push(Record { input, neighbourhood, last, code, own: u == tile });
             }
         }
-        records.sort_unstable_by_key(|r| r.0.key);
+        order.sort_unstable();
         let mut loaded = Loaded::default();
-        let mut before = Vec::new();
-        for (k, (record, own)) in records.into_iter().enumerate() {
+        let mut before = Vec::with_capacity(order.len());
+        for (k, &(_, r)) in order.iter().enumerate() {
+            let record = &mut records[r as usize];
             loaded.input.push(record.input);
             before.push(record.neighbourhood);
             if relax {
                 loaded.last.push(record.last);
-                loaded.codes.push(record.code);
+                loaded.codes.push(record.code.take());
             }
-            if own {
+            if record.own {
                 loaded.own.push(k);
             }
         }
