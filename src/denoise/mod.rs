@@ -632,10 +632,19 @@ impl Denoiser {
                     None => extractor.extract_at(cloud, &centres)?,
                 }
                 .patches;
-                let sigma = estimates.noise.in_patch_units(estimates.radius);
-                Ok(Some(self.learn(&patches, sigma, progress)?))
+                Ok(Some(self.learn_on(&patches, estimates, progress)?))
             }
         }
+    }
+
+    /// The learned dictionary of a run on its training `patches` (the first pass's).
+    fn learn_on(
+        &self,
+        patches: &[Patch<f64>],
+        estimates: &Estimates,
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
+    ) -> Result<DynDictionary> {
+        self.learn(patches, estimates.noise.in_patch_units(estimates.radius), progress)
     }
 
     /// Chooses the patch radius by two-fold cross-validation of the patch fits, as the

@@ -21,7 +21,7 @@ use super::tiled::DenoisePlan;
 use super::{Denoiser, Progress, Timings, TRAINING_SEED};
 use crate::error::Result;
 use crate::geometry::{
-    position_key, Neighbourhood, OrderKey, PointCloud, RADIUS_NEIGHBOURS, SPACING_SAMPLE, SPACING_SEED,
+    position_key, Neighbourhood, OrderKey, Patch, PointCloud, RADIUS_NEIGHBOURS, SPACING_SAMPLE, SPACING_SEED,
 };
 use nalgebra::Point3;
 use std::collections::{BinaryHeap, HashMap, HashSet};
@@ -39,6 +39,9 @@ pub(crate) trait PointStream {
     /// Visits every point once, as its key in the cloud's spatial order (in any order).
     fn stream(&mut self, visit: &mut dyn FnMut(OrderKey)) -> Result<()>;
 }
+
+/// Training centres whose neighbourhoods are held at a time.
+const TRAINING_GROUP: usize = 256;
 
 /// Balls are gathered this much wider than asked, so that the rounding of a distance at
 /// a ball's edge never leaves out a point an estimate reads.
@@ -73,11 +76,30 @@ impl Selection {
     fn centres(&self) -> Vec<Point3<f64>> {
         self.heap.iter().map(|(_, k)| k.point()).collect()
     }
+
+    /// The chosen points in spatial order.
+    fn keys(&self) -> Vec<OrderKey> {
+        let mut keys: Vec<OrderKey> = self.heap.iter().map(|&(_, k)| k).collect();
+        keys.sort_unstable();
+        keys
+    }
 }
 
 /// Every point within its ball's radius (widened by [`BALL_SLACK`]) of some ball's centre,
 /// in spatial order, and the number of points in each ball.
 fn gather(stream: &mut dyn PointStream, balls: &[(Point3<f64>, f64)]) -> Result<(Vec<OrderKey>, Vec<usize>)> {
+    let (mut found, counts) = gather_groups(stream, balls, |_| 0, 1)?;
+    Ok((found.pop().unwrap_or_default(), counts))
+}
+
+/// [`gather`] with the balls in `groups` groups (`group(j)` is ball `j`'s): the points of
+/// each group's balls, each group's in spatial order.
+fn gather_groups(
+    stream: &mut dyn PointStream,
+    balls: &[(Point3<f64>, f64)],
+    group: impl Fn(usize) -> usize,
+    groups: usize,
+) -> Result<(Vec<Vec<OrderKey>>, Vec<usize>)> {
     let (low, high) = stream.bounds();
     let extent = (0..3).map(|a| high[a] - low[a]).fold(0.0, f64::max);
     let widest = balls.iter().map(|b| b.1).fold(0.0, f64::max) * (1.0 + BALL_SLACK);
@@ -97,14 +119,14 @@ fn gather(stream: &mut dyn PointStream, balls: &[(Point3<f64>, f64)]) -> Result<
         }
     }
     let mut counts = vec![0usize; balls.len()];
-    let mut found = Vec::new();
+    let mut found = vec![Vec::new(); groups];
+    let mut last_in = vec![None; groups];
     stream.stream(&mut |key| {
         let p = key.point();
         let c = cell_of(&p);
         if !near.contains(&c) {
             return;
         }
-        let mut inside = false;
         for d in 0..27 {
             let Some(list) = cells.get(&[c[0] + d % 3 - 1, c[1] + d / 3 % 3 - 1, c[2] + d / 9 - 1]) else {
                 continue;
@@ -114,16 +136,20 @@ fn gather(stream: &mut dyn PointStream, balls: &[(Point3<f64>, f64)]) -> Result<
                 let reach = radius * (1.0 + BALL_SLACK);
                 if (p - centre).norm_squared() <= reach * reach {
                     counts[j] += 1;
-                    inside = true;
+                    // Once per group a point falls in.
+                    let g = group(j);
+                    if last_in[g] != Some(key) {
+                        last_in[g] = Some(key);
+                        found[g].push(key);
+                    }
                 }
             }
         }
-        if inside {
-            found.push(key);
-        }
     })?;
-    found.sort_unstable();
-    found.dedup();
+    for keys in &mut found {
+        keys.sort_unstable();
+        keys.dedup();
+    }
     Ok((found, counts))
 }
 
@@ -171,22 +197,44 @@ impl Denoiser {
         let balls: Vec<_> = (noise.centres().into_iter().map(|c| (c, probe)))
             .chain(radius.centres().into_iter().map(|c| (c, largest)))
             .collect();
-        let mut sample = cloud_of(&merge(gather(stream, &balls)?.0, &sample))?;
+        let sample = cloud_of(&merge(gather(stream, &balls)?.0, &sample))?;
         let estimates = Estimates::measure(p, &sample)?;
         let estimate = start.elapsed();
         let learn_start = Instant::now();
-        if learned {
-            // The learner's patches: two radii around each centre for geodesic ones.
-            let reach = match p.neighbourhood {
-                Neighbourhood::Geodesic { .. } => 2.0 * estimates.radius,
-                Neighbourhood::Euclidean => estimates.radius,
-            };
-            let balls: Vec<_> = training.centres().into_iter().map(|c| (c, reach)).collect();
-            sample = cloud_of(&gather(stream, &balls)?.0)?;
-        }
-        let dictionary = self.dictionary(&sample, &estimates, None, progress)?;
+        let dictionary = if learned {
+            let patches = self.training_patches(stream, &training.keys(), &estimates)?;
+            Some(self.learn_on(&patches, &estimates, progress)?)
+        } else {
+            self.dictionary(&sample, &estimates, None, progress)?
+        };
         let timings = Timings { estimate, learn: learn_start.elapsed(), ..Default::default() };
         Ok(DenoisePlan { estimates, dictionary, timings })
+    }
+
+    /// The first pass's patches around the training centres `keys` (in spatial order),
+    /// extracted group by group of [`TRAINING_GROUP`] centres from the points within two
+    /// radii of the group's centres (what a geodesic patch depends on): the patches of the
+    /// whole cloud, in the memory of one group's neighbourhoods.
+    fn training_patches(
+        &self,
+        stream: &mut dyn PointStream,
+        keys: &[OrderKey],
+        estimates: &Estimates,
+    ) -> Result<Vec<Patch<f64>>> {
+        let reach = match self.params.neighbourhood {
+            Neighbourhood::Geodesic { .. } => 2.0 * estimates.radius,
+            Neighbourhood::Euclidean => estimates.radius,
+        };
+        let balls: Vec<_> = keys.iter().map(|k| (k.point(), reach)).collect();
+        let groups = keys.len().div_ceil(TRAINING_GROUP);
+        let (samples, _) = gather_groups(stream, &balls, |j| j / TRAINING_GROUP, groups)?;
+        let extractor = self.extractor(estimates.radius)?;
+        let mut patches = Vec::with_capacity(keys.len());
+        for (sample, centres) in samples.into_iter().zip(keys.chunks(TRAINING_GROUP)) {
+            let local: Vec<usize> = centres.iter().filter_map(|c| sample.binary_search(c).ok()).collect();
+            patches.extend(extractor.extract_at(&cloud_of(&sample)?, &local)?.patches);
+        }
+        Ok(patches)
     }
 
     /// The points the spacing reads: balls around `centres` widened until each holds its

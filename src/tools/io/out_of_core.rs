@@ -521,7 +521,10 @@ impl TileStore for DiskStore {
                     None => (input, None),
                 };
                 // Loads hold fewer points than a run names with 32 bits.
-                order.push((OrderKey::new([input.x, input.y, input.z], self.bounds, id), records.len() as u32));
+                order.push((
+                    OrderKey::new([input.x, input.y, input.z], self.bounds, id),
+                    records.len() as u32,
+                ));
                 records.push(Record { input, neighbourhood, last, code, own: u == tile });
             }
         }
