@@ -165,6 +165,18 @@ fn what_cannot_be_streamed_or_read_fails_clearly_and_leaves_no_output() {
     assert!(matches!(run(&truncated, &dir.join("cut-out.ply")), Err(Error::MalformedBinary { .. })));
     std::fs::write(&xyz, "# nothing\n").unwrap();
     assert!(matches!(run(&xyz, &out), Err(Error::Empty { .. })));
+    // A line of 2 MiB is refused before it is held whole; a NaN in binary PLY is named.
+    std::fs::write(&xyz, format!("0 0 0\n1 1 1 {}\n", "7".repeat(2 << 20))).unwrap();
+    let e = run(&xyz, &out).unwrap_err();
+    assert!(matches!(e, Error::Malformed { line: 2, .. }) && e.to_string().contains("1 MiB"), "{e}");
+    let mut bytes = b"ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty double x\nproperty double y\nproperty double z\nend_header\n".to_vec();
+    for v in [0.0, 0.0, 0.0, 1.0, f64::NAN, 1.0] {
+        bytes.extend_from_slice(&f64::to_le_bytes(v));
+    }
+    let nan = dir.join("nan.ply");
+    std::fs::write(&nan, &bytes).unwrap();
+    let e = run(&nan, &dir.join("nan-out.ply")).unwrap_err();
+    assert!(matches!(e, Error::MalformedBinary { .. }) && e.to_string().contains("non-finite"), "{e}");
     // Zero points per tile.
     let zero = OutOfCore { points_per_tile: 0, ..options.clone() };
     assert!(denoise_out_of_core(&quick(), &xyz, &out, &zero, &mut go).is_err());

@@ -83,6 +83,7 @@ impl Estimates {
     }
 
     /// Whether `params` cross-validate a radius (the first pass's or the later passes').
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn cross_validates(params: &DenoiseParams) -> bool {
         params.radius == RadiusChoice::CrossValidated
             || params.passes > 1 && params.refine_radius == RadiusChoice::CrossValidated

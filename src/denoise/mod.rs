@@ -19,6 +19,7 @@ mod coding;
 mod fits;
 mod store;
 mod tiled;
+#[cfg(feature = "io")]
 mod sample;
 
 pub use estimate::estimate_noise;
@@ -26,7 +27,10 @@ pub use params::{
     DenoiseParams, DictionaryChoice, DynDictionary, NoiseChoice, PatchPursuit, PursuitRule, RadiusChoice,
     StoppingRule,
 };
+// For the out-of-core driver (`io`).
+#[cfg(feature = "io")]
 pub(crate) use sample::PointStream;
+#[cfg(feature = "io")]
 pub(crate) use store::{cube_of, tile_side, Loaded, PatchCode, StageShare, TileBox, TileStore};
 pub use tiled::{DenoisePlan, TileLayout, TiledReport};
 

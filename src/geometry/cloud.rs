@@ -398,6 +398,7 @@ impl OrderKey {
     }
 
     /// The point's position (a zero coordinate as `+0`).
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn point(&self) -> Point3<f64> {
         let [x, y, z] = self.bits.map(f64::from_bits);
         Point3::new(x, y, z)

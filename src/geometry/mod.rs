@@ -14,6 +14,8 @@ mod reconstruct;
 mod tangential;
 mod orient;
 
+// For plans from a streamed sample and the out-of-core driver (`io`).
+#[cfg(feature = "io")]
 pub(crate) use cloud::{position_key, OrderKey, RADIUS_NEIGHBOURS, SPACING_SAMPLE, SPACING_SEED};
 pub use cloud::{PointCloud, Spacing};
 pub(crate) use frame::{fit_frame, split_local};

@@ -15,6 +15,9 @@ use std::path::{Path, PathBuf};
 /// Bytes read or written at a time.
 const BUFFER: usize = 1 << 20;
 
+/// The longest XYZ line a streamed file may have.
+const MAX_LINE: usize = 1 << 20;
+
 /// The most header bytes a streamed PLY file may have.
 const MAX_HEADER: usize = 1 << 20;
 
@@ -90,7 +93,7 @@ impl PointFile {
                 let mut line = Vec::new();
                 loop {
                     line.clear();
-                    if reader.read_until(b'\n', &mut line).map_err(io)? == 0 {
+                    if read_line(&mut reader, &mut line, lines.number, &self.path)? == 0 {
                         break;
                     }
                     lines
@@ -154,7 +157,7 @@ impl PointFile {
                 let mut text = String::new();
                 loop {
                     line.clear();
-                    if reader.read_until(b'\n', &mut line).map_err(read_error)? == 0 {
+                    if read_line(&mut reader, &mut line, lines.number, &self.path)? == 0 {
                         break;
                     }
                     text.clear();
@@ -179,6 +182,17 @@ impl PointFile {
         }
         out.flush().map_err(write_error)
     }
+}
+
+/// Reads one line (up to its `\n`) into `line`, at most [`MAX_LINE`] bytes; the bytes
+/// read. `before` is the number of lines before it in `path`.
+fn read_line(reader: &mut BufReader<File>, line: &mut Vec<u8>, before: usize, path: &Path) -> Result<usize> {
+    let read = reader.by_ref().take(MAX_LINE as u64 + 1).read_until(b'\n', line);
+    let read = read.map_err(|e| Error::io("read", path, e))?;
+    if line.len() > MAX_LINE {
+        return Err(Error::malformed(before + 1, 0, "line longer than 1 MiB").in_file(path));
+    }
+    Ok(read)
 }
 
 /// XYZ lines one at a time, as [`read`](super::read) reads them and
