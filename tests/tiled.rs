@@ -193,6 +193,21 @@ fn a_halo_started_at_zero_grows_to_the_exact_output() {
     let whole = wide.denoise(&cloud).unwrap();
     let tiled = wide.denoise_tiled_with_halo(&cloud, TileLayout::Side(0.5), 0.0, &mut go).unwrap();
     assert!(whole.points.iter().zip(&tiled.report.points).all(|(a, b)| a == b));
+    // A point in cube 11 of the tile grid but one ulp below that cube's corner as rebuilt
+    // from the grid (`low + 11 · side`): a tile's own points are loaded whatever the box
+    // says.
+    let (low, side, edge) = (-8.168304251898528, 1.0895618472109856, 3.8168760674223132);
+    let mut rng = Rng::new(21);
+    let mut points: Vec<_> = (0..3000)
+        .map(|_| Point3::new(rng.uniform_in(low, 4.5), rng.uniform_in(0.0, 3.0), 0.002 * rng.normal()))
+        .collect();
+    points.extend([Point3::new(low, 1.5, 0.0), Point3::new(edge, 1.5, 0.0)]);
+    let strip = PointCloud::new(points).unwrap();
+    let plane =
+        Denoiser::new(DenoiseParams { dictionary: DictionaryChoice::PlaneProjection, ..quick() }).unwrap();
+    let whole = plane.denoise(&strip).unwrap();
+    let tiled = plane.denoise_tiled_with_halo(&strip, TileLayout::Side(side), 0.0, &mut go).unwrap();
+    assert!(whole.points.iter().zip(&tiled.report.points).all(|(a, b)| a == b));
     for halo in [-1.0, f64::INFINITY] {
         let result = denoiser.denoise_tiled_with_halo(&cloud, TileLayout::Side(0.5), halo, &mut go);
         assert!(matches!(result, Err(Error::InvalidParameter { name: "first_halo", .. })));

@@ -214,7 +214,8 @@ impl Denoiser {
     /// The first pass's patches around the training centres `keys` (in spatial order),
     /// extracted group by group of [`TRAINING_GROUP`] centres from the points within two
     /// radii of the group's centres (what a geodesic patch depends on): the patches of the
-    /// whole cloud, in the memory of one group's neighbourhoods.
+    /// whole cloud. One stream gathers every group's points (40 bytes each); the cloud and
+    /// graph are built for one group at a time.
     fn training_patches(
         &self,
         stream: &mut dyn PointStream,

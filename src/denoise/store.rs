@@ -228,7 +228,8 @@ impl TileStore for MemoryStore<'_> {
         let inside = |p: &Point3<f64>| (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a]);
         let candidates = self.cloud.in_box(low.map(|c| c - search), high.map(|c| c + search));
         let points = self.cloud.points();
-        let indices: Vec<usize> = candidates
+        let members = self.members.get(tile).map_or(&[][..], Vec::as_slice);
+        let mut indices: Vec<usize> = candidates
             .into_iter()
             .filter(|&i| {
                 inside(&points[i])
@@ -236,6 +237,11 @@ impl TileStore for MemoryStore<'_> {
                     || last.is_some_and(|l| inside(&l.points[i]))
             })
             .collect();
+        // The tile's own points always (a box rebuilt from the grid can miss one by
+        // rounding).
+        indices.extend_from_slice(members);
+        indices.sort_unstable();
+        indices.dedup();
         let input = indices.iter().map(|&i| points[i]).collect();
         let positions = |arrays: &StageArrays| indices.iter().map(|&i| arrays.points[i]).collect();
         let neighbourhoods = before.map(positions);
@@ -243,7 +249,6 @@ impl TileStore for MemoryStore<'_> {
             Some(arrays) => (positions(arrays), indices.iter().map(|&i| arrays.codes.get(i)).collect()),
             None => (Vec::new(), Vec::new()),
         };
-        let members = self.members.get(tile).map_or(&[][..], Vec::as_slice);
         let own = own_positions(&indices, members);
         Ok(Loaded { input, neighbourhoods, last, codes, own })
     }

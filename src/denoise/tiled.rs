@@ -659,12 +659,9 @@ impl TiledRun<'_> {
         // (or the reverse) is inexact.
         let last_codes = &load.points.codes;
         let given = |centre: usize| last_codes[centre].clone().unwrap_or((SparseCode::new(), 1.0));
-        // Patches whose ball the room does not hold could not be exact: a point without one
-        // counts as inexact.
-        let (room, radius) = (&load.room, self.radius(pass));
-        let Some(mut patches) =
-            self.fits(pass, &load, |p| room.holds(p, radius, 0.0), &Codes::Given(&given))?
-        else {
+        // A patch around every loaded point: one whose ball the room does not hold is
+        // inexact and taints its points (a point it would reach must not miss it).
+        let Some(mut patches) = self.fits(pass, &load, |_| true, &Codes::Given(&given))? else {
             return Ok(None);
         };
         for (fit, points) in patches.fits.iter() {

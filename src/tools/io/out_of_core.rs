@@ -277,7 +277,8 @@ impl DiskStore {
                     .open(&path)
                     .map_err(|e| Error::io("write", &path, e))?;
                 f.write_all(buffer).map_err(|e| Error::io("write", &path, e))?;
-                buffer.clear();
+                // Freed, not kept: a spatially sorted input fills one tile after another.
+                *buffer = Vec::new();
             }
             Ok(())
         };
@@ -513,7 +514,9 @@ impl TileStore for DiskStore {
             for (k, (id, input)) in points.into_iter().enumerate() {
                 let neighbourhood = before.as_ref().map_or(input, |b| b[k].point);
                 let moved_in = last.as_ref().is_some_and(|l| inside(&l[k].point));
-                if !(inside(&input) || inside(&neighbourhood) || moved_in) {
+                // The tile's own points always (a box rebuilt from the grid can miss one by
+                // rounding).
+                if !(u == tile || inside(&input) || inside(&neighbourhood) || moved_in) {
                     continue;
                 }
                 let (last, code) = match last.as_mut() {
