@@ -88,6 +88,20 @@ fn p2f(points: &[nalgebra::Point3<f64>]) -> f64 {
     sum / points.len() as f64
 }
 
+/// A run's stage times and estimates, as one line.
+fn stages(t: &cloud_dictionary::denoise::Timings, radius: f64, refine: Option<f64>, noise: f64) -> String {
+    format!(
+        "estimate {:.2} s, learn {:.2} s, extract {:.2} s, code {:.2} s, average {:.2} s, relax {:.2} s; \
+         radius {radius:.4}, refine {refine:?}, noise {noise:.4}",
+        t.estimate.as_secs_f64(),
+        t.learn.as_secs_f64(),
+        t.extract.as_secs_f64(),
+        t.code.as_secs_f64(),
+        t.average.as_secs_f64(),
+        t.relax.as_secs_f64(),
+    )
+}
+
 /// `io::denoise_out_of_core` on the PLY file of `n` points, tiles of about `tile` points.
 fn run_out_of_core(n: usize, tile: usize, dir: &std::path::Path) -> cloud_dictionary::Result<()> {
     use cloud_dictionary::io;
@@ -110,24 +124,13 @@ fn run_out_of_core(n: usize, tile: usize, dir: &std::path::Path) -> cloud_dictio
     })?;
     let seconds = start.elapsed().as_secs_f64();
     let rss = peak_rss();
-    let t = report.timings;
     eprintln!(
-        "{n} points out of core: {} tiles, largest load {} points, load factor {:.2}, {} halo growths; \
-         estimate {:.2} s, learn {:.2} s, extract {:.2} s, code {:.2} s, average {:.2} s, relax {:.2} s; \
-         radius {:.4}, refine {:?}, noise {:.4}",
+        "{n} points out of core: {} tiles, largest load {} points, load factor {:.2}, {} halo growths; {}",
         report.tiles,
         report.largest_load,
         report.load_factor,
         report.halo_growths,
-        t.estimate.as_secs_f64(),
-        t.learn.as_secs_f64(),
-        t.extract.as_secs_f64(),
-        t.code.as_secs_f64(),
-        t.average.as_secs_f64(),
-        t.relax.as_secs_f64(),
-        report.radius,
-        report.refine_radius,
-        report.noise
+        stages(&report.timings, report.radius, report.refine_radius, report.noise)
     );
     let before = p2f(&io::read(&input)?.points);
     let after = p2f(&io::read(&output)?.points);
@@ -161,20 +164,7 @@ fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::R
         eprintln!("{n} points: {differ} of {n} output points differ from the untiled run's");
     }
     let after = p2f(&report.points);
-    let t = report.timings;
-    eprintln!(
-        "{n} points: estimate {:.2} s, learn {:.2} s, extract {:.2} s, code {:.2} s, average {:.2} s, relax {:.2} s; \
-         radius {:.4}, refine {:?}, noise {:.4}",
-        t.estimate.as_secs_f64(),
-        t.learn.as_secs_f64(),
-        t.extract.as_secs_f64(),
-        t.code.as_secs_f64(),
-        t.average.as_secs_f64(),
-        t.relax.as_secs_f64(),
-        report.radius,
-        report.refine_radius,
-        report.noise
-    );
+    eprintln!("{n} points: {}", stages(&report.timings, report.radius, report.refine_radius, report.noise));
     println!("{n} {seconds} {} {before} {after}", peak_rss());
     Ok(())
 }

@@ -31,7 +31,9 @@ pub use params::{
 #[cfg(feature = "io")]
 pub(crate) use sample::PointStream;
 #[cfg(feature = "io")]
-pub(crate) use store::{cube_of, tile_side, Loaded, PatchCode, StageShare, TileBox, TileStore};
+pub(crate) use store::{
+    cube_of, in_box, stage_reads, tile_side, Loaded, PatchCode, StageShare, TileBox, TileStore,
+};
 pub use tiled::{DenoisePlan, TileLayout, TiledReport};
 
 use crate::basis::AnyBasis;

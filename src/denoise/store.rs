@@ -77,6 +77,22 @@ pub(crate) trait TileStore {
     fn keep(&mut self, tile: usize, stage: usize, share: StageShare) -> Result<()>;
 }
 
+/// The passes whose outputs `stage` reads in a run of `passes` (stage `passes + 1` is the
+/// relaxation): the positions its patches are extracted from (`None`: the input), and the
+/// last pass's for the relaxation.
+pub(crate) fn stage_reads(stage: usize, passes: usize) -> (Option<usize>, Option<usize>) {
+    if stage > passes {
+        ((stage > 2).then(|| stage - 2), Some(passes))
+    } else {
+        ((stage > 1).then(|| stage - 1), None)
+    }
+}
+
+/// Whether `p` lies in the box `low..=high`.
+pub(crate) fn in_box(p: &Point3<f64>, low: [f64; 3], high: [f64; 3]) -> bool {
+    (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a])
+}
+
 /// Refinements of a [`TileLayout::PointsPerTile`](super::TileLayout) side by the
 /// occupancy it gives.
 const OCCUPANCY_ROUNDS: usize = 4;
@@ -218,14 +234,10 @@ impl TileStore for MemoryStore<'_> {
         search: f64,
         stage: usize,
     ) -> Result<Loaded> {
-        let relax = stage > self.passes;
-        let before = match stage {
-            s if relax && s > 2 => Some(self.stage(s - 2)?),
-            s if !relax && s > 1 => Some(self.stage(s - 1)?),
-            _ => None,
-        };
-        let last = if relax { Some(self.stage(self.passes)?) } else { None };
-        let inside = |p: &Point3<f64>| (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a]);
+        let (before, last) = stage_reads(stage, self.passes);
+        let before = before.map(|s| self.stage(s)).transpose()?;
+        let last = last.map(|s| self.stage(s)).transpose()?;
+        let inside = |p: &Point3<f64>| in_box(p, low, high);
         let candidates = self.cloud.in_box(low.map(|c| c - search), high.map(|c| c + search));
         let points = self.cloud.points();
         let members = self.members.get(tile).map_or(&[][..], Vec::as_slice);

@@ -244,7 +244,6 @@ fn out_of_core(
                 e => Failure::WorkOn(args.input.clone(), e),
             })?;
     if let Some(path) = &args.report {
-        let t = &report.timings;
         let json = serde_json::json!({
             "input": args.input.display().to_string(),
             "output": args.output.display().to_string(),
@@ -261,15 +260,7 @@ fn out_of_core(
             "refine_radius": report.refine_radius,
             "skipped_patches": report.skipped_patches,
             "mean_code_sizes": report.mean_code_sizes,
-            "timings_seconds": {
-                "estimate": t.estimate.as_secs_f64(),
-                "learn": t.learn.as_secs_f64(),
-                "extract": t.extract.as_secs_f64(),
-                "code": t.code.as_secs_f64(),
-                "average": t.average.as_secs_f64(),
-                "relax": t.relax.as_secs_f64(),
-                "total": t.total.as_secs_f64(),
-            },
+            "timings_seconds": timings_json(&report.timings),
             "left_in_place_count": report.left_in_place,
         });
         let text = serde_json::to_string_pretty(&json).map_err(|e| Failure::Usage(e.to_string()))?;
@@ -291,17 +282,25 @@ fn out_of_core(
     Ok(())
 }
 
+/// A run's stage times in seconds, as the JSON reports give them.
+fn timings_json(t: &cloud_dictionary::denoise::Timings) -> serde_json::Value {
+    serde_json::json!({
+        "estimate": t.estimate.as_secs_f64(),
+        "learn": t.learn.as_secs_f64(),
+        "extract": t.extract.as_secs_f64(),
+        "code": t.code.as_secs_f64(),
+        "average": t.average.as_secs_f64(),
+        "relax": t.relax.as_secs_f64(),
+        "total": t.total.as_secs_f64(),
+    })
+}
+
 /// The centre of the points' bounding box, rounded to whole units (zero when the cloud
 /// lies near the origin already).
 fn local_origin(points: &[nalgebra::Point3<f64>]) -> nalgebra::Vector3<f64> {
-    let mut centre = nalgebra::Vector3::zeros();
-    for a in 0..3 {
-        let low = points.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
-        let high = points.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
-        let middle = 0.5 * (low + high);
-        centre[a] = if middle.is_finite() && middle.abs() >= 1.0 { middle.round() } else { 0.0 };
-    }
-    centre
+    let low = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min));
+    let high = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max));
+    io::local_origin(low, high)
 }
 
 /// The JSON report: estimates, timings, what moved how far, the points left in place.
@@ -322,7 +321,6 @@ fn report_json(
     let tangential = report.normals.as_ref().map(|normals| {
         in_spacings(moves.iter().zip(normals).map(|(d, n)| (d - n * d.dot(n)).norm()).collect())
     });
-    let t = &report.timings;
     let json = serde_json::json!({
         "input": args.input.display().to_string(),
         "output": args.output.display().to_string(),
@@ -334,15 +332,7 @@ fn report_json(
         "refine_radius": report.refine_radius,
         "skipped_patches": report.skipped_patches,
         "mean_code_sizes": report.mean_code_sizes,
-        "timings_seconds": {
-            "estimate": t.estimate.as_secs_f64(),
-            "learn": t.learn.as_secs_f64(),
-            "extract": t.extract.as_secs_f64(),
-            "code": t.code.as_secs_f64(),
-            "average": t.average.as_secs_f64(),
-            "relax": t.relax.as_secs_f64(),
-            "total": t.total.as_secs_f64(),
-        },
+        "timings_seconds": timings_json(&report.timings),
         "move_in_spacings": in_spacings(moves.iter().map(|d| d.norm()).collect()),
         "tangential_move_in_spacings": tangential,
         "left_in_place": report.coverage.iter().enumerate().filter(|(_, &c)| c == 0).map(|(i, _)| i).collect::<Vec<_>>(),

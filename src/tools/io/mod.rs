@@ -44,7 +44,7 @@ mod out_of_core;
 #[cfg(feature = "las")]
 mod las;
 
-pub use out_of_core::{denoise_out_of_core, OutOfCore, OutOfCoreReport};
+pub use out_of_core::{denoise_out_of_core, local_origin, OutOfCore, OutOfCoreReport};
 pub use ply::{parse_document, Element, PlyDocument, PlyFormat, Property, PropertyData, ScalarType, Values};
 pub use xyz::XyzExtras;
 

@@ -14,8 +14,8 @@ use super::stream::PointFile;
 use super::FileFormat;
 use crate::code::SparseCode;
 use crate::denoise::{
-    cube_of, tile_side, Denoiser, DynDictionary, Loaded, PatchCode, PointStream, Progress, StageShare,
-    TileBox, TileLayout, TileStore, Timings,
+    cube_of, in_box, stage_reads, tile_side, Denoiser, DynDictionary, Loaded, PatchCode, PointStream,
+    Progress, StageShare, TileBox, TileLayout, TileStore, Timings,
 };
 use crate::error::{check_at_most, check_count, Error, Result};
 use crate::geometry::OrderKey;
@@ -149,6 +149,21 @@ pub fn denoise_out_of_core(
     })
 }
 
+/// The origin of the frame a run works in for a cloud with bounding box `low..high`: the
+/// box's centre rounded to whole units (zero when it lies within 1 of the origin), so that
+/// survey coordinates (UTM-like, 10⁵–10⁷) keep the precision of small ones. The command
+/// line and [`denoise_out_of_core`] both work in it.
+pub fn local_origin(low: [f64; 3], high: [f64; 3]) -> Vector3<f64> {
+    Vector3::from_fn(|a, _| {
+        let middle = 0.5 * (low[a] + high[a]);
+        if middle.is_finite() && middle.abs() >= 1.0 {
+            middle.round()
+        } else {
+            0.0
+        }
+    })
+}
+
 /// What the first stream finds: the count, the local frame and the bounding box in it,
 /// and a sample of the points for the tile side.
 struct Survey {
@@ -185,12 +200,7 @@ impl Survey {
         }
         // A run names points with 32 bits in its per-patch records.
         check_at_most("points", n, u32::MAX as usize)?;
-        // As the command line: survey coordinates keep the precision of small ones.
-        let mut centre = Vector3::zeros();
-        for a in 0..3 {
-            let middle = 0.5 * (low[a] + high[a]);
-            centre[a] = if middle.is_finite() && middle.abs() >= 1.0 { middle.round() } else { 0.0 };
-        }
+        let centre = local_origin(low, high);
         // `x − c` rounds monotonically in `x`: the local box is the shifted box.
         let bounds = ([0, 1, 2].map(|a| low[a] - centre[a]), [0, 1, 2].map(|a| high[a] - centre[a]));
         let sample = heap.into_iter().map(|(_, b)| Point3::from(b.map(f64::from_bits)) - centre).collect();
@@ -383,10 +393,10 @@ impl DiskStore {
         let file = File::create(path).map_err(|e| Error::io("create", path, e))?;
         file.set_len(self.n as u64 * 24).map_err(|e| Error::io("write", path, e))?;
         for tile in 0..self.tiles.len() {
-            let ids = read_input(&self.input_path(tile), self.bounds)?;
+            let ids = read_records(&self.input_path(tile))?;
             let results = self.read_stage(tile, last)?;
             let mut rows: Vec<(u64, Point3<f64>)> =
-                ids.iter().zip(&results).map(|((key, _), r)| (key.id, r.point)).collect();
+                ids.iter().zip(&results).map(|(&(id, _), r)| (id, r.point)).collect();
             self.left_in_place += results.iter().filter(|r| r.coverage == 0).count();
             rows.sort_unstable_by_key(|r| r.0);
             // Runs of consecutive indices in one write each.
@@ -496,13 +506,9 @@ impl TileStore for DiskStore {
         search: f64,
         stage: usize,
     ) -> Result<Loaded> {
-        let relax = stage > self.passes;
-        let neighbourhoods = match stage {
-            s if relax && s > 2 => Some(s - 2),
-            s if !relax && s > 1 => Some(s - 1),
-            _ => None,
-        };
-        let inside = |p: &Point3<f64>| (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a]);
+        let (neighbourhoods, last_pass) = stage_reads(stage, self.passes);
+        let relax = last_pass.is_some();
+        let inside = |p: &Point3<f64>| in_box(p, low, high);
         let meets =
             |b: &TileBox| (0..3).all(|a| b.low[a] <= high[a] + search && low[a] - search <= b.high[a]);
         let mut records: Vec<Record> = Vec::new();
@@ -510,7 +516,7 @@ impl TileStore for DiskStore {
         for (u, _) in self.tiles.iter().enumerate().filter(|(_, b)| meets(b)) {
             let points = read_records(&self.input_path(u))?;
             let before = neighbourhoods.map(|s| self.read_stage(u, s)).transpose()?;
-            let mut last = if relax { Some(self.read_stage(u, self.passes)?) } else { None };
+            let mut last = last_pass.map(|s| self.read_stage(u, s)).transpose()?;
             for (k, (id, input)) in points.into_iter().enumerate() {
                 let neighbourhood = before.as_ref().map_or(input, |b| b[k].point);
                 let moved_in = last.as_ref().is_some_and(|l| inside(&l[k].point));
@@ -595,25 +601,17 @@ impl TileStore for DiskStore {
 /// back by `centre`; a point the run left where it was keeps its exact input. Written
 /// beside `output` first and renamed, so a failed run leaves no partial output.
 fn write_output(file: &PointFile, output: &Path, results: &Path, centre: Vector3<f64>) -> Result<()> {
-    let name =
-        output.file_name().ok_or_else(|| Error::invalid("output", output.display(), "must name a file"))?;
-    let mut temporary = name.to_os_string();
-    temporary.push(format!(".{}.tmp", std::process::id()));
-    let temporary = output.with_file_name(temporary);
     let source = File::open(results).map_err(|e| Error::io("read", results, e))?;
     let mut reader = BufReader::with_capacity(1 << 20, source);
     let mut record = [0u8; 24];
-    let written = file.rewrite(&temporary, &mut |input| {
-        reader.read_exact(&mut record).map_err(|e| Error::io("read", results, e))?;
-        let x =
-            |k: usize| f64::from_le_bytes(<[u8; 8]>::try_from(&record[8 * k..8 * k + 8]).unwrap_or_default());
-        let p = Point3::new(x(0), x(1), x(2));
-        Ok(if p == input - centre { input } else { p + centre })
-    });
-    let renamed = written
-        .and_then(|()| std::fs::rename(&temporary, output).map_err(|e| Error::io("rename", output, e)));
-    if renamed.is_err() {
-        let _ = std::fs::remove_file(&temporary);
-    }
-    renamed
+    crate::tools::write_atomically_with(output, |temporary| {
+        file.rewrite(temporary, &mut |input| {
+            reader.read_exact(&mut record).map_err(|e| Error::io("read", results, e))?;
+            let x = |k: usize| {
+                f64::from_le_bytes(<[u8; 8]>::try_from(&record[8 * k..8 * k + 8]).unwrap_or_default())
+            };
+            let p = Point3::new(x(0), x(1), x(2));
+            Ok(if p == input - centre { input } else { p + centre })
+        })
+    })
 }
