@@ -71,15 +71,13 @@ fn denoising_is_deterministic() {
 #[test]
 fn the_noise_estimate_tracks_the_true_level() {
     let clean = BumpySphere.sample(20_000, 8);
-    let cloud = PointCloud::new(clean.clone()).unwrap();
-    let radius = cloud.radius_for_points(100).unwrap();
-    // Surface detail beyond a quadratic at the patch scale inflates the estimate at low
-    // noise (measured: +27% at σ = 0.005), so the tolerance grows as σ falls.
+    // Issue 14: surface detail no longer inflates the estimate at low noise (it was +27%
+    // at σ = 0.005 with one quadratic fit per 100-point patch).
     let mut previous = 0.0;
-    for (sigma, tolerance) in [(0.005, 0.35), (0.01, 0.15), (0.02, 0.15)] {
+    for sigma in [0.0025, 0.005, 0.01, 0.02] {
         let noisy = PointCloud::new(add_noise(&clean, sigma, 9)).unwrap();
-        let estimate = estimate_noise(&noisy, radius, Neighbourhood::Euclidean, 0).unwrap();
-        assert!((estimate / sigma - 1.0).abs() < tolerance, "σ = {sigma}: estimated {estimate}");
+        let estimate = estimate_noise(&noisy, 0).unwrap();
+        assert!((estimate / sigma - 1.0).abs() < 0.1, "σ = {sigma}: estimated {estimate}");
         assert!(estimate > previous);
         previous = estimate;
     }
@@ -259,8 +257,7 @@ fn the_estimates_do_not_depend_on_the_point_order() {
     cloud_dictionary::rng::Rng::new(4).shuffle(&mut shuffled);
     let (a, b) = (PointCloud::new(noisy).unwrap(), PointCloud::new(shuffled).unwrap());
     assert_eq!(a.spacing().unwrap(), b.spacing().unwrap());
-    let radius = a.radius_for_points(100).unwrap();
-    let sigma = |c: &PointCloud<f64>| estimate_noise(c, radius, Neighbourhood::Euclidean, 1).unwrap();
+    let sigma = |c: &PointCloud<f64>| estimate_noise(c, 1).unwrap();
     assert!((sigma(&a) - sigma(&b)).abs() <= 1e-12 * sigma(&a), "{} vs {}", sigma(&a), sigma(&b));
     let denoiser = Denoiser::default();
     let (ra, rb) = (denoiser.select_radius(&a, 0.01).unwrap(), denoiser.select_radius(&b, 0.01).unwrap());

@@ -264,7 +264,7 @@ fn cloud_entry_points() -> Vec<(&'static str, CloudRun)> {
         (
             "estimate_noise",
             Box::new(move |c, expected| {
-                let sigma = estimate_noise(c, radius(c), Neighbourhood::Euclidean, 1);
+                let sigma = estimate_noise(c, 1);
                 if let Ok(s) = sigma {
                     check(s.is_finite() && s >= 0.0, "a finite noise level")?;
                 }
@@ -590,7 +590,7 @@ fn denoise_parameter_cases(suite: &mut Suite) {
                 dictionary: DictionaryChoice::PlaneProjection,
                 ..quick()
             },
-            "Empty",
+            "ok",
         ),
         (
             "fixed radius 10 (the whole cloud)",
@@ -603,7 +603,11 @@ fn denoise_parameter_cases(suite: &mut Suite) {
             },
             "ok",
         ),
-        ("fixed radius 1e-300", DenoiseParams { radius: RadiusChoice::Fixed(1e-300), ..quick() }, "Empty"),
+        (
+            "fixed radius 1e-300",
+            DenoiseParams { radius: RadiusChoice::Fixed(1e-300), ..quick() },
+            "InvalidParameter",
+        ),
         ("noise 1e100", DenoiseParams { noise: NoiseChoice::Fixed(1e100), ..quick() }, "ok"),
         ("lasso", DenoiseParams { pursuit: PatchPursuit::Lasso { lambda: 2.5 }, ..quick() }, "ok"),
         ("one pass, no relaxation", DenoiseParams { passes: 1, tangential: None, ..quick() }, "ok"),

@@ -1,23 +1,25 @@
 //! The estimates a run fixes before coding: the input's spacing, its noise level and the
 //! patch radii.
 
+use super::noise::noise_of;
 use super::params::{DenoiseParams, NoiseChoice, PatchPursuit, RadiusChoice};
 use super::units::NoiseLevel;
 use crate::basis::AnyBasis;
 use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::{Error, Result};
-use crate::geometry::{fit_frame, split_local, Neighbourhood, NormalOrientation, Patch, PatchExtractor};
+use crate::geometry::{fit_frame, split_local, NormalOrientation, Patch, PatchExtractor};
 use crate::geometry::{PatchParams, PointCloud, Spacing};
 use crate::pursuit::Pursuit;
 use crate::support::parallel::map;
-use nalgebra::{DMatrix, DVector, Point2};
+use nalgebra::{DVector, Point2};
 
 /// Patch sizes (points per patch) the radius cross-validation compares.
 pub(crate) const RADIUS_CANDIDATES: [usize; 8] = [16, 24, 36, 48, 64, 80, 100, 130];
 
 /// Smallest radius the cross-validation considers, in units of the noise level: a ball
 /// narrower than `±3σ` along the normal clips the noise distribution, which shrinks the
-/// apparent residuals and would make tiny patches win.
+/// apparent residuals and would make tiny patches win. Candidates below it are raised to
+/// it (so the floor itself competes), up to the largest candidate.
 const MIN_RADIUS_IN_SIGMAS: f64 = 3.0;
 
 /// Patches the cross-validation scores per candidate radius.
@@ -25,15 +27,6 @@ pub(crate) const RADIUS_PATCHES: usize = 300;
 
 /// The seed (xor the run's) of the radius cross-validation's centres.
 pub(crate) const RADIUS_SEED: u64 = 0x7261_6469_7573;
-
-/// Centres the noise estimate fits.
-pub(crate) const NOISE_PATCHES: usize = 1000;
-
-/// The seed (xor the run's) of the noise estimate's centres.
-pub(crate) const NOISE_SEED: u64 = 0x006e_6f69_7365;
-
-/// Points per patch of the noise estimate when the radius is not fixed.
-const NOISE_POINTS_PER_PATCH: usize = 100;
 
 /// What a run fixes before coding.
 #[derive(Debug, Clone, Copy)]
@@ -53,12 +46,13 @@ impl Estimates {
     /// that is cross-validated), then the cross-validated radii knowing the noise.
     pub(crate) fn measure(params: &DenoiseParams, cloud: &PointCloud<f64>) -> Result<Self> {
         let spacing = cloud.spacing()?;
-        let (noise, probe) = Self::noise(params, cloud, &spacing)?;
+        let noise = Self::noise(params, cloud, &spacing)?;
         // The cross-validation's dictionary is built only if a radius is cross-validated.
         let cross_validated = || RadiusSelection::new(params)?.select(cloud, &spacing, noise);
         let radius = match params.radius {
             RadiusChoice::CrossValidated => cross_validated()?,
-            RadiusChoice::PointsPerPatch(_) | RadiusChoice::Fixed(_) => probe,
+            RadiusChoice::PointsPerPatch(n) => spacing.radius_for_points(n)?,
+            RadiusChoice::Fixed(r) => r,
         };
         let refine_radius = match (params.passes, params.refine_radius) {
             (1, _) => None,
@@ -69,17 +63,16 @@ impl Estimates {
             (_, RadiusChoice::PointsPerPatch(n)) => Some(spacing.radius_for_points(n)?),
             (_, RadiusChoice::Fixed(r)) => Some(r),
         };
-        Ok(Self { spacing, noise, radius, refine_radius })
-    }
-
-    /// The first pass's radius when it is not cross-validated, else the noise estimate's
-    /// (100 points per patch).
-    pub(crate) fn probe(params: &DenoiseParams, spacing: &Spacing<f64>) -> Result<f64> {
-        match params.radius {
-            RadiusChoice::Fixed(r) => Ok(r),
-            RadiusChoice::PointsPerPatch(n) => spacing.radius_for_points(n),
-            RadiusChoice::CrossValidated => spacing.radius_for_points(NOISE_POINTS_PER_PATCH),
+        for r in std::iter::once(radius).chain(refine_radius) {
+            if !(noise.cloud() / r).is_finite() {
+                return Err(Error::invalid(
+                    "radius",
+                    r,
+                    "is too small for the noise level (σ / radius overflows)",
+                ));
+            }
         }
+        Ok(Self { spacing, noise, radius, refine_radius })
     }
 
     /// Whether `params` cross-validate a radius (the first pass's or the later passes').
@@ -89,21 +82,16 @@ impl Estimates {
             || params.passes > 1 && params.refine_radius == RadiusChoice::CrossValidated
     }
 
-    /// The noise level of `params` (estimated unless fixed) and the first pass's radius
-    /// when it is not cross-validated (the probe radius of the estimate otherwise).
+    /// The noise level of `params`: estimated ([`noise_of`]) unless fixed.
     pub(crate) fn noise(
         params: &DenoiseParams,
         cloud: &PointCloud<f64>,
         spacing: &Spacing<f64>,
-    ) -> Result<(NoiseLevel, f64)> {
-        let probe = Self::probe(params, spacing)?;
-        let noise = NoiseLevel::in_cloud_units(match params.noise {
+    ) -> Result<NoiseLevel> {
+        Ok(NoiseLevel::in_cloud_units(match params.noise {
             NoiseChoice::Fixed(s) => s,
-            // Euclidean balls: geodesic ones shrink with the noise and clip it (measured on
-            // the bunny: 0.0103 / 0.0190 / 0.0258 for 0.01 / 0.02 / 0.03, worse scores).
-            NoiseChoice::Automatic => estimate_noise(cloud, probe, Neighbourhood::Euclidean, params.seed)?,
-        });
-        Ok((noise, probe))
+            NoiseChoice::Automatic => noise_of(cloud, spacing, params.seed)?,
+        }))
     }
 }
 
@@ -136,13 +124,16 @@ impl<'a> RadiusSelection<'a> {
         let fold_seed = self.seed ^ 0x666f_6c64;
         let folds: Vec<u8> = cloud.position_keys(fold_seed).into_iter().map(|k| (k & 1) as u8).collect();
         let smallest = noise.times(MIN_RADIUS_IN_SIGMAS);
-        let largest = RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1];
+        let widest = spacing.radius_for_points(RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1])?;
+        let smallest = smallest.min(widest);
         let mut best: Option<(f64, f64)> = None;
+        let mut previous = None;
         for &n in &RADIUS_CANDIDATES {
-            let radius = spacing.radius_for_points(n)?;
-            if radius < smallest && n != largest {
+            let radius = spacing.radius_for_points(n)?.max(smallest);
+            if previous == Some(radius) {
                 continue;
             }
+            previous = Some(radius);
             let pursuit = self.pursuit.for_patches(noise, radius)?;
             let patches =
                 PatchExtractor::new(PatchParams::with_radius(radius))?.extract_at(cloud, &centres)?;
@@ -211,59 +202,6 @@ impl<'a> RadiusSelection<'a> {
     }
 }
 
-/// Estimates the noise standard deviation of a sampled surface, in the cloud's units.
-///
-/// Around up to 1,000 centres chosen by their position keys under `seed`
-/// ([`PointCloud::sample_by_position`], so the estimate does not depend on the point
-/// order), in patches of radius `radius` formed by
-/// `neighbourhood` (geodesic patches do not mix the two sides of a thin part, whose
-/// distance would read as noise, but they shrink with the noise and clip it: the
-/// [`Denoiser`](super::Denoiser) uses Euclidean ones), a quadratic height field
-/// `w ≈ c₀ + c₁u + c₂v + c₃u² + c₄uv + c₅v²` is fitted by least squares in the patch frame;
-/// the residuals of all patches are pooled and `σ = 1.4826 · median |r| · √(l̄ / (l̄ − 6))`
-/// (the median absolute deviation of a Gaussian, corrected for the six fitted parameters).
-/// Robust to outliers and to the few patches that straddle sharp features; it overestimates
-/// on surfaces with strong detail at the patch scale.
-///
-/// # Errors
-/// [`Error::InvalidParameter`] for a radius that is not finite and positive;
-/// [`Error::Empty`] if no patch has enough points for the fit.
-pub fn estimate_noise(
-    cloud: &PointCloud<f64>,
-    radius: f64,
-    neighbourhood: Neighbourhood,
-    seed: u64,
-) -> Result<f64> {
-    let extractor = PatchExtractor::new(PatchParams {
-        min_points: 10,
-        neighbourhood,
-        ..PatchParams::with_radius(radius)
-    })?;
-    let centres = cloud.sample_by_position(NOISE_PATCHES, seed ^ NOISE_SEED);
-    let patches = extractor.extract_at(cloud, &centres)?;
-    let mut residuals = Vec::new();
-    let mut samples = 0usize;
-    for patch in &patches.patches {
-        let l = patch.n_points();
-        let design = DMatrix::from_fn(l, 6, |i, j| {
-            let g = patch.grid[i];
-            [1.0, g.x, g.y, g.x * g.x, g.x * g.y, g.y * g.y][j]
-        });
-        let Some(fit) = (design.transpose() * &design).cholesky() else { continue };
-        let coefficients: DVector<f64> = fit.solve(&(design.transpose() * &patch.signal));
-        let r = &patch.signal - &design * coefficients;
-        residuals.extend(r.iter().map(|v| (v * radius).abs()));
-        samples += l;
-    }
-    if residuals.is_empty() {
-        return Err(Error::Empty { what: "patches with enough points to estimate the noise" });
-    }
-    let mean_l = samples as f64 / patches.patches.len() as f64;
-    residuals.sort_by(f64::total_cmp);
-    let median = residuals[residuals.len() / 2];
-    Ok(1.4826 * median * (mean_l / (mean_l - 6.0)).sqrt())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -283,10 +221,8 @@ mod tests {
     #[test]
     fn the_noise_estimate_finds_the_noise_of_a_plane() {
         let cloud = noisy_plane(0.01);
-        let radius = cloud.spacing().unwrap().radius_for_points(100).unwrap();
-        let sigma = estimate_noise(&cloud, radius, Neighbourhood::Euclidean, 0).unwrap();
+        let sigma = super::super::estimate_noise(&cloud, 0).unwrap();
         assert!((sigma / 0.01 - 1.0).abs() < 0.1, "{sigma}");
-        assert!(estimate_noise(&cloud, -1.0, Neighbourhood::Euclidean, 0).is_err());
     }
 
     #[test]

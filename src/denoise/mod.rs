@@ -13,6 +13,7 @@
 //! memory, and the output does not depend on the input's order.
 
 mod units;
+mod noise;
 mod params;
 mod estimate;
 mod coding;
@@ -22,7 +23,7 @@ mod tiled;
 #[cfg(feature = "io")]
 mod sample;
 
-pub use estimate::estimate_noise;
+pub use noise::estimate_noise;
 pub use params::{
     DenoiseParams, DictionaryChoice, DynDictionary, NoiseChoice, PatchPursuit, PursuitRule, RadiusChoice,
     StoppingRule,
@@ -682,16 +683,15 @@ impl Denoiser {
     }
 
     /// The noise level a run of this denoiser uses on `cloud`, in the cloud's units:
-    /// [`estimate_noise`] at the first pass's radius (or the probe radius when that is
-    /// cross-validated) under [`NoiseChoice::Automatic`], the given value under
-    /// [`NoiseChoice::Fixed`].
+    /// [`estimate_noise`] under the denoiser's seed with [`NoiseChoice::Automatic`], the
+    /// given value under [`NoiseChoice::Fixed`].
     ///
     /// # Errors
     /// [`Error::Empty`](crate::Error::Empty) for a cloud too small to estimate a spacing or
     /// without patches to fit.
     pub fn estimated_noise(&self, cloud: &PointCloud<f64>) -> Result<f64> {
         let spacing = cloud.spacing()?;
-        Ok(Estimates::noise(&self.params, cloud, &spacing)?.0.cloud())
+        Ok(Estimates::noise(&self.params, cloud, &spacing)?.cloud())
     }
 
     /// The points whose first-pass patches a run learns its dictionary on, ascending:

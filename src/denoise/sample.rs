@@ -4,7 +4,8 @@
 //!
 //! Every estimate of a plan reads the cloud only around centres chosen by their position
 //! keys ([`PointCloud::sample_by_position`]): the spacing the 8 nearest neighbours of
-//! 10,000 points, the noise estimate Euclidean balls around 1,000, the radius
+//! 10,000 points, the noise estimate Euclidean balls around 1,000 (at each radius its
+//! search reads, `noise::NoiseSearch`), the radius
 //! cross-validation Euclidean balls around 300, the learner geodesic patches around
 //! `training_patches` (which the points within two radii of each centre determine, see
 //! `PatchExtractor::extract_at`). So a plan streams the cloud a few times: once to choose
@@ -15,7 +16,8 @@
 //! on the whole cloud, and whose smallest keys are the whole cloud's: the same plan, bit
 //! for bit, in memory proportional to the sample.
 
-use super::estimate::{Estimates, NOISE_PATCHES, NOISE_SEED, RADIUS_CANDIDATES, RADIUS_PATCHES, RADIUS_SEED};
+use super::estimate::{Estimates, RADIUS_CANDIDATES, RADIUS_PATCHES, RADIUS_SEED};
+use super::noise::{NoiseSearch, NOISE_PATCHES, NOISE_SEED};
 use super::params::{DictionaryChoice, NoiseChoice};
 use super::tiled::DenoisePlan;
 use super::{Denoiser, Progress, Timings, TRAINING_SEED};
@@ -46,6 +48,9 @@ const TRAINING_GROUP: usize = 256;
 /// Balls are gathered this much wider than asked, so that the rounding of a distance at
 /// a ball's edge never leaves out a point an estimate reads.
 const BALL_SLACK: f64 = 1e-6;
+
+/// The noise estimate's balls are gathered this many times wider than its search reads.
+const NOISE_BALL_MARGIN: f64 = 1.25;
 
 /// The `count` points with the smallest position keys under `seed` (as
 /// [`PointCloud::sample_by_position`], ties by the spatial order).
@@ -189,15 +194,31 @@ impl Denoiser {
                 selection.offer(key);
             }
         })?;
-        let sample = self.spacing_sample(stream, &spaced.centres())?;
+        let mut sample = self.spacing_sample(stream, &spaced.centres())?;
         let spacing = cloud_of(&sample)?.spacing()?;
-        // The noise estimate's and the cross-validation's balls.
-        let probe = Estimates::probe(p, &spacing)?;
-        let largest = spacing.radius_for_points(RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1])?;
-        let balls: Vec<_> = (noise.centres().into_iter().map(|c| (c, probe)))
-            .chain(radius.centres().into_iter().map(|c| (c, largest)))
-            .collect();
-        let sample = cloud_of(&merge(gather(stream, &balls)?.0, &sample))?;
+        // The cross-validation's balls, then the noise estimate's at every radius its
+        // search reads (gathered wider, so that a search step rarely needs a new pass).
+        if validated {
+            let widest = spacing.radius_for_points(RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1])?;
+            let balls: Vec<_> = radius.centres().into_iter().map(|c| (c, widest)).collect();
+            sample = merge(gather(stream, &balls)?.0, &sample);
+        }
+        if automatic {
+            let centres = noise.centres();
+            let mut search = NoiseSearch::new(&spacing, p.seed)?;
+            let mut gathered = 0.0;
+            loop {
+                if search.radius() > gathered {
+                    gathered = search.radius() * NOISE_BALL_MARGIN;
+                    let balls: Vec<_> = centres.iter().map(|&c| (c, gathered)).collect();
+                    sample = merge(gather(stream, &balls)?.0, &sample);
+                }
+                if search.step(&cloud_of(&sample)?)?.is_some() {
+                    break;
+                }
+            }
+        }
+        let sample = cloud_of(&sample)?;
         let estimates = Estimates::measure(p, &sample)?;
         let estimate = start.elapsed();
         let learn_start = Instant::now();

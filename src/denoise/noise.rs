@@ -1,0 +1,269 @@
+//! The automatic noise estimate: the floor of the local residual scales, calibrated on a
+//! simulated noisy plane.
+//!
+//! Around up to [`NOISE_PATCHES`] centres chosen by their position keys, a quadratic
+//! height field is fitted by least squares to the points of a Euclidean ball, in the
+//! ball's PCA frame; the ball's *scale* is its median absolute residual. Surface detail
+//! the quadratic does not follow (creases, thin parts, strong curvature) only adds to a
+//! ball's scale, so the estimate reads the low tail of the scales, their
+//! [`SCALE_QUANTILE`] quantile. The value that quantile takes on pure noise depends on
+//! how many points each ball holds (the fit's degrees of freedom, the quantile's own
+//! spread) and on the ball's radius in units of σ (a small ball clips the noise), so it is
+//! calibrated by a seeded simulation: the same fit on balls of a noisy plane with the same
+//! point counts and the same radius in units of σ. The ball radius follows the estimate:
+//! [`BALL_SIGMAS`] σ, never below the radius of [`MIN_BALL_POINTS`] points, iterated from
+//! the radius of 100 points until it settles. The sampling density enters only through
+//! the points per ball, which the calibration matches, so the estimate holds on dense,
+//! sparse and unevenly sampled clouds alike (`examples/bench_noise.rs`).
+
+use crate::error::{Error, Result};
+use crate::geometry::{fit_frame, split_local, PointCloud, Spacing};
+use crate::support::parallel::map_indices;
+use crate::support::rng::{hash_key, Rng};
+use nalgebra::{Point3, SMatrix, SVector};
+
+/// Centres the noise estimate fits.
+pub(crate) const NOISE_PATCHES: usize = 1000;
+
+/// The seed (xor the run's) of the noise estimate's centres.
+pub(crate) const NOISE_SEED: u64 = 0x006e_6f69_7365;
+
+/// The quantile of the balls' scales the estimate reads: balls on detail the quadratic
+/// misses score high, so a low quantile reads the noise where the surface is smooth.
+pub(crate) const SCALE_QUANTILE: f64 = 0.1;
+
+/// The ball radius in units of the estimated σ: the balls hold the noise's ±3σ.
+pub(crate) const BALL_SIGMAS: f64 = 3.0;
+
+/// Points the smallest ball holds on a locally uniform sampling.
+pub(crate) const MIN_BALL_POINTS: usize = 16;
+
+/// Points the first ball holds.
+const START_BALL_POINTS: usize = 100;
+
+/// Points a ball needs for its fit (six parameters).
+const FIT_POINTS: usize = 10;
+
+/// The radius has settled when a step changes it by at most this fraction.
+const SETTLED: f64 = 0.02;
+
+/// Steps of the radius iteration at most.
+const MAX_STEPS: usize = 8;
+
+/// Steps of the calibration's fixed point `σ = m / g(r / σ)` per radius.
+const CALIBRATION_STEPS: usize = 3;
+
+/// The seed of the calibration's simulated plane.
+const CALIBRATION_SEED: u64 = 0x0063_616c_6962;
+
+/// The iteration over ball radii: [`radius`](Self::radius) is the radius the next
+/// [`step`](Self::step) reads around the centres, so a caller can make sure its cloud
+/// holds those balls (the streamed plan gathers them) before each step.
+#[derive(Debug, Clone)]
+pub(crate) struct NoiseSearch {
+    seed: u64,
+    floor: f64,
+    radius: f64,
+    sigma: Option<f64>,
+    steps: usize,
+}
+
+impl NoiseSearch {
+    /// The search on a cloud of `spacing`, its centres drawn under `seed`.
+    pub(crate) fn new(spacing: &Spacing<f64>, seed: u64) -> Result<Self> {
+        Ok(Self {
+            seed,
+            floor: spacing.radius_for_points(MIN_BALL_POINTS)?,
+            radius: spacing.radius_for_points(START_BALL_POINTS)?,
+            sigma: None,
+            steps: 0,
+        })
+    }
+
+    /// The ball radius the next step reads.
+    pub(crate) fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// One step at [`radius`](Self::radius): the estimate once the radius has settled,
+    /// `None` while it moves. `cloud` must hold every point within the radius of the
+    /// centres (`NOISE_PATCHES` smallest position keys under the seed).
+    ///
+    /// # Errors
+    /// [`Error::Empty`] if no ball has enough points for the fit.
+    pub(crate) fn step(&mut self, cloud: &PointCloud<f64>) -> Result<Option<f64>> {
+        let points = cloud.points();
+        let centres = cloud.sample_by_position(NOISE_PATCHES, self.seed ^ NOISE_SEED);
+        let radius = self.radius;
+        let balls = map_indices(centres.len(), |j| {
+            let centre = points[centres[j]];
+            let ball = cloud.within(&centre, radius);
+            let scale = ball_scale(points, &ball, &centre, radius, &mut Vec::new())?;
+            Some((scale, ball.len()))
+        });
+        let (scales, counts): (Vec<f64>, Vec<usize>) = balls.into_iter().flatten().unzip();
+        if scales.is_empty() {
+            return Err(Error::Empty { what: "balls with enough points to estimate the noise" });
+        }
+        let measured = quantile(scales);
+        // σ = m / g(r / σ), from the Gaussian's median absolute deviation.
+        let mut sigma = self.sigma.unwrap_or(1.4826 * measured);
+        for _ in 0..CALIBRATION_STEPS {
+            if !(sigma > 0.0 && sigma.is_finite()) {
+                break;
+            }
+            let calibration = simulated_quantile(radius / sigma, &counts, self.seed);
+            if calibration > 0.0 {
+                sigma = measured / calibration;
+            }
+        }
+        self.sigma = Some(sigma);
+        self.steps += 1;
+        let next = (BALL_SIGMAS * sigma).max(self.floor);
+        let settled = (next - radius).abs() <= SETTLED * radius || !next.is_finite();
+        if settled || self.steps >= MAX_STEPS {
+            return Ok(Some(sigma));
+        }
+        self.radius = next;
+        Ok(None)
+    }
+}
+
+/// Estimates the noise standard deviation of a sampled surface, in the cloud's units: the
+/// calibrated floor of the local residual scales (module `noise`), around up to 1,000
+/// centres chosen by their position keys under `seed`
+/// ([`PointCloud::sample_by_position`], so the estimate does not depend on the point
+/// order). Robust to outliers, duplicates and the sampling density; where most of the
+/// surface has detail finer than about three σ (thin tubes, dense creases) it reads high.
+///
+/// # Errors
+/// [`Error::Empty`] if the cloud is too small to measure its spacing or no ball has enough
+/// points for the fit.
+pub fn estimate_noise(cloud: &PointCloud<f64>, seed: u64) -> Result<f64> {
+    noise_of(cloud, &cloud.spacing()?, seed)
+}
+
+/// [`estimate_noise`] with the cloud's spacing known.
+pub(crate) fn noise_of(cloud: &PointCloud<f64>, spacing: &Spacing<f64>, seed: u64) -> Result<f64> {
+    let mut search = NoiseSearch::new(spacing, seed)?;
+    loop {
+        if let Some(sigma) = search.step(cloud)? {
+            return Ok(sigma);
+        }
+    }
+}
+
+/// The [`SCALE_QUANTILE`] quantile of `values` (not empty).
+fn quantile(mut values: Vec<f64>) -> f64 {
+    let k = ((values.len() - 1) as f64 * SCALE_QUANTILE).round() as usize;
+    *values.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
+/// The median absolute residual of a least-squares quadratic height field fitted to the
+/// points `ball` of `points` in their PCA frame at `centre`, in the cloud's units; `None`
+/// for fewer than [`FIT_POINTS`] points or a degenerate ball.
+fn ball_scale(
+    points: &[Point3<f64>],
+    ball: &[usize],
+    centre: &Point3<f64>,
+    radius: f64,
+    residuals: &mut Vec<f64>,
+) -> Option<f64> {
+    if ball.len() < FIT_POINTS {
+        return None;
+    }
+    let frame = fit_frame(points, ball, centre, radius, None).ok()?;
+    let local: Vec<(f64, f64, f64)> = ball
+        .iter()
+        .map(|&i| {
+            let (g, w) = split_local(&frame, &points[i]);
+            (g.x, g.y, w)
+        })
+        .collect();
+    let terms = |u: f64, v: f64| SVector::<f64, 6>::from([1.0, u, v, u * u, u * v, v * v]);
+    let mut gram = SMatrix::<f64, 6, 6>::zeros();
+    let mut moment = SVector::<f64, 6>::zeros();
+    for &(u, v, w) in &local {
+        let t = terms(u, v);
+        gram += t * t.transpose();
+        moment += t * w;
+    }
+    let coefficients = gram.cholesky()?.solve(&moment);
+    residuals.clear();
+    residuals.extend(local.iter().map(|&(u, v, w)| (w - terms(u, v).dot(&coefficients)).abs() * radius));
+    let k = residuals.len() / 2;
+    Some(*residuals.select_nth_unstable_by(k, f64::total_cmp).1)
+}
+
+/// The [`SCALE_QUANTILE`] quantile of the scales of balls of radius `a` centred on points
+/// of a plane with unit Gaussian noise, ball `j` holding `counts[j]` points (seeded per
+/// ball, so every call draws the same deviates).
+fn simulated_quantile(a: f64, counts: &[usize], seed: u64) -> f64 {
+    let scales = map_indices(counts.len(), |j| {
+        let mut rng = Rng::new(hash_key(seed ^ CALIBRATION_SEED, &[j as u64]));
+        let points = noisy_plane_ball(a, counts[j], &mut rng)?;
+        let ball: Vec<usize> = (0..points.len()).collect();
+        ball_scale(&points, &ball, &points[0], a, &mut Vec::new())
+    });
+    let scales: Vec<f64> = scales.into_iter().flatten().collect();
+    if scales.is_empty() {
+        return 0.0;
+    }
+    quantile(scales)
+}
+
+/// `count` points of the ball of radius `a` around a point of the plane `z = 0` with unit
+/// Gaussian noise along `z` (uniform density along the plane): the centre first. `None` if
+/// the ball is too narrow to fill in a bounded number of draws.
+fn noisy_plane_ball(a: f64, count: usize, rng: &mut Rng) -> Option<Vec<Point3<f64>>> {
+    let centre = Point3::new(0.0, 0.0, rng.normal());
+    let mut points = vec![centre];
+    let mut draws = 0usize;
+    while points.len() < count {
+        draws += 1;
+        if draws > 1000 * count {
+            return None;
+        }
+        let rho = a * rng.uniform().sqrt();
+        let angle = std::f64::consts::TAU * rng.uniform();
+        let p = Point3::new(rho * angle.cos(), rho * angle.sin(), rng.normal());
+        if (p - centre).norm_squared() < a * a {
+            points.push(p);
+        }
+    }
+    Some(points)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tools::synthetic::{add_noise, BumpySphere};
+
+    /// Within 10% on the bumpy sphere at three noise levels and two densities ten times
+    /// apart: the estimate does not follow the sampling density.
+    #[test]
+    fn the_estimate_holds_across_noise_levels_and_densities() {
+        for n in [8_000, 80_000] {
+            for sigma in [0.005, 0.01, 0.02] {
+                let cloud = PointCloud::new(add_noise(&BumpySphere.sample(n, 3), sigma, 4)).unwrap();
+                let estimate = estimate_noise(&cloud, 0).unwrap();
+                assert!((estimate / sigma - 1.0).abs() < 0.1, "{n} points, σ {sigma}: {estimate}");
+            }
+        }
+    }
+
+    /// The calibration is the estimator itself on simulated balls: a plane's noise comes
+    /// back, and a ball too narrow to fill gives no scale rather than a hang.
+    #[test]
+    fn the_calibration_reads_the_plane_it_simulates() {
+        let mut rng = Rng::new(1);
+        assert!(noisy_plane_ball(1e-9, 20, &mut rng).is_none());
+        let counts = vec![40; 400];
+        let wide = simulated_quantile(30.0, &counts, 0);
+        let narrow = simulated_quantile(1.5, &counts, 0);
+        // The 10% quantile of the median |r| of 40 unit Gaussian residuals: below the
+        // Gaussian's 0.674, and clipped further by a narrow ball.
+        assert!(wide > 0.45 && wide < 0.674, "{wide}");
+        assert!(narrow < 0.8 * wide, "{narrow} vs {wide}");
+    }
+}
