@@ -4,16 +4,17 @@
 //! and deliberately uneven sampling density, at 1/2/3% noise.
 //!
 //! ```sh
-//! cargo run --release --example bench_noise -- [--bench ../shared/bench]
+//! cargo run --release --example bench_noise -- [--bench ../shared/bench] [--seeds N]
 //! ```
 //!
 //! Prints one row per input (points, true σ, the estimate `Denoiser::estimated_noise`
 //! makes for a run, and their ratio) and the largest relative error per group. Nothing is
-//! tuned here: the truth only scores the estimate.
+//! tuned here: the truth only scores the estimate. With `--seeds N`, the range of the ratio
+//! over the seeds 0..N (the seed draws the centres) and the largest error over all of them.
 
 use clap::Parser;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
-use cloud_dictionary::{io, rng::Rng, Denoiser, PointCloud};
+use cloud_dictionary::{io, rng::Rng, DenoiseParams, Denoiser, PointCloud};
 use nalgebra::Point3;
 use std::path::{Path, PathBuf};
 
@@ -23,6 +24,9 @@ struct Args {
     /// The bunny benchmark folder (its `dev` folder holds the development set).
     #[arg(long, default_value = "../shared/bench")]
     bench: PathBuf,
+    /// Estimate under this many seeds (0, 1, ...) and report the range of the ratios.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
 }
 
 const LEVELS: [f64; 3] = [0.01, 0.02, 0.03];
@@ -45,32 +49,47 @@ fn uneven_sphere(n: usize, seed: u64) -> Vec<Point3<f64>> {
     out
 }
 
-fn row(name: &str, points: Vec<Point3<f64>>, sigma: f64, worst: &mut f64) -> cloud_dictionary::Result<()> {
+/// One input's row: the estimate at seed 0, its ratio to the truth, and the range of the
+/// ratios over `seeds` seeds; `worst` takes the largest relative error over the seeds.
+fn row(
+    name: &str,
+    points: Vec<Point3<f64>>,
+    sigma: f64,
+    seeds: u64,
+    worst: &mut f64,
+) -> cloud_dictionary::Result<()> {
     let n = points.len();
     let cloud = PointCloud::new(points)?;
-    let estimate = Denoiser::default().estimated_noise(&cloud)?;
-    let ratio = estimate / sigma;
-    *worst = worst.max((ratio - 1.0).abs());
-    println!("| {name} | {n} | {sigma:.3} | {estimate:.4} | {ratio:.3} |");
+    let mut ratios = Vec::new();
+    for seed in 0..seeds.max(1) {
+        let denoiser = Denoiser::new(DenoiseParams { seed, ..Default::default() })?;
+        ratios.push(denoiser.estimated_noise(&cloud)? / sigma);
+    }
+    for r in &ratios {
+        *worst = worst.max((r - 1.0).abs());
+    }
+    let (low, high) = ratios.iter().fold((f64::MAX, f64::MIN), |(l, h), &r| (l.min(r), h.max(r)));
+    let estimate = ratios[0] * sigma;
+    println!("| {name} | {n} | {sigma:.3} | {estimate:.4} | {:.3} | {low:.3}–{high:.3} |", ratios[0]);
     Ok(())
 }
 
-fn file_rows(group: &str, dir: &Path, worst: &mut f64) -> cloud_dictionary::Result<()> {
+fn file_rows(group: &str, dir: &Path, seeds: u64, worst: &mut f64) -> cloud_dictionary::Result<()> {
     for sigma in LEVELS {
         let path = dir.join(format!("noisy_s{sigma:.2}.xyz"));
         if !path.exists() {
             eprintln!("skipped: {} not found", path.display());
             continue;
         }
-        row(&format!("{group} {sigma:.2}"), io::read(&path)?.points, sigma, worst)?;
+        row(&format!("{group} {sigma:.2}"), io::read(&path)?.points, sigma, seeds, worst)?;
     }
     Ok(())
 }
 
 fn main() -> cloud_dictionary::Result<()> {
     let args = Args::parse();
-    println!("| input | points | true σ | estimate | estimate / true |");
-    println!("|---|---:|---:|---:|---:|");
+    println!("| input | points | true σ | estimate | estimate / true | over {} seeds |", args.seeds);
+    println!("|---|---:|---:|---:|---:|---:|");
     // The largest relative error of each group.
     let mut groups = [
         ("bunny", 0.0),
@@ -79,11 +98,11 @@ fn main() -> cloud_dictionary::Result<()> {
         ("sphere even", 0.0),
         ("sphere uneven 10x", 0.0),
     ];
-    file_rows("bunny", &args.bench.join("inputs"), &mut groups[0].1)?;
+    file_rows("bunny", &args.bench.join("inputs"), args.seeds, &mut groups[0].1)?;
     for shape in ["boot", "cat", "scorpion"] {
         for (group, track, sub) in [(1, "vertices", ""), (2, "poisson50k", "poisson50k")] {
             let dir = args.bench.join("dev/inputs").join(shape).join(sub);
-            file_rows(&format!("{shape} {track}"), &dir, &mut groups[group].1)?;
+            file_rows(&format!("{shape} {track}"), &dir, args.seeds, &mut groups[group].1)?;
         }
     }
     for (group, uneven) in [(3, false), (4, true)] {
@@ -92,7 +111,7 @@ fn main() -> cloud_dictionary::Result<()> {
             let seed = 11 + k as u64;
             let clean = if uneven { uneven_sphere(30_000, seed) } else { BumpySphere.sample(30_000, seed) };
             let noisy = add_noise(&clean, sigma, seed + 100);
-            row(&format!("{name} {sigma:.2}"), noisy, sigma, &mut groups[group].1)?;
+            row(&format!("{name} {sigma:.2}"), noisy, sigma, args.seeds, &mut groups[group].1)?;
         }
     }
     println!();

@@ -84,6 +84,7 @@ fn help_documents_every_flag_and_the_exit_status() {
         "--out-of-core",
         "--tile-points",
         "--work-dir",
+        "--drop-outliers",
         "Exit status",
     ] {
         assert!(text.contains(flag), "{flag} missing from denoise --help");
@@ -254,10 +255,59 @@ fn denoising_keeps_every_attribute_and_face_and_writes_normals_and_a_report() {
     );
     assert!(report["tangential_move_in_spacings"]["median"].as_f64().is_some());
     assert!(report["left_in_place"].is_array());
+    assert_eq!(report["outliers"].as_array().map(Vec::len), Some(0), "a clean synthetic scan has none");
     let stages = ["estimate", "learn", "extract", "code", "average", "relax"];
     let seconds = |key: &str| report["timings_seconds"][key].as_f64().unwrap();
     assert!(stages.iter().all(|&s| seconds(s) > 0.0), "{report}");
     assert!(stages.iter().map(|&s| seconds(s)).sum::<f64>() <= seconds("total"), "{report}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Issue 14: two stray points added to the scan are flagged in the report and, with
+/// `--drop-outliers`, leave the output with their attributes and faces; the other
+/// faces are renumbered.
+#[test]
+fn outliers_are_reported_and_dropped_with_their_attributes_and_faces() {
+    let dir = folder("outliers");
+    let mut file = io::read(scan(&dir)).unwrap();
+    // Vertices 7 and 1500 become strays far outside the sphere.
+    file.points[7] = nalgebra::Point3::new(2.0, 0.1, 0.0);
+    file.points[1500] = nalgebra::Point3::new(0.0, -1.9, 0.4);
+    let input = dir.join("strays.ply");
+    io::write_file(&input, &file).unwrap();
+    let (output, report) = (dir.join("out.ply"), dir.join("report.json"));
+    let args = [
+        &["denoise", input.to_str().unwrap(), "-o", output.to_str().unwrap(), "--drop-outliers"][..],
+        &["--report", report.to_str().unwrap()],
+        &QUICK,
+    ]
+    .concat();
+    let out = cli(&args);
+    assert_eq!(status(&out), 0, "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(report["outliers"], serde_json::json!([7, 1500]));
+    let after = io::read(&output).unwrap();
+    assert_eq!(after.points.len(), 2998);
+    let vertex = |f: &io::CloudFile, name: &str| {
+        f.ply()
+            .unwrap()
+            .element("vertex")
+            .unwrap()
+            .property(name)
+            .unwrap()
+            .scalars()
+            .unwrap()
+            .to_f64()
+            .into_owned()
+    };
+    let mut kept = vertex(&file, "intensity");
+    kept.remove(1500);
+    kept.remove(7);
+    assert_eq!(vertex(&after, "intensity"), kept, "attributes stay with their points");
+    // Faces 2 (vertices 6, 7, 8) and 500 (1500–1502) go; face 600 (1800–1802) is renumbered.
+    let faces = after.triangles();
+    assert_eq!(faces.len(), 998);
+    assert_eq!(faces[598], [1798, 1799, 1800]);
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -7,7 +7,7 @@ use cloud_dictionary::denoise::{
 };
 use cloud_dictionary::metrics::TriangleMesh;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
-use cloud_dictionary::{io, Error, Neighbourhood, PatchExtractor, PatchParams, PointCloud};
+use cloud_dictionary::{io, Error, PatchExtractor, PatchParams, PointCloud};
 use nalgebra::Point3;
 
 fn run(noisy: &[Point3<f64>], dictionary: DictionaryChoice) -> Vec<Point3<f64>> {
@@ -323,4 +323,34 @@ fn normals_point_outward_and_follow_the_surface() {
         &mut |_| std::ops::ControlFlow::Continue(()),
     );
     assert!(matches!(tiled, Err(Error::InvalidParameter { name: "normals", .. })));
+}
+
+/// Issue 14: far stray points are flagged, noisy points (stragglers 4σ off included) are
+/// not, the points stay in the output unless dropped, and flagging can be turned off.
+#[test]
+fn far_outliers_are_flagged_and_noisy_points_are_not() {
+    let mut points = add_noise(&BumpySphere.sample(6000, 21), 0.01, 22);
+    // Stragglers: 4σ along the radius.
+    for p in points.iter_mut().step_by(500) {
+        *p = Point3::from(p.coords * (1.0 + 0.04 / p.coords.norm()));
+    }
+    let n = points.len();
+    let strays: Vec<Point3<f64>> = (0..8)
+        .map(|i| {
+            let a = i as f64 * 0.8;
+            Point3::new(a.cos(), a.sin(), 0.3 * (i as f64 - 4.0) / 4.0) * (1.25 + 0.05 * i as f64)
+        })
+        .collect();
+    points.extend(&strays);
+    let cloud = PointCloud::new(points).unwrap();
+    let quick = DenoiseParams { dictionary: DictionaryChoice::Axiomatic, ..Default::default() };
+    let report = Denoiser::new(quick.clone()).unwrap().denoise(&cloud).unwrap();
+    let flags = report.outliers.as_ref().expect("flagged by default");
+    let flagged: Vec<usize> = (0..flags.len()).filter(|&i| flags[i]).collect();
+    assert_eq!(flagged, (n..n + strays.len()).collect::<Vec<_>>());
+    assert_eq!(report.points.len(), n + strays.len());
+    assert_eq!(report.without_outliers(), report.points[..n].to_vec());
+    let off = Denoiser::new(DenoiseParams { outliers: false, ..quick }).unwrap().denoise(&cloud).unwrap();
+    assert!(off.outliers.is_none());
+    assert_eq!(off.points, report.points, "flagging does not move a point");
 }

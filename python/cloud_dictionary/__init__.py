@@ -89,6 +89,10 @@ class DenoiseReport:
     """Patch estimates per point in the last pass (0: the point kept its position)."""
     normals: Optional[np.ndarray]
     """With ``normals=True``: unit normals ``(n, 3)``, consistently oriented."""
+    outliers: Optional[np.ndarray]
+    """With ``outliers=True`` (the default): per point, whether the input point lies more
+    than six noise levels from the surface the outputs around it describe (a bool array;
+    ``points[~outliers]`` drops them)."""
     noise: float
     """The noise level used (standard deviation, the cloud's units)."""
     radius: float
@@ -116,6 +120,7 @@ def denoise(
     refine_radius: Optional[float] = None,
     relax: bool = True,
     normals: bool = False,
+    outliers: bool = True,
     atoms: Optional[int] = None,
     training_patches: Optional[int] = None,
     learning_iterations: Optional[int] = None,
@@ -133,6 +138,8 @@ def denoise(
     relax: tangential relaxation after the last pass (``False``: points move only along
         their normals, so attributes stay with them).
     normals: also return consistently oriented normals.
+    outliers: flag the points more than six noise levels off the surface (kept in
+        ``points``).
     atoms, training_patches, learning_iterations: the learned dictionary's size and
         training; seed: every random choice.
 
@@ -149,6 +156,7 @@ def denoise(
         refine_radius=refine_radius,
         relax=relax,
         normals=normals,
+        outliers=outliers,
         atoms=atoms,
         training_patches=training_patches,
         learning_iterations=learning_iterations,

@@ -56,6 +56,7 @@ def denoise(
     refine_radius: Optional[float] = ...,
     relax: bool = ...,
     normals: bool = ...,
+    outliers: bool = ...,
     atoms: Optional[int] = ...,
     training_patches: Optional[int] = ...,
     learning_iterations: Optional[int] = ...,

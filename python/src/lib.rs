@@ -41,11 +41,11 @@ fn array_of<'py>(py: Python<'py>, points: &[Point3<f64>]) -> Bound<'py, PyArray2
 }
 
 /// Denoises an `(n, 3)` float64 array; returns a dict (`points`, `coverage`, `normals`,
-/// `noise`, `radius`, `refine_radius`, `skipped_patches`, `mean_code_sizes`, `seconds`).
+/// `outliers`, `noise`, `radius`, `refine_radius`, `skipped_patches`, `mean_code_sizes`, `seconds`).
 #[pyfunction]
 #[pyo3(signature = (
     points, *, radius=None, points_per_patch=None, noise=None, dictionary="learned",
-    passes=None, refine_radius=None, relax=true, normals=false, atoms=None,
+    passes=None, refine_radius=None, relax=true, normals=false, outliers=true, atoms=None,
     training_patches=None, learning_iterations=None, seed=0
 ))]
 #[allow(clippy::too_many_arguments)]
@@ -60,6 +60,7 @@ fn denoise<'py>(
     refine_radius: Option<f64>,
     relax: bool,
     normals: bool,
+    outliers: bool,
     atoms: Option<usize>,
     training_patches: Option<usize>,
     learning_iterations: Option<usize>,
@@ -92,6 +93,7 @@ fn denoise<'py>(
         refine_radius: refine_radius.map_or(defaults.refine_radius, RadiusChoice::Fixed),
         tangential: relax.then(RelaxParams::default),
         normals,
+        outliers,
         n_atoms: atoms.unwrap_or(defaults.n_atoms),
         training_patches: training_patches.unwrap_or(defaults.training_patches),
         learning_iterations: learning_iterations.unwrap_or(defaults.learning_iterations),
@@ -111,6 +113,10 @@ fn denoise<'py>(
             out.set_item("normals", array_of(py, &n.iter().map(|v| Point3::from(*v)).collect::<Vec<_>>()))?
         }
         None => out.set_item("normals", py.None())?,
+    }
+    match &report.outliers {
+        Some(flags) => out.set_item("outliers", flags.clone().into_pyarray(py))?,
+        None => out.set_item("outliers", py.None())?,
     }
     out.set_item("noise", report.noise)?;
     out.set_item("radius", report.radius)?;

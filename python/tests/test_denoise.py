@@ -37,6 +37,16 @@ def test_a_noisy_sphere_is_denoised_with_the_automatic_estimates():
     assert sum(result.stage_seconds.values()) <= result.seconds
 
 
+def test_far_strays_are_flagged_and_kept():
+    _, noisy = sphere()
+    strays = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, -1.8]])
+    result = cd.denoise(np.vstack([noisy, strays]), **QUICK)
+    assert result.outliers.dtype == np.bool_ and result.outliers.shape == (3002,)
+    assert list(np.flatnonzero(result.outliers)) == [3000, 3001]
+    assert result.points.shape == (3002, 3)
+    assert cd.denoise(noisy, outliers=False, **QUICK).outliers is None
+
+
 def test_normals_are_unit_and_point_outward():
     _, noisy = sphere()
     result = cd.denoise(noisy, normals=True, **QUICK)

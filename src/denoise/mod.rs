@@ -42,7 +42,8 @@ use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::check_at_most;
 use crate::error::Result;
 use crate::geometry::{
-    orient_normals, CentreStrategy, CloudGraph, Reconstruction, RobustMean, ORIENTATION_NEIGHBOURS,
+    orient_normals, surface_distances, CentreStrategy, CloudGraph, Reconstruction, RobustMean,
+    ORIENTATION_NEIGHBOURS,
 };
 use crate::geometry::{
     relax_tangentially, Patch, PatchExtractor, PatchParams, PatchSet, PatchSource, PointCloud,
@@ -255,6 +256,25 @@ pub struct DenoiseReport {
     /// normal of the last pass's patch whose centre is nearest to the point (zero for a
     /// point no patch covered), oriented consistently ([`orient_normals`]).
     pub normals: Option<Vec<Vector3<f64>>>,
+    /// With [`DenoiseParams::outliers`]: per point, in input order, whether the input point
+    /// lies farther than [`OUTLIER_SIGMAS`] noise levels from the surface the outputs
+    /// around it describe ([`surface_distances`]): a stray point no patch explains.
+    pub outliers: Option<Vec<bool>>,
+}
+
+/// Distance from the surface, in noise levels, beyond which an input point is an
+/// outlier: a Gaussian deviate goes that far once in about 500 million draws.
+pub const OUTLIER_SIGMAS: f64 = 6.0;
+
+impl DenoiseReport {
+    /// The denoised points without the flagged outliers, in input order (all points when
+    /// none were flagged or flagging was off).
+    pub fn without_outliers(&self) -> Vec<Point3<f64>> {
+        match &self.outliers {
+            Some(flags) => self.points.iter().zip(flags).filter(|(_, &out)| !out).map(|(p, _)| *p).collect(),
+            None => self.points.clone(),
+        }
+    }
 }
 
 /// Denoises point clouds with continuous dictionaries (see the [module docs](self)).
@@ -367,6 +387,7 @@ impl Denoiser {
         out.points = to_input_order(&order, &out.points);
         out.coverage = to_input_order(&order, &out.coverage);
         out.normals = out.normals.map(|normals| to_input_order(&order, &normals));
+        out.outliers = out.outliers.map(|flags| to_input_order(&order, &flags));
         out.timings.total = start.elapsed();
         Ok(out)
     }
@@ -402,6 +423,14 @@ impl Denoiser {
             }
             None => last.out,
         };
+        let outliers = match self.params.outliers {
+            true => {
+                let limit = OUTLIER_SIGMAS * estimates.noise.cloud();
+                let output = PointCloud::new(points.points.clone())?;
+                Some(surface_distances(cloud.points(), &output).into_iter().map(|d| d > limit).collect())
+            }
+            false => None,
+        };
         Ok(DenoiseReport {
             points: points.points,
             coverage: points.coverage,
@@ -413,6 +442,7 @@ impl Denoiser {
             dictionary,
             timings: clock.fill(Timings { total: start.elapsed(), ..timings }),
             normals,
+            outliers,
         })
     }
 

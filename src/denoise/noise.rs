@@ -81,6 +81,7 @@ impl NoiseSearch {
     }
 
     /// The ball radius the next step reads.
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn radius(&self) -> f64 {
         self.radius
     }

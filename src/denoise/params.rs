@@ -227,6 +227,12 @@ pub struct DenoiseParams {
     /// Also return each point's normal, from the last pass's patch frames, consistently
     /// oriented ([`DenoiseReport::normals`](super::DenoiseReport::normals)).
     pub normals: bool,
+    /// Flag the outliers: input points farther than [`OUTLIER_SIGMAS`](super::OUTLIER_SIGMAS)
+    /// noise levels from the plane of their nearest other outputs
+    /// ([`DenoiseReport::outliers`](super::DenoiseReport::outliers); the points stay in the
+    /// output, [`DenoiseReport::without_outliers`](super::DenoiseReport::without_outliers)
+    /// drops them). In-memory runs only: tiled runs do not flag.
+    pub outliers: bool,
 }
 
 impl Default for DenoiseParams {
@@ -251,6 +257,7 @@ impl Default for DenoiseParams {
             tangential: Some(RelaxParams::default()),
             seed: 0,
             normals: false,
+            outliers: true,
         }
     }
 }

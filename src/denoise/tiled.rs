@@ -282,6 +282,7 @@ impl Denoiser {
             dictionary: plan.dictionary.clone(),
             timings: run.clock.fill(Timings { total: start.elapsed(), ..plan.timings }),
             normals: None,
+            outliers: None,
         };
         Ok(run.report(report))
     }

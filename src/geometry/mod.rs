@@ -13,6 +13,7 @@ mod patch;
 mod reconstruct;
 mod tangential;
 mod orient;
+mod outliers;
 
 // For plans from a streamed sample and the out-of-core driver (`io`).
 #[cfg(feature = "io")]
@@ -21,6 +22,7 @@ pub use cloud::{PointCloud, Spacing};
 pub(crate) use frame::{fit_frame, split_local};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
 pub use orient::{orient_normals, ORIENTATION_NEIGHBOURS};
+pub use outliers::{surface_distances, OUTLIER_NEIGHBOURS};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub(crate) use patch::{CloudGraph, PatchSource};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};

@@ -107,11 +107,17 @@ pub struct DenoiseArgs {
     /// Also write each point's estimated normal (`nx ny nz`, consistently oriented).
     #[arg(long)]
     pub normals: bool,
+    /// Drop the outliers flagged (input points more than six noise levels off the surface
+    /// the denoised points around them describe) from the output, with their attributes;
+    /// faces using them go too. Not with --out-of-core.
+    #[arg(long)]
+    pub drop_outliers: bool,
     /// Write the points alone, without the input's attributes, faces and comments (for
     /// an output format that cannot hold them).
     #[arg(long)]
     pub points_only: bool,
-    /// Write a JSON report: the estimates, timings, and the points no patch covered.
+    /// Write a JSON report: the estimates, timings, the points no patch covered and the
+    /// outliers flagged (input points more than six noise levels off the surface).
     #[arg(long, value_name = "FILE")]
     pub report: Option<PathBuf>,
     /// Denoise through tile files on disk, for clouds larger than memory: memory grows

@@ -168,6 +168,10 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
             "--normals: a LAS file has no field for normals; write .ply or .xyz".into(),
         ));
     }
+    if args.drop_outliers {
+        file.check_droppable()
+            .map_err(|e| Failure::Usage(format!("--drop-outliers: {e}; or pass --points-only")))?;
+    }
     // The work happens in a frame centred on the cloud, so that survey coordinates
     // (UTM-like, 10⁵–10⁷) keep the precision of small ones.
     let centre = local_origin(&file.points);
@@ -185,6 +189,11 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
     if let Some(normals) = &report.normals {
         file.set_normals(normals.clone())?;
     }
+    if args.drop_outliers {
+        if let Some(flags) = &report.outliers {
+            file.retain(&flags.iter().map(|&o| !o).collect::<Vec<_>>())?;
+        }
+    }
     bars.step(&format!("writing {}", args.output.display()));
     io::write_file(&args.output, &file)?;
     if let Some(path) = &args.report {
@@ -195,12 +204,14 @@ fn denoise(args: &DenoiseArgs) -> Outcome {
     if !args.method.quiet {
         let t = &report.timings;
         eprintln!(
-            "denoised {} points in {:.1} s (noise {:.4e}, radius {:.4e}, {} left in place); wrote {}",
+            "denoised {} points in {:.1} s (noise {:.4e}, radius {:.4e}, {} left in place, {} outliers flagged{}); wrote {}",
             file.points.len(),
             t.total.as_secs_f64(),
             report.noise,
             report.radius,
             report.coverage.iter().filter(|&&c| c == 0).count(),
+            report.outliers.iter().flatten().filter(|&&o| o).count(),
+            if args.drop_outliers { " and dropped" } else { "" },
             args.output.display()
         );
     }
@@ -223,9 +234,10 @@ fn out_of_core(
             "--out-of-core reads .xyz/.txt and binary .ply; run LAS and LAZ in memory".into(),
         ));
     }
-    if args.normals || args.points_only {
+    if args.normals || args.points_only || args.drop_outliers {
         return Err(Failure::Usage(
-            "--out-of-core writes the input's content: not with --normals or --points-only".into(),
+            "--out-of-core writes the input's content: not with --normals, --points-only or --drop-outliers"
+                .into(),
         ));
     }
     if let Some(dir) = &args.work_dir {
@@ -303,7 +315,8 @@ fn local_origin(points: &[nalgebra::Point3<f64>]) -> nalgebra::Vector3<f64> {
     io::local_origin(low, high)
 }
 
-/// The JSON report: estimates, timings, what moved how far, the points left in place.
+/// The JSON report: estimates, timings, what moved how far, the points left in place and
+/// the outliers flagged.
 fn report_json(
     args: &DenoiseArgs,
     file: &CloudFile,
@@ -336,6 +349,7 @@ fn report_json(
         "move_in_spacings": in_spacings(moves.iter().map(|d| d.norm()).collect()),
         "tangential_move_in_spacings": tangential,
         "left_in_place": report.coverage.iter().enumerate().filter(|(_, &c)| c == 0).map(|(i, _)| i).collect::<Vec<_>>(),
+        "outliers": report.outliers.as_ref().map(|flags| (0..flags.len()).filter(|&i| flags[i]).collect::<Vec<_>>()),
     });
     serde_json::to_string_pretty(&json).map_err(|e| Failure::Usage(e.to_string()))
 }

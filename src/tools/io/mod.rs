@@ -205,6 +205,49 @@ impl CloudFile {
         Ok(())
     }
 
+    /// Keeps the points where `keep` (one entry per point) with everything that belongs to
+    /// them (their attributes, normals, XYZ columns, LAS records) and drops the others;
+    /// faces that use a dropped vertex go too, the others are renumbered.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] unless `keep` has one entry per point, or when a point
+    /// is dropped from a PLY file with elements besides `vertex` and `face` (which may
+    /// refer to vertices); the file is unchanged then.
+    pub fn retain(&mut self, keep: &[bool]) -> Result<()> {
+        if keep.len() != self.points.len() {
+            return Err(Error::invalid("keep", keep.len(), "must be one entry per point"));
+        }
+        match &mut self.source {
+            Source::Points => {}
+            Source::Ply(document) => document.retain_vertices(keep)?,
+            Source::Xyz(extras) => extras.retain_lines(keep),
+            #[cfg(feature = "las")]
+            Source::Las(data) => {
+                let mut flags = keep.iter();
+                data.records.retain(|_| *flags.next().unwrap_or(&true));
+            }
+        }
+        let mut flags = keep.iter();
+        self.points.retain(|_| *flags.next().unwrap_or(&true));
+        if let Some(normals) = &mut self.normals {
+            let mut flags = keep.iter();
+            normals.retain(|_| *flags.next().unwrap_or(&true));
+        }
+        Ok(())
+    }
+
+    /// Checks that [`retain`](Self::retain) can drop points from this file, without
+    /// changing it: to refuse before a long run.
+    ///
+    /// # Errors
+    /// As [`retain`](Self::retain) for a PLY file with elements besides `vertex` and `face`.
+    pub fn check_droppable(&self) -> Result<()> {
+        match &self.source {
+            Source::Ply(document) => document.check_droppable(),
+            _ => Ok(()),
+        }
+    }
+
     /// Checks that `format` can hold everything the file holds (not faces or list
     /// properties in XYZ, nor text columns in PLY), as [`to_bytes`](Self::to_bytes)
     /// will, without writing anything: to refuse an output before a long run.

@@ -155,6 +155,14 @@ macro_rules! each {
 }
 
 impl Values {
+    /// Keeps value `i` where `keep[i]` (values past `keep`'s end are kept).
+    fn retain_where(&mut self, keep: &[bool]) {
+        each!(self, v => {
+            let mut flags = keep.iter();
+            v.retain(|_| *flags.next().unwrap_or(&true));
+        })
+    }
+
     /// No values of type `kind`.
     pub fn new(kind: ScalarType) -> Self {
         match kind {
@@ -338,6 +346,25 @@ pub enum PropertyData {
     },
 }
 
+impl PropertyData {
+    /// Keeps record `r` where `keep[r]` (`keep` one entry per record).
+    fn retain_records(&mut self, keep: &[bool]) {
+        match self {
+            PropertyData::Scalar(values) => values.retain_where(keep),
+            PropertyData::List { starts, items, .. } => {
+                let mut kept_items = vec![false; items.len()];
+                let mut kept_starts = vec![0];
+                for (r, _) in keep.iter().enumerate().filter(|(_, &k)| k) {
+                    kept_items[starts[r]..starts[r + 1]].iter_mut().for_each(|k| *k = true);
+                    kept_starts.push(kept_starts[kept_starts.len() - 1] + starts[r + 1] - starts[r]);
+                }
+                items.retain_where(&kept_items);
+                *starts = kept_starts;
+            }
+        }
+    }
+}
+
 /// A named property of an element.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Property {
@@ -374,6 +401,14 @@ pub struct Element {
 }
 
 impl Element {
+    /// Keeps record `r` where `keep[r]`.
+    fn retain_records(&mut self, keep: &[bool]) {
+        for property in &mut self.properties {
+            property.data.retain_records(keep);
+        }
+        self.count = keep.iter().filter(|&&k| k).count();
+    }
+
     /// The element's name.
     pub fn name(&self) -> &str {
         &self.name
@@ -439,6 +474,70 @@ impl PlyDocument {
     /// The element called `name`.
     pub fn element(&self, name: &str) -> Option<&Element> {
         self.elements.iter().find(|e| e.name == name)
+    }
+
+    /// Keeps the vertices where `keep` (one entry per vertex), drops the faces that use a
+    /// dropped one and renumbers the others' corners (the `vertex_indices` or
+    /// `vertex_index` lists of the `face` element).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when a vertex is dropped from a file with an element
+    /// other than `vertex` and `face` (it could refer to vertices this cannot renumber),
+    /// or `keep` is not one entry per vertex; nothing is changed then.
+    pub(super) fn retain_vertices(&mut self, keep: &[bool]) -> Result<()> {
+        let vertices = self.element("vertex").map_or(0, Element::len);
+        if keep.len() != vertices {
+            return Err(Error::invalid("keep", keep.len(), "must be one entry per vertex"));
+        }
+        if keep.iter().all(|&k| k) {
+            return Ok(());
+        }
+        self.check_droppable()?;
+        let mut renumbered = vec![None; keep.len()];
+        for (new, old) in (0..keep.len()).filter(|&i| keep[i]).enumerate() {
+            renumbered[old] = Some(new as f64);
+        }
+        for element in &mut self.elements {
+            if element.name == "vertex" {
+                element.retain_records(keep);
+                continue;
+            }
+            let Some(corners) = element.properties.iter().position(|p| {
+                (p.name == "vertex_indices" || p.name == "vertex_index")
+                    && matches!(p.data, PropertyData::List { .. })
+            }) else {
+                continue;
+            };
+            let PropertyData::List { starts, items, .. } = &element.properties[corners].data else {
+                continue;
+            };
+            // Indices were checked to be vertex indices when the file was read.
+            let corner = |i: usize| renumbered.get(items.get(i).unwrap_or(0.0) as usize).copied().flatten();
+            let faces: Vec<bool> =
+                starts.windows(2).map(|f| (f[0]..f[1]).all(|i| corner(i).is_some())).collect();
+            element.retain_records(&faces);
+            if let PropertyData::List { items, .. } = &mut element.properties[corners].data {
+                let kind = items.kind();
+                let old = items.to_f64().into_owned();
+                *items = Values::from_f64(kind, old.iter().map(|&v| renumbered[v as usize].unwrap_or(0.0)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether vertices can be dropped: not with an element besides `vertex` and `face`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming that element.
+    pub(super) fn check_droppable(&self) -> Result<()> {
+        match self.elements.iter().find(|e| e.name != "vertex" && e.name != "face") {
+            Some(other) => Err(Error::invalid(
+                "element",
+                &other.name,
+                "may refer to vertices, which dropping points cannot renumber",
+            )),
+            None => Ok(()),
+        }
     }
 
     /// Adds scalar properties (one value per vertex) after the vertex element's others.

@@ -18,6 +18,19 @@ pub struct XyzExtras {
 }
 
 impl XyzExtras {
+    /// Keeps line `i` where `keep[i]` (lines past `keep`'s end are kept).
+    pub(super) fn retain_lines(&mut self, keep: &[bool]) {
+        let mut rest = String::with_capacity(self.rest.len());
+        let mut ends = Vec::with_capacity(self.ends.len());
+        for i in 0..self.ends.len() {
+            if keep.get(i).copied().unwrap_or(true) {
+                rest.push_str(self.rest(i).unwrap_or_default());
+                ends.push(rest.len());
+            }
+        }
+        (self.rest, self.ends) = (rest, ends);
+    }
+
     /// The text after point `i`'s coordinates (`None` past the end).
     pub fn rest(&self, i: usize) -> Option<&str> {
         let end = *self.ends.get(i)?;

@@ -1,0 +1,75 @@
+#!/usr/bin/env python3
+"""Thin parts: two parallel sheets a small gap apart, denoised with the defaults.
+
+    cargo build --release --features cli
+    python3 benches/thin_sheets.py [--cli target/release/cloud-dictionary]
+
+Two unit squares, `z = 0` and `z = gap`, each sampled on a jittered grid of spacing 0.02
+(2,500 points per sheet), with seeded Gaussian noise along `z`. For each gap and noise
+level the script denoises the cloud with the command line's defaults and reports, for
+each sheet's points, the mean squared distance to its own plane before and after
+(x1e4, points within 0.1 of the squares' edges left out), and whether both sheets came out
+better than they went in. A run that merges the sheets pulls both towards the middle,
+which the after-to-before ratio shows above 1.
+"""
+import argparse
+import json
+import os
+import subprocess
+import tempfile
+
+import numpy as np
+
+SPACING = 0.02
+GAPS = (0.03, 0.05, 0.1)
+LEVELS = (0.005, 0.01)
+
+
+def sheets(gap, sigma, seed):
+    rng = np.random.default_rng(seed)
+    g = np.arange(0.0, 1.0, SPACING) + SPACING / 2
+    u, v = [a.ravel() for a in np.meshgrid(g, g)]
+    layers = []
+    for height in (0.0, gap):
+        jitter = rng.uniform(-0.3, 0.3, size=(len(u), 2)) * SPACING
+        z = height + sigma * rng.normal(size=len(u))
+        layers.append(np.c_[u + jitter[:, 0], v + jitter[:, 1], z])
+    return np.vstack(layers), len(u)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cli", default="target/release/cloud-dictionary")
+    args = parser.parse_args()
+    print("| gap | σ | gap / σ | noise estimate / true | lower sheet: before → after | upper sheet: before → after | both better |")
+    print("|---:|---:|---:|---:|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for gap in GAPS:
+            for sigma in LEVELS:
+                points, per_sheet = sheets(gap, sigma, seed=int(gap * 1000) + int(sigma * 1e4))
+                source = os.path.join(tmp, "sheets.xyz")
+                out, report_path = source + ".out.xyz", source + ".json"
+                np.savetxt(source, points, fmt="%.17g")
+                subprocess.run([args.cli, "denoise", source, "-o", out, "--report", report_path, "-q"], check=True)
+                with open(report_path) as f:
+                    estimate = json.load(f)["noise"]
+                result = np.loadtxt(out)
+                cells = []
+                better = True
+                for k, height in enumerate((0.0, gap)):
+                    part = slice(k * per_sheet, (k + 1) * per_sheet)
+                    inside = np.all((points[part, :2] > 0.1) & (points[part, :2] < 0.9), axis=1)
+                    before = np.mean((points[part][inside, 2] - height) ** 2)
+                    after = np.mean((result[part][inside, 2] - height) ** 2)
+                    better &= after < before
+                    cells.append(f"{before * 1e4:.3f} → {after * 1e4:.3f}")
+                print(
+                    f"| {gap} | {sigma} | {gap / sigma:.0f} | {estimate / sigma:.3f} | "
+                    + " | ".join(cells)
+                    + f" | {'yes' if better else '**no**'} |",
+                    flush=True,
+                )
+
+
+if __name__ == "__main__":
+    main()

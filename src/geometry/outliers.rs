@@ -1,0 +1,103 @@
+//! Outliers: input points far from the surface that the denoised points around them
+//! describe. A point's own output cannot vouch for it (an isolated point is left where it
+//! is), so each point is measured against its nearest *other* outputs: the distance to
+//! their plane, which does not grow where the sampling is sparse, or to the nearest of
+//! them, which does not grow where the plane misfits (a tube thinner than the
+//! neighbourhood), whichever is smaller.
+
+use crate::geometry::PointCloud;
+use crate::support::parallel::map_indices;
+use nalgebra::{Matrix3, Point3, Vector3};
+
+/// Output points whose plane an input point is measured against.
+pub const OUTLIER_NEIGHBOURS: usize = 16;
+
+/// For each point `i` of `input`, the smaller of its distances to the least-squares plane
+/// of the [`OUTLIER_NEIGHBOURS`] points of `output` nearest to it other than `output[i]`
+/// (its own output) and to the nearest of them, in the cloud's units: `output` holds the
+/// denoised positions, indexed as `input`. With fewer than three other points, the
+/// distance to the nearest one (0 without any). The same result on any thread count.
+///
+/// Costs a nearest-neighbour query per point.
+///
+/// # Panics
+/// Never: an `output` of another length than `input` measures every point against all of
+/// `output`'s points.
+pub fn surface_distances(input: &[Point3<f64>], output: &PointCloud<f64>) -> Vec<f64> {
+    map_indices(input.len(), |i| {
+        let p = input[i];
+        let near: Vec<(Point3<f64>, f64)> = output
+            .nearest(&p, OUTLIER_NEIGHBOURS + 1)
+            .into_iter()
+            .filter(|&(j, _)| j != i)
+            .take(OUTLIER_NEIGHBOURS)
+            .map(|(j, d)| (output.points()[j], d))
+            .collect();
+        let nearest = near.first().map_or(0.0, |n| n.1);
+        let near: Vec<Point3<f64>> = near.into_iter().map(|n| n.0).collect();
+        match near.len() {
+            0..=2 => nearest,
+            count => {
+                let centroid = near.iter().fold(Vector3::zeros(), |acc, q| acc + q.coords) / count as f64;
+                let covariance = near.iter().fold(Matrix3::zeros(), |acc, q| {
+                    let d = q.coords - centroid;
+                    acc + d * d.transpose()
+                });
+                let eigen = covariance.symmetric_eigen();
+                let smallest = eigen.eigenvalues.imin();
+                let normal = eigen.eigenvectors.column(smallest).into_owned();
+                (p.coords - centroid).dot(&normal).abs().min(nearest)
+            }
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::support::rng::Rng;
+
+    /// A noisy plane with far points: the far points measure their distance, the plane's
+    /// points their noise, however sparse the plane; a thin tube's points their spacing.
+    #[test]
+    fn far_points_measure_their_distance_and_plane_points_their_noise() {
+        let mut rng = Rng::new(3);
+        for side in [1.0, 10.0] {
+            let mut input: Vec<Point3<f64>> = (0..2000)
+                .map(|_| {
+                    Point3::new(rng.uniform_in(0.0, side), rng.uniform_in(0.0, side), 0.01 * rng.normal())
+                })
+                .collect();
+            input.push(Point3::new(0.5 * side, 0.5 * side, 0.4));
+            input.push(Point3::new(0.2 * side, 0.7 * side, -0.3));
+            // The "output": the plane's points projected, the far ones left in place.
+            let output: Vec<Point3<f64>> = input
+                .iter()
+                .enumerate()
+                .map(|(i, p)| if i < 2000 { Point3::new(p.x, p.y, 0.0) } else { *p })
+                .collect();
+            let d = surface_distances(&input, &PointCloud::new(output).unwrap());
+            assert!((d[2000] - 0.4).abs() < 1e-9 && (d[2001] - 0.3).abs() < 1e-9, "{:?}", &d[2000..]);
+            assert!(
+                d[..2000].iter().all(|&x| x < 0.06),
+                "{}",
+                d[..2000].iter().fold(0.0f64, |a, &b| a.max(b))
+            );
+        }
+        // A tube of radius 0.02 sampled every 0.01: each point's 16 neighbours span the
+        // tube, whose plane passes near its axis; the nearest neighbour vouches for it.
+        let tube: Vec<Point3<f64>> = (0..4000)
+            .map(|k| {
+                let (a, x) = (f64::from(k % 12) * std::f64::consts::TAU / 12.0, f64::from(k / 12) * 0.01);
+                Point3::new(x, 0.02 * a.cos(), 0.02 * a.sin())
+            })
+            .collect();
+        let d = surface_distances(&tube, &PointCloud::new(tube.clone()).unwrap());
+        assert!(d.iter().all(|&x| x <= 0.0105), "{}", d.iter().fold(0.0f64, |a, &b| a.max(b)));
+        // Fewer than three others: the nearest one's distance; none: 0.
+        let pair = PointCloud::new(vec![Point3::origin(), Point3::new(5.0, 0.0, 0.0)]).unwrap();
+        assert_eq!(surface_distances(&[Point3::new(1.0, 0.0, 0.0), Point3::origin()], &pair), vec![4.0, 0.0]);
+        let single = PointCloud::new(vec![Point3::origin()]).unwrap();
+        assert_eq!(surface_distances(single.points(), &single), vec![0.0]);
+    }
+}
