@@ -10,8 +10,10 @@ command line's defaults, scores each output with its benchmark's `metrics.py` (n
 scipy needed) and prints a Markdown table: the estimated noise against the truth, P2F, P2M
 (both directions) and Chamfer x1e4, and for the development set the best point-cloud peer
 of `peers.json` for each metric (PCA plane, jet, bilateral, APSS; each tuned per input on
-the ground truth, so an upper bound on what it can do). Then the counts of inputs where
-the defaults are at or below that peer. Nothing is tuned here: the truth only scores.
+the ground truth, so an upper bound on what it can do). The stragglers column: the input
+points at least 3σ off the mesh, their mean distance to it after denoising (in σ) and
+their share of the output's P2F. Then the counts of inputs where the defaults are at or
+below that peer. Nothing is tuned here: the truth only scores.
 Set RAYON_NUM_THREADS=2 for the 2-core times (the outputs do not depend on it).
 """
 import argparse
@@ -21,6 +23,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from tangential import load_metrics  # noqa: E402
@@ -66,8 +70,11 @@ def main():
     args = parser.parse_args()
     with open(os.path.join(args.bench, "dev", "peers.json")) as f:
         peers = json.load(f)
-    print("| input | noise estimate / true | seconds | P2F | P2M | Chamfer | best peer P2F | best peer P2M | best peer Chamfer |")
-    print("|---|---:|---:|---:|---:|---:|---|---|---|")
+    print(
+        "| input | noise estimate / true | seconds | P2F | P2M | Chamfer | stragglers: points, after / σ, P2F share "
+        "| best peer P2F | best peer P2M | best peer Chamfer |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---|---|---|---|")
     wins = {key: 0 for key in METRICS}
     compared = 0
     worst_noise = {}
@@ -80,11 +87,20 @@ def main():
             seconds = time.perf_counter() - start
             with open(report_path) as f:
                 report = json.load(f)
-            result = metrics.evaluate(metrics.load_points(out), truth)
+            denoised = metrics.load_points(out)
+            result = metrics.evaluate(denoised, truth)
+            before = metrics.point_to_mesh_sq(metrics.load_points(source), truth)
+            after = metrics.point_to_mesh_sq(denoised, truth)
+            far = before >= (3 * sigma) ** 2
+            stragglers = (
+                f"{far.sum()}, {np.sqrt(after[far]).mean() / sigma:.2f}, {after[far].sum() / after.sum():.3f}"
+                if far.any()
+                else "0"
+            )
             ratio = report["noise"] / sigma
             group = name.split()[0] if key is None else f"dev {key[1]}"
             worst_noise[group] = max(worst_noise.get(group, 0.0), abs(ratio - 1.0))
-            cells = [f"{ratio:.3f}", f"{seconds:.2f}"] + [f"{result[m] * 1e4:.3f}" for m in METRICS]
+            cells = [f"{ratio:.3f}", f"{seconds:.2f}"] + [f"{result[m] * 1e4:.3f}" for m in METRICS] + [stragglers]
             if key is None:
                 cells += ["", "", ""]
             else:
