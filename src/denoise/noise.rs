@@ -11,8 +11,8 @@
 //! spread) and on the ball's radius in units of σ (a small ball clips the noise), so it is
 //! calibrated by a seeded simulation: the same fit on balls of a noisy plane with the same
 //! point counts and the same radius in units of σ. The ball radius follows the estimate:
-//! [`BALL_SIGMAS`] σ, never below the radius of [`MIN_BALL_POINTS`] points, iterated from
-//! the radius of 100 points until it settles. The sampling density enters only through
+//! [`BALL_SIGMAS`] σ, never below the radius of [`MIN_BALL_POINTS`] points (nor above that
+//! of [`MAX_BALL_POINTS`]), iterated from the radius of 100 points until it settles. The sampling density enters only through
 //! the points per ball, which the calibration matches, so the estimate holds on dense,
 //! sparse and unevenly sampled clouds alike (`examples/bench_noise.rs`).
 
@@ -41,6 +41,11 @@ pub(crate) const MIN_BALL_POINTS: usize = 16;
 /// Points the first ball holds.
 const START_BALL_POINTS: usize = 100;
 
+/// Points the widest ball holds on a locally uniform sampling: a bound on the search's
+/// cost where the estimate keeps growing with the radius (a cloud that fills a volume
+/// rather than a surface).
+const MAX_BALL_POINTS: usize = 2000;
+
 /// Points a ball needs for its fit (six parameters).
 const FIT_POINTS: usize = 10;
 
@@ -63,6 +68,7 @@ const CALIBRATION_SEED: u64 = 0x0063_616c_6962;
 pub(crate) struct NoiseSearch {
     seed: u64,
     floor: f64,
+    ceiling: f64,
     radius: f64,
     sigma: Option<f64>,
     steps: usize,
@@ -74,6 +80,7 @@ impl NoiseSearch {
         Ok(Self {
             seed,
             floor: spacing.radius_for_points(MIN_BALL_POINTS)?,
+            ceiling: spacing.radius_for_points(MAX_BALL_POINTS)?,
             radius: spacing.radius_for_points(START_BALL_POINTS)?,
             sigma: None,
             steps: 0,
@@ -120,7 +127,7 @@ impl NoiseSearch {
         }
         self.sigma = Some(sigma);
         self.steps += 1;
-        let next = (BALL_SIGMAS * sigma).max(self.floor);
+        let next = (BALL_SIGMAS * sigma).clamp(self.floor, self.ceiling);
         let settled = (next - radius).abs() <= SETTLED * radius || !next.is_finite();
         if settled || self.steps >= MAX_STEPS {
             return Ok(Some(sigma));
@@ -251,6 +258,28 @@ mod tests {
                 assert!((estimate / sigma - 1.0).abs() < 0.1, "{n} points, σ {sigma}: {estimate}");
             }
         }
+    }
+
+    /// A cloud that fills a cube has no surface: the estimate follows the ball's size, and
+    /// the search still ends in a bounded number of steps with a finite value, its balls
+    /// never wider than the cap.
+    #[test]
+    fn a_volume_gets_a_finite_estimate_in_bounded_steps() {
+        let mut rng = Rng::new(6);
+        let points = (0..20_000).map(|_| Point3::new(rng.uniform(), rng.uniform(), rng.uniform())).collect();
+        let cloud = PointCloud::new(points).unwrap();
+        let spacing = cloud.spacing().unwrap();
+        let mut search = NoiseSearch::new(&spacing, 0).unwrap();
+        let ceiling = spacing.radius_for_points(MAX_BALL_POINTS).unwrap();
+        let sigma = loop {
+            assert!(search.radius() <= ceiling);
+            if let Some(sigma) = search.step(&cloud).unwrap() {
+                break sigma;
+            }
+        };
+        assert!(search.steps <= MAX_STEPS);
+        // About a third of the ball it settled in: the volume reads as noise.
+        assert!(sigma.is_finite() && sigma > 0.05, "{sigma}");
     }
 
     /// The calibration is the estimator itself on simulated balls: a plane's noise comes
