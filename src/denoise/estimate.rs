@@ -42,11 +42,25 @@ pub(crate) struct Estimates {
 }
 
 impl Estimates {
-    /// The spacing, then the noise at the first pass's radius (100 points per patch when
-    /// that is cross-validated), then the cross-validated radii knowing the noise.
+    /// The spacing, then the noise level, then the radii knowing the noise.
     pub(crate) fn measure(params: &DenoiseParams, cloud: &PointCloud<f64>) -> Result<Self> {
         let spacing = cloud.spacing()?;
         let noise = Self::noise(params, cloud, &spacing)?;
+        Self::with_noise(params, cloud, spacing, noise)
+    }
+
+    /// The radii of `params` on `cloud` of `spacing` at noise level `noise` (cross-validated
+    /// where asked), with the spacing and the noise.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a radius too small for the noise level; the
+    /// cross-validation's errors.
+    pub(crate) fn with_noise(
+        params: &DenoiseParams,
+        cloud: &PointCloud<f64>,
+        spacing: Spacing<f64>,
+        noise: NoiseLevel,
+    ) -> Result<Self> {
         // The cross-validation's dictionary is built only if a radius is cross-validated.
         let cross_validated = || RadiusSelection::new(params)?.select(cloud, &spacing, noise);
         let radius = match params.radius {
@@ -123,9 +137,8 @@ impl<'a> RadiusSelection<'a> {
         let centres = cloud.sample_by_position(RADIUS_PATCHES, self.seed ^ RADIUS_SEED);
         let fold_seed = self.seed ^ 0x666f_6c64;
         let folds: Vec<u8> = cloud.position_keys(fold_seed).into_iter().map(|k| (k & 1) as u8).collect();
-        let smallest = noise.times(MIN_RADIUS_IN_SIGMAS);
         let widest = spacing.radius_for_points(RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1])?;
-        let smallest = smallest.min(widest);
+        let smallest = noise.times(MIN_RADIUS_IN_SIGMAS).min(widest);
         let mut best: Option<(f64, f64)> = None;
         let mut previous = None;
         for &n in &RADIUS_CANDIDATES {

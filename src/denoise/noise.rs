@@ -18,7 +18,7 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::{fit_frame, split_local, PointCloud, Spacing};
-use crate::support::parallel::map_indices;
+use crate::support::parallel::{map, map_indices};
 use crate::support::rng::{hash_key, Rng};
 use nalgebra::{Point3, SMatrix, SVector};
 
@@ -72,6 +72,8 @@ pub(crate) struct NoiseSearch {
     radius: f64,
     sigma: Option<f64>,
     steps: usize,
+    /// The centres, chosen on the first step's cloud.
+    centres: Vec<Point3<f64>>,
 }
 
 impl NoiseSearch {
@@ -84,6 +86,7 @@ impl NoiseSearch {
             radius: spacing.radius_for_points(START_BALL_POINTS)?,
             sigma: None,
             steps: 0,
+            centres: Vec::new(),
         })
     }
 
@@ -95,19 +98,21 @@ impl NoiseSearch {
 
     /// One step at [`radius`](Self::radius): the estimate once the radius has settled,
     /// `None` while it moves. `cloud` must hold every point within the radius of the
-    /// centres (`NOISE_PATCHES` smallest position keys under the seed).
+    /// centres (the `NOISE_PATCHES` smallest position keys under the seed, chosen on the
+    /// first step's cloud).
     ///
     /// # Errors
     /// [`Error::Empty`] if no ball has enough points for the fit.
     pub(crate) fn step(&mut self, cloud: &PointCloud<f64>) -> Result<Option<f64>> {
         let points = cloud.points();
-        let centres = cloud.sample_by_position(NOISE_PATCHES, self.seed ^ NOISE_SEED);
+        if self.steps == 0 {
+            let chosen = cloud.sample_by_position(NOISE_PATCHES, self.seed ^ NOISE_SEED);
+            self.centres = chosen.into_iter().map(|i| points[i]).collect();
+        }
         let radius = self.radius;
-        let balls = map_indices(centres.len(), |j| {
-            let centre = points[centres[j]];
-            let ball = cloud.within(&centre, radius);
-            let scale = ball_scale(points, &ball, &centre, radius, &mut Vec::new())?;
-            Some((scale, ball.len()))
+        let balls = map(&self.centres, |centre| {
+            let ball = cloud.within(centre, radius);
+            Some((ball_scale(points, &ball, centre, radius)?, ball.len()))
         });
         let (scales, counts): (Vec<f64>, Vec<usize>) = balls.into_iter().flatten().unzip();
         if scales.is_empty() {
@@ -170,13 +175,7 @@ fn quantile(mut values: Vec<f64>) -> f64 {
 /// The median absolute residual of a least-squares quadratic height field fitted to the
 /// points `ball` of `points` in their PCA frame at `centre`, in the cloud's units; `None`
 /// for fewer than [`FIT_POINTS`] points or a degenerate ball.
-fn ball_scale(
-    points: &[Point3<f64>],
-    ball: &[usize],
-    centre: &Point3<f64>,
-    radius: f64,
-    residuals: &mut Vec<f64>,
-) -> Option<f64> {
+fn ball_scale(points: &[Point3<f64>], ball: &[usize], centre: &Point3<f64>, radius: f64) -> Option<f64> {
     if ball.len() < FIT_POINTS {
         return None;
     }
@@ -197,8 +196,8 @@ fn ball_scale(
         moment += t * w;
     }
     let coefficients = gram.cholesky()?.solve(&moment);
-    residuals.clear();
-    residuals.extend(local.iter().map(|&(u, v, w)| (w - terms(u, v).dot(&coefficients)).abs() * radius));
+    let mut residuals: Vec<f64> =
+        local.iter().map(|&(u, v, w)| (w - terms(u, v).dot(&coefficients)).abs() * radius).collect();
     let k = residuals.len() / 2;
     Some(*residuals.select_nth_unstable_by(k, f64::total_cmp).1)
 }
@@ -211,7 +210,7 @@ fn simulated_quantile(a: f64, counts: &[usize], seed: u64) -> f64 {
         let mut rng = Rng::new(hash_key(seed ^ CALIBRATION_SEED, &[j as u64]));
         let points = noisy_plane_ball(a, counts[j], &mut rng)?;
         let ball: Vec<usize> = (0..points.len()).collect();
-        ball_scale(&points, &ball, &points[0], a, &mut Vec::new())
+        ball_scale(&points, &ball, &points[0], a)
     });
     let scales: Vec<f64> = scales.into_iter().flatten().collect();
     if scales.is_empty() {

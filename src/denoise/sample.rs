@@ -20,10 +20,12 @@ use super::estimate::{Estimates, RADIUS_CANDIDATES, RADIUS_PATCHES, RADIUS_SEED}
 use super::noise::{NoiseSearch, NOISE_PATCHES, NOISE_SEED};
 use super::params::{DictionaryChoice, NoiseChoice};
 use super::tiled::DenoisePlan;
+use super::units::NoiseLevel;
 use super::{Denoiser, Progress, Timings, TRAINING_SEED};
 use crate::error::Result;
 use crate::geometry::{
-    position_key, Neighbourhood, OrderKey, Patch, PointCloud, RADIUS_NEIGHBOURS, SPACING_SAMPLE, SPACING_SEED,
+    position_key, Neighbourhood, OrderKey, Patch, PointCloud, Spacing, RADIUS_NEIGHBOURS, SPACING_SAMPLE,
+    SPACING_SEED,
 };
 use nalgebra::Point3;
 use std::collections::{BinaryHeap, HashMap, HashSet};
@@ -158,6 +160,36 @@ fn gather_groups(
     Ok((found, counts))
 }
 
+/// The noise estimate of the cloud `stream` reads (`noise::noise_of`, bit for bit), its
+/// search stepped on `sample` (sorted keys) widened by the balls around `centres` at each
+/// radius the search reads; returns the widened sample as a cloud, and the estimate.
+fn noise_streamed(
+    stream: &mut dyn PointStream,
+    centres: &[Point3<f64>],
+    spacing: &Spacing<f64>,
+    seed: u64,
+    mut sample: Vec<OrderKey>,
+) -> Result<(PointCloud<f64>, f64)> {
+    let mut search = NoiseSearch::new(spacing, seed)?;
+    // The balls at `radius`, gathered wider than asked, so that a step rarely needs a new
+    // pass: the widened sample as a cloud, and the radius gathered.
+    let mut widen = |radius: f64, sample: &mut Vec<OrderKey>| -> Result<(PointCloud<f64>, f64)> {
+        let reach = radius * NOISE_BALL_MARGIN;
+        let balls: Vec<_> = centres.iter().map(|&c| (c, reach)).collect();
+        *sample = merge(gather(stream, &balls)?.0, sample);
+        Ok((cloud_of(sample)?, reach))
+    };
+    let (mut cloud, mut gathered) = widen(search.radius(), &mut sample)?;
+    loop {
+        if let Some(sigma) = search.step(&cloud)? {
+            return Ok((cloud, sigma));
+        }
+        if search.radius() > gathered {
+            (cloud, gathered) = widen(search.radius(), &mut sample)?;
+        }
+    }
+}
+
 /// The union of sorted key lists, sorted.
 fn merge(mut a: Vec<OrderKey>, b: &[OrderKey]) -> Vec<OrderKey> {
     a.extend_from_slice(b);
@@ -197,29 +229,17 @@ impl Denoiser {
         let mut sample = self.spacing_sample(stream, &spaced.centres())?;
         let spacing = cloud_of(&sample)?.spacing()?;
         // The cross-validation's balls, then the noise estimate's at every radius its
-        // search reads (gathered wider, so that a search step rarely needs a new pass).
+        // search reads.
         if validated {
             let widest = spacing.radius_for_points(RADIUS_CANDIDATES[RADIUS_CANDIDATES.len() - 1])?;
             let balls: Vec<_> = radius.centres().into_iter().map(|c| (c, widest)).collect();
             sample = merge(gather(stream, &balls)?.0, &sample);
         }
-        if automatic {
-            let centres = noise.centres();
-            let mut search = NoiseSearch::new(&spacing, p.seed)?;
-            let mut gathered = 0.0;
-            loop {
-                if search.radius() > gathered {
-                    gathered = search.radius() * NOISE_BALL_MARGIN;
-                    let balls: Vec<_> = centres.iter().map(|&c| (c, gathered)).collect();
-                    sample = merge(gather(stream, &balls)?.0, &sample);
-                }
-                if search.step(&cloud_of(&sample)?)?.is_some() {
-                    break;
-                }
-            }
-        }
-        let sample = cloud_of(&sample)?;
-        let estimates = Estimates::measure(p, &sample)?;
+        let (sample, sigma) = match p.noise {
+            NoiseChoice::Fixed(sigma) => (cloud_of(&sample)?, sigma),
+            NoiseChoice::Automatic => noise_streamed(stream, &noise.centres(), &spacing, p.seed, sample)?,
+        };
+        let estimates = Estimates::with_noise(p, &sample, spacing, NoiseLevel::in_cloud_units(sigma))?;
         let estimate = start.elapsed();
         let learn_start = Instant::now();
         let dictionary = if learned {

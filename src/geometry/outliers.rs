@@ -26,15 +26,11 @@ pub const OUTLIER_NEIGHBOURS: usize = 16;
 pub fn surface_distances(input: &[Point3<f64>], output: &PointCloud<f64>) -> Vec<f64> {
     map_indices(input.len(), |i| {
         let p = input[i];
-        let near: Vec<(Point3<f64>, f64)> = output
-            .nearest(&p, OUTLIER_NEIGHBOURS + 1)
-            .into_iter()
-            .filter(|&(j, _)| j != i)
-            .take(OUTLIER_NEIGHBOURS)
-            .map(|(j, d)| (output.points()[j], d))
-            .collect();
-        let nearest = near.first().map_or(0.0, |n| n.1);
-        let near: Vec<Point3<f64>> = near.into_iter().map(|n| n.0).collect();
+        let others: Vec<(usize, f64)> =
+            output.nearest(&p, OUTLIER_NEIGHBOURS + 1).into_iter().filter(|&(j, _)| j != i).collect();
+        let nearest = others.first().map_or(0.0, |&(_, d)| d);
+        let near: Vec<Point3<f64>> =
+            others.iter().take(OUTLIER_NEIGHBOURS).map(|&(j, _)| output.points()[j]).collect();
         match near.len() {
             0..=2 => nearest,
             count => {

@@ -222,16 +222,11 @@ impl CloudFile {
             Source::Ply(document) => document.retain_vertices(keep)?,
             Source::Xyz(extras) => extras.retain_lines(keep),
             #[cfg(feature = "las")]
-            Source::Las(data) => {
-                let mut flags = keep.iter();
-                data.records.retain(|_| *flags.next().unwrap_or(&true));
-            }
+            Source::Las(data) => ply::retain_where(&mut data.records, keep),
         }
-        let mut flags = keep.iter();
-        self.points.retain(|_| *flags.next().unwrap_or(&true));
+        ply::retain_where(&mut self.points, keep);
         if let Some(normals) = &mut self.normals {
-            let mut flags = keep.iter();
-            normals.retain(|_| *flags.next().unwrap_or(&true));
+            ply::retain_where(normals, keep);
         }
         Ok(())
     }
@@ -515,8 +510,7 @@ fn is_axis(name: &str) -> bool {
 /// The face element's vertex lists.
 fn face_lists(document: &PlyDocument) -> Option<&PropertyData> {
     let face = document.element("face")?;
-    let list = face.property("vertex_indices").or_else(|| face.property("vertex_index"))?;
-    matches!(list.data(), PropertyData::List { .. }).then_some(list.data())
+    face.corner_lists().map(|at| face.properties()[at].data())
 }
 
 /// A PLY document of an XYZ file's further columns (`double` properties named by the

@@ -157,10 +157,7 @@ macro_rules! each {
 impl Values {
     /// Keeps value `i` where `keep[i]` (values past `keep`'s end are kept).
     fn retain_where(&mut self, keep: &[bool]) {
-        each!(self, v => {
-            let mut flags = keep.iter();
-            v.retain(|_| *flags.next().unwrap_or(&true));
-        })
+        each!(self, v => retain_where(v, keep))
     }
 
     /// No values of type `kind`.
@@ -346,6 +343,12 @@ pub enum PropertyData {
     },
 }
 
+/// Keeps item `i` of `items` where `keep[i]` (items past `keep`'s end are kept).
+pub(super) fn retain_where<T>(items: &mut Vec<T>, keep: &[bool]) {
+    let mut flags = keep.iter();
+    items.retain(|_| *flags.next().unwrap_or(&true));
+}
+
 impl PropertyData {
     /// Keeps record `r` where `keep[r]` (`keep` one entry per record).
     fn retain_records(&mut self, keep: &[bool]) {
@@ -401,6 +404,14 @@ pub struct Element {
 }
 
 impl Element {
+    /// The `face` element's corner lists: its `vertex_indices` (or `vertex_index`) list
+    /// property, by position.
+    pub(super) fn corner_lists(&self) -> Option<usize> {
+        let named = |name| self.properties.iter().position(|p| p.name == name);
+        let at = named("vertex_indices").or_else(|| named("vertex_index"))?;
+        matches!(self.properties[at].data, PropertyData::List { .. }).then_some(at)
+    }
+
     /// Keeps record `r` where `keep[r]`.
     fn retain_records(&mut self, keep: &[bool]) {
         for property in &mut self.properties {
@@ -497,17 +508,13 @@ impl PlyDocument {
         for (new, old) in (0..keep.len()).filter(|&i| keep[i]).enumerate() {
             renumbered[old] = Some(new as f64);
         }
+        // Only `vertex` and `face` elements are left (`check_droppable`).
         for element in &mut self.elements {
             if element.name == "vertex" {
                 element.retain_records(keep);
                 continue;
             }
-            let Some(corners) = element.properties.iter().position(|p| {
-                (p.name == "vertex_indices" || p.name == "vertex_index")
-                    && matches!(p.data, PropertyData::List { .. })
-            }) else {
-                continue;
-            };
+            let Some(corners) = element.corner_lists() else { continue };
             let PropertyData::List { starts, items, .. } = &element.properties[corners].data else {
                 continue;
             };
@@ -517,9 +524,11 @@ impl PlyDocument {
                 starts.windows(2).map(|f| (f[0]..f[1]).all(|i| corner(i).is_some())).collect();
             element.retain_records(&faces);
             if let PropertyData::List { items, .. } = &mut element.properties[corners].data {
-                let kind = items.kind();
                 let old = items.to_f64().into_owned();
-                *items = Values::from_f64(kind, old.iter().map(|&v| renumbered[v as usize].unwrap_or(0.0)));
+                *items = Values::from_f64(
+                    items.kind(),
+                    old.iter().map(|&v| renumbered[v as usize].unwrap_or(0.0)),
+                );
             }
         }
         Ok(())
