@@ -25,7 +25,7 @@ pub use basis::{
 pub use code::SparseCode;
 pub use denoise::{
     DenoiseParams, DenoisePlan, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, PatchPursuit,
-    Progress, RadiusChoice, StoppingRule, TileLayout, TiledReport,
+    Progress, RadiusChoice, StageHistory, StoppingRule, TileLayout, TileOutcome, TiledReport,
 };
 pub use dictionary::{BasisDictionary, ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};

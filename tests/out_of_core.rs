@@ -2,9 +2,9 @@
 //! point and bit for bit, the in-memory run's output, keeps the file's other content,
 //! leaves nothing behind, and fails clearly on what it cannot read.
 
-use cloud_dictionary::io::{self, denoise_out_of_core, OutOfCore, PlyFormat};
+use cloud_dictionary::io::{self, denoise_out_of_core, OutOfCore, PlyFormat, TileJob};
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
-use cloud_dictionary::{DenoiseParams, Denoiser, Error, PointCloud, Progress};
+use cloud_dictionary::{DenoiseParams, Denoiser, Error, PointCloud, Progress, StageHistory};
 use nalgebra::{Point3, Vector3};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -184,5 +184,133 @@ fn what_cannot_be_streamed_or_read_fails_clearly_and_leaves_no_output() {
     let left: Vec<_> =
         std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
     assert!(left.iter().all(|n| !n.to_string_lossy().starts_with("cloud-dictionary-")), "{left:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Writes `points` as an XYZ file at `path`.
+fn write_xyz(path: &Path, points: &[Point3<f64>]) {
+    let text: String = points.iter().map(|p| format!("{:?} {:?} {:?}\n", p.x, p.y, p.z)).collect();
+    std::fs::write(path, text).unwrap();
+}
+
+/// Runs every step of `job`, opening the folder again for each (as another process
+/// would), the tiles of each stage in reverse order, one tile of each stage twice (a
+/// retried task), with a stopped write of one stage file lying in the folder.
+fn run_in_steps(denoiser: &Denoiser, dir: &Path) -> StageHistory {
+    let job = TileJob::open(denoiser, dir).unwrap();
+    let mut history = StageHistory::new();
+    for stage in 1..=job.stages() {
+        std::fs::write(dir.join(format!("stage-{stage}-0.partial-1-2")), b"cut short").unwrap();
+        let mut outcomes: Vec<_> = (0..job.tiles())
+            .rev()
+            .map(|t| (t, TileJob::open(denoiser, dir).unwrap().run_tile(stage, t, &history).unwrap()))
+            .collect();
+        let again = job.run_tile(stage, 1, &history).unwrap();
+        let first = outcomes.iter().find(|(t, _)| *t == 1).unwrap().1;
+        assert_eq!((again.moved, again.low, again.high), (first.moved, first.low, first.high));
+        outcomes.sort_by_key(|(t, _)| *t);
+        history.push(outcomes.into_iter().map(|(_, o)| o).collect());
+        job.prune(stage).unwrap();
+    }
+    history
+}
+
+#[test]
+fn a_job_run_in_steps_by_other_processes_is_the_one_call_run_bit_for_bit() {
+    let dir = folder("job");
+    let input_points = points(9_000);
+    let input = dir.join("scan.xyz");
+    write_xyz(&input, &input_points);
+    let denoiser = quick();
+    let job_dir = dir.join("job");
+    let job = TileJob::prepare(&denoiser, &input, &job_dir, 1200, &mut go).unwrap();
+    assert!(job.tiles() >= 4, "{} tiles", job.tiles());
+    assert_eq!(job.tile_points().iter().sum::<usize>(), 9_000);
+    assert_eq!(job.stages(), 3);
+    let opened = TileJob::open(&denoiser, &job_dir).unwrap();
+    assert_eq!(opened.plan().noise().to_bits(), job.plan().noise().to_bits());
+    assert_eq!(opened.plan().radius().to_bits(), job.plan().radius().to_bits());
+    let (a, b) = (opened.plan().dictionary().unwrap(), job.plan().dictionary().unwrap());
+    assert_eq!(a.coefficients(), b.coefficients());
+    let history = run_in_steps(&denoiser, &job_dir);
+    let stepped = dir.join("stepped.xyz");
+    let report = job.finish(&stepped, &history).unwrap();
+    assert_eq!(report.points, 9_000);
+    assert_eq!(report.tiles, job.tiles());
+    assert!(report.load_factor > 1.0 && report.load_factor < 10.0, "{}", report.load_factor);
+    let whole = dir.join("whole.xyz");
+    let options = OutOfCore { work_dir: Some(dir.clone()), points_per_tile: 1200 };
+    let one_call = denoise_out_of_core(&denoiser, &input, &whole, &options, &mut go).unwrap();
+    assert_eq!(std::fs::read(&stepped).unwrap(), std::fs::read(&whole).unwrap());
+    assert_eq!(report.mean_code_sizes, one_call.mean_code_sizes);
+    assert_eq!(report.skipped_patches, one_call.skipped_patches);
+    assert_same(&in_memory(&denoiser, &input_points), &io::read(&stepped).unwrap().points);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_job_refuses_what_does_not_fit_it_with_clear_errors() {
+    let dir = folder("job-errors");
+    let input = dir.join("scan.xyz");
+    write_xyz(&input, &points(3_000));
+    let denoiser = quick();
+    let job_dir = dir.join("job");
+    let job = TileJob::prepare(&denoiser, &input, &job_dir, 1000, &mut go).unwrap();
+    let invalid = |r: Result<_, Error>, name: &str| match r {
+        Err(Error::InvalidParameter { name: n, .. }) => assert_eq!(n, name),
+        other => panic!("expected an invalid {name}, got {other:?}"),
+    };
+    // A folder that holds files is not written over.
+    invalid(TileJob::prepare(&denoiser, &input, &job_dir, 1000, &mut go).map(|_| ()), "job folder");
+    // Other parameters than the job's.
+    let other = Denoiser::new(DenoiseParams { seed: 7, ..quick().params().clone() }).unwrap();
+    invalid(TileJob::open(&other, &job_dir).map(|_| ()), "parameters");
+    // Steps out of order or out of range.
+    let history = StageHistory::new();
+    invalid(job.run_tile(2, 0, &history).map(|_| ()), "history");
+    invalid(job.run_tile(0, 0, &history).map(|_| ()), "stage");
+    invalid(job.run_tile(4, 0, &history).map(|_| ()), "stage");
+    invalid(job.run_tile(1, job.tiles(), &history).map(|_| ()), "tile");
+    let mut short = StageHistory::new();
+    short.push(vec![job.run_tile(1, 0, &history).unwrap()]);
+    invalid(job.run_tile(2, 0, &short).map(|_| ()), "history");
+    invalid(job.finish(&dir.join("out.xyz"), &short).map(|_| ()), "history");
+    // A stage whose stage before did not run for every tile: the missing file is named.
+    let mut partial = StageHistory::new();
+    partial.push((0..job.tiles()).map(|_| job.run_tile(1, 0, &history).unwrap()).collect());
+    if job.tiles() > 1 {
+        let _ = std::fs::remove_file(job_dir.join("stage-1-1"));
+        match job.run_tile(2, 1, &partial) {
+            Err(Error::Io { path, .. }) => assert!(path.ends_with("stage-1-1"), "{}", path.display()),
+            other => panic!("expected the missing stage file, got {other:?}"),
+        }
+    }
+    // Damaged manifests: a clear error, never a panic or a huge allocation.
+    let manifest = std::fs::read_to_string(job_dir.join("job")).unwrap();
+    let damaged = [
+        String::new(),
+        "not a job\n".to_string(),
+        manifest.replace("\ntiles ", "\ntiles 99999999999999999999"),
+        manifest.replace("\npoints 3000", "\npoints 2999"),
+        manifest.replace("\npoints 3000", "\npoints 18446744073709551615"),
+        manifest.replace("dictionary cosine", "dictionary nosuch"),
+        manifest.replace("dictionary cosine 5 ", "dictionary cosine 5 4000000000 "),
+        manifest.lines().take(12).collect::<Vec<_>>().join("\n"),
+        manifest.replace("bounds ", "bounds NaN "),
+    ];
+    for (k, text) in damaged.iter().enumerate() {
+        assert!(*text != manifest, "damage {k} changed nothing");
+        let copy = dir.join(format!("damaged-{k}"));
+        std::fs::create_dir_all(&copy).unwrap();
+        std::fs::write(copy.join("job"), text).unwrap();
+        match TileJob::open(&denoiser, &copy) {
+            Err(Error::Malformed { path: Some(p), .. }) => assert!(p.ends_with("job")),
+            other => panic!("damage {k}: expected a malformed manifest, got {other:?}"),
+        }
+    }
+    // An input changed since the job was prepared.
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    write_xyz(&input, &points(3_001));
+    invalid(TileJob::open(&denoiser, &job_dir).map(|_| ()), "input");
     std::fs::remove_dir_all(&dir).unwrap();
 }

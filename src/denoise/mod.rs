@@ -35,7 +35,9 @@ pub(crate) use sample::PointStream;
 pub(crate) use store::{
     cube_of, in_box, stage_reads, tile_side, Loaded, PatchCode, StageShare, TileBox, TileStore,
 };
-pub use tiled::{DenoisePlan, TileLayout, TiledReport};
+#[cfg(feature = "io")]
+pub(crate) use tiled::PlanNumbers;
+pub use tiled::{DenoisePlan, StageHistory, TileLayout, TileOutcome, TiledReport};
 
 use crate::basis::AnyBasis;
 use crate::dictionary::{BasisDictionary, ContinuousDictionary};
@@ -144,7 +146,7 @@ fn to_input_order<T: Copy>(order: &[usize], sorted: &[T]) -> Vec<T> {
 }
 
 /// Passes `event` to `progress`; a `Break` becomes [`Error::Cancelled`](crate::Error::Cancelled).
-fn report(progress: &mut dyn FnMut(Progress) -> ControlFlow<()>, event: Progress) -> Result<()> {
+pub(crate) fn report(progress: &mut dyn FnMut(Progress) -> ControlFlow<()>, event: Progress) -> Result<()> {
     match progress(event) {
         ControlFlow::Continue(()) => Ok(()),
         ControlFlow::Break(()) => {

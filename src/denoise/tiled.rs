@@ -29,6 +29,7 @@
 use super::estimate::Estimates;
 use super::fits::Fits;
 use super::store::{Loaded, MemoryStore, PatchCode, StageShare, TileStore};
+use super::units::NoiseLevel;
 use super::{
     in_spatial_order, report, to_input_order, Codes, Coding, DenoiseReport, Denoiser, DynDictionary,
     Progress, Stage, StageClock, Timings,
@@ -36,7 +37,7 @@ use super::{
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{Error, Result};
-use crate::geometry::{relax_tangentially, CentreStrategy, CloudGraph, PointCloud, RelaxParams};
+use crate::geometry::{relax_tangentially, CentreStrategy, CloudGraph, PointCloud, RelaxParams, Spacing};
 use crate::support::parallel::map_indices;
 use nalgebra::Point3;
 use std::ops::ControlFlow;
@@ -77,6 +78,50 @@ impl DenoisePlan {
     pub fn dictionary(&self) -> Option<&DynDictionary> {
         self.dictionary.as_ref()
     }
+
+    /// The plan's numbers, as a file records them ([`DenoisePlan::from_numbers`]).
+    pub(crate) fn numbers(&self) -> PlanNumbers {
+        let e = &self.estimates;
+        let (mean_nearest, median_kth) = e.spacing.parts();
+        PlanNumbers {
+            mean_nearest,
+            median_kth,
+            noise: e.noise.cloud(),
+            radius: e.radius,
+            refine_radius: e.refine_radius,
+            estimate_seconds: self.timings.estimate.as_secs_f64(),
+            learn_seconds: self.timings.learn.as_secs_f64(),
+        }
+    }
+
+    /// The plan of `numbers` with `dictionary`.
+    pub(crate) fn from_numbers(n: PlanNumbers, dictionary: Option<DynDictionary>) -> Self {
+        let seconds = |s: f64| std::time::Duration::try_from_secs_f64(s).unwrap_or_default();
+        let estimates = Estimates {
+            spacing: Spacing::from_parts(n.mean_nearest, n.median_kth),
+            noise: NoiseLevel::in_cloud_units(n.noise),
+            radius: n.radius,
+            refine_radius: n.refine_radius,
+        };
+        let timings = Timings {
+            estimate: seconds(n.estimate_seconds),
+            learn: seconds(n.learn_seconds),
+            ..Default::default()
+        };
+        Self { estimates, dictionary, timings }
+    }
+}
+
+/// The numbers of a [`DenoisePlan`] besides its dictionary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PlanNumbers {
+    pub(crate) mean_nearest: f64,
+    pub(crate) median_kth: f64,
+    pub(crate) noise: f64,
+    pub(crate) radius: f64,
+    pub(crate) refine_radius: Option<f64>,
+    pub(crate) estimate_seconds: f64,
+    pub(crate) learn_seconds: f64,
 }
 
 /// How [`Denoiser::denoise_tiled`] cuts the cloud: into cubes aligned with the low corner
@@ -107,6 +152,127 @@ pub struct TiledReport {
     /// Points loaded over all tile stages, divided by the points times the stages: the
     /// halos' overhead (1 without halos).
     pub load_factor: f64,
+}
+
+/// What one tile stage did, as the stages after it and the run's report need it: how far
+/// the tile's points moved and where they went (the halos of later stages are sized from
+/// it), its codes and its loads. A [`StageHistory`] holds them stage by stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub struct TileOutcome {
+    /// How far the tile's points moved from their input at most.
+    pub moved: f64,
+    /// The low corner of the tile's new positions (`+∞` for a tile without points).
+    pub low: [f64; 3],
+    /// The high corner of the tile's new positions (`−∞` for a tile without points).
+    pub high: [f64; 3],
+    /// The tile's points centring a coded patch (passes only; 0 for the relaxation).
+    pub coded: usize,
+    /// The atoms of those patches' codes, added up.
+    pub atoms: usize,
+    /// Points loaded, over every attempt (halo growths included).
+    pub loaded: usize,
+    /// The most points one attempt loaded.
+    pub largest_load: usize,
+    /// Attempts run again with a wider halo.
+    pub halo_growths: usize,
+    /// The stage's times on this tile (`total`: its wall time).
+    pub timings: Timings,
+}
+
+impl TileOutcome {
+    /// Nothing done yet.
+    fn empty() -> Self {
+        Self {
+            moved: 0.0,
+            low: [f64::INFINITY; 3],
+            high: [f64::NEG_INFINITY; 3],
+            coded: 0,
+            atoms: 0,
+            loaded: 0,
+            largest_load: 0,
+            halo_growths: 0,
+            timings: Timings::default(),
+        }
+    }
+}
+
+/// The [`TileOutcome`]s of a tiled run's stages so far, one list per stage in tile order:
+/// what a stage needs to know of the stages before it (how far their points moved), and
+/// what the run's report adds up.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StageHistory {
+    stages: Vec<Vec<TileOutcome>>,
+}
+
+impl StageHistory {
+    /// No stage yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Records the next stage: one outcome per tile, in tile order.
+    pub fn push(&mut self, outcomes: Vec<TileOutcome>) {
+        self.stages.push(outcomes);
+    }
+
+    /// The stages recorded.
+    pub fn stages(&self) -> usize {
+        self.stages.len()
+    }
+
+    /// The outcomes of each stage recorded, tile by tile.
+    pub fn outcomes(&self) -> &[Vec<TileOutcome>] {
+        &self.stages
+    }
+
+    /// Checks that the history holds `stages` stages of `tiles` tiles each.
+    pub(crate) fn check(&self, stages: usize, tiles: usize) -> Result<()> {
+        if self.stages.len() != stages {
+            return Err(Error::invalid(
+                "history",
+                format_args!("{} stages where {stages} came before", self.stages.len()),
+                "must hold every stage before the one run",
+            ));
+        }
+        if let Some(wrong) = self.stages.iter().find(|s| s.len() != tiles) {
+            return Err(Error::invalid(
+                "history",
+                format_args!("a stage of {} outcomes for {tiles} tiles", wrong.len()),
+                "must have one outcome per tile",
+            ));
+        }
+        Ok(())
+    }
+
+    /// How far the points of `tile` moved from the input at most in pass `output` (0: the
+    /// input itself).
+    fn moved(&self, output: usize, tile: usize) -> f64 {
+        output
+            .checked_sub(1)
+            .and_then(|s| self.stages.get(s))
+            .and_then(|s| s.get(tile))
+            .map_or(0.0, |o| o.moved)
+    }
+
+    /// How far any point moved from the input at most in pass `output`.
+    fn farthest(&self, output: usize) -> f64 {
+        let stage = output.checked_sub(1).and_then(|s| self.stages.get(s));
+        stage.map_or(0.0, |s| s.iter().fold(0.0, |a: f64, o| a.max(o.moved)))
+    }
+
+    /// The bounding box of pass `output`'s positions (`None` for the input).
+    fn extent(&self, output: usize) -> Option<([f64; 3], [f64; 3])> {
+        let stage = self.stages.get(output.checked_sub(1)?)?;
+        let mut extent = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for o in stage {
+            for a in 0..3 {
+                extent.0[a] = extent.0[a].min(o.low[a]);
+                extent.1[a] = extent.1[a].max(o.high[a]);
+            }
+        }
+        Some(extent)
+    }
 }
 
 /// Halos grow by this factor when a tile's points read beyond them.
@@ -280,7 +446,7 @@ impl Denoiser {
             refine_radius: plan.refine_radius(),
             noise: plan.noise(),
             dictionary: plan.dictionary.clone(),
-            timings: run.clock.fill(Timings { total: start.elapsed(), ..plan.timings }),
+            timings: run.timings(Timings { total: start.elapsed(), ..plan.timings }),
             normals: None,
             outliers: None,
         };
@@ -315,28 +481,93 @@ impl Denoiser {
         first_halo: Option<f64>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<TilesRun> {
-        let mut run = TiledRun {
-            denoiser: self,
-            plan,
-            store,
-            first_halo,
-            displacements: Vec::new(),
-            extents: Vec::new(),
-            stats: Stats::default(),
-            clock: StageClock::default(),
-        };
-        let (skipped, code_sizes) = run.stages(progress)?;
-        let stages = self.params.passes + usize::from(self.params.tangential.is_some());
+        let mut run = TiledRun::new(self, plan, store, first_halo, StageHistory::new());
+        let stages = self.stage_count();
+        let total = run.store.tiles().len();
+        for stage in 1..=stages {
+            let mut outcomes = Vec::with_capacity(total);
+            for t in 0..total {
+                outcomes.push(run.stage_tile(stage, t)?);
+                report(progress, Progress::Tile { stage, stages, done: t + 1, total })?;
+            }
+            run.history.push(outcomes);
+        }
         let n = run.store.n_points();
-        Ok(TilesRun {
-            tiles: run.store.tiles().len(),
-            skipped,
+        Ok(self.tiles_run(&run.history, n))
+    }
+
+    /// The stages of a run: one per pass, then the relaxation if there is one.
+    pub(crate) fn stage_count(&self) -> usize {
+        self.params.passes + usize::from(self.params.tangential.is_some())
+    }
+
+    /// One tile of one stage of a run with `plan` over `store`, the stages before it
+    /// recorded in `history`: its results kept in the store, its outcome returned.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a stage or tile out of range or a history that does
+    /// not hold every stage before `stage`; the stage's errors.
+    pub(crate) fn run_tile_stage(
+        &self,
+        plan: &DenoisePlan,
+        store: &mut dyn TileStore,
+        history: &StageHistory,
+        stage: usize,
+        tile: usize,
+    ) -> Result<TileOutcome> {
+        let stages = self.stage_count();
+        if !(1..=stages).contains(&stage) {
+            let value = format_args!("{stage} of {stages}");
+            return Err(Error::invalid("stage", value, "must be one of the run's stages, from 1"));
+        }
+        let tiles = store.tiles().len();
+        if tile >= tiles {
+            return Err(Error::invalid(
+                "tile",
+                format_args!("{tile} of {tiles}"),
+                "must be below the tile count",
+            ));
+        }
+        history.check(stage - 1, tiles)?;
+        TiledRun::new(self, plan, store, None, history.clone()).stage_tile(stage, tile)
+    }
+
+    /// What a run whose stages are all in `history` reports, over `n` points.
+    pub(crate) fn tiles_run(&self, history: &StageHistory, n: usize) -> TilesRun {
+        let outcomes = history.outcomes();
+        let all = || outcomes.iter().flatten();
+        let passes = outcomes.iter().take(self.params.passes);
+        let code_sizes: Vec<f64> = passes
+            .clone()
+            .map(|s| {
+                let (atoms, coded) = s.iter().fold((0, 0), |(a, c), o| (a + o.atoms, c + o.coded));
+                atoms as f64 / coded.max(1) as f64
+            })
+            .collect();
+        let coded = passes.clone().next_back().map_or(0, |s| s.iter().map(|o| o.coded).sum::<usize>());
+        let timings = all().fold(Timings::default(), |t, o| add_timings(t, o.timings));
+        TilesRun {
+            tiles: outcomes.first().map_or(0, Vec::len),
+            skipped: n.saturating_sub(coded),
             code_sizes,
-            halo_growths: run.stats.growths,
-            largest_load: run.stats.largest,
-            load_factor: run.stats.loaded as f64 / (n * stages).max(1) as f64,
-            clock: run.clock,
-        })
+            halo_growths: all().map(|o| o.halo_growths).sum(),
+            largest_load: all().map(|o| o.largest_load).max().unwrap_or(0),
+            load_factor: all().map(|o| o.loaded).sum::<usize>() as f64 / (n * outcomes.len()).max(1) as f64,
+            timings,
+        }
+    }
+}
+
+/// Two timings added stage by stage.
+fn add_timings(a: Timings, b: Timings) -> Timings {
+    Timings {
+        estimate: a.estimate + b.estimate,
+        learn: a.learn + b.learn,
+        extract: a.extract + b.extract,
+        code: a.code + b.code,
+        average: a.average + b.average,
+        relax: a.relax + b.relax,
+        total: a.total + b.total,
     }
 }
 
@@ -348,10 +579,18 @@ pub(crate) struct TilesRun {
     pub(crate) halo_growths: usize,
     pub(crate) largest_load: usize,
     pub(crate) load_factor: f64,
-    pub(crate) clock: StageClock,
+    /// The tile stages' times, added up.
+    pub(crate) timings: Timings,
 }
 
 impl TilesRun {
+    /// `base` with the stages the tiles ran (extraction, coding, averaging, relaxation)
+    /// filled in.
+    pub(crate) fn timings(&self, base: Timings) -> Timings {
+        let t = &self.timings;
+        Timings { extract: t.extract, code: t.code, average: t.average, relax: t.relax, ..base }
+    }
+
     /// The [`TiledReport`] of this run with its `report`.
     pub(crate) fn report(&self, report: DenoiseReport) -> TiledReport {
         TiledReport {
@@ -364,23 +603,15 @@ impl TilesRun {
     }
 }
 
-#[derive(Default)]
-struct Stats {
-    growths: usize,
-    largest: usize,
-    loaded: usize,
-}
-
 struct TiledRun<'a> {
     denoiser: &'a Denoiser,
     plan: &'a DenoisePlan,
     store: &'a mut dyn TileStore,
     first_halo: Option<f64>,
-    /// How far each pass's output moved from the input at most, tile by tile, and the
-    /// bounding box of its positions (index 0: the input).
-    displacements: Vec<Vec<f64>>,
-    extents: Vec<([f64; 3], [f64; 3])>,
-    stats: Stats,
+    /// The stages done so far.
+    history: StageHistory,
+    /// The tile stage running: its loads and times.
+    outcome: TileOutcome,
     clock: StageClock,
 }
 
@@ -398,7 +629,18 @@ struct Load {
     room: Room,
 }
 
-impl TiledRun<'_> {
+impl<'a> TiledRun<'a> {
+    fn new(
+        denoiser: &'a Denoiser,
+        plan: &'a DenoisePlan,
+        store: &'a mut dyn TileStore,
+        first_halo: Option<f64>,
+        history: StageHistory,
+    ) -> Self {
+        let (outcome, clock) = (TileOutcome::empty(), StageClock::default());
+        Self { denoiser, plan, store, first_halo, history, outcome, clock }
+    }
+
     fn dictionary(&self) -> Option<&dyn ContinuousDictionary<f64>> {
         self.plan.dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>)
     }
@@ -412,55 +654,42 @@ impl TiledRun<'_> {
         }
     }
 
-    /// Every pass, then the relaxation; the points without a patch in the last pass and
-    /// each pass's mean code size.
-    fn stages(&mut self, progress: &mut dyn FnMut(Progress) -> ControlFlow<()>) -> Result<(usize, Vec<f64>)> {
-        let n = self.store.n_points();
+    /// One tile of `stage` (a pass, or the relaxation after the last): its results kept in
+    /// the store, its outcome returned.
+    fn stage_tile(&mut self, stage: usize, tile: usize) -> Result<TileOutcome> {
+        let start = Instant::now();
+        self.outcome = TileOutcome::empty();
+        self.clock = StageClock::default();
         let passes = self.denoiser.params.passes;
-        let relax = self.denoiser.params.tangential;
-        let stages = passes + usize::from(relax.is_some());
-        let total = self.store.tiles().len();
-        self.displacements = vec![vec![0.0; total]];
-        self.extents = vec![self.store.bounds()];
-        let mut code_sizes = Vec::with_capacity(passes);
-        let mut skipped = 0;
-        for pass in 1..=passes {
-            let reads = Reads { neighbourhoods: pass - 1, last: 0 };
-            let (mut atoms, mut coded) = (0usize, 0usize);
-            let mut farthest = Vec::with_capacity(total);
-            let mut extent = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-            for t in 0..total {
-                let mut moved = 0.0f64;
-                let halo = self.pass_halo(pass, t, reads);
-                let (input, share) =
-                    self.with_growing_halo(halo, |run, halo| run.pass_tile(pass, t, halo, reads))?;
-                for (code, (p, q)) in share.codes.iter().zip(input.iter().zip(&share.points)) {
-                    if let Some((code, _)) = code {
-                        atoms += code.support.len();
-                        coded += 1;
-                    }
-                    moved = moved.max((p - q).norm());
-                    widen(&mut extent, q);
+        let share = if stage <= passes {
+            let reads = Reads { neighbourhoods: stage - 1, last: 0 };
+            let halo = self.pass_halo(stage, tile, reads);
+            let (input, share) =
+                self.with_growing_halo(halo, |run, halo| run.pass_tile(stage, tile, halo, reads))?;
+            for (code, (p, q)) in share.codes.iter().zip(input.iter().zip(&share.points)) {
+                if let Some((code, _)) = code {
+                    self.outcome.atoms += code.support.len();
+                    self.outcome.coded += 1;
                 }
-                farthest.push(moved);
-                self.store.keep(t, pass, share)?;
-                report(progress, Progress::Tile { stage: pass, stages, done: t + 1, total })?;
+                self.outcome.moved = self.outcome.moved.max((p - q).norm());
             }
-            code_sizes.push(atoms as f64 / coded.max(1) as f64);
-            skipped = n - coded;
-            self.displacements.push(farthest);
-            self.extents.push(extent);
-        }
-        let Some(relax) = relax else { return Ok((skipped, code_sizes)) };
-        let reads = Reads { neighbourhoods: passes - 1, last: passes };
-        for t in 0..total {
-            let halo = self.relax_halo(passes, t, reads, &relax);
+            share
+        } else {
+            let Some(relax) = self.denoiser.params.tangential else {
+                return Err(Error::invalid("stage", stage, "must be a pass: the run does not relax"));
+            };
+            let reads = Reads { neighbourhoods: passes - 1, last: passes };
+            let halo = self.relax_halo(passes, tile, reads, &relax);
             let (_, share) =
-                self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, t, halo, reads, &relax))?;
-            self.store.keep(t, stages, share)?;
-            report(progress, Progress::Tile { stage: stages, stages, done: t + 1, total })?;
-        }
-        Ok((skipped, code_sizes))
+                self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, tile, halo, reads, &relax))?;
+            share
+        };
+        let mut extent = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        share.points.iter().for_each(|q| widen(&mut extent, q));
+        (self.outcome.low, self.outcome.high) = extent;
+        self.store.keep(tile, stage, share)?;
+        self.outcome.timings = self.clock.fill(Timings { total: start.elapsed(), ..Default::default() });
+        Ok(self.outcome)
     }
 
     /// Runs `stage` on a tile with a halo grown until the tile's points are exact (at the
@@ -480,7 +709,7 @@ impl TiledRun<'_> {
                 // Unreachable: a halo over the whole cloud has open sides only.
                 return Err(Error::invalid("halo", halo, "held the whole cloud and still missed points"));
             }
-            self.stats.growths += 1;
+            self.outcome.halo_growths += 1;
             // A zero halo grows from a thousandth of the cloud.
             halo = (halo * HALO_GROWTH).max(whole / 1024.0);
         }
@@ -488,15 +717,12 @@ impl TiledRun<'_> {
 
     /// How far the tile's points moved from the input at most in pass `output`.
     fn moved(&self, output: usize, tile: usize) -> f64 {
-        self.displacements.get(output).and_then(|d| d.get(tile)).copied().unwrap_or(0.0)
+        self.history.moved(output, tile)
     }
 
     /// How far any point moved from the input at most in the passes a stage reads.
     fn farthest(&self, reads: Reads) -> f64 {
-        let largest = |output: usize| {
-            self.displacements.get(output).map_or(0.0, |d| d.iter().fold(0.0, |a: f64, &b| a.max(b)))
-        };
-        largest(reads.neighbourhoods).max(largest(reads.last))
+        self.history.farthest(reads.neighbourhoods).max(self.history.farthest(reads.last))
     }
 
     /// A first halo for a pass: a patch around each point of the tile (where the previous
@@ -532,9 +758,9 @@ impl TiledRun<'_> {
         let points = self.store.load(tile, low, high, self.farthest(reads), stage)?;
         // Beyond the bounding box of every position the stage reads there is nothing to
         // miss.
-        let (mut bottom, mut top) = self.extents[0];
+        let (mut bottom, mut top) = self.store.bounds();
         for output in [reads.neighbourhoods, reads.last] {
-            let (l, h) = self.extents[output];
+            let Some((l, h)) = self.history.extent(output) else { continue };
             for a in 0..3 {
                 bottom[a] = bottom[a].min(l[a]);
                 top[a] = top[a].max(h[a]);
@@ -544,8 +770,8 @@ impl TiledRun<'_> {
             low: [0, 1, 2].map(|a| if low[a] <= bottom[a] { f64::NEG_INFINITY } else { low[a] }),
             high: [0, 1, 2].map(|a| if high[a] >= top[a] { f64::INFINITY } else { high[a] }),
         };
-        self.stats.loaded += points.input.len();
-        self.stats.largest = self.stats.largest.max(points.input.len());
+        self.outcome.loaded += points.input.len();
+        self.outcome.largest_load = self.outcome.largest_load.max(points.input.len());
         Ok(Load { points, room })
     }
 

@@ -436,6 +436,16 @@ pub struct Spacing<T> {
 }
 
 impl<T: Real> Spacing<T> {
+    /// A spacing from its two statistics, as [`Spacing::parts`] gives them.
+    pub(crate) fn from_parts(mean_nearest: T, median_kth: f64) -> Self {
+        Self { mean_nearest, median_kth }
+    }
+
+    /// The mean distance to the nearest point and the median distance to the 8th.
+    pub(crate) fn parts(&self) -> (T, f64) {
+        (self.mean_nearest, self.median_kth)
+    }
+
     /// Mean distance from a point to its nearest other point (0 if every sampled point has
     /// a duplicate).
     pub fn mean_nearest(&self) -> T {

@@ -40,12 +40,14 @@
 mod ply;
 mod xyz;
 mod stream;
+mod tile_files;
 mod out_of_core;
 #[cfg(feature = "las")]
 mod las;
 
-pub use out_of_core::{denoise_out_of_core, local_origin, OutOfCore, OutOfCoreReport};
+pub use out_of_core::{denoise_out_of_core, OutOfCore, OutOfCoreReport, TileJob};
 pub use ply::{parse_document, Element, PlyDocument, PlyFormat, Property, PropertyData, ScalarType, Values};
+pub use tile_files::local_origin;
 pub use xyz::XyzExtras;
 
 use crate::error::{check_finite, Error, Result};

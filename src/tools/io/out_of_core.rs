@@ -1,31 +1,33 @@
 //! Out-of-core runs: a point file denoised tile by tile through files on disk, in memory
 //! bounded by the tile size, with every output point identical to the in-memory run's.
 //!
-//! [`denoise_out_of_core`] streams the input twice: once for the bounding box and a sample
-//! that sizes the tiles, once to bucket every point (its index and position) into one file
-//! per tile. Each tile file is then sorted in the cloud's spatial order. The plan
+//! A run streams the input twice: once for the bounding box and a sample that sizes the
+//! tiles, once to bucket every point (its index and position) into one file per tile
+//! (`tile_files`). Each tile file is then sorted in the cloud's spatial order. The plan
 //! (spacing, noise, radii, dictionary) is measured on a bounded sample gathered from the
 //! tile files (`denoise::sample`), and the stages of a tiled run
 //! ([`Denoiser::denoise_tiled`]) read each tile and its halo from the tile files and write
-//! their results to one file per tile and stage (removed once no later stage reads it). A
-//! last stream writes the output in the input's order, the file's other content kept.
+//! their results to one file per tile and stage. A last stream writes the output in the
+//! input's order, the file's other content kept.
+//!
+//! [`denoise_out_of_core`] does it all in one call. A [`TileJob`] does it in steps that
+//! separate processes, or machines sharing the folder, can run: prepare once, run each
+//! tile of each stage anywhere (a pure step: the same files give the same bytes, so a
+//! step lost with its worker can simply run again), finish once.
 
 use super::stream::PointFile;
+use super::tile_files::{write_output, DiskStore, Survey};
 use super::FileFormat;
-use crate::code::SparseCode;
+use crate::basis::{AnyBasis, BasisDescriptor, KnownBasis};
 use crate::denoise::{
-    cube_of, in_box, stage_reads, tile_side, Denoiser, DynDictionary, Loaded, PatchCode, PointStream,
-    Progress, StageShare, TileBox, TileLayout, TileStore, Timings,
+    report, DenoiseParams, DenoisePlan, Denoiser, DynDictionary, PlanNumbers, Progress, StageHistory,
+    TileBox, TileOutcome, Timings,
 };
-use crate::error::{check_at_most, check_count, Error, Result};
-use crate::geometry::OrderKey;
-use crate::support::rng::hash_key;
-use nalgebra::{Point3, Vector3};
-use std::collections::{BinaryHeap, HashMap};
-use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
+use crate::dictionary::BasisDictionary;
+use crate::error::{check_count, Error, Result};
+use nalgebra::{DMatrix, Vector3};
+use std::fmt::Write as _;
 use std::ops::ControlFlow;
-use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -80,25 +82,18 @@ pub struct OutOfCoreReport {
     pub timings: Timings,
 }
 
-/// Bytes of a tile file's record: the point's index in the input and its position.
-const INPUT_RECORD: usize = 32;
-
-/// Points whose cubes size the tiles.
-const SIDE_SAMPLE: usize = 1 << 16;
-
-/// Bucketed records held before they are appended to the tile files.
-const BUCKET_BUFFER: usize = 64 << 20;
-
 /// Denoises the point file `input` into `output` (the same format) as
-/// [`Denoiser::denoise_tiled`] does with [`TileLayout::PointsPerTile`], through tile files
-/// on disk: memory is bounded by the tile size (the largest tile with its halo, and the
-/// plan's sample), not by the cloud. Every output point is identical, bit for bit, to
-/// the in-memory run's ([`Denoiser::denoise`] on the file's points taken relative to the
-/// rounded centre of their bounding box, as the command line does); points no patch
-/// covered keep their input exactly. The output keeps everything else the input holds
-/// (XYZ columns and header comments, every PLY property and element) and is written in
-/// the input's order. Reads XYZ and binary PLY (`vertex` first, fixed-size records, float
-/// or double positions). Progress is reported after each tile of each stage.
+/// [`Denoiser::denoise_tiled`] does with [`TileLayout::PointsPerTile`](crate::TileLayout),
+/// through tile files on disk: memory is bounded by the tile size (the largest tile with
+/// its halo, and the plan's sample), not by the cloud. Every output point is identical,
+/// bit for bit, to the in-memory run's ([`Denoiser::denoise`] on the file's points taken
+/// relative to the rounded centre of their bounding box, as the command line does); points
+/// no patch covered keep their input exactly. The output keeps everything else the input
+/// holds (XYZ columns and header comments, every PLY property and element) and is written
+/// in the input's order. Reads XYZ and binary PLY (`vertex` first, fixed-size records,
+/// float or double positions). Progress is reported after each tile of each stage. The
+/// steps are those of a [`TileJob`], run here one after the other in a folder removed at
+/// the end.
 ///
 /// # Errors
 /// As [`Denoiser::denoise_tiled`]; [`Error::InvalidParameter`] for an output of another
@@ -115,97 +110,488 @@ pub fn denoise_out_of_core(
     let start = Instant::now();
     denoiser.check_tiled()?;
     check_count("points_per_tile", options.points_per_tile, usize::MAX)?;
-    let file = PointFile::open(input)?;
+    check_output(&PointFile::open(input)?, output)?;
+    let beside = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let work = WorkDir::new(options.work_dir.as_deref().unwrap_or(beside))?;
+    let job = TileJob::prepare(denoiser, input, &work.path, options.points_per_tile, progress)?;
+    let (stages, total) = (job.stages(), job.tiles());
+    let mut history = StageHistory::new();
+    for stage in 1..=stages {
+        let mut outcomes = Vec::with_capacity(total);
+        for tile in 0..total {
+            outcomes.push(job.run_tile(stage, tile, &history)?);
+            report(progress, Progress::Tile { stage, stages, done: tile + 1, total })?;
+        }
+        history.push(outcomes);
+        job.prune(stage)?;
+    }
+    let mut report = job.finish(output, &history)?;
+    report.timings.total = start.elapsed();
+    Ok(report)
+}
+
+/// The error for an output of another format than the input's.
+fn check_output(file: &PointFile, output: &Path) -> Result<()> {
     if FileFormat::of(output)? != file.format() {
         return Err(Error::invalid("output", output.display(), "must have the input's format"));
     }
-    let survey = Survey::of(&file)?;
-    let beside = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let work = WorkDir::new(options.work_dir.as_deref().unwrap_or(beside))?;
-    let mut store =
-        DiskStore::bucket(&file, &survey, options.points_per_tile, &work, denoiser.params().passes)?;
-    let plan = denoiser.plan_streamed(&mut store, progress)?;
-    let run = denoiser.run_tiles(&plan, &mut store, None, progress)?;
-    let results = work.path.join("results");
-    store.write_results(&results)?;
-    let left_in_place = store.left_in_place;
-    drop(store);
-    write_output(&file, output, &results, survey.centre)?;
-    let timings = run.clock.fill(Timings { total: start.elapsed(), ..plan.timings });
-    Ok(OutOfCoreReport {
-        points: survey.n,
-        tiles: run.tiles,
-        noise: plan.noise(),
-        radius: plan.radius(),
-        refine_radius: plan.refine_radius(),
-        dictionary: plan.dictionary().cloned(),
-        skipped_patches: run.skipped,
-        mean_code_sizes: run.code_sizes.clone(),
-        left_in_place,
-        halo_growths: run.halo_growths,
-        largest_load: run.largest_load,
-        load_factor: run.load_factor,
-        timings,
-    })
+    Ok(())
 }
 
-/// The origin of the frame a run works in for a cloud with bounding box `low..high`: the
-/// box's centre rounded to whole units (zero when it lies within 1 of the origin), so that
-/// survey coordinates (UTM-like, 10⁵–10⁷) keep the precision of small ones. The command
-/// line and [`denoise_out_of_core`] both work in it.
-pub fn local_origin(low: [f64; 3], high: [f64; 3]) -> Vector3<f64> {
-    Vector3::from_fn(|a, _| {
-        let middle = 0.5 * (low[a] + high[a]);
-        if middle.is_finite() && middle.abs() >= 1.0 {
-            middle.round()
-        } else {
-            0.0
-        }
-    })
-}
-
-/// What the first stream finds: the count, the local frame and the bounding box in it,
-/// and a sample of the points for the tile side.
-struct Survey {
-    n: usize,
-    /// The rounded centre of the bounding box: the run works on `p − centre`.
+/// An out-of-core run ([`denoise_out_of_core`]) in steps, for runs spread over processes
+/// or machines that share its folder (the Python package's Dask integration runs one task
+/// per step):
+///
+/// 1. [`prepare`](Self::prepare), once: buckets the input into tile files in the job's
+///    folder, measures the plan on a bounded sample, and records both in the folder's
+///    manifest (`job`);
+/// 2. [`run_tile`](Self::run_tile) for every tile of stage 1, then of stage 2, … (the
+///    tiles of a stage in any order and on any process that [`open`](Self::open)s the
+///    folder), each given the [`StageHistory`] of the stages before;
+/// 3. [`finish`](Self::finish), once: writes the output in the input's order.
+///
+/// Every step is pure: it reads files the steps before it wrote and replaces its own
+/// results whole (written beside and renamed), so a step stopped halfway, or run twice,
+/// leaves the same bytes. The output is that of [`denoise_out_of_core`], bit for bit,
+/// whatever the processes and their thread counts. The job does not remove its folder.
+///
+/// # Example
+/// ```
+/// use cloud_dictionary::{io, rng::Rng, DenoiseParams, Denoiser, StageHistory};
+/// use nalgebra::Point3;
+/// let dir = std::env::temp_dir().join(format!("cd-job-doc-{}", std::process::id()));
+/// let mut rng = Rng::new(3);
+/// let points: Vec<_> = (0..3000)
+///     .map(|_| {
+///         let (x, y) = (rng.uniform_in(-1.0, 1.0), rng.uniform_in(-1.0, 1.0));
+///         Point3::new(x, y, 0.2 * (2.0 * x).sin() + 0.01 * rng.normal())
+///     })
+///     .collect();
+/// std::fs::create_dir_all(&dir).map_err(|e| cloud_dictionary::Error::io("create", &dir, e))?;
+/// let input = dir.join("in.xyz");
+/// io::write(&input, &points)?;
+/// let denoiser = Denoiser::new(DenoiseParams { learning_iterations: 2, ..Default::default() })?;
+/// let job = io::TileJob::prepare(&denoiser, &input, &dir.join("job"), 1000, &mut |_| std::ops::ControlFlow::Continue(()))?;
+/// let mut history = StageHistory::new();
+/// for stage in 1..=job.stages() {
+///     // Each step could run in another process: `TileJob::open(&denoiser, folder)`.
+///     let outcomes = (0..job.tiles()).map(|t| job.run_tile(stage, t, &history)).collect::<Result<_, _>>()?;
+///     history.push(outcomes);
+/// }
+/// let report = job.finish(&dir.join("out.xyz"), &history)?;
+/// assert_eq!(report.points, 3000);
+/// # std::fs::remove_dir_all(&dir).ok();
+/// # Ok::<(), cloud_dictionary::Error>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct TileJob {
+    denoiser: Denoiser,
+    input: PathBuf,
+    stamp: InputStamp,
     centre: Vector3<f64>,
-    /// The local bounding box.
-    bounds: ([f64; 3], [f64; 3]),
-    sample: Vec<Point3<f64>>,
+    store: DiskStore,
+    plan: DenoisePlan,
 }
 
-impl Survey {
-    fn of(file: &PointFile) -> Result<Self> {
-        let (mut low, mut high) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        let mut heap: BinaryHeap<(u64, [u64; 3])> = BinaryHeap::new();
-        let n = file.for_each(&mut |p| {
-            for a in 0..3 {
-                low[a] = low[a].min(p[a]);
-                high[a] = high[a].max(p[a]);
-            }
-            let bits = [p.x, p.y, p.z].map(|x| (x + 0.0).to_bits());
-            let entry = (hash_key(0x7469_6c65, &bits), bits);
-            if heap.len() < SIDE_SAMPLE {
-                heap.push(entry);
-            } else if heap.peek().is_some_and(|top| entry < *top) {
-                heap.pop();
-                heap.push(entry);
-            }
-            Ok(())
-        })?;
-        let n = usize::try_from(n).unwrap_or(usize::MAX);
-        if n == 0 {
-            return Err(Error::Empty { what: "point file" });
+/// The name of a job's manifest in its folder.
+const MANIFEST: &str = "job";
+
+/// The first line of a manifest.
+const MANIFEST_FORMAT: &str = "cloud-dictionary tile job 1";
+
+impl TileJob {
+    /// Prepares a job denoising the point file `input` (XYZ or binary PLY, as
+    /// [`denoise_out_of_core`]) in tiles of about `points_per_tile` points, in the folder
+    /// `dir` (created if missing; it must be empty). Progress is reported for the plan's
+    /// learning.
+    ///
+    /// # Errors
+    /// As [`denoise_out_of_core`]; [`Error::InvalidParameter`] for a folder that holds
+    /// files or an input path that is not UTF-8 or holds a line break.
+    pub fn prepare(
+        denoiser: &Denoiser,
+        input: &Path,
+        dir: &Path,
+        points_per_tile: usize,
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
+    ) -> Result<Self> {
+        denoiser.check_tiled()?;
+        check_count("points_per_tile", points_per_tile, usize::MAX)?;
+        let file = PointFile::open(input)?;
+        let input = std::path::absolute(input).map_err(|e| Error::io("read", input, e))?;
+        if input.to_str().is_none_or(|s| s.contains(['\n', '\r'])) {
+            return Err(Error::invalid("input", input.display(), "must be a UTF-8 path without line breaks"));
         }
-        // A run names points with 32 bits in its per-patch records.
-        check_at_most("points", n, u32::MAX as usize)?;
-        let centre = local_origin(low, high);
-        // `x − c` rounds monotonically in `x`: the local box is the shifted box.
-        let bounds = ([0, 1, 2].map(|a| low[a] - centre[a]), [0, 1, 2].map(|a| high[a] - centre[a]));
-        let sample = heap.into_iter().map(|(_, b)| Point3::from(b.map(f64::from_bits)) - centre).collect();
-        Ok(Self { n, centre, bounds, sample })
+        std::fs::create_dir_all(dir).map_err(|e| Error::io("create", dir, e))?;
+        let mut entries = std::fs::read_dir(dir).map_err(|e| Error::io("read", dir, e))?;
+        if entries.next().is_some() {
+            return Err(Error::invalid(
+                "job folder",
+                dir.display(),
+                "must be empty (a job writes over nothing)",
+            ));
+        }
+        let stamp = InputStamp::of(&input)?;
+        let survey = Survey::of(&file)?;
+        let store = DiskStore::bucket(&file, &survey, points_per_tile, dir, denoiser.params().passes)?;
+        let mut sampled = store.clone();
+        let plan = denoiser.plan_streamed(&mut sampled, progress)?;
+        let job = Self { denoiser: denoiser.clone(), input, stamp, centre: survey.centre, store, plan };
+        job.write_manifest()?;
+        Ok(job)
     }
+
+    /// Opens the job prepared in `dir`, for `denoiser` (the parameters it was prepared
+    /// with).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for other parameters than the job's or an input file
+    /// changed since (its size or modification time); [`Error::Malformed`] for a manifest
+    /// this version did not write; [`Error::Io`] for files that cannot be read.
+    pub fn open(denoiser: &Denoiser, dir: &Path) -> Result<Self> {
+        let path = dir.join(MANIFEST);
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io("read", &path, e))?;
+        let job = Self::parse(denoiser, dir, &text).map_err(|e| e.in_file(&path))?;
+        job.check_input()?;
+        Ok(job)
+    }
+
+    /// The tiles (holding points), in their fixed order.
+    pub fn tiles(&self) -> usize {
+        self.store.tiles.len()
+    }
+
+    /// The points of each tile.
+    pub fn tile_points(&self) -> &[usize] {
+        &self.store.sizes
+    }
+
+    /// The stages: one per pass, then the relaxation (if the parameters relax).
+    pub fn stages(&self) -> usize {
+        self.denoiser.stage_count()
+    }
+
+    /// The input's points.
+    pub fn points(&self) -> usize {
+        self.store.n
+    }
+
+    /// The run's global choices, fixed at [`prepare`](Self::prepare).
+    pub fn plan(&self) -> &DenoisePlan {
+        &self.plan
+    }
+
+    /// Runs `tile` of `stage` (both from 1 and 0: `1..=stages()`, `0..tiles()`), reading
+    /// the tile files and the stages before it, and writes its results into the folder;
+    /// `history` holds the outcomes of every tile of every stage before `stage`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a stage or tile out of range or an incomplete
+    /// history; [`Error::Io`] and [`Error::MalformedBinary`] for missing or damaged files
+    /// (a stage before this one not run for every tile); the stage's errors.
+    pub fn run_tile(&self, stage: usize, tile: usize, history: &StageHistory) -> Result<TileOutcome> {
+        let mut store = self.store.clone();
+        self.denoiser.run_tile_stage(&self.plan, &mut store, history, stage, tile)
+    }
+
+    /// Removes the files no stage after `done` reads (call it once every tile of stage
+    /// `done` has run; a stage run again after it would miss them).
+    ///
+    /// # Errors
+    /// [`Error::Io`] for a folder that cannot be read or files that cannot be removed.
+    pub fn prune(&self, done: usize) -> Result<()> {
+        self.store.prune(done)
+    }
+
+    /// Writes the output: the input file with the last stage's positions, in the input's
+    /// order and format (everything else it holds kept, as [`denoise_out_of_core`]), once
+    /// `history` holds every stage. `timings.total` is the time of the steps added up
+    /// (more than the wall time when they ran side by side).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an incomplete history, an output of another format
+    /// than the input or an input changed since the job was prepared; [`Error::Io`] for
+    /// files that cannot be read or written.
+    pub fn finish(&self, output: &Path, history: &StageHistory) -> Result<OutOfCoreReport> {
+        let start = Instant::now();
+        history.check(self.stages(), self.tiles())?;
+        let file = PointFile::open(&self.input)?;
+        check_output(&file, output)?;
+        self.check_input()?;
+        let results = self.store.dir.join("results");
+        let left_in_place = self.store.write_results(&results, self.stages())?;
+        write_output(&file, output, &results, self.centre)?;
+        std::fs::remove_file(&results).map_err(|e| Error::io("remove", &results, e))?;
+        let run = self.denoiser.tiles_run(history, self.points());
+        let plan = &self.plan;
+        let steps = plan.timings.estimate + plan.timings.learn + run.timings.total + start.elapsed();
+        Ok(OutOfCoreReport {
+            points: self.points(),
+            tiles: run.tiles,
+            noise: plan.noise(),
+            radius: plan.radius(),
+            refine_radius: plan.refine_radius(),
+            dictionary: plan.dictionary().cloned(),
+            skipped_patches: run.skipped,
+            mean_code_sizes: run.code_sizes.clone(),
+            left_in_place,
+            halo_growths: run.halo_growths,
+            largest_load: run.largest_load,
+            load_factor: run.load_factor,
+            timings: run.timings(Timings { total: steps, ..plan.timings }),
+        })
+    }
+
+    /// The error for an input changed since the job was prepared.
+    fn check_input(&self) -> Result<()> {
+        if InputStamp::of(&self.input)? != self.stamp {
+            return Err(Error::invalid(
+                "input",
+                self.input.display(),
+                "changed since the job was prepared (size or modification time)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Writes the manifest (beside, then renamed).
+    fn write_manifest(&self) -> Result<()> {
+        let mut text = String::new();
+        let mut line = |args: std::fmt::Arguments<'_>| {
+            let _ = writeln!(text, "{args}");
+        };
+        let joined = |xs: &[f64]| xs.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ");
+        let s = &self.store;
+        line(format_args!("{MANIFEST_FORMAT}"));
+        line(format_args!("params {:016x}", fingerprint(self.denoiser.params())));
+        line(format_args!("input {} {} {}", self.stamp.len, self.stamp.modified, self.input.display()));
+        line(format_args!("points {}", s.n));
+        line(format_args!("passes {}", s.passes));
+        line(format_args!("centre {}", joined(self.centre.as_slice())));
+        line(format_args!("bounds {} {}", joined(&s.bounds.0), joined(&s.bounds.1)));
+        let n = self.plan.numbers();
+        let refine = n.refine_radius.map_or("none".to_string(), |r| format!("{r:?}"));
+        line(format_args!(
+            "plan {} {refine} {}",
+            joined(&[n.mean_nearest, n.median_kth, n.noise, n.radius]),
+            joined(&[n.estimate_seconds, n.learn_seconds])
+        ));
+        match self.plan.dictionary() {
+            None => line(format_args!("dictionary none")),
+            Some(d) => {
+                let (family, size) = match d.basis().descriptor() {
+                    BasisDescriptor::Cosine { order } => ("cosine", order),
+                    BasisDescriptor::Legendre { order } => ("legendre", order),
+                    BasisDescriptor::Zernike { n_functions } => ("zernike", n_functions),
+                };
+                let a = d.coefficients();
+                line(format_args!(
+                    "dictionary {family} {size} {} {} {}",
+                    a.nrows(),
+                    a.ncols(),
+                    joined(a.as_slice())
+                ));
+            }
+        }
+        line(format_args!("tiles {}", s.tiles.len()));
+        for (b, size) in s.tiles.iter().zip(&s.sizes) {
+            line(format_args!("{} {} {size}", joined(&b.low), joined(&b.high)));
+        }
+        line(format_args!("end"));
+        let path = s.dir.join(MANIFEST);
+        let partial = s.dir.join(format!("{MANIFEST}.partial"));
+        std::fs::write(&partial, text).map_err(|e| Error::io("write", &partial, e))?;
+        std::fs::rename(&partial, &path).map_err(|e| Error::io("rename", &path, e))
+    }
+
+    /// The job a manifest's `text` describes, in `dir`, checked.
+    fn parse(denoiser: &Denoiser, dir: &Path, text: &str) -> Result<Self> {
+        let mut lines = Lines { lines: text.lines().enumerate() };
+        lines.expect_line(MANIFEST_FORMAT)?;
+        let (_, params) = lines.field("params")?;
+        if params != format!("{:016x}", fingerprint(denoiser.params())) {
+            return Err(Error::invalid("parameters", params, "are not those the job was prepared with"));
+        }
+        let (number, input) = lines.field("input")?;
+        let mut parts = input.splitn(3, ' ');
+        let mut next = || parts.next().ok_or_else(|| Error::malformed(number + 1, 0, "input line too short"));
+        let len = parse_number::<u64>(next()?, number)?;
+        let modified = parse_number::<u128>(next()?, number)?;
+        let input = PathBuf::from(next()?);
+        let n = lines.count("points", 1, u32::MAX as usize)?;
+        let passes = lines.count("passes", 1, usize::MAX)?;
+        if passes != denoiser.params().passes {
+            return Err(Error::malformed(lines.at(), 0, "passes differ from the parameters'"));
+        }
+        let centre = lines.numbers::<3>("centre")?;
+        let bounds = lines.numbers::<6>("bounds")?;
+        let (number, plan) = lines.field("plan")?;
+        let fields: Vec<&str> = plan.split(' ').collect();
+        let [mean_nearest, median_kth, noise, radius, refine, estimate, learn] = fields[..] else {
+            return Err(Error::malformed(number + 1, 0, "plan line needs 7 fields"));
+        };
+        let f = |s: &str| parse_finite(s, number);
+        let refine_radius = if refine == "none" { None } else { Some(f(refine)?) };
+        let numbers = PlanNumbers {
+            mean_nearest: f(mean_nearest)?,
+            median_kth: f(median_kth)?,
+            noise: f(noise)?,
+            radius: f(radius)?,
+            refine_radius,
+            estimate_seconds: f(estimate)?,
+            learn_seconds: f(learn)?,
+        };
+        let dictionary = lines.dictionary()?;
+        let count = lines.count("tiles", 1, n)?;
+        let (mut tiles, mut sizes) = (Vec::with_capacity(count), Vec::with_capacity(count));
+        let mut total = 0usize;
+        for _ in 0..count {
+            let (number, row) = lines.next_line()?;
+            let values: Vec<&str> = row.split(' ').collect();
+            if values.len() != 7 {
+                return Err(Error::malformed(number + 1, 0, "tile line needs 7 fields"));
+            }
+            let c: Vec<f64> = values[..6].iter().map(|s| parse_finite(s, number)).collect::<Result<_>>()?;
+            let size = parse_number::<usize>(values[6], number)?;
+            total = total.saturating_add(size);
+            if size == 0 || total > n {
+                return Err(Error::malformed(
+                    number + 1,
+                    0,
+                    "tile sizes must be positive and add up to the points",
+                ));
+            }
+            tiles.push(TileBox { low: [c[0], c[1], c[2]], high: [c[3], c[4], c[5]] });
+            sizes.push(size);
+        }
+        if total != n {
+            return Err(Error::malformed(lines.at(), 0, "tile sizes must add up to the points"));
+        }
+        lines.expect_line("end")?;
+        let bounds = ([bounds[0], bounds[1], bounds[2]], [bounds[3], bounds[4], bounds[5]]);
+        let store = DiskStore { dir: dir.to_path_buf(), tiles, sizes, bounds, n, passes };
+        Ok(Self {
+            denoiser: denoiser.clone(),
+            input,
+            stamp: InputStamp { len, modified },
+            centre: Vector3::from(centre),
+            store,
+            plan: DenoisePlan::from_numbers(numbers, dictionary),
+        })
+    }
+}
+
+/// A fingerprint of `params` (FNV-1a of their debug form, which writes every number
+/// exactly).
+fn fingerprint(params: &DenoiseParams) -> u64 {
+    format!("{params:?}")
+        .bytes()
+        .fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// What tells an input file changed: its size and modification time (nanoseconds).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct InputStamp {
+    len: u64,
+    modified: u128,
+}
+
+impl InputStamp {
+    fn of(path: &Path) -> Result<Self> {
+        let meta = std::fs::metadata(path).map_err(|e| Error::io("read", path, e))?;
+        let modified = meta.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok());
+        Ok(Self { len: meta.len(), modified: modified.map_or(0, |d| d.as_nanos()) })
+    }
+}
+
+/// A manifest's lines, numbered from 0.
+struct Lines<'a> {
+    lines: std::iter::Enumerate<std::str::Lines<'a>>,
+}
+
+/// Values a manifest line may hold at most (a dictionary's coefficients).
+const MAX_VALUES: usize = 1 << 24;
+
+impl<'a> Lines<'a> {
+    fn next_line(&mut self) -> Result<(usize, &'a str)> {
+        self.lines.next().ok_or_else(|| Error::malformed(0, 0, "manifest ends early"))
+    }
+
+    /// The number of the line read last (1-based).
+    fn at(&self) -> usize {
+        self.lines.clone().next().map_or(0, |(n, _)| n)
+    }
+
+    fn expect_line(&mut self, expected: &'static str) -> Result<()> {
+        let (number, line) = self.next_line()?;
+        if line != expected {
+            return Err(Error::malformed(number + 1, 0, "not a tile job manifest of this version"));
+        }
+        Ok(())
+    }
+
+    /// The rest of the next line, which must start with `key` and a space.
+    fn field(&mut self, key: &'static str) -> Result<(usize, &'a str)> {
+        let (number, line) = self.next_line()?;
+        let rest = line.strip_prefix(key).and_then(|r| r.strip_prefix(' '));
+        rest.map(|r| (number, r)).ok_or_else(|| Error::malformed(number + 1, 0, "unexpected manifest line"))
+    }
+
+    fn count(&mut self, key: &'static str, least: usize, most: usize) -> Result<usize> {
+        let (number, value) = self.field(key)?;
+        let count = parse_number::<usize>(value, number)?;
+        if count < least || count > most {
+            return Err(Error::malformed(number + 1, 0, "count out of range"));
+        }
+        Ok(count)
+    }
+
+    fn numbers<const N: usize>(&mut self, key: &'static str) -> Result<[f64; N]> {
+        let (number, value) = self.field(key)?;
+        let values: Vec<f64> = value.split(' ').map(|s| parse_finite(s, number)).collect::<Result<_>>()?;
+        <[f64; N]>::try_from(values).map_err(|_| Error::malformed(number + 1, 0, "wrong number of values"))
+    }
+
+    fn dictionary(&mut self) -> Result<Option<DynDictionary>> {
+        let (number, value) = self.field("dictionary")?;
+        if value == "none" {
+            return Ok(None);
+        }
+        let bad = |reason| Error::malformed(number + 1, 0, reason);
+        let mut parts = value.split(' ');
+        let family = parts.next().unwrap_or_default();
+        let mut size = || parse_number::<usize>(parts.next().unwrap_or_default(), number);
+        let (size, rows, cols) = (size()?, size()?, size()?);
+        let descriptor = match family {
+            "cosine" => BasisDescriptor::Cosine { order: size },
+            "legendre" => BasisDescriptor::Legendre { order: size },
+            "zernike" => BasisDescriptor::Zernike { n_functions: size },
+            _ => return Err(bad("unknown basis family")),
+        };
+        if rows.checked_mul(cols).is_none_or(|c| c > MAX_VALUES) {
+            return Err(bad("dictionary too large"));
+        }
+        let values: Vec<f64> = parts.map(|s| parse_finite(s, number)).collect::<Result<_>>()?;
+        if values.len() != rows * cols {
+            return Err(bad("dictionary coefficients do not match its size"));
+        }
+        let basis = AnyBasis::new(descriptor)?;
+        Ok(Some(BasisDictionary::new(basis, DMatrix::from_vec(rows, cols, values))?))
+    }
+}
+
+/// A number of a manifest line.
+fn parse_number<T: std::str::FromStr>(s: &str, number: usize) -> Result<T> {
+    s.parse().map_err(|_| Error::malformed(number + 1, 0, "not a number"))
+}
+
+/// A finite number of a manifest line.
+fn parse_finite(s: &str, number: usize) -> Result<f64> {
+    let x: f64 = parse_number(s, number)?;
+    if !x.is_finite() {
+        return Err(Error::malformed(number + 1, 0, "not a finite number"));
+    }
+    Ok(x)
 }
 
 /// The run's own folder inside the work folder, removed with everything in it when
@@ -228,390 +614,4 @@ impl Drop for WorkDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.path);
     }
-}
-
-/// The [`TileStore`] of tile files: each tile's points (index and local position, in
-/// spatial order) in one file, each stage's results for them in another.
-struct DiskStore {
-    dir: PathBuf,
-    tiles: Vec<TileBox>,
-    sizes: Vec<usize>,
-    bounds: ([f64; 3], [f64; 3]),
-    n: usize,
-    passes: usize,
-    /// The newest stage kept so far.
-    newest: usize,
-    left_in_place: usize,
-}
-
-/// One point of a tile file with what a stage reads of it, and whether it is the loaded
-/// tile's own.
-struct Record {
-    input: Point3<f64>,
-    neighbourhood: Point3<f64>,
-    last: Point3<f64>,
-    code: PatchCode,
-    own: bool,
-}
-
-/// One point of a stage file.
-struct StageRecord {
-    point: Point3<f64>,
-    coverage: u32,
-    code: PatchCode,
-}
-
-impl DiskStore {
-    /// Buckets the points of `file` into tiles of about `points_per_tile`, each tile file
-    /// sorted in spatial order.
-    fn bucket(
-        file: &PointFile,
-        survey: &Survey,
-        points_per_tile: usize,
-        work: &WorkDir,
-        passes: usize,
-    ) -> Result<Self> {
-        let layout = TileLayout::PointsPerTile(points_per_tile);
-        let side = tile_side(layout, &survey.sample, survey.n, survey.bounds)?;
-        let low = survey.bounds.0;
-        let mut ids: HashMap<[u64; 3], usize> = HashMap::new();
-        let mut buffers: Vec<Vec<u8>> = Vec::new();
-        let mut buffered = 0usize;
-        let dir = work.path.clone();
-        let flush = |buffers: &mut Vec<Vec<u8>>| -> Result<()> {
-            for (t, buffer) in buffers.iter_mut().enumerate().filter(|(_, b)| !b.is_empty()) {
-                let path = dir.join(format!("tile-{t}"));
-                let mut f = std::fs::OpenOptions::new()
-                    .create(true)
-                    .append(true)
-                    .open(&path)
-                    .map_err(|e| Error::io("write", &path, e))?;
-                f.write_all(buffer).map_err(|e| Error::io("write", &path, e))?;
-                // Freed, not kept: a spatially sorted input fills one tile after another.
-                *buffer = Vec::new();
-            }
-            Ok(())
-        };
-        let mut index = 0u64;
-        file.for_each(&mut |p| {
-            let p = p - survey.centre;
-            let cube = cube_of(&p, low, side);
-            let next = ids.len();
-            let t = *ids.entry(cube).or_insert(next);
-            if t == buffers.len() {
-                buffers.push(Vec::new());
-            }
-            let buffer = &mut buffers[t];
-            buffer.extend_from_slice(&index.to_le_bytes());
-            for x in [p.x, p.y, p.z] {
-                buffer.extend_from_slice(&x.to_le_bytes());
-            }
-            index += 1;
-            buffered += INPUT_RECORD;
-            if buffered >= BUCKET_BUFFER {
-                buffered = 0;
-                flush(&mut buffers)?;
-            }
-            Ok(())
-        })?;
-        flush(&mut buffers)?;
-        drop(buffers);
-        // Tiles in the order of their cubes, each file sorted in spatial order.
-        let mut cubes: Vec<([u64; 3], usize)> = ids.into_iter().collect();
-        cubes.sort_unstable();
-        let mut tiles = Vec::with_capacity(cubes.len());
-        let mut sizes = Vec::with_capacity(cubes.len());
-        for (t, &(cube, bucket)) in cubes.iter().enumerate() {
-            let from = dir.join(format!("tile-{bucket}"));
-            let mut records = read_input(&from, survey.bounds)?;
-            records.sort_unstable_by_key(|r| r.0);
-            let mut bytes = Vec::with_capacity(records.len() * INPUT_RECORD);
-            for (key, p) in &records {
-                bytes.extend_from_slice(&key.id.to_le_bytes());
-                for x in [p.x, p.y, p.z] {
-                    bytes.extend_from_slice(&x.to_le_bytes());
-                }
-            }
-            let to = dir.join(format!("input-{t}"));
-            std::fs::write(&to, bytes).map_err(|e| Error::io("write", &to, e))?;
-            std::fs::remove_file(&from).map_err(|e| Error::io("remove", &from, e))?;
-            let corner = [0, 1, 2].map(|a| low[a] + cube[a] as f64 * side);
-            tiles.push(TileBox { low: corner, high: corner.map(|c| c + side) });
-            sizes.push(records.len());
-        }
-        Ok(Self {
-            dir,
-            tiles,
-            sizes,
-            bounds: survey.bounds,
-            n: survey.n,
-            passes,
-            newest: 0,
-            left_in_place: 0,
-        })
-    }
-
-    fn input_path(&self, tile: usize) -> PathBuf {
-        self.dir.join(format!("input-{tile}"))
-    }
-
-    fn stage_path(&self, tile: usize, stage: usize) -> PathBuf {
-        self.dir.join(format!("stage-{stage}-{tile}"))
-    }
-
-    /// A tile's stage file, in the order of its points.
-    fn read_stage(&self, tile: usize, stage: usize) -> Result<Vec<StageRecord>> {
-        let path = self.stage_path(tile, stage);
-        let bytes = std::fs::read(&path).map_err(|e| Error::io("read", &path, e))?;
-        let mut reader = Bytes { bytes: &bytes, pos: 0, path: &path };
-        let mut records = Vec::with_capacity(self.sizes[tile]);
-        for _ in 0..self.sizes[tile] {
-            let point = Point3::new(reader.f64()?, reader.f64()?, reader.f64()?);
-            let coverage = reader.u32()?;
-            let weight = reader.f64()?;
-            let len = reader.u32()? as usize;
-            let code = if weight > 0.0 {
-                let residual_norm = reader.f64()?;
-                let mut code = SparseCode { residual_norm, ..SparseCode::new() };
-                for _ in 0..len {
-                    code.support.push(reader.u32()? as usize);
-                    code.values.push(reader.f64()?);
-                }
-                Some((code, weight))
-            } else {
-                None
-            };
-            records.push(StageRecord { point, coverage, code });
-        }
-        Ok(records)
-    }
-
-    /// The last stage's positions by input index into `path` (24 bytes a point), and the
-    /// count of points no patch covered.
-    fn write_results(&mut self, path: &Path) -> Result<()> {
-        let last = self.newest;
-        let file = File::create(path).map_err(|e| Error::io("create", path, e))?;
-        file.set_len(self.n as u64 * 24).map_err(|e| Error::io("write", path, e))?;
-        for tile in 0..self.tiles.len() {
-            let ids = read_records(&self.input_path(tile))?;
-            let results = self.read_stage(tile, last)?;
-            let mut rows: Vec<(u64, Point3<f64>)> =
-                ids.iter().zip(&results).map(|(&(id, _), r)| (id, r.point)).collect();
-            self.left_in_place += results.iter().filter(|r| r.coverage == 0).count();
-            rows.sort_unstable_by_key(|r| r.0);
-            // Runs of consecutive indices in one write each.
-            let mut k = 0;
-            while k < rows.len() {
-                let mut end = k + 1;
-                while end < rows.len() && rows[end].0 == rows[end - 1].0 + 1 {
-                    end += 1;
-                }
-                let mut bytes = Vec::with_capacity((end - k) * 24);
-                for (_, p) in &rows[k..end] {
-                    for x in [p.x, p.y, p.z] {
-                        bytes.extend_from_slice(&x.to_le_bytes());
-                    }
-                }
-                file.write_all_at(&bytes, rows[k].0 * 24).map_err(|e| Error::io("write", path, e))?;
-                k = end;
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Little-endian values read one after the other from a file's bytes.
-struct Bytes<'a> {
-    bytes: &'a [u8],
-    pos: usize,
-    path: &'a Path,
-}
-
-impl Bytes<'_> {
-    fn take<const N: usize>(&mut self) -> Result<[u8; N]> {
-        let end = self.pos + N;
-        let chunk = self.bytes.get(self.pos..end).and_then(|b| <[u8; N]>::try_from(b).ok());
-        self.pos = end;
-        chunk.ok_or_else(|| Error::malformed_binary(self.pos, "tile file ends early").in_file(self.path))
-    }
-
-    fn f64(&mut self) -> Result<f64> {
-        self.take::<8>().map(f64::from_le_bytes)
-    }
-
-    fn u32(&mut self) -> Result<u32> {
-        self.take::<4>().map(u32::from_le_bytes)
-    }
-
-    fn u64(&mut self) -> Result<u64> {
-        self.take::<8>().map(u64::from_le_bytes)
-    }
-}
-
-/// A tile file's points: each one's input index and position.
-fn read_records(path: &Path) -> Result<Vec<(u64, Point3<f64>)>> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io("read", path, e))?;
-    let mut reader = Bytes { bytes: &bytes, pos: 0, path };
-    let mut out = Vec::with_capacity(bytes.len() / INPUT_RECORD);
-    while reader.pos < bytes.len() {
-        let id = reader.u64()?;
-        out.push((id, Point3::new(reader.f64()?, reader.f64()?, reader.f64()?)));
-    }
-    Ok(out)
-}
-
-/// A tile file's points: each one's key in the cloud's spatial order and its position.
-fn read_input(path: &Path, bounds: ([f64; 3], [f64; 3])) -> Result<Vec<(OrderKey, Point3<f64>)>> {
-    let records = read_records(path)?;
-    Ok(records.into_iter().map(|(id, p)| (OrderKey::new([p.x, p.y, p.z], bounds, id), p)).collect())
-}
-
-impl PointStream for DiskStore {
-    fn bounds(&self) -> ([f64; 3], [f64; 3]) {
-        self.bounds
-    }
-
-    fn n_points(&self) -> usize {
-        self.n
-    }
-
-    fn stream(&mut self, visit: &mut dyn FnMut(OrderKey)) -> Result<()> {
-        for tile in 0..self.tiles.len() {
-            for (key, _) in read_input(&self.input_path(tile), self.bounds)? {
-                visit(key);
-            }
-        }
-        Ok(())
-    }
-}
-
-impl TileStore for DiskStore {
-    fn tiles(&self) -> &[TileBox] {
-        &self.tiles
-    }
-
-    fn bounds(&self) -> ([f64; 3], [f64; 3]) {
-        self.bounds
-    }
-
-    fn n_points(&self) -> usize {
-        self.n
-    }
-
-    fn load(
-        &mut self,
-        tile: usize,
-        low: [f64; 3],
-        high: [f64; 3],
-        search: f64,
-        stage: usize,
-    ) -> Result<Loaded> {
-        let (neighbourhoods, last_pass) = stage_reads(stage, self.passes);
-        let relax = last_pass.is_some();
-        let inside = |p: &Point3<f64>| in_box(p, low, high);
-        let meets =
-            |b: &TileBox| (0..3).all(|a| b.low[a] <= high[a] + search && low[a] - search <= b.high[a]);
-        let mut records: Vec<Record> = Vec::new();
-        let mut order: Vec<(OrderKey, u32)> = Vec::new();
-        for (u, _) in self.tiles.iter().enumerate().filter(|(_, b)| meets(b)) {
-            let points = read_records(&self.input_path(u))?;
-            let before = neighbourhoods.map(|s| self.read_stage(u, s)).transpose()?;
-            let mut last = last_pass.map(|s| self.read_stage(u, s)).transpose()?;
-            for (k, (id, input)) in points.into_iter().enumerate() {
-                let neighbourhood = before.as_ref().map_or(input, |b| b[k].point);
-                let moved_in = last.as_ref().is_some_and(|l| inside(&l[k].point));
-                // The tile's own points always (a box rebuilt from the grid can miss one by
-                // rounding).
-                if !(u == tile || inside(&input) || inside(&neighbourhood) || moved_in) {
-                    continue;
-                }
-                let (last, code) = match last.as_mut() {
-                    Some(l) => (l[k].point, l[k].code.take()),
-                    None => (input, None),
-                };
-                // Loads hold fewer points than a run names with 32 bits.
-                order.push((
-                    OrderKey::new([input.x, input.y, input.z], self.bounds, id),
-                    records.len() as u32,
-                ));
-                records.push(Record { input, neighbourhood, last, code, own: u == tile });
-            }
-        }
-        order.sort_unstable();
-        let mut loaded = Loaded::default();
-        let mut before = Vec::with_capacity(order.len());
-        for (k, &(_, r)) in order.iter().enumerate() {
-            let record = &mut records[r as usize];
-            loaded.input.push(record.input);
-            before.push(record.neighbourhood);
-            if relax {
-                loaded.last.push(record.last);
-                loaded.codes.push(record.code.take());
-            }
-            if record.own {
-                loaded.own.push(k);
-            }
-        }
-        loaded.neighbourhoods = neighbourhoods.map(|_| before);
-        Ok(loaded)
-    }
-
-    fn keep(&mut self, tile: usize, stage: usize, share: StageShare) -> Result<()> {
-        if stage > self.newest {
-            // No later stage reads a stage three back.
-            if let Some(old) = stage.checked_sub(3).filter(|&s| s > 0) {
-                for t in 0..self.tiles.len() {
-                    let _ = std::fs::remove_file(self.stage_path(t, old));
-                }
-            }
-            self.newest = stage;
-        }
-        let path = self.stage_path(tile, stage);
-        let file = File::create(&path).map_err(|e| Error::io("create", &path, e))?;
-        let mut out = BufWriter::new(file);
-        let mut bytes = Vec::with_capacity(64);
-        for (k, p) in share.points.iter().enumerate() {
-            bytes.clear();
-            for x in [p.x, p.y, p.z] {
-                bytes.extend_from_slice(&x.to_le_bytes());
-            }
-            bytes.extend_from_slice(&share.coverage[k].to_le_bytes());
-            match share.codes.get(k).and_then(Option::as_ref) {
-                Some((code, weight)) => {
-                    bytes.extend_from_slice(&weight.to_le_bytes());
-                    bytes.extend_from_slice(&(code.support.len() as u32).to_le_bytes());
-                    bytes.extend_from_slice(&code.residual_norm.to_le_bytes());
-                    for (&atom, &value) in code.support.iter().zip(&code.values) {
-                        bytes.extend_from_slice(&(atom as u32).to_le_bytes());
-                        bytes.extend_from_slice(&value.to_le_bytes());
-                    }
-                }
-                None => {
-                    bytes.extend_from_slice(&0.0f64.to_le_bytes());
-                    bytes.extend_from_slice(&0u32.to_le_bytes());
-                }
-            }
-            out.write_all(&bytes).map_err(|e| Error::io("write", &path, e))?;
-        }
-        out.flush().map_err(|e| Error::io("write", &path, e))
-    }
-}
-
-/// Writes `output`: `file` with the positions of `results` (local, by input index) moved
-/// back by `centre`; a point the run left where it was keeps its exact input. Written
-/// beside `output` first and renamed, so a failed run leaves no partial output.
-fn write_output(file: &PointFile, output: &Path, results: &Path, centre: Vector3<f64>) -> Result<()> {
-    let source = File::open(results).map_err(|e| Error::io("read", results, e))?;
-    let mut reader = BufReader::with_capacity(1 << 20, source);
-    let mut record = [0u8; 24];
-    crate::tools::write_atomically_with(output, |temporary| {
-        file.rewrite(temporary, &mut |input| {
-            reader.read_exact(&mut record).map_err(|e| Error::io("read", results, e))?;
-            let x = |k: usize| {
-                f64::from_le_bytes(<[u8; 8]>::try_from(&record[8 * k..8 * k + 8]).unwrap_or_default())
-            };
-            let p = Point3::new(x(0), x(1), x(2));
-            Ok(if p == input - centre { input } else { p + centre })
-        })
-    })
 }
