@@ -24,10 +24,12 @@ import numpy as np
 from . import _native
 
 __all__ = [
+    "PARAMETERS",
     "DenoiseReport",
     "Dictionary",
     "Error",
     "SparseCode",
+    "TileJob",
     "denoise",
     "estimated_noise",
     "lasso",
@@ -146,23 +148,121 @@ def denoise(
     Raises :class:`Error` for bad input (shape, NaN, too few points) or parameters,
     ``TypeError`` for an array that is not float64.
     """
-    report = _native.denoise(
-        points,
-        radius=radius,
-        points_per_patch=points_per_patch,
-        noise=noise,
-        dictionary=dictionary,
-        passes=passes,
-        refine_radius=refine_radius,
-        relax=relax,
-        normals=normals,
-        outliers=outliers,
-        atoms=atoms,
-        training_patches=training_patches,
-        learning_iterations=learning_iterations,
-        seed=seed,
-    )
+    report = _native.denoise(points, _params(**_keywords(locals())))
     return DenoiseReport(**report)
+
+
+def _keywords(scope: dict) -> dict:
+    """The denoiser's keywords among a function's locals."""
+    return {k: scope[k] for k in PARAMETERS}
+
+
+PARAMETERS = (
+    "radius",
+    "points_per_patch",
+    "noise",
+    "dictionary",
+    "passes",
+    "refine_radius",
+    "relax",
+    "normals",
+    "outliers",
+    "atoms",
+    "training_patches",
+    "learning_iterations",
+    "seed",
+)
+"""The keywords of :func:`denoise` that choose the denoiser's parameters (the ones a
+:class:`TileJob` and :mod:`cloud_dictionary.dask` take too)."""
+
+
+def _params(**keywords):
+    """The native parameters of ``keywords`` (unknown names raise ``TypeError``)."""
+    return _native.params(**keywords)
+
+
+class TileJob:
+    """An out-of-core run in steps that separate processes can run (the crate's
+    ``io::TileJob``; :mod:`cloud_dictionary.dask` runs one task per step).
+
+    ``TileJob.prepare(input, folder, points_per_tile, **params)`` buckets the point file
+    ``input`` (XYZ or binary PLY) into tile files in ``folder`` (new or empty) and
+    measures the plan (noise, radii, dictionary) on a bounded sample, with every thread of
+    this process. ``TileJob.open(folder, **params)`` opens it in any process that sees the
+    folder (the same parameters: others are refused). Then :meth:`run_tile` for every tile
+    of stage 1, 2, …, each given the outcomes of every earlier stage, and :meth:`finish`.
+    Each step is pure: run again, it writes the same bytes. The output is the one-process
+    out-of-core run's, bit for bit. The folder is not removed.
+    """
+
+    def __init__(self, native):
+        self._native = native
+
+    @staticmethod
+    def prepare(input, folder, points_per_tile: int = 500_000, **params) -> "TileJob":
+        """Prepares a job (see the class)."""
+        return TileJob(_native.TileJob.prepare(str(input), str(folder), points_per_tile, _params(**params)))
+
+    @staticmethod
+    def open(folder, **params) -> "TileJob":
+        """The job prepared in ``folder`` with ``params``."""
+        return TileJob(_native.TileJob.open(str(folder), _params(**params)))
+
+    @property
+    def tiles(self) -> int:
+        """Tiles holding points."""
+        return self._native.tiles
+
+    @property
+    def stages(self) -> int:
+        """Stages: one per pass, then the relaxation."""
+        return self._native.stages
+
+    @property
+    def points(self) -> int:
+        """The input's points."""
+        return self._native.points
+
+    @property
+    def tile_points(self) -> List[int]:
+        """Each tile's points."""
+        return self._native.tile_points
+
+    @property
+    def noise(self) -> float:
+        """The noise level the plan fixed."""
+        return self._native.noise
+
+    @property
+    def radius(self) -> float:
+        """The first pass's patch radius."""
+        return self._native.radius
+
+    @property
+    def refine_radius(self) -> Optional[float]:
+        """The later passes' patch radius."""
+        return self._native.refine_radius
+
+    def run_tile(self, stage: int, tile: int, history: List[List[dict]]) -> dict:
+        """Runs ``tile`` (from 0) of ``stage`` (from 1); ``history[s]`` holds the outcome
+        dicts of stage ``s + 1``, one per tile. Returns this step's outcome: how far its
+        points moved (``moved``, ``low``, ``high``), its codes (``coded``, ``atoms``), its
+        loads (``loaded``, ``largest_load``, ``halo_growths``) and times (``seconds``,
+        ``stage_seconds``)."""
+        return self._native.run_tile(stage, tile, history)
+
+    def prune(self, done: int) -> None:
+        """Removes the files no stage after ``done`` reads (once all its tiles ran)."""
+        self._native.prune(done)
+
+    def finish(self, output, history: List[List[dict]]) -> dict:
+        """Writes ``output`` (the input's format, everything else it holds kept) in the
+        input's order; returns the report: ``points``, ``tiles``, ``noise``, ``radius``,
+        ``refine_radius``, ``skipped_patches``, ``mean_code_sizes``, ``left_in_place``,
+        ``halo_growths``, ``largest_load``, ``load_factor`` (points loaded over all tile
+        stages per point and stage: 1 + the halos' overhead), ``seconds`` (the steps'
+        times added up), ``stage_seconds``."""
+        return self._native.finish(str(output), history)
 
 
 def estimated_noise(points: np.ndarray) -> float:

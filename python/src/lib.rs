@@ -4,11 +4,12 @@
 //! while the work runs. `cloud_dictionary/__init__.py` wraps it.
 #![forbid(unsafe_code)]
 
+use cloud_dictionary::denoise::Timings;
 use cloud_dictionary::nalgebra::{DMatrix, Point2, Point3};
 use cloud_dictionary::{
     AnyBasis, BasisDescriptor, BasisDictionary, ContinuousDictionary, DenoiseParams, Denoiser,
     DictionaryChoice, Lasso, LassoAlgorithm, LassoParams, NoiseChoice, Omp, OmpParams, PointCloud, Pursuit,
-    RadiusChoice, RelaxParams, SparseCode,
+    RadiusChoice, RelaxParams, SparseCode, StageHistory, TileOutcome,
 };
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
@@ -40,18 +41,22 @@ fn array_of<'py>(py: Python<'py>, points: &[Point3<f64>]) -> Bound<'py, PyArray2
         .map_or_else(|_| Array2::zeros((0, 3)).into_pyarray(py), |a| a.into_pyarray(py))
 }
 
-/// Denoises an `(n, 3)` float64 array; returns a dict (`points`, `coverage`, `normals`,
-/// `outliers`, `noise`, `radius`, `refine_radius`, `skipped_patches`, `mean_code_sizes`, `seconds`).
+/// The denoiser's parameters, made once from keywords ([`params`]) and handed to the
+/// work.
+#[pyclass(module = "cloud_dictionary._native", frozen)]
+struct Params {
+    inner: DenoiseParams,
+}
+
+/// The denoiser's parameters from keywords; `None` keeps the default or automatic choice.
 #[pyfunction]
 #[pyo3(signature = (
-    points, *, radius=None, points_per_patch=None, noise=None, dictionary="learned",
+    *, radius=None, points_per_patch=None, noise=None, dictionary="learned",
     passes=None, refine_radius=None, relax=true, normals=false, outliers=true, atoms=None,
     training_patches=None, learning_iterations=None, seed=0
 ))]
 #[allow(clippy::too_many_arguments)]
-fn denoise<'py>(
-    py: Python<'py>,
-    points: PyReadonlyArray2<'py, f64>,
+fn params(
     radius: Option<f64>,
     points_per_patch: Option<usize>,
     noise: Option<f64>,
@@ -65,7 +70,7 @@ fn denoise<'py>(
     training_patches: Option<usize>,
     learning_iterations: Option<usize>,
     seed: u64,
-) -> PyResult<Bound<'py, PyDict>> {
+) -> PyResult<Params> {
     // The keywords; `None` keeps the default or automatic choice.
     let defaults = DenoiseParams::default();
     let dictionary = match dictionary {
@@ -100,7 +105,21 @@ fn denoise<'py>(
         seed,
         ..defaults
     };
-    let denoiser = Denoiser::new(params).map_err(error)?;
+    // Checked here, so that a bad keyword fails before any work.
+    Denoiser::new(params.clone()).map_err(error)?;
+    Ok(Params { inner: params })
+}
+
+/// Denoises an `(n, 3)` float64 array; returns a dict (`points`, `coverage`, `normals`,
+/// `outliers`, `noise`, `radius`, `refine_radius`, `skipped_patches`, `mean_code_sizes`,
+/// `seconds`, `stage_seconds`).
+#[pyfunction]
+fn denoise<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    params: &Params,
+) -> PyResult<Bound<'py, PyDict>> {
+    let denoiser = Denoiser::new(params.inner.clone()).map_err(error)?;
     let points = points_of(&points)?;
     let report = py
         .allow_threads(move || PointCloud::new(points).and_then(|cloud| denoiser.denoise(&cloud)))
@@ -124,7 +143,12 @@ fn denoise<'py>(
     out.set_item("skipped_patches", report.skipped_patches)?;
     out.set_item("mean_code_sizes", report.mean_code_sizes.clone())?;
     out.set_item("seconds", report.timings.total.as_secs_f64())?;
-    let t = &report.timings;
+    out.set_item("stage_seconds", stage_seconds(py, &report.timings)?)?;
+    Ok(out)
+}
+
+/// The stages of `t` by name, in seconds.
+fn stage_seconds<'py>(py: Python<'py>, t: &Timings) -> PyResult<Bound<'py, PyDict>> {
     let stages = PyDict::new(py);
     for (name, d) in [
         ("estimate", t.estimate),
@@ -136,8 +160,7 @@ fn denoise<'py>(
     ] {
         stages.set_item(name, d.as_secs_f64())?;
     }
-    out.set_item("stage_seconds", stages)?;
-    Ok(out)
+    Ok(stages)
 }
 
 /// The noise level the automatic run would use on an `(n, 3)` float64 array.
@@ -366,9 +389,197 @@ fn lasso<'py>(
     Ok(code_of(py, code))
 }
 
+/// An out-of-core run in steps (the crate's `io::TileJob`): prepared once in a folder,
+/// each tile of each stage run by any process that opens the folder, finished once.
+#[pyclass(module = "cloud_dictionary._native", frozen)]
+struct TileJob {
+    inner: cloud_dictionary::io::TileJob,
+}
+
+/// A tile stage's outcome as a dict of plain values (what a Dask task returns).
+fn outcome_dict<'py>(py: Python<'py>, o: &TileOutcome) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    out.set_item("moved", o.moved)?;
+    out.set_item("low", o.low.to_vec())?;
+    out.set_item("high", o.high.to_vec())?;
+    out.set_item("coded", o.coded)?;
+    out.set_item("atoms", o.atoms)?;
+    out.set_item("loaded", o.loaded)?;
+    out.set_item("largest_load", o.largest_load)?;
+    out.set_item("halo_growths", o.halo_growths)?;
+    out.set_item("seconds", o.timings.total.as_secs_f64())?;
+    out.set_item("stage_seconds", stage_seconds(py, &o.timings)?)?;
+    Ok(out)
+}
+
+/// A duration of `seconds` (finite, `>= 0`).
+fn duration(seconds: f64) -> PyResult<std::time::Duration> {
+    std::time::Duration::try_from_secs_f64(seconds)
+        .map_err(|_| Error::new_err(format!("seconds must be finite and >= 0, got {seconds}")))
+}
+
+/// The outcome an [`outcome_dict`] holds.
+fn outcome_of(d: &Bound<'_, PyDict>) -> PyResult<TileOutcome> {
+    fn item<'py, T: FromPyObject<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
+        let value = d.get_item(key)?.ok_or_else(|| Error::new_err(format!("tile outcome lacks {key:?}")))?;
+        value.extract().map_err(|e| Error::new_err(format!("tile outcome {key:?}: {e}")))
+    }
+    let mut o = TileOutcome::default();
+    o.moved = item(d, "moved")?;
+    o.low = item(d, "low")?;
+    o.high = item(d, "high")?;
+    o.coded = item(d, "coded")?;
+    o.atoms = item(d, "atoms")?;
+    o.loaded = item(d, "loaded")?;
+    o.largest_load = item(d, "largest_load")?;
+    o.halo_growths = item(d, "halo_growths")?;
+    o.timings.total = duration(item(d, "seconds")?)?;
+    let stages: Bound<'_, PyDict> = item(d, "stage_seconds")?;
+    let t = &mut o.timings;
+    for (name, slot) in [
+        ("extract", &mut t.extract),
+        ("code", &mut t.code),
+        ("average", &mut t.average),
+        ("relax", &mut t.relax),
+    ] {
+        *slot = duration(item(&stages, name)?)?;
+    }
+    Ok(o)
+}
+
+/// The history a list (stages) of lists (tiles) of outcome dicts holds.
+fn history_of(stages: Vec<Vec<Bound<'_, PyDict>>>) -> PyResult<StageHistory> {
+    let mut history = StageHistory::new();
+    for stage in stages {
+        history.push(stage.iter().map(outcome_of).collect::<PyResult<_>>()?);
+    }
+    Ok(history)
+}
+
+#[pymethods]
+impl TileJob {
+    /// Buckets the point file `input` (XYZ or binary PLY) into tiles of about
+    /// `points_per_tile` points in the empty (or new) folder `folder` and measures the
+    /// plan, with every thread of this process.
+    #[staticmethod]
+    fn prepare(
+        py: Python<'_>,
+        input: std::path::PathBuf,
+        folder: std::path::PathBuf,
+        points_per_tile: usize,
+        params: &Params,
+    ) -> PyResult<Self> {
+        let denoiser = Denoiser::new(params.inner.clone()).map_err(error)?;
+        let inner = py
+            .allow_threads(move || {
+                cloud_dictionary::io::TileJob::prepare(
+                    &denoiser,
+                    &input,
+                    &folder,
+                    points_per_tile,
+                    &mut |_| std::ops::ControlFlow::Continue(()),
+                )
+            })
+            .map_err(error)?;
+        Ok(Self { inner })
+    }
+
+    /// The job prepared in `folder` with `params`.
+    #[staticmethod]
+    fn open(folder: std::path::PathBuf, params: &Params) -> PyResult<Self> {
+        let denoiser = Denoiser::new(params.inner.clone()).map_err(error)?;
+        let inner = cloud_dictionary::io::TileJob::open(&denoiser, &folder).map_err(error)?;
+        Ok(Self { inner })
+    }
+
+    #[getter]
+    fn tiles(&self) -> usize {
+        self.inner.tiles()
+    }
+
+    #[getter]
+    fn stages(&self) -> usize {
+        self.inner.stages()
+    }
+
+    #[getter]
+    fn points(&self) -> usize {
+        self.inner.points()
+    }
+
+    #[getter]
+    fn tile_points(&self) -> Vec<usize> {
+        self.inner.tile_points().to_vec()
+    }
+
+    #[getter]
+    fn noise(&self) -> f64 {
+        self.inner.plan().noise()
+    }
+
+    #[getter]
+    fn radius(&self) -> f64 {
+        self.inner.plan().radius()
+    }
+
+    #[getter]
+    fn refine_radius(&self) -> Option<f64> {
+        self.inner.plan().refine_radius()
+    }
+
+    /// Runs `tile` of `stage` given the outcomes of every earlier stage; returns its
+    /// outcome.
+    fn run_tile<'py>(
+        &self,
+        py: Python<'py>,
+        stage: usize,
+        tile: usize,
+        history: Vec<Vec<Bound<'py, PyDict>>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let history = history_of(history)?;
+        let outcome = py.allow_threads(|| self.inner.run_tile(stage, tile, &history)).map_err(error)?;
+        outcome_dict(py, &outcome)
+    }
+
+    /// Removes the files no stage after `done` reads.
+    fn prune(&self, done: usize) -> PyResult<()> {
+        self.inner.prune(done).map_err(error)
+    }
+
+    /// Writes the output file (the input's format) once `history` holds every stage;
+    /// returns the run's report as a dict.
+    fn finish<'py>(
+        &self,
+        py: Python<'py>,
+        output: std::path::PathBuf,
+        history: Vec<Vec<Bound<'py, PyDict>>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let history = history_of(history)?;
+        let report = py.allow_threads(|| self.inner.finish(&output, &history)).map_err(error)?;
+        let out = PyDict::new(py);
+        out.set_item("points", report.points)?;
+        out.set_item("tiles", report.tiles)?;
+        out.set_item("noise", report.noise)?;
+        out.set_item("radius", report.radius)?;
+        out.set_item("refine_radius", report.refine_radius)?;
+        out.set_item("skipped_patches", report.skipped_patches)?;
+        out.set_item("mean_code_sizes", report.mean_code_sizes.clone())?;
+        out.set_item("left_in_place", report.left_in_place)?;
+        out.set_item("halo_growths", report.halo_growths)?;
+        out.set_item("largest_load", report.largest_load)?;
+        out.set_item("load_factor", report.load_factor)?;
+        out.set_item("seconds", report.timings.total.as_secs_f64())?;
+        out.set_item("stage_seconds", stage_seconds(py, &report.timings)?)?;
+        Ok(out)
+    }
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Dictionary>()?;
+    m.add_class::<Params>()?;
+    m.add_class::<TileJob>()?;
+    m.add_function(wrap_pyfunction!(params, m)?)?;
     m.add_function(wrap_pyfunction!(omp, m)?)?;
     m.add_function(wrap_pyfunction!(lasso, m)?)?;
     m.add_function(wrap_pyfunction!(denoise, m)?)?;

@@ -180,9 +180,9 @@ pub struct TileOutcome {
     pub timings: Timings,
 }
 
-impl TileOutcome {
-    /// Nothing done yet.
-    fn empty() -> Self {
+impl Default for TileOutcome {
+    /// Nothing done yet: no motion, an empty extent, no loads.
+    fn default() -> Self {
         Self {
             moved: 0.0,
             low: [f64::INFINITY; 3],
@@ -241,6 +241,15 @@ impl StageHistory {
                 format_args!("a stage of {} outcomes for {tiles} tiles", wrong.len()),
                 "must have one outcome per tile",
             ));
+        }
+        // Halos are sized from these: a NaN would never be wide enough.
+        let motion = self.stages.iter().flatten().map(|o| o.moved).find(|m| !(m.is_finite() && *m >= 0.0));
+        if let Some(moved) = motion {
+            return Err(Error::invalid("history", format_args!("moved {moved}"), "must be finite and >= 0"));
+        }
+        let corners = |o: &TileOutcome| o.low.iter().chain(&o.high).any(|c| c.is_nan());
+        if self.stages.iter().flatten().any(corners) {
+            return Err(Error::invalid("history", "a NaN corner", "extents must be numbers"));
         }
         Ok(())
     }
@@ -637,7 +646,7 @@ impl<'a> TiledRun<'a> {
         first_halo: Option<f64>,
         history: StageHistory,
     ) -> Self {
-        let (outcome, clock) = (TileOutcome::empty(), StageClock::default());
+        let (outcome, clock) = (TileOutcome::default(), StageClock::default());
         Self { denoiser, plan, store, first_halo, history, outcome, clock }
     }
 
@@ -658,7 +667,7 @@ impl<'a> TiledRun<'a> {
     /// the store, its outcome returned.
     fn stage_tile(&mut self, stage: usize, tile: usize) -> Result<TileOutcome> {
         let start = Instant::now();
-        self.outcome = TileOutcome::empty();
+        self.outcome = TileOutcome::default();
         self.clock = StageClock::default();
         let passes = self.denoiser.params.passes;
         let share = if stage <= passes {
