@@ -406,6 +406,7 @@ fn outcome_dict<'py>(py: Python<'py>, o: &TileOutcome) -> PyResult<Bound<'py, Py
     out.set_item("atoms", o.atoms)?;
     out.set_item("loaded", o.loaded)?;
     out.set_item("largest_load", o.largest_load)?;
+    out.set_item("patches", o.patches)?;
     out.set_item("halo_growths", o.halo_growths)?;
     out.set_item("seconds", o.timings.total.as_secs_f64())?;
     out.set_item("stage_seconds", stage_seconds(py, &o.timings)?)?;
@@ -432,6 +433,7 @@ fn outcome_of(d: &Bound<'_, PyDict>) -> PyResult<TileOutcome> {
     o.atoms = item(d, "atoms")?;
     o.loaded = item(d, "loaded")?;
     o.largest_load = item(d, "largest_load")?;
+    o.patches = item(d, "patches")?;
     o.halo_growths = item(d, "halo_growths")?;
     o.timings.total = duration(item(d, "seconds")?)?;
     let stages: Bound<'_, PyDict> = item(d, "stage_seconds")?;
@@ -568,6 +570,7 @@ impl TileJob {
         out.set_item("halo_growths", report.halo_growths)?;
         out.set_item("largest_load", report.largest_load)?;
         out.set_item("load_factor", report.load_factor)?;
+        out.set_item("patch_factor", report.patch_factor)?;
         out.set_item("seconds", report.timings.total.as_secs_f64())?;
         out.set_item("stage_seconds", stage_seconds(py, &report.timings)?)?;
         Ok(out)

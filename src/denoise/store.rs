@@ -93,69 +93,152 @@ pub(crate) fn in_box(p: &Point3<f64>, low: [f64; 3], high: [f64; 3]) -> bool {
     (0..3).all(|a| low[a] <= p[a] && p[a] <= high[a])
 }
 
-/// Refinements of a [`TileLayout::PointsPerTile`](super::TileLayout) side by the
-/// occupancy it gives.
-const OCCUPANCY_ROUNDS: usize = 4;
-
-/// The cube of side `side` holding `p`, counted from `low`.
-pub(crate) fn cube_of(p: &Point3<f64>, low: [f64; 3], side: f64) -> [u64; 3] {
-    [0, 1, 2].map(|a| ((p[a] - low[a]) / side) as u64)
+/// How a [`TileLayout`](super::TileLayout) assigns points to tiles: cubes of a grid
+/// ([`TileLayout::Side`](super::TileLayout::Side)), or the cells of a tree of splits
+/// balanced on the points ([`TileLayout::PointsPerTile`](super::TileLayout::PointsPerTile)).
+/// A tile is named by a key; tiles are run in the order of their keys.
+#[derive(Debug, Clone)]
+pub(crate) enum Partition {
+    /// Cubes of side `side` counted from `low`; a key is a cube's index along each axis.
+    Cubes { low: [f64; 3], side: f64 },
+    /// The cloud's bounding box split recursively (node 0 the root); a key is `[leaf, 0,
+    /// 0]`.
+    Splits { nodes: Vec<Split>, leaves: Vec<TileBox> },
 }
 
-/// The side of the cubes of a [`TileLayout`](super::TileLayout) over a cloud with
-/// bounding box `low..high`, `points` (a sample of the cloud, or all of it) standing for
-/// `n` points; 1 when the box has no extent.
-///
-/// # Errors
-/// [`Error::InvalidParameter`] for a side that is not finite and positive or a point count
-/// of 0.
-pub(crate) fn tile_side(
-    layout: super::TileLayout,
-    points: &[Point3<f64>],
-    n: usize,
-    (low, high): ([f64; 3], [f64; 3]),
-) -> Result<f64> {
-    let extent = (0..3).map(|a| high[a] - low[a]).fold(0.0, f64::max);
-    let side = match layout {
-        super::TileLayout::Side(s) => s,
-        super::TileLayout::PointsPerTile(count) => {
-            check_count("points_per_tile", count, usize::MAX)?;
-            side_for(points, n, low, extent, count)
+/// A node of [`Partition::Splits`]: points with `p[axis] < at` go `below`, the others
+/// `above`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Split {
+    axis: usize,
+    at: f64,
+    below: Child,
+    above: Child,
+}
+
+/// A split's side: another split, or a leaf (a tile).
+#[derive(Debug, Clone, Copy)]
+enum Child {
+    Node(usize),
+    Leaf(usize),
+}
+
+impl Partition {
+    /// The partition of `layout` over a cloud with bounding box `bounds`, `points` (a
+    /// sample of the cloud, or all of it) standing for `n` points.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a side that is not finite and positive or a point
+    /// count of 0.
+    pub(crate) fn new(
+        layout: super::TileLayout,
+        points: &[Point3<f64>],
+        n: usize,
+        bounds: ([f64; 3], [f64; 3]),
+    ) -> Result<Self> {
+        match layout {
+            super::TileLayout::Side(side) => {
+                if !(side.is_finite() && side > 0.0) {
+                    return Err(Error::invalid("tile side", side, "must be finite and > 0"));
+                }
+                Ok(Self::Cubes { low: bounds.0, side })
+            }
+            super::TileLayout::PointsPerTile(count) => {
+                check_count("points_per_tile", count, usize::MAX)?;
+                let share = n as f64 / points.len().max(1) as f64;
+                let mut sample = points.to_vec();
+                let mut out = (Vec::new(), Vec::new());
+                let root = TileBox { low: bounds.0, high: bounds.1 };
+                split(&mut sample, share, count as f64, root, &mut out);
+                Ok(Self::Splits { nodes: out.0, leaves: out.1 })
+            }
         }
+    }
+
+    /// The key of the tile holding `p`.
+    pub(crate) fn key(&self, p: &Point3<f64>) -> [u64; 3] {
+        match self {
+            Self::Cubes { low, side } => [0, 1, 2].map(|a| ((p[a] - low[a]) / side) as u64),
+            Self::Splits { nodes, .. } => {
+                let mut child = if nodes.is_empty() { Child::Leaf(0) } else { Child::Node(0) };
+                loop {
+                    match child {
+                        Child::Leaf(leaf) => return [leaf as u64, 0, 0],
+                        Child::Node(k) => {
+                            let s = &nodes[k];
+                            child = if p[s.axis] < s.at { s.below } else { s.above };
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The box of the tile named `key` (it holds every point of that key).
+    pub(crate) fn tile_box(&self, key: [u64; 3]) -> TileBox {
+        match self {
+            Self::Cubes { low, side } => {
+                let corner = [0, 1, 2].map(|a| low[a] + key[a] as f64 * side);
+                TileBox { low: corner, high: corner.map(|c| c + side) }
+            }
+            Self::Splits { leaves, .. } => leaves[key[0] as usize],
+        }
+    }
+}
+
+/// Splits `cell` (holding `points`, each standing for `share` points) into cells of at most
+/// about `count` points: across the widest spread of its points, at the quantile that leaves
+/// each side a whole number of cells; returns the cell's child, its splits and leaves
+/// appended to `out`.
+fn split(
+    points: &mut [Point3<f64>],
+    share: f64,
+    count: f64,
+    cell: TileBox,
+    out: &mut (Vec<Split>, Vec<TileBox>),
+) -> Child {
+    let parts = (points.len() as f64 * share / count).ceil();
+    let leaf = |out: &mut (Vec<Split>, Vec<TileBox>)| {
+        out.1.push(cell);
+        Child::Leaf(out.1.len() - 1)
     };
-    if !(side.is_finite() && side > 0.0) {
-        return Err(Error::invalid("tile side", side, "must be finite and > 0"));
+    if parts <= 1.0 || points.len() < 2 {
+        return leaf(out);
     }
-    Ok(if extent > 0.0 { side } else { 1.0 })
-}
-
-/// The cube side for about `count` points per cube: first as if the surface filled the box
-/// (`extent` its largest side), then corrected by the occupancy, the mean size of the cube
-/// a point falls in (weighted by points, so slivers of the surface in a corner cube do not
-/// count as tiles of their own), measured on `points` standing for `n`; the side whose
-/// occupancy came closest wins (cube counts are discrete).
-fn side_for(points: &[Point3<f64>], n: usize, low: [f64; 3], extent: f64, count: usize) -> f64 {
-    let (scale, count) = (n as f64 / points.len().max(1) as f64, count as f64);
-    let mut side = extent * (count / n as f64).sqrt();
-    let mut best = (f64::INFINITY, side);
-    for _ in 0..OCCUPANCY_ROUNDS {
-        if !(side.is_finite() && side > 0.0) {
-            break;
+    let spread = |a: usize| {
+        let (lo, hi) =
+            points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p[a]), h.max(p[a])));
+        hi - lo
+    };
+    let axis =
+        (0..3).map(|a| (spread(a), a)).fold((f64::NEG_INFINITY, 0), |b, s| if s.0 > b.0 { s } else { b }).1;
+    let below_parts = (parts / 2.0).floor();
+    let k = ((points.len() as f64 * below_parts / parts) as usize).clamp(1, points.len() - 1);
+    points.select_nth_unstable_by(k, |p, q| p[axis].total_cmp(&q[axis]));
+    let mut at = points[k][axis];
+    // Points equal to the split go above; if that leaves none below (many equal to the
+    // smallest), the split moves to the next value.
+    let mut below = points.iter().filter(|p| p[axis] < at).count();
+    if below == 0 {
+        let next = points.iter().map(|p| p[axis]).filter(|&x| x > at).fold(f64::INFINITY, f64::min);
+        if !next.is_finite() {
+            return leaf(out);
         }
-        let mut counts: std::collections::HashMap<[u64; 3], usize> = Default::default();
-        for p in points {
-            *counts.entry(cube_of(p, low, side)).or_default() += 1;
-        }
-        // A point's cube holds about `scale` times its sampled count.
-        let per_cube = counts.values().map(|&c| (c * c) as f64).sum::<f64>() / points.len().max(1) as f64;
-        let per_cube = (per_cube * scale).max(1.0);
-        let miss = (per_cube / count).ln().abs();
-        if miss < best.0 {
-            best = (miss, side);
-        }
-        side *= (count / per_cube).sqrt().clamp(0.5, 2.0);
+        at = next;
+        below = points.iter().filter(|p| p[axis] < at).count();
     }
-    best.1
+    points.sort_unstable_by(|p, q| (p[axis] >= at).cmp(&(q[axis] >= at)));
+    let node = out.0.len();
+    out.0.push(Split { axis, at, below: Child::Leaf(0), above: Child::Leaf(0) });
+    let (mut low_cell, mut high_cell) = (cell, cell);
+    low_cell.high[axis] = at;
+    high_cell.low[axis] = at;
+    let (under, over) = points.split_at_mut(below);
+    let below = split(under, share, count, low_cell, out);
+    let above = split(over, share, count, high_cell, out);
+    out.0[node].below = below;
+    out.0[node].above = above;
+    Child::Node(node)
 }
 
 /// A stage's results over the whole cloud.
@@ -181,17 +264,16 @@ impl<'a> MemoryStore<'a> {
     /// The tiles of `layout` over `cloud` (in spatial order) for a run of `passes`.
     pub(crate) fn new(cloud: &'a PointCloud<f64>, layout: super::TileLayout, passes: usize) -> Result<Self> {
         let bounds = cloud.bounding_box();
-        let side = tile_side(layout, cloud.points(), cloud.n_points(), bounds)?;
+        let partition = Partition::new(layout, cloud.points(), cloud.n_points(), bounds)?;
         let mut keyed: Vec<([u64; 3], usize)> =
-            cloud.points().iter().map(|p| cube_of(p, bounds.0, side)).zip(0..).collect();
+            cloud.points().iter().map(|p| partition.key(p)).zip(0..).collect();
         keyed.sort_unstable();
         let (mut tiles, mut members) = (Vec::new(), Vec::<Vec<usize>>::new());
         let mut current: Option<[u64; 3]> = None;
         for (key, i) in keyed {
             if current != Some(key) {
                 current = Some(key);
-                let low = [0, 1, 2].map(|a| bounds.0[a] + key[a] as f64 * side);
-                tiles.push(TileBox { low, high: low.map(|c| c + side) });
+                tiles.push(partition.tile_box(key));
                 members.push(Vec::new());
             }
             if let Some(points) = members.last_mut() {
@@ -336,4 +418,75 @@ fn own_positions(loaded: &[usize], own: &[usize]) -> Vec<usize> {
         out.push(k);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::support::rng::Rng;
+    use crate::TileLayout;
+
+    /// Points on a unit sphere, `n` of them.
+    fn sphere(n: usize, seed: u64) -> Vec<Point3<f64>> {
+        let mut rng = Rng::new(seed);
+        (0..n)
+            .map(|_| {
+                let v = nalgebra::Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+                Point3::from(v)
+            })
+            .collect()
+    }
+
+    fn bounds(points: &[Point3<f64>]) -> ([f64; 3], [f64; 3]) {
+        let mut b = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in points {
+            for a in 0..3 {
+                b.0[a] = b.0[a].min(p[a]);
+                b.1[a] = b.1[a].max(p[a]);
+            }
+        }
+        b
+    }
+
+    /// Balanced tiles: every tile holds about the asked count or less (none a sliver),
+    /// every point lies in its tile's box, and the input order changes nothing.
+    #[test]
+    fn points_per_tile_splits_a_surface_into_balanced_boxes() {
+        let points = sphere(40_000, 3);
+        let b = bounds(&points);
+        let partition = Partition::new(TileLayout::PointsPerTile(3_000), &points, points.len(), b).unwrap();
+        let mut counts: std::collections::HashMap<[u64; 3], usize> = Default::default();
+        for p in &points {
+            let key = partition.key(p);
+            let tile = partition.tile_box(key);
+            assert!(in_box(p, tile.low, tile.high), "{p} outside its tile");
+            *counts.entry(key).or_default() += 1;
+        }
+        assert!(counts.len() >= 14, "{} tiles", counts.len());
+        assert!(counts.values().all(|&c| (2_000..=3_000).contains(&c)), "{counts:?}");
+        // From a sample standing for all of them: the same splits from the same multiset.
+        let sample: Vec<_> = points.iter().step_by(4).copied().collect();
+        let from_sample = Partition::new(TileLayout::PointsPerTile(3_000), &sample, points.len(), b).unwrap();
+        let mut reversed = sample.clone();
+        reversed.reverse();
+        let from_reversed =
+            Partition::new(TileLayout::PointsPerTile(3_000), &reversed, points.len(), b).unwrap();
+        let largest = points.iter().fold(std::collections::HashMap::<[u64; 3], usize>::new(), |mut m, p| {
+            assert_eq!(from_sample.key(p), from_reversed.key(p));
+            *m.entry(from_sample.key(p)).or_default() += 1;
+            m
+        });
+        assert!(largest.values().all(|&c| c <= 3_600), "{largest:?}");
+        // Many points on the smallest value of the widest axis still split.
+        let mut piled: Vec<Point3<f64>> = vec![Point3::new(0.0, 0.0, 0.0); 900];
+        piled.extend((0..100).map(|i| Point3::new(1.0 + i as f64, 0.0, 0.0)));
+        let piles = Partition::new(TileLayout::PointsPerTile(500), &piled, 1000, bounds(&piled)).unwrap();
+        assert_ne!(piles.key(&piled[0]), piles.key(&piled[999]));
+        // Degenerate clouds: one tile.
+        let same = vec![Point3::new(1.0, 2.0, 3.0); 50];
+        let one = Partition::new(TileLayout::PointsPerTile(10), &same, 50, bounds(&same)).unwrap();
+        assert_eq!(one.key(&same[0]), [0, 0, 0]);
+        assert!(Partition::new(TileLayout::PointsPerTile(0), &same, 50, bounds(&same)).is_err());
+        assert!(Partition::new(TileLayout::Side(f64::NAN), &same, 50, bounds(&same)).is_err());
+    }
 }

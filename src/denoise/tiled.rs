@@ -124,15 +124,18 @@ pub(crate) struct PlanNumbers {
     pub(crate) learn_seconds: f64,
 }
 
-/// How [`Denoiser::denoise_tiled`] cuts the cloud: into cubes aligned with the low corner
-/// of its bounding box. The layout changes the cost, never the result.
+/// How [`Denoiser::denoise_tiled`] cuts the cloud into tiles (boxes). The layout changes
+/// the cost, never the result.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TileLayout {
     /// Cubes of this side, in the cloud's units (finite, `> 0`).
     Side(f64),
-    /// Cubes sized for about this many points each, at least 1: the side is refined from
-    /// the occupancy it gives (the mean size of the cube a point falls in, which grows with
-    /// the side squared on a surface), whatever part of the bounding box the surface fills.
+    /// Boxes of at most about this many points each (at least 1): the bounding box split
+    /// recursively across the widest spread of its points, at the quantile that leaves
+    /// each side a whole number of tiles, so that tiles are balanced (no slivers of the
+    /// surface in a corner of a cube) and their halos small beside them. Out of core the
+    /// splits are measured on a sample of 65,536 points, so tiles hold the count within a
+    /// few percent.
     PointsPerTile(usize),
 }
 
@@ -150,8 +153,11 @@ pub struct TiledReport {
     /// The most points one tile stage loaded (its own and its halo's).
     pub largest_load: usize,
     /// Points loaded over all tile stages, divided by the points times the stages: the
-    /// halos' overhead (1 without halos).
+    /// halos' overhead in memory and reading (1 without halos).
     pub load_factor: f64,
+    /// Patches fitted over all tile stages, divided by the points times the stages: the
+    /// halos' overhead in work (1 without halos).
+    pub patch_factor: f64,
 }
 
 /// What one tile stage did, as the stages after it and the run's report need it: how far
@@ -174,6 +180,9 @@ pub struct TileOutcome {
     pub loaded: usize,
     /// The most points one attempt loaded.
     pub largest_load: usize,
+    /// Patches fitted (or found degenerate), over every attempt: the tile's own points'
+    /// and those of the halo that reach them.
+    pub patches: usize,
     /// Attempts run again with a wider halo.
     pub halo_growths: usize,
     /// The stage's times on this tile (`total`: its wall time).
@@ -191,6 +200,7 @@ impl Default for TileOutcome {
             atoms: 0,
             loaded: 0,
             largest_load: 0,
+            patches: 0,
             halo_growths: 0,
             timings: Timings::default(),
         }
@@ -562,6 +572,7 @@ impl Denoiser {
             halo_growths: all().map(|o| o.halo_growths).sum(),
             largest_load: all().map(|o| o.largest_load).max().unwrap_or(0),
             load_factor: all().map(|o| o.loaded).sum::<usize>() as f64 / (n * outcomes.len()).max(1) as f64,
+            patch_factor: all().map(|o| o.patches).sum::<usize>() as f64 / (n * outcomes.len()).max(1) as f64,
             timings,
         }
     }
@@ -588,6 +599,7 @@ pub(crate) struct TilesRun {
     pub(crate) halo_growths: usize,
     pub(crate) largest_load: usize,
     pub(crate) load_factor: f64,
+    pub(crate) patch_factor: f64,
     /// The tile stages' times, added up.
     pub(crate) timings: Timings,
 }
@@ -608,6 +620,7 @@ impl TilesRun {
             halo_growths: self.halo_growths,
             largest_load: self.largest_load,
             load_factor: self.load_factor,
+            patch_factor: self.patch_factor,
         }
     }
 }
@@ -650,8 +663,9 @@ impl<'a> TiledRun<'a> {
         Self { denoiser, plan, store, first_halo, history, outcome, clock }
     }
 
-    fn dictionary(&self) -> Option<&dyn ContinuousDictionary<f64>> {
-        self.plan.dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>)
+    fn dictionary(&self) -> Option<&'a dyn ContinuousDictionary<f64>> {
+        let plan: &'a DenoisePlan = self.plan;
+        plan.dictionary.as_ref().map(|d| d as &dyn ContinuousDictionary<f64>)
     }
 
     fn radius(&self, pass: usize) -> f64 {
@@ -788,7 +802,7 @@ impl<'a> TiledRun<'a> {
     /// patches are extracted from), with their exactness; `None` if an own point may be
     /// in a patch that was not made or is inexact.
     fn fits(
-        &self,
+        &mut self,
         pass: usize,
         load: &Load,
         centre: impl Fn(&Point3<f64>) -> bool,
@@ -807,6 +821,7 @@ impl<'a> TiledRun<'a> {
         let fits = self.clock.time(Stage::Patches, || {
             self.denoiser.fit_centres(&source, &centres, signal, codes, &self.clock, &mut |_| Ok(()))
         })?;
+        self.outcome.patches += fits.len() + fits.skipped.len();
         let at = neighbourhoods.points();
         let reach = source.reach();
         // A patch is exact if its ball and every reached point's graph neighbours were held
@@ -895,9 +910,15 @@ impl<'a> TiledRun<'a> {
         // (or the reverse) is inexact.
         let last_codes = &load.points.codes;
         let given = |centre: usize| last_codes[centre].clone().unwrap_or((SparseCode::new(), 1.0));
-        // A patch around every loaded point: one whose ball the room does not hold is
-        // inexact and taints its points (a point it would reach must not miss it).
-        let Some(mut patches) = self.fits(pass, &load, |_| true, &Codes::Given(&given))? else {
+        // A patch around every loaded point but those of the halo's outer band (two radii:
+        // the patches there would read beyond the load): one whose ball the room does not
+        // hold is inexact and taints its points (a point it would reach must not miss it).
+        // A point without a patch does not move and is inexact, so the relaxation's
+        // exactness spreads from the band inward step by step; a tile whose own points it
+        // reaches runs again with a wider halo and a narrower share of the band.
+        let band = (halo - 2.0 * self.radius(pass)).max(self.radius(pass));
+        let near = own_box(&load).grown(band);
+        let Some(mut patches) = self.fits(pass, &load, |p| near.near(p, 0.0), &Codes::Given(&given))? else {
             return Ok(None);
         };
         for (fit, points) in patches.fits.iter() {

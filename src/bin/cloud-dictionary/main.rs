@@ -266,6 +266,7 @@ fn out_of_core(
                 "halo_growths": report.halo_growths,
                 "largest_load": report.largest_load,
                 "load_factor": report.load_factor,
+                "patch_factor": report.patch_factor,
             },
             "noise": report.noise,
             "radius": report.radius,

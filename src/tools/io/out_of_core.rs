@@ -76,8 +76,12 @@ pub struct OutOfCoreReport {
     pub halo_growths: usize,
     /// The most points one tile stage loaded.
     pub largest_load: usize,
-    /// Points loaded over all tile stages, divided by the points times the stages.
+    /// Points loaded over all tile stages, divided by the points times the stages (the
+    /// halos' overhead in memory and reading: 1 without halos).
     pub load_factor: f64,
+    /// Patches fitted over all tile stages, divided by the points times the stages (the
+    /// halos' overhead in work: 1 without halos).
+    pub patch_factor: f64,
     /// The stages' wall times (`total` includes reading, bucketing and writing).
     pub timings: Timings,
 }
@@ -338,6 +342,7 @@ impl TileJob {
             halo_growths: run.halo_growths,
             largest_load: run.largest_load,
             load_factor: run.load_factor,
+            patch_factor: run.patch_factor,
             timings: run.timings(Timings { total: steps, ..plan.timings }),
         })
     }

@@ -6,7 +6,7 @@
 use super::stream::PointFile;
 use crate::code::SparseCode;
 use crate::denoise::{
-    cube_of, in_box, stage_reads, tile_side, Loaded, PatchCode, PointStream, StageShare, TileBox, TileLayout,
+    in_box, stage_reads, Loaded, Partition, PatchCode, PointStream, StageShare, TileBox, TileLayout,
     TileStore,
 };
 use crate::error::{check_at_most, Error, Result};
@@ -131,8 +131,7 @@ impl DiskStore {
         passes: usize,
     ) -> Result<Self> {
         let layout = TileLayout::PointsPerTile(points_per_tile);
-        let side = tile_side(layout, &survey.sample, survey.n, survey.bounds)?;
-        let low = survey.bounds.0;
+        let partition = Partition::new(layout, &survey.sample, survey.n, survey.bounds)?;
         let mut ids: HashMap<[u64; 3], usize> = HashMap::new();
         let mut buffers: Vec<Vec<u8>> = Vec::new();
         let mut buffered = 0usize;
@@ -154,7 +153,7 @@ impl DiskStore {
         let mut index = 0u64;
         file.for_each(&mut |p| {
             let p = p - survey.centre;
-            let cube = cube_of(&p, low, side);
+            let cube = partition.key(&p);
             let next = ids.len();
             let t = *ids.entry(cube).or_insert(next);
             if t == buffers.len() {
@@ -194,8 +193,7 @@ impl DiskStore {
             let to = dir.join(format!("input-{t}"));
             std::fs::write(&to, bytes).map_err(|e| Error::io("write", &to, e))?;
             std::fs::remove_file(&from).map_err(|e| Error::io("remove", &from, e))?;
-            let corner = [0, 1, 2].map(|a| low[a] + cube[a] as f64 * side);
-            tiles.push(TileBox { low: corner, high: corner.map(|c| c + side) });
+            tiles.push(partition.tile_box(cube));
             sizes.push(records.len());
         }
         Ok(Self { dir, tiles, sizes, bounds: survey.bounds, n: survey.n, passes })

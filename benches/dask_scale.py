@@ -1,0 +1,187 @@
+#!/usr/bin/env python3
+"""Dask against one process: the same out-of-core run of a synthetic cloud, on a Dask
+LocalCluster of single-thread worker processes and in one process with as many threads,
+in alternating rounds; wall time, peak memory, retried tasks, and whether the outputs are
+the same bytes.
+
+    cargo build --release --features cli --example bench_scale
+    pip install ./python "dask[distributed]"
+    python3 benches/dask_scale.py --points 10000000 --work-dir DIR
+
+The input is `bench_scale`'s bumpy sphere (noise 0.005) written once as a binary PLY in
+`--work-dir`. The one-process run is the command line's `denoise --out-of-core` with
+`--threads W`; its peak is the process's (`ru_maxrss`). The Dask run is
+`cloud_dictionary.dask.denoise_file` in a fresh Python process driving a LocalCluster of
+W worker processes with one thread each (the plan is measured in the driving process with
+W threads); the worker peak is each worker process's `VmHWM`, the driver's its own.
+Prints a Markdown table, and with `--json FILE` writes every figure, the per-task times
+and loads included (for the cost model of `docs/scaling.md`).
+
+    python3 benches/dask_scale.py --points 1000000 --halo-sizes 62500,125000,250000,500000,1000000
+
+runs only the one-process run, once per tile size, and prints the halos' overhead for
+each: the points loaded and the patches fitted over all tile stages per point and stage,
+minus one (`load_factor`, `patch_factor` of the report).
+"""
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def peak_of_status() -> int:
+    """This process's peak resident memory in bytes (Linux `VmHWM`)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
+def dask_child(args) -> None:
+    """The Dask run, in a process of its own; prints one JSON line."""
+    from distributed import Client, LocalCluster
+
+    from cloud_dictionary import dask as cdd
+
+    cluster = LocalCluster(
+        n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
+    )
+    with Client(cluster) as client:
+        start = time.perf_counter()
+        result = cdd.denoise_file(
+            args.input, args.output, client=client, folder=args.folder, points_per_tile=args.points_per_tile
+        )
+        wall = time.perf_counter() - start
+        workers = client.run(peak_of_status)
+    cluster.close()
+    print(
+        json.dumps(
+            {
+                "seconds": wall,
+                "prepare_seconds": result.prepare_seconds,
+                "worker_peaks": sorted(workers.values()),
+                "driver_peak": peak_of_status(),
+                "tasks": result.tasks,
+                "retried": result.retried,
+                "report": result.report,
+                "tile_points": result.tile_points,
+                "history": result.history,
+            }
+        )
+    )
+
+
+def run_single(cli, args, output):
+    """The one-process run; its wall time, peak and report."""
+    report = os.path.join(args.work_dir, "single-report.json")
+    folder = os.path.join(args.work_dir, "single-tiles")
+    os.makedirs(folder, exist_ok=True)
+    start = time.perf_counter()
+    child = subprocess.Popen(
+        [cli, "denoise", args.input, "-o", output, "--out-of-core", "--tile-points", str(args.points_per_tile),
+         "--work-dir", folder, "--threads", str(args.workers), "-q", "--report", report]
+    )
+    _, status, usage = os.wait4(child.pid, 0)
+    wall = time.perf_counter() - start
+    if status != 0:
+        sys.exit(f"the one-process run failed ({status})")
+    with open(report) as f:
+        return {"seconds": wall, "peak": usage.ru_maxrss * 1024, "report": json.load(f)}
+
+
+def run_dask(args, output):
+    folder = os.path.join(args.work_dir, "dask-tiles")
+    child = subprocess.run(
+        [sys.executable, __file__, "--dask-child", "--input", args.input, "--output", output, "--folder", folder,
+         "--points-per-tile", str(args.points_per_tile), "--workers", str(args.workers), "--work-dir", args.work_dir],
+        check=True, capture_output=True, text=True,
+        env={**os.environ, "RAYON_NUM_THREADS": str(args.workers)},
+    )
+    return json.loads(child.stdout.strip().splitlines()[-1])
+
+
+def halo_table(args) -> None:
+    """The one-process run at each tile size: its halos' overhead and time."""
+    print(f"| points per tile ({args.points:,} points) | tiles | loaded per point and stage | patches per point and stage | wall (s) | peak (MiB) |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    rows = []
+    for size in (int(s) for s in args.halo_sizes.split(",")):
+        args.points_per_tile = size
+        run = run_single(args.cli, args, os.path.join(args.work_dir, "single.ply"))
+        ooc = run["report"]["out_of_core"]
+        rows.append({"points_per_tile": size, **run})
+        print(f"| {size:,} | {ooc['tiles']} | {ooc['load_factor']:.3f} | {ooc['patch_factor']:.3f} | "
+              f"{run['seconds']:.1f} | {run['peak'] / (1 << 20):,.0f} |", flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f)
+
+
+def same_bytes(a: str, b: str) -> bool:
+    with open(a, "rb") as f, open(b, "rb") as g:
+        while True:
+            x, y = f.read(1 << 24), g.read(1 << 24)
+            if x != y:
+                return False
+            if not x:
+                return True
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=1_000_000)
+    parser.add_argument("--points-per-tile", type=int, default=500_000)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--work-dir", default=".")
+    parser.add_argument("--cli", default=os.path.join(ROOT, "target/release/cloud-dictionary"))
+    parser.add_argument("--bench-scale", default=os.path.join(ROOT, "target/release/examples/bench_scale"))
+    parser.add_argument("--json")
+    parser.add_argument("--halo-sizes", help="comma-separated tile sizes: the halos' overhead of each")
+    parser.add_argument("--dask-child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--input", help=argparse.SUPPRESS)
+    parser.add_argument("--output", help=argparse.SUPPRESS)
+    parser.add_argument("--folder", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.dask_child:
+        return dask_child(args)
+    os.makedirs(args.work_dir, exist_ok=True)
+    args.input = os.path.join(args.work_dir, f"input-{args.points}.ply")
+    if not os.path.exists(args.input):
+        subprocess.run([args.bench_scale, "--one", str(args.points), "--write", args.input], check=True)
+    if args.halo_sizes:
+        return halo_table(args)
+    singles, dasks = [], []
+    single_out, dask_out = os.path.join(args.work_dir, "single.ply"), os.path.join(args.work_dir, "dask.ply")
+    for r in range(args.rounds):
+        singles.append(run_single(args.cli, args, single_out))
+        print(f"round {r + 1}: one process {singles[-1]['seconds']:.1f} s", file=sys.stderr)
+        dasks.append(run_dask(args, dask_out))
+        print(f"round {r + 1}: dask {dasks[-1]['seconds']:.1f} s", file=sys.stderr)
+    identical = same_bytes(single_out, dask_out)
+    s = statistics.median(x["seconds"] for x in singles)
+    d = statistics.median(x["seconds"] for x in dasks)
+    last = dasks[-1]
+    mib = 1 << 20
+    print(f"| run ({args.points:,} points, tiles of {args.points_per_tile:,}, {args.workers} cores) | wall (s) | peak memory (MiB) | tasks retried |")
+    print("|---|---:|---:|---:|")
+    print(f"| one process, {args.workers} threads | {s:.1f} | {max(x['peak'] for x in singles) / mib:,.0f} | – |")
+    peaks = " / ".join(f"{p / mib:,.0f}" for p in last["worker_peaks"])
+    print(f"| Dask, {args.workers} single-thread workers | {d:.1f} | workers {peaks}, driver {last['driver_peak'] / mib:,.0f} | {last['retried']} of {last['tasks']} |")
+    print(f"\nthroughput Dask / one process: {s / d:.3f}; outputs identical: {identical}; "
+          f"load factor {last['report']['load_factor']:.3f}; tiles {last['report']['tiles']}; "
+          f"Dask prepare {last['prepare_seconds']:.1f} s")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"args": vars(args), "single": singles, "dask": dasks, "identical": identical}, f)
+
+
+if __name__ == "__main__":
+    main()
