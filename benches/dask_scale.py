@@ -22,6 +22,15 @@ and loads included (for the cost model of `docs/scaling.md`).
 runs only the one-process run, once per tile size, and prints the halos' overhead for
 each: the points loaded and the patches fitted over all tile stages per point and stage,
 minus one (`load_factor`, `patch_factor` of the report).
+
+    python3 benches/dask_scale.py --model RUN.json --halo HALO.json --predict 1000000000 --workers-list 1,10,100,1000
+
+fits the cost model of `docs/scaling.md` to a Dask run's JSON (each task's time against
+its patches, stage by stage; the serial preparing and writing per point) and predicts the
+wall time of a cloud of `--predict` points like it on each worker count, at the run's
+tile size and at the tile sizes of the `--halo-sizes` JSON: the run's halo overhead
+(patches per point and stage, minus one) scaled by the ratio of the overheads that JSON
+measured at each size and at the run's.
 """
 
 import argparse
@@ -66,6 +75,7 @@ def dask_child(args) -> None:
             {
                 "seconds": wall,
                 "prepare_seconds": result.prepare_seconds,
+                "finish_seconds": result.finish_seconds,
                 "worker_peaks": sorted(workers.values()),
                 "driver_peak": peak_of_status(),
                 "tasks": result.tasks,
@@ -124,6 +134,52 @@ def halo_table(args) -> None:
             json.dump(rows, f)
 
 
+def cost_model(args) -> None:
+    """Fits the cost model to a Dask run and predicts larger runs (`docs/scaling.md`)."""
+    import math
+
+    with open(args.model) as f:
+        run = json.load(f)
+    dask = run["dask"][-1]
+    n = run["args"]["points"]
+    stages = []
+    # Tasks of balanced tiles have similar sizes, too close together to fit an intercept:
+    # the model is a cost per patch, stage by stage, its spread the relative residuals.
+    print("| stage | tasks | µs per patch, one core | relative residual, median (largest) |")
+    print("|---|---:|---:|---:|")
+    for s, outcomes in enumerate(dask["history"], start=1):
+        xs = [o["patches"] for o in outcomes]
+        ys = [o["seconds"] for o in outcomes]
+        b = sum(ys) / sum(xs)
+        residuals = [abs(y / (b * x) - 1) for x, y in zip(xs, ys) if x > 0]
+        stages.append((0.0, b))
+        print(f"| {s} | {len(xs)} | {b * 1e6:.2f} | {statistics.median(residuals):.1%} ({max(residuals):.1%}) |")
+    plan = dask["report"]["stage_seconds"]["estimate"] + dask["report"]["stage_seconds"]["learn"]
+    bucket = (dask["prepare_seconds"] - plan) / n
+    write = dask["finish_seconds"] / n
+    print(f"\npreparing: plan {plan:.1f} s + {bucket * 1e6:.2f} µs per point (survey, bucketing); "
+          f"writing: {write * 1e6:.2f} µs per point")
+    with open(args.halo) as f:
+        halos = {r["points_per_tile"]: r["report"]["out_of_core"]["patch_factor"] for r in json.load(f)}
+    size0, factor0 = run["args"]["points_per_tile"], dask["report"]["patch_factor"]
+    reference = halos.get(size0)
+    workers = [int(w) for w in args.workers_list.split(",")]
+    print(f"\n| points per tile | patches per point and stage | " + " | ".join(f"{w} workers" for w in workers) + " |")
+    print("|---:|---:|" + "---:|" * len(workers))
+    for size, measured in sorted(halos.items()):
+        if reference is None or reference <= 1.0 or measured <= 1.0:
+            continue
+        factor = 1.0 + (factor0 - 1.0) * (measured - 1.0) / (reference - 1.0)
+        tiles = math.ceil(args.predict / size)
+        cells = []
+        for w in workers:
+            rounds = math.ceil(tiles / w)
+            tiling = sum(rounds * (a + b * size * factor) for a, b in stages)
+            total = plan + (bucket + write) * args.predict + tiling
+            cells.append(f"{total / 3600:,.1f} h ({tiling / total:.0%} tiles)")
+        print(f"| {size:,} | {factor:.3f} | " + " | ".join(cells) + " |")
+
+
 def same_bytes(a: str, b: str) -> bool:
     with open(a, "rb") as f, open(b, "rb") as g:
         while True:
@@ -139,12 +195,16 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=1_000_000)
     parser.add_argument("--points-per-tile", type=int, default=500_000)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers-list", default="1,10,100,1000", help="with --model: worker counts")
     parser.add_argument("--rounds", type=int, default=1)
     parser.add_argument("--work-dir", default=".")
     parser.add_argument("--cli", default=os.path.join(ROOT, "target/release/cloud-dictionary"))
     parser.add_argument("--bench-scale", default=os.path.join(ROOT, "target/release/examples/bench_scale"))
     parser.add_argument("--json")
     parser.add_argument("--halo-sizes", help="comma-separated tile sizes: the halos' overhead of each")
+    parser.add_argument("--model", help="a Dask run's JSON (--json) to fit the cost model to")
+    parser.add_argument("--halo", help="with --model: a --halo-sizes JSON")
+    parser.add_argument("--predict", type=int, default=1_000_000_000)
     parser.add_argument("--dask-child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--input", help=argparse.SUPPRESS)
     parser.add_argument("--output", help=argparse.SUPPRESS)
@@ -152,6 +212,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.dask_child:
         return dask_child(args)
+    if args.model:
+        return cost_model(args)
     os.makedirs(args.work_dir, exist_ok=True)
     args.input = os.path.join(args.work_dir, f"input-{args.points}.ply")
     if not os.path.exists(args.input):

@@ -55,6 +55,8 @@ class TiledReport:
     """Wall time of the whole run, preparing and writing included."""
     prepare_seconds: float
     """Wall time of preparing (bucketing, the plan), in this process."""
+    finish_seconds: float
+    """Wall time of writing the output, in this process."""
     history: List[List[dict]]
     """Each task's outcome (:meth:`cloud_dictionary.TileJob.run_tile`: its time, its
     loads), stage by stage, tile by tile."""
@@ -167,7 +169,9 @@ def denoise_file(
                     progress(stage, job.stages, done, job.tiles)
             history.append(outcomes)
             job.prune(stage)
+        finishing = time.perf_counter()
         report = job.finish(output, history)
+        finished = time.perf_counter() - finishing
         with open(os.path.join(folder, "attempts")) as log:
             attempts = [tuple(line.split()[:2]) for line in log if line.strip()]
         return TiledReport(
@@ -177,6 +181,7 @@ def denoise_file(
             retried=len(attempts) - len(set(attempts)),
             seconds=time.perf_counter() - start,
             prepare_seconds=prepared,
+            finish_seconds=finished,
             history=history,
             tile_points=sizes,
         )

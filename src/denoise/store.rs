@@ -145,11 +145,10 @@ impl Partition {
             }
             super::TileLayout::PointsPerTile(count) => {
                 check_count("points_per_tile", count, usize::MAX)?;
-                let share = n as f64 / points.len().max(1) as f64;
                 let mut sample = points.to_vec();
                 let mut out = (Vec::new(), Vec::new());
                 let root = TileBox { low: bounds.0, high: bounds.1 };
-                split(&mut sample, share, count as f64, root, &mut out);
+                split(&mut sample, n.div_ceil(count), root, &mut out);
                 Ok(Self::Splits { nodes: out.0, leaves: out.1 })
             }
         }
@@ -186,23 +185,21 @@ impl Partition {
     }
 }
 
-/// Splits `cell` (holding `points`, each standing for `share` points) into cells of at most
-/// about `count` points: across the widest spread of its points, at the quantile that leaves
-/// each side a whole number of cells; returns the cell's child, its splits and leaves
-/// appended to `out`.
+/// Splits `cell` (holding `points`, a sample of its points) into `parts` cells of as many
+/// points: across the widest spread of its points, at the quantile that leaves each side a
+/// whole number of cells; returns the cell's child, its splits and leaves appended to
+/// `out`.
 fn split(
     points: &mut [Point3<f64>],
-    share: f64,
-    count: f64,
+    parts: usize,
     cell: TileBox,
     out: &mut (Vec<Split>, Vec<TileBox>),
 ) -> Child {
-    let parts = (points.len() as f64 * share / count).ceil();
     let leaf = |out: &mut (Vec<Split>, Vec<TileBox>)| {
         out.1.push(cell);
         Child::Leaf(out.1.len() - 1)
     };
-    if parts <= 1.0 || points.len() < 2 {
+    if parts <= 1 || points.len() < 2 {
         return leaf(out);
     }
     let spread = |a: usize| {
@@ -212,8 +209,8 @@ fn split(
     };
     let axis =
         (0..3).map(|a| (spread(a), a)).fold((f64::NEG_INFINITY, 0), |b, s| if s.0 > b.0 { s } else { b }).1;
-    let below_parts = (parts / 2.0).floor();
-    let k = ((points.len() as f64 * below_parts / parts) as usize).clamp(1, points.len() - 1);
+    let below_parts = parts / 2;
+    let k = ((points.len() as f64 * below_parts as f64 / parts as f64) as usize).clamp(1, points.len() - 1);
     points.select_nth_unstable_by(k, |p, q| p[axis].total_cmp(&q[axis]));
     let mut at = points[k][axis];
     // Points equal to the split go above; if that leaves none below (many equal to the
@@ -234,8 +231,8 @@ fn split(
     low_cell.high[axis] = at;
     high_cell.low[axis] = at;
     let (under, over) = points.split_at_mut(below);
-    let below = split(under, share, count, low_cell, out);
-    let above = split(over, share, count, high_cell, out);
+    let below = split(under, below_parts, low_cell, out);
+    let above = split(over, parts - below_parts, high_cell, out);
     out.0[node].below = below;
     out.0[node].above = above;
     Child::Node(node)
@@ -462,8 +459,8 @@ mod tests {
             assert!(in_box(p, tile.low, tile.high), "{p} outside its tile");
             *counts.entry(key).or_default() += 1;
         }
-        assert!(counts.len() >= 14, "{} tiles", counts.len());
-        assert!(counts.values().all(|&c| (2_000..=3_000).contains(&c)), "{counts:?}");
+        assert_eq!(counts.len(), 14, "40,000 points in tiles of 3,000");
+        assert!(counts.values().all(|&c| (2_700..=3_000).contains(&c)), "{counts:?}");
         // From a sample standing for all of them: the same splits from the same multiset.
         let sample: Vec<_> = points.iter().step_by(4).copied().collect();
         let from_sample = Partition::new(TileLayout::PointsPerTile(3_000), &sample, points.len(), b).unwrap();

@@ -80,6 +80,7 @@ impl DenoisePlan {
     }
 
     /// The plan's numbers, as a file records them ([`DenoisePlan::from_numbers`]).
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn numbers(&self) -> PlanNumbers {
         let e = &self.estimates;
         let (mean_nearest, median_kth) = e.spacing.parts();
@@ -95,6 +96,7 @@ impl DenoisePlan {
     }
 
     /// The plan of `numbers` with `dictionary`.
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn from_numbers(n: PlanNumbers, dictionary: Option<DynDictionary>) -> Self {
         let seconds = |s: f64| std::time::Duration::try_from_secs_f64(s).unwrap_or_default();
         let estimates = Estimates {
@@ -113,6 +115,7 @@ impl DenoisePlan {
 }
 
 /// The numbers of a [`DenoisePlan`] besides its dictionary.
+#[cfg_attr(not(feature = "io"), allow(dead_code))]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct PlanNumbers {
     pub(crate) mean_nearest: f64,
@@ -237,6 +240,7 @@ impl StageHistory {
     }
 
     /// Checks that the history holds `stages` stages of `tiles` tiles each.
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn check(&self, stages: usize, tiles: usize) -> Result<()> {
         if self.stages.len() != stages {
             return Err(Error::invalid(
@@ -526,6 +530,7 @@ impl Denoiser {
     /// # Errors
     /// [`Error::InvalidParameter`] for a stage or tile out of range or a history that does
     /// not hold every stage before `stage`; the stage's errors.
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn run_tile_stage(
         &self,
         plan: &DenoisePlan,

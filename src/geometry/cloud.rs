@@ -437,11 +437,13 @@ pub struct Spacing<T> {
 
 impl<T: Real> Spacing<T> {
     /// A spacing from its two statistics, as [`Spacing::parts`] gives them.
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn from_parts(mean_nearest: T, median_kth: f64) -> Self {
         Self { mean_nearest, median_kth }
     }
 
     /// The mean distance to the nearest point and the median distance to the 8th.
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
     pub(crate) fn parts(&self) -> (T, f64) {
         (self.mean_nearest, self.median_kth)
     }

@@ -38,7 +38,7 @@ pub struct OutOfCore {
     /// end (`None`: the output's folder; a system temporary folder may be held in memory).
     /// Needs free space for about 100 bytes per point.
     pub work_dir: Option<PathBuf>,
-    /// About this many points per tile ([`TileLayout::PointsPerTile`]); memory grows with
+    /// About this many points per tile ([`TileLayout::PointsPerTile`](crate::TileLayout::PointsPerTile)); memory grows with
     /// it, the halos' overhead shrinks.
     pub points_per_tile: usize,
 }

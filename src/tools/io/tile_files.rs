@@ -34,7 +34,7 @@ const PARTIAL: &str = ".partial-";
 /// The origin of the frame a run works in for a cloud with bounding box `low..high`: the
 /// box's centre rounded to whole units (zero when it lies within 1 of the origin), so that
 /// survey coordinates (UTM-like, 10⁵–10⁷) keep the precision of small ones. The command
-/// line and [`denoise_out_of_core`] both work in it.
+/// line and [`denoise_out_of_core`](super::denoise_out_of_core) both work in it.
 pub fn local_origin(low: [f64; 3], high: [f64; 3]) -> Vector3<f64> {
     Vector3::from_fn(|a, _| {
         let middle = 0.5 * (low[a] + high[a]);
