@@ -247,8 +247,8 @@ class TileJob:
         """Runs ``tile`` (from 0) of ``stage`` (from 1); ``history[s]`` holds the outcome
         dicts of stage ``s + 1``, one per tile. Returns this step's outcome: how far its
         points moved (``moved``, ``low``, ``high``), its codes (``coded``, ``atoms``), its
-        loads (``loaded``, ``largest_load``, ``halo_growths``) and times (``seconds``,
-        ``stage_seconds``)."""
+        loads (``loaded``, ``largest_load``, ``patches``, ``halo_growths``) and times
+        (``seconds``, ``stage_seconds``)."""
         return self._native.run_tile(stage, tile, history)
 
     def prune(self, done: int) -> None:
@@ -259,9 +259,9 @@ class TileJob:
         """Writes ``output`` (the input's format, everything else it holds kept) in the
         input's order; returns the report: ``points``, ``tiles``, ``noise``, ``radius``,
         ``refine_radius``, ``skipped_patches``, ``mean_code_sizes``, ``left_in_place``,
-        ``halo_growths``, ``largest_load``, ``load_factor`` (points loaded over all tile
-        stages per point and stage: 1 + the halos' overhead), ``seconds`` (the steps'
-        times added up), ``stage_seconds``."""
+        ``halo_growths``, ``largest_load``, ``load_factor`` and ``patch_factor`` (points
+        loaded and patches fitted over all tile stages, per point and stage: 1 + the
+        halos' overhead), ``seconds`` (the steps' times added up), ``stage_seconds``."""
         return self._native.finish(str(output), history)
 
 
