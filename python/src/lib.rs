@@ -41,11 +41,11 @@ fn array_of<'py>(py: Python<'py>, points: &[Point3<f64>]) -> Bound<'py, PyArray2
         .map_or_else(|_| Array2::zeros((0, 3)).into_pyarray(py), |a| a.into_pyarray(py))
 }
 
-/// The denoiser's parameters, made once from keywords ([`params`]) and handed to the
-/// work.
+/// The denoiser of some parameters, made and checked once from keywords ([`params`]) and
+/// handed to the work.
 #[pyclass(module = "cloud_dictionary._native", frozen)]
 struct Params {
-    inner: DenoiseParams,
+    denoiser: Denoiser,
 }
 
 /// The denoiser's parameters from keywords; `None` keeps the default or automatic choice.
@@ -106,8 +106,7 @@ fn params(
         ..defaults
     };
     // Checked here, so that a bad keyword fails before any work.
-    Denoiser::new(params.clone()).map_err(error)?;
-    Ok(Params { inner: params })
+    Ok(Params { denoiser: Denoiser::new(params).map_err(error)? })
 }
 
 /// Denoises an `(n, 3)` float64 array; returns a dict (`points`, `coverage`, `normals`,
@@ -119,7 +118,7 @@ fn denoise<'py>(
     points: PyReadonlyArray2<'py, f64>,
     params: &Params,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let denoiser = Denoiser::new(params.inner.clone()).map_err(error)?;
+    let denoiser = params.denoiser.clone();
     let points = points_of(&points)?;
     let report = py
         .allow_threads(move || PointCloud::new(points).and_then(|cloud| denoiser.denoise(&cloud)))
@@ -471,7 +470,7 @@ impl TileJob {
         points_per_tile: usize,
         params: &Params,
     ) -> PyResult<Self> {
-        let denoiser = Denoiser::new(params.inner.clone()).map_err(error)?;
+        let denoiser = params.denoiser.clone();
         let inner = py
             .allow_threads(move || {
                 cloud_dictionary::io::TileJob::prepare(
@@ -489,8 +488,7 @@ impl TileJob {
     /// The job prepared in `folder` with `params`.
     #[staticmethod]
     fn open(folder: std::path::PathBuf, params: &Params) -> PyResult<Self> {
-        let denoiser = Denoiser::new(params.inner.clone()).map_err(error)?;
-        let inner = cloud_dictionary::io::TileJob::open(&denoiser, &folder).map_err(error)?;
+        let inner = cloud_dictionary::io::TileJob::open(&params.denoiser, &folder).map_err(error)?;
         Ok(Self { inner })
     }
 

@@ -504,19 +504,19 @@ impl Denoiser {
         first_halo: Option<f64>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<TilesRun> {
-        let mut run = TiledRun::new(self, plan, store, first_halo, StageHistory::new());
+        let mut history = StageHistory::new();
         let stages = self.stage_count();
-        let total = run.store.tiles().len();
+        let total = store.tiles().len();
         for stage in 1..=stages {
+            let mut run = TiledRun::new(self, plan, &mut *store, first_halo, &history);
             let mut outcomes = Vec::with_capacity(total);
             for t in 0..total {
                 outcomes.push(run.stage_tile(stage, t)?);
                 report(progress, Progress::Tile { stage, stages, done: t + 1, total })?;
             }
-            run.history.push(outcomes);
+            history.push(outcomes);
         }
-        let n = run.store.n_points();
-        Ok(self.tiles_run(&run.history, n))
+        Ok(self.tiles_run(&history, store.n_points()))
     }
 
     /// The stages of a run: one per pass, then the relaxation if there is one.
@@ -553,7 +553,7 @@ impl Denoiser {
             ));
         }
         history.check(stage - 1, tiles)?;
-        TiledRun::new(self, plan, store, None, history.clone()).stage_tile(stage, tile)
+        TiledRun::new(self, plan, store, None, history).stage_tile(stage, tile)
     }
 
     /// What a run whose stages are all in `history` reports, over `n` points.
@@ -636,7 +636,7 @@ struct TiledRun<'a> {
     store: &'a mut dyn TileStore,
     first_halo: Option<f64>,
     /// The stages done so far.
-    history: StageHistory,
+    history: &'a StageHistory,
     /// The tile stage running: its loads and times.
     outcome: TileOutcome,
     clock: StageClock,
@@ -662,7 +662,7 @@ impl<'a> TiledRun<'a> {
         plan: &'a DenoisePlan,
         store: &'a mut dyn TileStore,
         first_halo: Option<f64>,
-        history: StageHistory,
+        history: &'a StageHistory,
     ) -> Self {
         let (outcome, clock) = (TileOutcome::default(), StageClock::default());
         Self { denoiser, plan, store, first_halo, history, outcome, clock }

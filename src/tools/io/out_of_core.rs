@@ -237,9 +237,8 @@ impl TileJob {
         }
         let stamp = InputStamp::of(&input)?;
         let survey = Survey::of(&file)?;
-        let store = DiskStore::bucket(&file, &survey, points_per_tile, dir, denoiser.params().passes)?;
-        let mut sampled = store.clone();
-        let plan = denoiser.plan_streamed(&mut sampled, progress)?;
+        let mut store = DiskStore::bucket(&file, &survey, points_per_tile, dir, denoiser.params().passes)?;
+        let plan = denoiser.plan_streamed(&mut store, progress)?;
         let job = Self { denoiser: denoiser.clone(), input, stamp, centre: survey.centre, store, plan };
         job.write_manifest()?;
         Ok(job)
