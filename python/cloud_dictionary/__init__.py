@@ -246,8 +246,9 @@ class TileJob:
     def run_tile(self, stage: int, tile: int, history: List[List[dict]]) -> dict:
         """Runs ``tile`` (from 0) of ``stage`` (from 1); ``history[s]`` holds the outcome
         dicts of stage ``s + 1``, one per tile. Returns this step's outcome: how far its
-        points moved (``moved``, ``low``, ``high``), its codes (``coded``, ``atoms``), its
-        loads (``loaded``, ``largest_load``, ``patches``, ``halo_growths``) and times
+        points moved (``moved`` from the input, ``stepped`` from the stage before) and
+        where to (``low``, ``high``), its codes (``coded``, ``atoms``), its loads
+        (``loaded``, ``largest_load``, ``patches``, ``halo_growths``) and times
         (``seconds``, ``stage_seconds``)."""
         return self._native.run_tile(stage, tile, history)
 

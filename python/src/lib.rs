@@ -399,6 +399,7 @@ struct TileJob {
 fn outcome_dict<'py>(py: Python<'py>, o: &TileOutcome) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
     out.set_item("moved", o.moved)?;
+    out.set_item("stepped", o.stepped)?;
     out.set_item("low", o.low.to_vec())?;
     out.set_item("high", o.high.to_vec())?;
     out.set_item("coded", o.coded)?;
@@ -426,6 +427,7 @@ fn outcome_of(d: &Bound<'_, PyDict>) -> PyResult<TileOutcome> {
     }
     let mut o = TileOutcome::default();
     o.moved = item(d, "moved")?;
+    o.stepped = item(d, "stepped")?;
     o.low = item(d, "low")?;
     o.high = item(d, "high")?;
     o.coded = item(d, "coded")?;

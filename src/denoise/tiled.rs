@@ -171,6 +171,9 @@ pub struct TiledReport {
 pub struct TileOutcome {
     /// How far the tile's points moved from their input at most.
     pub moved: f64,
+    /// How far the tile's points moved at most from the positions the stage read them at
+    /// (the stage before's output; the input for the first pass).
+    pub stepped: f64,
     /// The low corner of the tile's new positions (`+∞` for a tile without points).
     pub low: [f64; 3],
     /// The high corner of the tile's new positions (`−∞` for a tile without points).
@@ -197,6 +200,7 @@ impl Default for TileOutcome {
     fn default() -> Self {
         Self {
             moved: 0.0,
+            stepped: 0.0,
             low: [f64::INFINITY; 3],
             high: [f64::NEG_INFINITY; 3],
             coded: 0,
@@ -257,7 +261,8 @@ impl StageHistory {
             ));
         }
         // Halos are sized from these: a NaN would never be wide enough.
-        let motion = self.stages.iter().flatten().map(|o| o.moved).find(|m| !(m.is_finite() && *m >= 0.0));
+        let motion =
+            self.stages.iter().flatten().flat_map(|o| [o.moved, o.stepped]).find(|m| !(m.is_finite() && *m >= 0.0));
         if let Some(moved) = motion {
             return Err(Error::invalid("history", format_args!("moved {moved}"), "must be finite and >= 0"));
         }
@@ -268,20 +273,26 @@ impl StageHistory {
         Ok(())
     }
 
-    /// How far the points of `tile` moved from the input at most in pass `output` (0: the
-    /// input itself).
-    fn moved(&self, output: usize, tile: usize) -> f64 {
-        output
-            .checked_sub(1)
-            .and_then(|s| self.stages.get(s))
-            .and_then(|s| s.get(tile))
-            .map_or(0.0, |o| o.moved)
+    /// The outcomes of pass `output` (`None` for the input).
+    fn stage(&self, output: usize) -> Option<&[TileOutcome]> {
+        self.stages.get(output.checked_sub(1)?).map(Vec::as_slice)
     }
 
     /// How far any point moved from the input at most in pass `output`.
     fn farthest(&self, output: usize) -> f64 {
-        let stage = output.checked_sub(1).and_then(|s| self.stages.get(s));
-        stage.map_or(0.0, |s| s.iter().fold(0.0, |a: f64, o| a.max(o.moved)))
+        self.stage(output).map_or(0.0, |s| s.iter().fold(0.0, |a: f64, o| a.max(o.moved)))
+    }
+
+    /// How far any point moved at most in pass `output` from the positions it read.
+    fn farthest_step(&self, output: usize) -> f64 {
+        self.stage(output).map_or(0.0, |s| s.iter().fold(0.0, |a: f64, o| a.max(o.stepped)))
+    }
+
+    /// The bounding box of the positions pass `output` gave the points of `tile` (`None`
+    /// for the input, or a tile without points).
+    fn tile_extent(&self, output: usize, tile: usize) -> Option<([f64; 3], [f64; 3])> {
+        let o = self.stage(output)?.get(tile)?;
+        (0..3).all(|a| o.low[a] <= o.high[a]).then_some((o.low, o.high))
     }
 
     /// The bounding box of pass `output`'s positions (`None` for the input).
@@ -650,10 +661,25 @@ struct Reads {
     last: usize,
 }
 
+/// A tile's own points where a stage found them: their input, and the positions the stage
+/// moved them from.
+struct OwnPositions {
+    input: Vec<Point3<f64>>,
+    read: Vec<Point3<f64>>,
+}
+
+impl OwnPositions {
+    fn of(own: &[usize], input: &[Point3<f64>], read: &[Point3<f64>]) -> Self {
+        Self { input: own.iter().map(|&k| input[k]).collect(), read: own.iter().map(|&k| read[k]).collect() }
+    }
+}
+
 /// A tile stage's points and the box they fill.
 struct Load {
     points: Loaded,
     room: Room,
+    /// The box the halo grew from.
+    core: Room,
 }
 
 impl<'a> TiledRun<'a> {
@@ -689,29 +715,26 @@ impl<'a> TiledRun<'a> {
         self.outcome = TileOutcome::default();
         self.clock = StageClock::default();
         let passes = self.denoiser.params.passes;
-        let share = if stage <= passes {
+        let (own, share) = if stage <= passes {
             let reads = Reads { neighbourhoods: stage - 1, last: 0 };
-            let halo = self.pass_halo(stage, tile, reads);
-            let (input, share) =
-                self.with_growing_halo(halo, |run, halo| run.pass_tile(stage, tile, halo, reads))?;
-            for (code, (p, q)) in share.codes.iter().zip(input.iter().zip(&share.points)) {
-                if let Some((code, _)) = code {
-                    self.outcome.atoms += code.support.len();
-                    self.outcome.coded += 1;
-                }
-                self.outcome.moved = self.outcome.moved.max((p - q).norm());
-            }
-            share
+            let halo = self.pass_halo(stage);
+            self.with_growing_halo(halo, |run, halo| run.pass_tile(stage, tile, halo, reads))?
         } else {
             let Some(relax) = self.denoiser.params.tangential else {
                 return Err(Error::invalid("stage", stage, "must be a pass: the run does not relax"));
             };
             let reads = Reads { neighbourhoods: passes - 1, last: passes };
-            let halo = self.relax_halo(passes, tile, reads, &relax);
-            let (_, share) =
-                self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, tile, halo, reads, &relax))?;
-            share
+            let halo = self.relax_halo(passes, &relax);
+            self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, tile, halo, reads, &relax))?
         };
+        for (code, _) in share.codes.iter().flatten() {
+            self.outcome.atoms += code.support.len();
+            self.outcome.coded += 1;
+        }
+        for ((p, r), q) in own.input.iter().zip(&own.read).zip(&share.points) {
+            self.outcome.moved = self.outcome.moved.max((p - q).norm());
+            self.outcome.stepped = self.outcome.stepped.max((r - q).norm());
+        }
         let mut extent = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
         share.points.iter().for_each(|q| widen(&mut extent, q));
         (self.outcome.low, self.outcome.high) = extent;
@@ -743,46 +766,56 @@ impl<'a> TiledRun<'a> {
         }
     }
 
-    /// How far the tile's points moved from the input at most in pass `output`.
-    fn moved(&self, output: usize, tile: usize) -> f64 {
-        self.history.moved(output, tile)
-    }
-
     /// How far any point moved from the input at most in the passes a stage reads.
     fn farthest(&self, reads: Reads) -> f64 {
         self.history.farthest(reads.neighbourhoods).max(self.history.farthest(reads.last))
     }
 
-    /// A first halo for a pass: a patch around each point of the tile (where the previous
-    /// pass put it), the patches around its points and their graph neighbours.
-    fn pass_halo(&self, pass: usize, tile: usize, reads: Reads) -> f64 {
+    /// A first halo for a pass, around the tile's points where the patches are extracted
+    /// from ([`core`](Self::core)): the patches around its points, their points and their
+    /// graph neighbours.
+    fn pass_halo(&self, pass: usize) -> f64 {
         if let Some(halo) = self.first_halo {
             return halo;
         }
-        2.0 * self.radius(pass) + self.moved(reads.neighbourhoods, tile) + 4.0 * self.plan.spacing()
+        2.0 * self.radius(pass) + 4.0 * self.plan.spacing()
     }
 
-    /// A first halo for the relaxation: a pass's, the patch points of the patches around
-    /// the tile's points, and each step's reach and motion.
-    fn relax_halo(&self, passes: usize, tile: usize, reads: Reads, relax: &RelaxParams) -> f64 {
+    /// A first halo for the relaxation, around the tile's points where the last two
+    /// passes put them ([`core`](Self::core)): the points the relaxation steps reach from
+    /// the tile's (their reach, and how far the last pass moved any point from where its
+    /// patch was extracted), the patches around those and their points, and the graph
+    /// neighbours; at least the patches of the patches around the tile's points.
+    fn relax_halo(&self, passes: usize, relax: &RelaxParams) -> f64 {
         if let Some(halo) = self.first_halo {
             return halo;
         }
-        let reach = relax_reach(self.plan, relax);
-        let (before, last) = (self.moved(reads.neighbourhoods, tile), self.moved(reads.last, tile));
-        3.0 * self.radius(passes)
-            + 2.0 * before
-            + last
-            + 4.0 * self.plan.spacing()
-            + relax.iterations as f64 * (1.0 + relax.step) * reach
+        let steps = relax.iterations as f64 * (1.0 + relax.step) * relax_reach(self.plan, relax);
+        let radius = self.radius(passes);
+        radius.max(steps + self.history.farthest_step(passes)) + 2.0 * radius + 4.0 * self.plan.spacing()
+    }
+
+    /// The box a stage's halo grows from: the bounding box of the tile's points where the
+    /// stage reads them (the tile's box for the input), over both positions the
+    /// relaxation reads. Halos grow from where the points are, not from the input's
+    /// tile, so the motion of earlier passes does not widen them.
+    fn core(&self, tile: usize, reads: Reads) -> Room {
+        let own = self.store.tiles()[tile];
+        let (mut low, mut high) = self.history.tile_extent(reads.neighbourhoods, tile).unwrap_or((own.low, own.high));
+        if let Some((l, h)) = self.history.tile_extent(reads.last, tile) {
+            for a in 0..3 {
+                low[a] = low[a].min(l[a]);
+                high[a] = high[a].max(h[a]);
+            }
+        }
+        Room { low, high }
     }
 
     /// Loads a tile with its halo for `stage` (reading `reads`): every point whose input
     /// or a position the stage reads lies in the box, recording the load.
     fn load(&mut self, tile: usize, halo: f64, stage: usize, reads: Reads) -> Result<Load> {
-        let own = self.store.tiles()[tile];
-        let low = own.low.map(|c| c - halo);
-        let high = own.high.map(|c| c + halo);
+        let core = self.core(tile, reads);
+        let Room { low, high } = core.grown(halo);
         let points = self.store.load(tile, low, high, self.farthest(reads), stage)?;
         // Beyond the bounding box of every position the stage reads there is nothing to
         // miss.
@@ -800,7 +833,7 @@ impl<'a> TiledRun<'a> {
         };
         self.outcome.loaded += points.input.len();
         self.outcome.largest_load = self.outcome.largest_load.max(points.input.len());
-        Ok(Load { points, room })
+        Ok(Load { points, room, core })
     }
 
     /// The fits of a pass around the loaded points `centre` chooses (by the positions the
@@ -865,7 +898,7 @@ impl<'a> TiledRun<'a> {
         tile: usize,
         halo: f64,
         reads: Reads,
-    ) -> Result<Option<(Vec<Point3<f64>>, StageShare)>> {
+    ) -> Result<Option<(OwnPositions, StageShare)>> {
         let load = self.load(tile, halo, pass, reads)?;
         let radius = self.radius(pass);
         let noise = self.plan.estimates.noise;
@@ -890,8 +923,9 @@ impl<'a> TiledRun<'a> {
             codes[fit.centre as usize] = Some((fit.code, fit.weight));
         }
         let own = &load.points.own;
+        let read = load.points.neighbourhoods.as_deref().unwrap_or(input);
         Ok(Some((
-            own.iter().map(|&k| input[k]).collect(),
+            OwnPositions::of(own, input, read),
             StageShare {
                 points: own.iter().map(|&k| out.points[k]).collect(),
                 coverage: own.iter().map(|&k| out.coverage[k]).collect(),
@@ -909,7 +943,7 @@ impl<'a> TiledRun<'a> {
         halo: f64,
         reads: Reads,
         relax: &RelaxParams,
-    ) -> Result<Option<((), StageShare)>> {
+    ) -> Result<Option<(OwnPositions, StageShare)>> {
         let load = self.load(tile, halo, pass + 1, reads)?;
         // The last pass's codes and weights; a patch that exists here but not in the pass
         // (or the reverse) is inexact.
@@ -922,7 +956,7 @@ impl<'a> TiledRun<'a> {
         // exactness spreads from the band inward step by step; a tile whose own points it
         // reaches runs again with a wider halo and a narrower share of the band.
         let band = (halo - 2.0 * self.radius(pass)).max(self.radius(pass));
-        let near = own_box(&load).grown(band);
+        let near = load.core.grown(band);
         let Some(mut patches) = self.fits(pass, &load, |p| near.near(p, 0.0), &Codes::Given(&given))? else {
             return Ok(None);
         };
@@ -938,7 +972,8 @@ impl<'a> TiledRun<'a> {
             }
         }
         let share = self.clock.time(Stage::Relax, || self.relax_loaded(&load, relax, patches))?;
-        Ok(share.map(|share| ((), share)))
+        let own = OwnPositions::of(&load.points.own, &load.points.input, &load.points.last);
+        Ok(share.map(|share| (own, share)))
     }
 
     /// The relaxation of a loaded tile, step by step, tracking which points moved exactly,
