@@ -95,7 +95,7 @@ def run_single(cli, args, output):
     os.makedirs(folder, exist_ok=True)
     start = time.perf_counter()
     child = subprocess.Popen(
-        [cli, "denoise", args.input, "-o", output, "--out-of-core", "--tile-points", str(args.points_per_tile),
+        [cli, "denoise", args.input, "-o", output, "--out-of-core", *tile_points(args),
          "--work-dir", folder, "--threads", str(args.workers), "-q", "--report", report]
     )
     _, status, usage = os.wait4(child.pid, 0)
@@ -106,11 +106,17 @@ def run_single(cli, args, output):
         return {"seconds": wall, "peak": usage.ru_maxrss * 1024, "report": json.load(f)}
 
 
+def tile_points(args):
+    """The command line's tile size option (none: its automatic choice)."""
+    return [] if args.points_per_tile is None else ["--tile-points", str(args.points_per_tile)]
+
+
 def run_dask(args, output):
     folder = os.path.join(args.work_dir, "dask-tiles")
+    size = [] if args.points_per_tile is None else ["--points-per-tile", str(args.points_per_tile)]
     child = subprocess.run(
         [sys.executable, __file__, "--dask-child", "--input", args.input, "--output", output, "--folder", folder,
-         "--points-per-tile", str(args.points_per_tile), "--workers", str(args.workers), "--work-dir", args.work_dir],
+         *size, "--workers", str(args.workers), "--work-dir", args.work_dir],
         check=True, capture_output=True, text=True,
         env={**os.environ, "RAYON_NUM_THREADS": str(args.workers)},
     )
@@ -161,7 +167,7 @@ def cost_model(args) -> None:
           f"writing: {write * 1e6:.2f} µs per point")
     with open(args.halo) as f:
         halos = {r["points_per_tile"]: r["report"]["out_of_core"]["patch_factor"] for r in json.load(f)}
-    size0, factor0 = run["args"]["points_per_tile"], dask["report"]["patch_factor"]
+    size0, factor0 = dask["report"]["points_per_tile"], dask["report"]["patch_factor"]
     reference = halos.get(size0)
     workers = [int(w) for w in args.workers_list.split(",")]
     print(f"\n| points per tile | patches per point and stage | " + " | ".join(f"{w} workers" for w in workers) + " |")
@@ -193,7 +199,7 @@ def same_bytes(a: str, b: str) -> bool:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=1_000_000)
-    parser.add_argument("--points-per-tile", type=int, default=500_000)
+    parser.add_argument("--points-per-tile", type=int, help="default: the run's automatic choice")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--workers-list", default="1,10,100,1000", help="with --model: worker counts")
     parser.add_argument("--rounds", type=int, default=1)
@@ -232,7 +238,8 @@ def main() -> None:
     d = statistics.median(x["seconds"] for x in dasks)
     last = dasks[-1]
     mib = 1 << 20
-    print(f"| run ({args.points:,} points, tiles of {args.points_per_tile:,}, {args.workers} cores) | wall (s) | peak memory (MiB) | tasks retried |")
+    size = last["report"]["points_per_tile"]
+    print(f"| run ({args.points:,} points, tiles of {size:,}, {args.workers} cores) | wall (s) | peak memory (MiB) | tasks retried |")
     print("|---|---:|---:|---:|")
     print(f"| one process, {args.workers} threads | {s:.1f} | {max(x['peak'] for x in singles) / mib:,.0f} | – |")
     peaks = " / ".join(f"{p / mib:,.0f}" for p in last["worker_peaks"])

@@ -107,7 +107,7 @@ fn run_out_of_core(n: usize, tile: usize, dir: &std::path::Path) -> cloud_dictio
     use cloud_dictionary::io;
     let input = dir.join(format!("scale-{n}.ply"));
     let output = dir.join(format!("scale-{n}-denoised.ply"));
-    let options = io::OutOfCore { work_dir: Some(dir.to_path_buf()), points_per_tile: tile };
+    let options = io::OutOfCore { work_dir: Some(dir.to_path_buf()), points_per_tile: Some(tile) };
     let start = Instant::now();
     let mut last = Instant::now();
     let report = io::denoise_out_of_core(&Denoiser::default(), &input, &output, &options, &mut |p| {

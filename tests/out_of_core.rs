@@ -77,7 +77,7 @@ fn an_xyz_file_through_tile_files_is_the_in_memory_run_bit_for_bit() {
     let input = dir.join("scan.xyz");
     std::fs::write(&input, &text).unwrap();
     let output = dir.join("out.xyz");
-    let options = OutOfCore { work_dir: Some(work.clone()), points_per_tile: 1500 };
+    let options = OutOfCore { work_dir: Some(work.clone()), points_per_tile: Some(1500) };
     let mut tiles_seen = 0;
     let report = denoise_out_of_core(&quick(), &input, &output, &options, &mut |p| {
         if let Progress::Tile { total, .. } = p {
@@ -123,7 +123,7 @@ fn a_binary_ply_keeps_its_properties_and_faces_and_matches_the_in_memory_run() {
     let input = dir.join("scan.ply");
     io::write_file(&input, &file).unwrap();
     let output = dir.join("out.ply");
-    let options = OutOfCore { points_per_tile: 1000, ..Default::default() };
+    let options = OutOfCore { points_per_tile: Some(1000), ..Default::default() };
     let report = denoise_out_of_core(&quick(), &input, &output, &options, &mut go).unwrap();
     assert!(report.tiles >= 4, "{} tiles", report.tiles);
     let written = io::read(&output).unwrap();
@@ -140,7 +140,7 @@ fn a_binary_ply_keeps_its_properties_and_faces_and_matches_the_in_memory_run() {
 #[test]
 fn what_cannot_be_streamed_or_read_fails_clearly_and_leaves_no_output() {
     let dir = folder("errors");
-    let options = OutOfCore { work_dir: Some(dir.clone()), points_per_tile: 1000 };
+    let options = OutOfCore { work_dir: Some(dir.clone()), points_per_tile: Some(1000) };
     let run = |input: &Path, output: &Path| denoise_out_of_core(&quick(), input, output, &options, &mut go);
     let out = dir.join("out.xyz");
     // A missing input, another output format, an ASCII PLY, a LAS file.
@@ -178,7 +178,7 @@ fn what_cannot_be_streamed_or_read_fails_clearly_and_leaves_no_output() {
     let e = run(&nan, &dir.join("nan-out.ply")).unwrap_err();
     assert!(matches!(e, Error::MalformedBinary { .. }) && e.to_string().contains("non-finite"), "{e}");
     // Zero points per tile.
-    let zero = OutOfCore { points_per_tile: 0, ..options.clone() };
+    let zero = OutOfCore { points_per_tile: Some(0), ..options.clone() };
     assert!(denoise_out_of_core(&quick(), &xyz, &out, &zero, &mut go).is_err());
     assert!(!out.exists(), "no partial output");
     let left: Vec<_> =
@@ -223,11 +223,13 @@ fn a_job_run_in_steps_by_other_processes_is_the_one_call_run_bit_for_bit() {
     write_xyz(&input, &input_points);
     let denoiser = quick();
     let job_dir = dir.join("job");
-    let job = TileJob::prepare(&denoiser, &input, &job_dir, 1200, &mut go).unwrap();
+    let job = TileJob::prepare(&denoiser, &input, &job_dir, Some(1200), &mut go).unwrap();
     assert!(job.tiles() >= 4, "{} tiles", job.tiles());
     assert_eq!(job.tile_points().iter().sum::<usize>(), 9_000);
     assert_eq!(job.stages(), 3);
     let opened = TileJob::open(&denoiser, &job_dir).unwrap();
+    assert_eq!(opened.points_per_tile(), 1200);
+    assert_eq!(opened.predicted_overhead().to_bits(), job.predicted_overhead().to_bits());
     assert_eq!(opened.plan().noise().to_bits(), job.plan().noise().to_bits());
     assert_eq!(opened.plan().radius().to_bits(), job.plan().radius().to_bits());
     let (a, b) = (opened.plan().dictionary().unwrap(), job.plan().dictionary().unwrap());
@@ -238,8 +240,12 @@ fn a_job_run_in_steps_by_other_processes_is_the_one_call_run_bit_for_bit() {
     assert_eq!(report.points, 9_000);
     assert_eq!(report.tiles, job.tiles());
     assert!(report.load_factor > 1.0 && report.load_factor < 10.0, "{}", report.load_factor);
+    // The plan's prediction of the halos' overhead, from a sample and before any motion,
+    // is near what the run loaded.
+    let (predicted, measured) = (report.predicted_overhead, report.load_factor - 1.0);
+    assert!(predicted > 0.0 && (0.6..1.6).contains(&(measured / predicted)), "{predicted} for {measured}");
     let whole = dir.join("whole.xyz");
-    let options = OutOfCore { work_dir: Some(dir.clone()), points_per_tile: 1200 };
+    let options = OutOfCore { work_dir: Some(dir.clone()), points_per_tile: Some(1200) };
     let one_call = denoise_out_of_core(&denoiser, &input, &whole, &options, &mut go).unwrap();
     assert_eq!(std::fs::read(&stepped).unwrap(), std::fs::read(&whole).unwrap());
     assert_eq!(report.mean_code_sizes, one_call.mean_code_sizes);
@@ -255,13 +261,17 @@ fn a_job_refuses_what_does_not_fit_it_with_clear_errors() {
     write_xyz(&input, &points(3_000));
     let denoiser = quick();
     let job_dir = dir.join("job");
-    let job = TileJob::prepare(&denoiser, &input, &job_dir, 1000, &mut go).unwrap();
+    let job = TileJob::prepare(&denoiser, &input, &job_dir, Some(1000), &mut go).unwrap();
     let invalid = |r: Result<_, Error>, name: &str| match r {
         Err(Error::InvalidParameter { name: n, .. }) => assert_eq!(n, name),
         other => panic!("expected an invalid {name}, got {other:?}"),
     };
     // A folder that holds files is not written over.
-    invalid(TileJob::prepare(&denoiser, &input, &job_dir, 1000, &mut go).map(|_| ()), "job folder");
+    invalid(TileJob::prepare(&denoiser, &input, &job_dir, Some(1000), &mut go).map(|_| ()), "job folder");
+    // Without a tile size, a cloud smaller than the smallest automatic tile is one tile.
+    let auto = TileJob::prepare(&denoiser, &input, &dir.join("auto"), None, &mut go).unwrap();
+    assert_eq!((auto.tiles(), auto.points_per_tile()), (1, io::AUTO_TILE_POINTS[0]));
+    assert_eq!(auto.predicted_overhead(), 0.0);
     // Other parameters than the job's.
     let other = Denoiser::new(DenoiseParams { seed: 7, ..quick().params().clone() }).unwrap();
     invalid(TileJob::open(&other, &job_dir).map(|_| ()), "parameters");
@@ -297,6 +307,7 @@ fn a_job_refuses_what_does_not_fit_it_with_clear_errors() {
         manifest.replace("dictionary cosine 5 ", "dictionary cosine 5 4000000000 "),
         manifest.lines().take(12).collect::<Vec<_>>().join("\n"),
         manifest.replace("bounds ", "bounds NaN "),
+        manifest.replace("\ntile_points ", "\ntile_points 0 "),
     ];
     for (k, text) in damaged.iter().enumerate() {
         assert!(*text != manifest, "damage {k} changed nothing");

@@ -186,7 +186,9 @@ class TileJob:
     ``io::TileJob``; :mod:`cloud_dictionary.dask` runs one task per step).
 
     ``TileJob.prepare(input, folder, points_per_tile, **params)`` buckets the point file
-    ``input`` (XYZ or binary PLY) into tile files in ``folder`` (new or empty) and
+    ``input`` (XYZ or binary PLY) into tile files of about ``points_per_tile`` points
+    (``None``: 500,000, or up to 2,000,000 where the plan predicts wide halos) in
+    ``folder`` (new or empty) and
     measures the plan (noise, radii, dictionary) on a bounded sample, with every thread of
     this process. ``TileJob.open(folder, **params)`` opens it in any process that sees the
     folder (the same parameters: others are refused). Then :meth:`run_tile` for every tile
@@ -199,7 +201,7 @@ class TileJob:
         self._native = native
 
     @staticmethod
-    def prepare(input, folder, points_per_tile: int = 500_000, **params) -> "TileJob":
+    def prepare(input, folder, points_per_tile: Optional[int] = None, **params) -> "TileJob":
         """Prepares a job (see the class)."""
         return TileJob(_native.TileJob.prepare(str(input), str(folder), points_per_tile, _params(**params)))
 
@@ -227,6 +229,11 @@ class TileJob:
     def tile_points(self) -> List[int]:
         """Each tile's points."""
         return self._native.tile_points
+
+    @property
+    def points_per_tile(self) -> int:
+        """The tile size the tiles were cut for (given, or chosen from the plan)."""
+        return self._native.points_per_tile
 
     @property
     def noise(self) -> float:

@@ -100,7 +100,7 @@ def denoise_file(
     *,
     client=None,
     folder=None,
-    points_per_tile: int = 500_000,
+    points_per_tile: Optional[int] = None,
     keep_folder: bool = False,
     threads_per_task: Optional[int] = 1,
     progress: Optional[Callable[[int, int, int, int], None]] = None,
@@ -115,7 +115,9 @@ def denoise_file(
         default: a new folder beside ``output``, removed at the end unless
         ``keep_folder``. About 100 bytes per point.
     points_per_tile: about this many points per tile; a task's memory grows with it, the
-        halos' overhead (``report["load_factor"] - 1``) shrinks.
+        halos' overhead (``report["load_factor"] - 1``) shrinks. Default: chosen from
+        the plan (500,000, or up to 2,000,000 where the halos are wide;
+        ``report["points_per_tile"]``).
     threads_per_task: the threads each worker process's work uses (set by its first
         task; ``None`` leaves the worker's default, one per core). Results do not depend
         on it.
@@ -244,7 +246,7 @@ def denoise_array(
     *,
     client=None,
     folder=None,
-    points_per_tile: int = 500_000,
+    points_per_tile: Optional[int] = None,
     threads_per_task: Optional[int] = 1,
     progress: Optional[Callable[[int, int, int, int], None]] = None,
     before_task: Optional[Callable[[str, int, int], None]] = None,

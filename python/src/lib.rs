@@ -462,14 +462,15 @@ fn history_of(stages: Vec<Vec<Bound<'_, PyDict>>>) -> PyResult<StageHistory> {
 #[pymethods]
 impl TileJob {
     /// Buckets the point file `input` (XYZ or binary PLY) into tiles of about
-    /// `points_per_tile` points in the empty (or new) folder `folder` and measures the
-    /// plan, with every thread of this process.
+    /// `points_per_tile` points (`None`: chosen from the plan) in the empty (or new)
+    /// folder `folder` and measures the plan, with every thread of this process.
     #[staticmethod]
+    #[pyo3(signature = (input, folder, points_per_tile, params))]
     fn prepare(
         py: Python<'_>,
         input: std::path::PathBuf,
         folder: std::path::PathBuf,
-        points_per_tile: usize,
+        points_per_tile: Option<usize>,
         params: &Params,
     ) -> PyResult<Self> {
         let denoiser = params.denoiser.clone();
@@ -497,6 +498,11 @@ impl TileJob {
     #[getter]
     fn tiles(&self) -> usize {
         self.inner.tiles()
+    }
+
+    #[getter]
+    fn points_per_tile(&self) -> usize {
+        self.inner.points_per_tile()
     }
 
     #[getter]
@@ -561,6 +567,8 @@ impl TileJob {
         let out = PyDict::new(py);
         out.set_item("points", report.points)?;
         out.set_item("tiles", report.tiles)?;
+        out.set_item("points_per_tile", report.points_per_tile)?;
+        out.set_item("predicted_overhead", report.predicted_overhead)?;
         out.set_item("noise", report.noise)?;
         out.set_item("radius", report.radius)?;
         out.set_item("refine_radius", report.refine_radius)?;

@@ -173,6 +173,16 @@ impl Partition {
         }
     }
 
+    /// The boxes of the tiles ([`TileLayout::PointsPerTile`](super::TileLayout) only: a
+    /// cube layout has no list).
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
+    pub(crate) fn leaves(&self) -> &[TileBox] {
+        match self {
+            Self::Cubes { .. } => &[],
+            Self::Splits { leaves, .. } => leaves,
+        }
+    }
+
     /// The box of the tile named `key` (it holds every point of that key).
     pub(crate) fn tile_box(&self, key: [u64; 3]) -> TileBox {
         match self {

@@ -28,7 +28,7 @@
 
 use super::estimate::Estimates;
 use super::fits::Fits;
-use super::store::{Loaded, MemoryStore, PatchCode, StageShare, TileStore};
+use super::store::{in_box, Loaded, MemoryStore, Partition, PatchCode, StageShare, TileStore};
 use super::units::NoiseLevel;
 use super::{
     in_spatial_order, report, to_input_order, Codes, Coding, DenoiseReport, Denoiser, DynDictionary,
@@ -67,6 +67,16 @@ impl DenoisePlan {
     /// The later passes' patch radius (`None` with one pass).
     pub fn refine_radius(&self) -> Option<f64> {
         self.estimates.refine_radius
+    }
+
+    /// The patch radius of pass `pass` (from 1).
+    pub(crate) fn pass_radius(&self, pass: usize) -> f64 {
+        let e = &self.estimates;
+        if pass == 1 {
+            e.radius
+        } else {
+            e.refine_radius.unwrap_or(e.radius)
+        }
     }
 
     /// The mean distance from a point to its nearest other point.
@@ -261,8 +271,12 @@ impl StageHistory {
             ));
         }
         // Halos are sized from these: a NaN would never be wide enough.
-        let motion =
-            self.stages.iter().flatten().flat_map(|o| [o.moved, o.stepped]).find(|m| !(m.is_finite() && *m >= 0.0));
+        let motion = self
+            .stages
+            .iter()
+            .flatten()
+            .flat_map(|o| [o.moved, o.stepped])
+            .find(|m| !(m.is_finite() && *m >= 0.0));
         if let Some(moved) = motion {
             return Err(Error::invalid("history", format_args!("moved {moved}"), "must be finite and >= 0"));
         }
@@ -530,6 +544,41 @@ impl Denoiser {
         Ok(self.tiles_run(&history, store.n_points()))
     }
 
+    /// The halos' overhead in loaded points (points a tile stage loads beyond its own, per
+    /// point and stage) predicted for tiles of about `points_per_tile` points of a run with
+    /// `plan`, counted on `sample` (points of the cloud standing for `n`, in `bounds`):
+    /// each stage's first halo around each tile's box, that box widened by twice the
+    /// noise for the stages after the first (where the passes moved the points).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for 0 points per tile; [`Error::Empty`] for an empty
+    /// sample.
+    #[cfg_attr(not(feature = "io"), allow(dead_code))]
+    pub(crate) fn predicted_overhead(
+        &self,
+        plan: &DenoisePlan,
+        sample: &[Point3<f64>],
+        n: usize,
+        bounds: ([f64; 3], [f64; 3]),
+        points_per_tile: usize,
+    ) -> Result<f64> {
+        if sample.is_empty() {
+            return Err(Error::Empty { what: "sample" });
+        }
+        let partition = Partition::new(TileLayout::PointsPerTile(points_per_tile), sample, n, bounds)?;
+        let (stages, none) = (self.stage_count(), StageHistory::new());
+        let mut loaded = 0usize;
+        for stage in 1..=stages {
+            let moved = if stage > 1 { 2.0 * plan.noise() } else { 0.0 };
+            let halo = stage_halo(self, plan, &none, stage) + moved;
+            for tile in partition.leaves() {
+                let (low, high) = (tile.low.map(|c| c - halo), tile.high.map(|c| c + halo));
+                loaded += sample.iter().filter(|p| in_box(p, low, high)).count();
+            }
+        }
+        Ok(loaded as f64 / (sample.len() * stages) as f64 - 1.0)
+    }
+
     /// The stages of a run: one per pass, then the relaxation if there is one.
     pub(crate) fn stage_count(&self) -> usize {
         self.params.passes + usize::from(self.params.tangential.is_some())
@@ -700,12 +749,7 @@ impl<'a> TiledRun<'a> {
     }
 
     fn radius(&self, pass: usize) -> f64 {
-        let e = &self.plan.estimates;
-        if pass == 1 {
-            e.radius
-        } else {
-            e.refine_radius.unwrap_or(e.radius)
-        }
+        self.plan.pass_radius(pass)
     }
 
     /// One tile of `stage` (a pass, or the relaxation after the last): its results kept in
@@ -717,14 +761,14 @@ impl<'a> TiledRun<'a> {
         let passes = self.denoiser.params.passes;
         let (own, share) = if stage <= passes {
             let reads = Reads { neighbourhoods: stage - 1, last: 0 };
-            let halo = self.pass_halo(stage);
+            let halo = self.first_halo(stage);
             self.with_growing_halo(halo, |run, halo| run.pass_tile(stage, tile, halo, reads))?
         } else {
             let Some(relax) = self.denoiser.params.tangential else {
                 return Err(Error::invalid("stage", stage, "must be a pass: the run does not relax"));
             };
             let reads = Reads { neighbourhoods: passes - 1, last: passes };
-            let halo = self.relax_halo(passes, &relax);
+            let halo = self.first_halo(stage);
             self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, tile, halo, reads, &relax))?
         };
         for (code, _) in share.codes.iter().flatten() {
@@ -771,28 +815,9 @@ impl<'a> TiledRun<'a> {
         self.history.farthest(reads.neighbourhoods).max(self.history.farthest(reads.last))
     }
 
-    /// A first halo for a pass, around the tile's points where the patches are extracted
-    /// from ([`core`](Self::core)): the patches around its points, their points and their
-    /// graph neighbours.
-    fn pass_halo(&self, pass: usize) -> f64 {
-        if let Some(halo) = self.first_halo {
-            return halo;
-        }
-        2.0 * self.radius(pass) + 4.0 * self.plan.spacing()
-    }
-
-    /// A first halo for the relaxation, around the tile's points where the last two
-    /// passes put them ([`core`](Self::core)): the points the relaxation steps reach from
-    /// the tile's (their reach, and how far the last pass moved any point from where its
-    /// patch was extracted), the patches around those and their points, and the graph
-    /// neighbours; at least the patches of the patches around the tile's points.
-    fn relax_halo(&self, passes: usize, relax: &RelaxParams) -> f64 {
-        if let Some(halo) = self.first_halo {
-            return halo;
-        }
-        let steps = relax.iterations as f64 * (1.0 + relax.step) * relax_reach(self.plan, relax);
-        let radius = self.radius(passes);
-        radius.max(steps + self.history.farthest_step(passes)) + 2.0 * radius + 4.0 * self.plan.spacing()
+    /// The halo `stage` starts from: the one given, or [`stage_halo`]'s.
+    fn first_halo(&self, stage: usize) -> f64 {
+        self.first_halo.unwrap_or_else(|| stage_halo(self.denoiser, self.plan, self.history, stage))
     }
 
     /// The box a stage's halo grows from: the bounding box of the tile's points where the
@@ -801,7 +826,8 @@ impl<'a> TiledRun<'a> {
     /// tile, so the motion of earlier passes does not widen them.
     fn core(&self, tile: usize, reads: Reads) -> Room {
         let own = self.store.tiles()[tile];
-        let (mut low, mut high) = self.history.tile_extent(reads.neighbourhoods, tile).unwrap_or((own.low, own.high));
+        let (mut low, mut high) =
+            self.history.tile_extent(reads.neighbourhoods, tile).unwrap_or((own.low, own.high));
         if let Some((l, h)) = self.history.tile_extent(reads.last, tile) {
             for a in 0..3 {
                 low[a] = low[a].min(l[a]);
@@ -949,13 +975,14 @@ impl<'a> TiledRun<'a> {
         // (or the reverse) is inexact.
         let last_codes = &load.points.codes;
         let given = |centre: usize| last_codes[centre].clone().unwrap_or((SparseCode::new(), 1.0));
-        // A patch around every loaded point but those of the halo's outer band (two radii:
-        // the patches there would read beyond the load): one whose ball the room does not
-        // hold is inexact and taints its points (a point it would reach must not miss it).
+        // A patch around every loaded point but those of the halo's outer band (a radius
+        // and the graph's margin: the patches there would read beyond the load): one whose
+        // ball the room does not hold is inexact and taints its points (a point it would
+        // reach must not miss it).
         // A point without a patch does not move and is inexact, so the relaxation's
         // exactness spreads from the band inward step by step; a tile whose own points it
         // reaches runs again with a wider halo and a narrower share of the band.
-        let band = (halo - 2.0 * self.radius(pass)).max(self.radius(pass));
+        let band = (halo - relax_margin(self.plan, pass)).max(self.radius(pass));
         let near = load.core.grown(band);
         let Some(mut patches) = self.fits(pass, &load, |p| near.near(p, 0.0), &Codes::Given(&given))? else {
             return Ok(None);
@@ -1028,6 +1055,34 @@ impl<'a> TiledRun<'a> {
             codes: Vec::new(),
         }))
     }
+}
+
+/// The halo a stage of a run with `plan` starts from, around the tile's points where the
+/// stage reads them ([`TiledRun::core`]), the stages before it in `history`.
+///
+/// - A pass: the patches around the tile's points, their points and their graph
+///   neighbours (a margin of spacings).
+/// - The relaxation: a tile point's result reads every point of the patches around it
+///   (two radii), and each of those must end exact: it needs its own patch and every
+///   point its relaxation steps reach (their reach, and how far the last pass moved any
+///   point from where its patch was extracted); beyond those patches' centres,
+///   [`relax_margin`].
+fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, history: &StageHistory, stage: usize) -> f64 {
+    let passes = denoiser.params.passes;
+    match denoiser.params.tangential {
+        Some(relax) if stage > passes => {
+            let steps = relax.iterations as f64 * (1.0 + relax.step) * relax_reach(plan, &relax);
+            let radius = plan.pass_radius(passes);
+            2.0 * radius + steps + history.farthest_step(passes) + relax_margin(plan, passes)
+        }
+        _ => 2.0 * plan.pass_radius(stage) + 4.0 * plan.spacing(),
+    }
+}
+
+/// What the relaxation's halo holds beyond the patches it fits: their points (a radius)
+/// and those points' graph neighbours (a margin of spacings).
+fn relax_margin(plan: &DenoisePlan, passes: usize) -> f64 {
+    plan.pass_radius(passes) + 4.0 * plan.spacing()
 }
 
 /// How far a relaxation neighbour can be.

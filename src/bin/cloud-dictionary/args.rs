@@ -125,8 +125,9 @@ pub struct DenoiseArgs {
     /// Reads .xyz/.txt and binary .ply; not with --normals or --points-only.
     #[arg(long)]
     pub out_of_core: bool,
-    /// With --out-of-core: about this many points per tile, default 500000 (more: faster,
-    /// more memory, about 1.5 KB per point of the largest tile with its halo).
+    /// With --out-of-core: about this many points per tile (more: faster, more memory,
+    /// about 1.5 KB per point of the largest tile with its halo); default chosen from the
+    /// noise and the patch radius: 500000, or up to 2000000 where the halos are wide.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=u32::MAX as u64))]
     pub tile_points: Option<u64>,
     /// With --out-of-core: the folder for the tile files (about 100 bytes per point),

@@ -245,8 +245,7 @@ fn out_of_core(
             return Err(Failure::Usage(format!("--work-dir `{}` is not an existing folder", dir.display())));
         }
     }
-    let defaults = io::OutOfCore::default();
-    let points_per_tile = args.tile_points.map_or(defaults.points_per_tile, |n| n as usize);
+    let points_per_tile = args.tile_points.map(|n| n as usize);
     let options = io::OutOfCore { work_dir: args.work_dir.clone(), points_per_tile };
     bars.step(&format!("reading and bucketing {}", args.input.display()));
     let report =
@@ -262,7 +261,8 @@ fn out_of_core(
             "points": report.points,
             "out_of_core": {
                 "tiles": report.tiles,
-                "tile_points": points_per_tile,
+                "tile_points": report.points_per_tile,
+                "predicted_overhead": report.predicted_overhead,
                 "halo_growths": report.halo_growths,
                 "largest_load": report.largest_load,
                 "load_factor": report.load_factor,

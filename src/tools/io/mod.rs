@@ -45,7 +45,9 @@ mod out_of_core;
 #[cfg(feature = "las")]
 mod las;
 
-pub use out_of_core::{denoise_out_of_core, OutOfCore, OutOfCoreReport, TileJob};
+pub use out_of_core::{
+    denoise_out_of_core, OutOfCore, OutOfCoreReport, TileJob, AUTO_OVERHEAD, AUTO_TILE_POINTS,
+};
 pub use ply::{parse_document, Element, PlyDocument, PlyFormat, Property, PropertyData, ScalarType, Values};
 pub use tile_files::local_origin;
 pub use xyz::XyzExtras;

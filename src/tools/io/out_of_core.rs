@@ -38,17 +38,31 @@ pub struct OutOfCore {
     /// end (`None`: the output's folder; a system temporary folder may be held in memory).
     /// Needs free space for about 100 bytes per point.
     pub work_dir: Option<PathBuf>,
-    /// About this many points per tile ([`TileLayout::PointsPerTile`](crate::TileLayout::PointsPerTile)); memory grows with
-    /// it, the halos' overhead shrinks.
-    pub points_per_tile: usize,
+    /// About this many points per tile
+    /// ([`TileLayout::PointsPerTile`](crate::TileLayout::PointsPerTile)); memory grows
+    /// with it, the halos' overhead shrinks. `None`: chosen from the plan
+    /// ([`AUTO_TILE_POINTS`]).
+    pub points_per_tile: Option<usize>,
 }
 
 impl Default for OutOfCore {
-    /// The output's folder, 500,000 points per tile.
+    /// The output's folder, the tile size chosen from the plan.
     fn default() -> Self {
-        Self { work_dir: None, points_per_tile: 500_000 }
+        Self { work_dir: None, points_per_tile: None }
     }
 }
+
+/// The tile sizes a run chooses from when it is given none, smallest first: the smallest
+/// whose halos the plan predicts to add at most [`AUTO_OVERHEAD`] loaded points per
+/// point and stage (the largest if none does). The halos are a few patch radii wide, so
+/// a cloud whose noise is large beside its point spacing needs larger tiles. The largest
+/// bounds a tile stage's memory at about 2.5 GB (about 1.1 KB per loaded point,
+/// `docs/scaling.md`).
+pub const AUTO_TILE_POINTS: [usize; 3] = [500_000, 1_000_000, 2_000_000];
+
+/// The halos' overhead in loaded points (per point and stage) an automatic tile size keeps
+/// under, as the plan predicts it ([`AUTO_TILE_POINTS`]).
+pub const AUTO_OVERHEAD: f64 = 0.10;
 
 /// What [`denoise_out_of_core`] did.
 #[derive(Debug, Clone)]
@@ -62,6 +76,11 @@ pub struct OutOfCoreReport {
     pub noise: f64,
     /// The first pass's patch radius.
     pub radius: f64,
+    /// The tile size the tiles were cut for (given, or chosen from the plan).
+    pub points_per_tile: usize,
+    /// The halos' overhead the plan predicted for them ([`TileJob::predicted_overhead`]),
+    /// against the measured `load_factor − 1`.
+    pub predicted_overhead: f64,
     /// The later passes' patch radius.
     pub refine_radius: Option<f64>,
     /// The dictionary (`None` for plane projection).
@@ -113,7 +132,9 @@ pub fn denoise_out_of_core(
 ) -> Result<OutOfCoreReport> {
     let start = Instant::now();
     denoiser.check_tiled()?;
-    check_count("points_per_tile", options.points_per_tile, usize::MAX)?;
+    if let Some(count) = options.points_per_tile {
+        check_count("points_per_tile", count, usize::MAX)?;
+    }
     check_output(&PointFile::open(input)?, output)?;
     let beside = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let work = WorkDir::new(options.work_dir.as_deref().unwrap_or(beside))?;
@@ -132,6 +153,44 @@ pub fn denoise_out_of_core(
     let mut report = job.finish(output, &history)?;
     report.timings.total = start.elapsed();
     Ok(report)
+}
+
+/// The tile size `given` or, without one, the smallest of [`AUTO_TILE_POINTS`] whose
+/// halos `plan` predicts under [`AUTO_OVERHEAD`] on the survey's sample (the largest if
+/// none); with the predicted overhead.
+fn tile_points(
+    denoiser: &Denoiser,
+    plan: &DenoisePlan,
+    survey: &Survey,
+    given: Option<usize>,
+) -> Result<(usize, f64)> {
+    let predict = |count: usize| -> Result<f64> {
+        if count >= survey.n {
+            return Ok(0.0);
+        }
+        denoiser.predicted_overhead(plan, survey.sample(), survey.n, survey.bounds, count)
+    };
+    match given {
+        Some(count) => Ok((count, predict(count)?)),
+        None => smallest_within(&AUTO_TILE_POINTS, AUTO_OVERHEAD, predict),
+    }
+}
+
+/// The first of `sizes` whose `overhead` is at most `bound` (the last if none), with its
+/// overhead.
+fn smallest_within(
+    sizes: &[usize],
+    bound: f64,
+    overhead: impl Fn(usize) -> Result<f64>,
+) -> Result<(usize, f64)> {
+    let mut chosen = (0, f64::INFINITY);
+    for &count in sizes {
+        chosen = (count, overhead(count)?);
+        if chosen.1 <= bound {
+            break;
+        }
+    }
+    Ok(chosen)
 }
 
 /// The error for an output of another format than the input's.
@@ -175,7 +234,7 @@ fn check_output(file: &PointFile, output: &Path) -> Result<()> {
 /// let input = dir.join("in.xyz");
 /// io::write(&input, &points)?;
 /// let denoiser = Denoiser::new(DenoiseParams { learning_iterations: 2, ..Default::default() })?;
-/// let job = io::TileJob::prepare(&denoiser, &input, &dir.join("job"), 1000, &mut |_| std::ops::ControlFlow::Continue(()))?;
+/// let job = io::TileJob::prepare(&denoiser, &input, &dir.join("job"), Some(1000), &mut |_| std::ops::ControlFlow::Continue(()))?;
 /// let mut history = StageHistory::new();
 /// for stage in 1..=job.stages() {
 ///     // Each step could run in another process: `TileJob::open(&denoiser, folder)`.
@@ -193,6 +252,8 @@ pub struct TileJob {
     input: PathBuf,
     stamp: InputStamp,
     centre: Vector3<f64>,
+    points_per_tile: usize,
+    predicted_overhead: f64,
     store: DiskStore,
     plan: DenoisePlan,
 }
@@ -201,13 +262,13 @@ pub struct TileJob {
 const MANIFEST: &str = "job";
 
 /// The first line of a manifest.
-const MANIFEST_FORMAT: &str = "cloud-dictionary tile job 1";
+const MANIFEST_FORMAT: &str = "cloud-dictionary tile job 2";
 
 impl TileJob {
     /// Prepares a job denoising the point file `input` (XYZ or binary PLY, as
-    /// [`denoise_out_of_core`]) in tiles of about `points_per_tile` points, in the folder
-    /// `dir` (created if missing; it must be empty). Progress is reported for the plan's
-    /// learning.
+    /// [`denoise_out_of_core`]) in tiles of about `points_per_tile` points (`None`: chosen
+    /// from the plan, [`AUTO_TILE_POINTS`]), in the folder `dir` (created if missing; it
+    /// must be empty). Progress is reported for the plan's learning.
     ///
     /// # Errors
     /// As [`denoise_out_of_core`]; [`Error::InvalidParameter`] for a folder that holds
@@ -216,11 +277,13 @@ impl TileJob {
         denoiser: &Denoiser,
         input: &Path,
         dir: &Path,
-        points_per_tile: usize,
+        points_per_tile: Option<usize>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Self> {
         denoiser.check_tiled()?;
-        check_count("points_per_tile", points_per_tile, usize::MAX)?;
+        if let Some(count) = points_per_tile {
+            check_count("points_per_tile", count, usize::MAX)?;
+        }
         let file = PointFile::open(input)?;
         let input = std::path::absolute(input).map_err(|e| Error::io("read", input, e))?;
         if input.to_str().is_none_or(|s| s.contains(['\n', '\r'])) {
@@ -237,9 +300,27 @@ impl TileJob {
         }
         let stamp = InputStamp::of(&input)?;
         let survey = Survey::of(&file)?;
-        let mut store = DiskStore::bucket(&file, &survey, points_per_tile, dir, denoiser.params().passes)?;
+        let passes = denoiser.params().passes;
+        let first = points_per_tile.unwrap_or(AUTO_TILE_POINTS[0]);
+        let mut store = DiskStore::bucket(&file, &survey, first, dir, passes)?;
+        // The plan does not depend on the tiles: measured on the first, it holds for any.
         let plan = denoiser.plan_streamed(&mut store, progress)?;
-        let job = Self { denoiser: denoiser.clone(), input, stamp, centre: survey.centre, store, plan };
+        let (chosen, predicted_overhead) = tile_points(denoiser, &plan, &survey, points_per_tile)?;
+        if chosen != first {
+            store.remove_inputs()?;
+            store = DiskStore::bucket(&file, &survey, chosen, dir, passes)?;
+        }
+        let centre = survey.centre;
+        let job = Self {
+            denoiser: denoiser.clone(),
+            input,
+            stamp,
+            centre,
+            points_per_tile: chosen,
+            predicted_overhead,
+            store,
+            plan,
+        };
         job.write_manifest()?;
         Ok(job)
     }
@@ -272,6 +353,20 @@ impl TileJob {
     /// The stages: one per pass, then the relaxation (if the parameters relax).
     pub fn stages(&self) -> usize {
         self.denoiser.stage_count()
+    }
+
+    /// The tile size the tiles were cut for (given to [`prepare`](Self::prepare), or
+    /// chosen from the plan).
+    pub fn points_per_tile(&self) -> usize {
+        self.points_per_tile
+    }
+
+    /// The halos' overhead in loaded points (per point and stage, minus one) the plan
+    /// predicted for the tiles at [`prepare`](Self::prepare) (each stage's first halo
+    /// around each tile's box, counted on a sample); the run measures it
+    /// ([`OutOfCoreReport::load_factor`]).
+    pub fn predicted_overhead(&self) -> f64 {
+        self.predicted_overhead
     }
 
     /// The input's points.
@@ -333,6 +428,8 @@ impl TileJob {
             tiles: run.tiles,
             noise: plan.noise(),
             radius: plan.radius(),
+            points_per_tile: self.points_per_tile,
+            predicted_overhead: self.predicted_overhead,
             refine_radius: plan.refine_radius(),
             dictionary: plan.dictionary().cloned(),
             skipped_patches: run.skipped,
@@ -397,6 +494,7 @@ impl TileJob {
                 ));
             }
         }
+        line(format_args!("tile_points {} {:?}", self.points_per_tile, self.predicted_overhead));
         line(format_args!("tiles {}", s.tiles.len()));
         for (b, size) in s.tiles.iter().zip(&s.sizes) {
             line(format_args!("{} {} {size}", joined(&b.low), joined(&b.high)));
@@ -446,6 +544,16 @@ impl TileJob {
             learn_seconds: f(learn)?,
         };
         let dictionary = lines.dictionary()?;
+        let (number, sizing) = lines.field("tile_points")?;
+        let (points_per_tile, predicted_overhead) = match sizing.split_once(' ') {
+            Some((count, predicted)) => {
+                (parse_number::<usize>(count, number)?, parse_finite(predicted, number)?)
+            }
+            None => return Err(Error::malformed(number + 1, 0, "tile_points line needs 2 fields")),
+        };
+        if points_per_tile == 0 || predicted_overhead < 0.0 {
+            return Err(Error::malformed(number + 1, 0, "tile_points must be positive, the overhead >= 0"));
+        }
         let count = lines.count("tiles", 1, n)?;
         let (mut tiles, mut sizes) = (Vec::with_capacity(count), Vec::with_capacity(count));
         let mut total = 0usize;
@@ -479,6 +587,8 @@ impl TileJob {
             input,
             stamp: InputStamp { len, modified },
             centre: Vector3::from(centre),
+            points_per_tile,
+            predicted_overhead,
             store,
             plan: DenoisePlan::from_numbers(numbers, dictionary),
         })
@@ -617,5 +727,23 @@ impl WorkDir {
 impl Drop for WorkDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_automatic_tile_size_is_the_smallest_whose_halos_are_small() {
+        // Overheads falling with the size, as the halos' do.
+        let overhead = |count: usize| Ok(50_000.0 / count as f64);
+        let sizes = [100_000, 200_000, 400_000];
+        assert_eq!(smallest_within(&sizes, 0.3, overhead).unwrap(), (200_000, 0.25));
+        assert_eq!(smallest_within(&sizes, 0.5, overhead).unwrap(), (100_000, 0.5));
+        // None small enough: the largest.
+        assert_eq!(smallest_within(&sizes, 0.01, overhead).unwrap(), (400_000, 0.125));
+        let failing = |_: usize| Err(Error::Empty { what: "sample" });
+        assert!(smallest_within(&sizes, 0.3, failing).is_err());
     }
 }

@@ -88,6 +88,11 @@ impl Survey {
         let sample = heap.into_iter().map(|(_, b)| Point3::from(b.map(f64::from_bits)) - centre).collect();
         Ok(Self { n, centre, bounds, sample })
     }
+
+    /// The sample of the points (local frame) the tiles are cut on.
+    pub(super) fn sample(&self) -> &[Point3<f64>] {
+        &self.sample
+    }
 }
 
 /// The [`TileStore`] of tile files: each tile's points (index and local position, in
@@ -197,6 +202,15 @@ impl DiskStore {
             sizes.push(records.len());
         }
         Ok(Self { dir, tiles, sizes, bounds: survey.bounds, n: survey.n, passes })
+    }
+
+    /// Removes the tile files (before the points are bucketed again).
+    pub(super) fn remove_inputs(&self) -> Result<()> {
+        for tile in 0..self.tiles.len() {
+            let path = self.input_path(tile);
+            std::fs::remove_file(&path).map_err(|e| Error::io("remove", &path, e))?;
+        }
+        Ok(())
     }
 
     fn input_path(&self, tile: usize) -> PathBuf {
