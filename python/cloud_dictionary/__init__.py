@@ -236,6 +236,12 @@ class TileJob:
         return self._native.points_per_tile
 
     @property
+    def predicted_overhead(self) -> float:
+        """The halos' overhead in loaded points (per point and stage, minus one) the plan
+        predicted for the tiles; the run measures it (``load_factor - 1``)."""
+        return self._native.predicted_overhead
+
+    @property
     def noise(self) -> float:
         """The noise level the plan fixed."""
         return self._native.noise

@@ -506,6 +506,11 @@ impl TileJob {
     }
 
     #[getter]
+    fn predicted_overhead(&self) -> f64 {
+        self.inner.predicted_overhead()
+    }
+
+    #[getter]
     fn stages(&self) -> usize {
         self.inner.stages()
     }

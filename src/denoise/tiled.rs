@@ -1038,13 +1038,11 @@ impl<'a> TiledRun<'a> {
             exact = next;
             current = relax_tangentially(&current, &normals, &mobility, spacing, &step)?;
         }
-        for (_, points) in patches.fits.iter() {
-            if points.clone().any(|q| !exact[q]) {
-                points.for_each(|q| patches.tainted[q] = true);
-            }
-        }
+        // A point's re-projection reads its own relaxed position and the fits of the
+        // patches around it (their frames, codes and weights, from the last pass's
+        // positions), nothing of their other points.
         let own = &load.points.own;
-        if own.iter().any(|&k| patches.tainted[k]) {
+        if own.iter().any(|&k| patches.tainted[k] || !exact[k]) {
             return Ok(None);
         }
         let out =
@@ -1062,18 +1060,17 @@ impl<'a> TiledRun<'a> {
 ///
 /// - A pass: the patches around the tile's points, their points and their graph
 ///   neighbours (a margin of spacings).
-/// - The relaxation: a tile point's result reads every point of the patches around it
-///   (two radii), and each of those must end exact: it needs its own patch and every
-///   point its relaxation steps reach (their reach, and how far the last pass moved any
-///   point from where its patch was extracted); beyond those patches' centres,
-///   [`relax_margin`].
+/// - The relaxation: a tile point's result reads the patches around it and its own
+///   relaxed position, which reads the points its relaxation steps reach (their reach,
+///   and how far the last pass moved any point from where its patch was extracted) with
+///   each one's own patch; beyond those patches' centres, [`relax_margin`].
 fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, history: &StageHistory, stage: usize) -> f64 {
     let passes = denoiser.params.passes;
     match denoiser.params.tangential {
         Some(relax) if stage > passes => {
             let steps = relax.iterations as f64 * (1.0 + relax.step) * relax_reach(plan, &relax);
             let radius = plan.pass_radius(passes);
-            2.0 * radius + steps + history.farthest_step(passes) + relax_margin(plan, passes)
+            radius.max(steps + history.farthest_step(passes)) + relax_margin(plan, passes)
         }
         _ => 2.0 * plan.pass_radius(stage) + 4.0 * plan.spacing(),
     }

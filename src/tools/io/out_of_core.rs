@@ -62,7 +62,7 @@ pub const AUTO_TILE_POINTS: [usize; 3] = [500_000, 1_000_000, 2_000_000];
 
 /// The halos' overhead in loaded points (per point and stage) an automatic tile size keeps
 /// under, as the plan predicts it ([`AUTO_TILE_POINTS`]).
-pub const AUTO_OVERHEAD: f64 = 0.10;
+pub const AUTO_OVERHEAD: f64 = 0.15;
 
 /// What [`denoise_out_of_core`] did.
 #[derive(Debug, Clone)]
