@@ -61,9 +61,11 @@ pub(crate) trait TileStore {
     /// The number of points.
     fn n_points(&self) -> usize;
 
-    /// The points whose input or a position `stage` reads lies in `low..=high`, with what
-    /// the stage reads, and where the points of `tile` are among them; no point whose
-    /// input lies farther than `search` from the box has such a position.
+    /// The points whose positions `stage` searches (those its patches are extracted from:
+    /// the input or the previous pass's output; for the relaxation also the last pass's)
+    /// lie in `low..=high`, and the points of `tile`, with what the stage reads and where
+    /// the points of `tile` are among them; no point whose input lies farther than
+    /// `search` from the box has such a position.
     fn load(
         &mut self,
         tile: usize,
@@ -333,9 +335,9 @@ impl TileStore for MemoryStore<'_> {
         let mut indices: Vec<usize> = candidates
             .into_iter()
             .filter(|&i| {
-                inside(&points[i])
-                    || before.is_some_and(|b| inside(&b.points[i]))
-                    || last.is_some_and(|l| inside(&l.points[i]))
+                // The input is read at the points loaded, but searched only when the
+                // patches are extracted from it.
+                inside(before.map_or(&points[i], |b| &b.points[i])) || last.is_some_and(|l| inside(&l.points[i]))
             })
             .collect();
         // The tile's own points always (a box rebuilt from the grid can miss one by

@@ -14,8 +14,9 @@
 //!   [spatial order](PointCloud::spatial_order), so every patch holds the same points in
 //!   the same order, every tie between neighbours is broken the same way
 //!   ([`PointCloud::nearest`]) and every point's estimates are summed in the same order;
-//! - **complete neighbourhoods, checked**: a stage loads every point whose input or a
-//!   position the stage reads lies in the box, and a point's result counts only if
+//! - **complete neighbourhoods, checked**: a stage loads every point whose position the
+//!   stage reads (the one its patches are extracted from, or for the relaxation the last
+//!   pass's) lies in the box, and a point's result counts only if
 //!   everything it read was loaded and exact — each patch ball, each point's graph
 //!   neighbours, each relaxation neighbour — which the stage checks against the box. A
 //!   tile whose own points fail the check is run again with a halo 1.5 times wider, so the
@@ -837,8 +838,8 @@ impl<'a> TiledRun<'a> {
         Room { low, high }
     }
 
-    /// Loads a tile with its halo for `stage` (reading `reads`): every point whose input
-    /// or a position the stage reads lies in the box, recording the load.
+    /// Loads a tile with its halo for `stage` (reading `reads`): every point whose
+    /// positions the stage searches lie in the box, recording the load.
     fn load(&mut self, tile: usize, halo: f64, stage: usize, reads: Reads) -> Result<Load> {
         let core = self.core(tile, reads);
         let Room { low, high } = core.grown(halo);
@@ -1010,7 +1011,7 @@ impl<'a> TiledRun<'a> {
         &self,
         load: &Load,
         relax: &RelaxParams,
-        mut patches: TileFits,
+        patches: TileFits,
     ) -> Result<Option<StageShare>> {
         let n = load.points.input.len();
         let (normals, mobility) = patches.fits.centre_motion(n, relax.boundary_guard)?;

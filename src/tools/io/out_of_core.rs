@@ -155,14 +155,23 @@ pub fn denoise_out_of_core(
     Ok(report)
 }
 
-/// The tile size `given` or, without one, the smallest of [`AUTO_TILE_POINTS`] whose
-/// halos `plan` predicts under [`AUTO_OVERHEAD`] on the survey's sample (the largest if
-/// none); with the predicted overhead.
+/// How a job without a tile size chooses one: the first of `sizes` whose predicted
+/// overhead is at most `bound` ([`AUTO_TILE_POINTS`], [`AUTO_OVERHEAD`]).
+#[derive(Clone, Copy)]
+struct Automatic<'a> {
+    sizes: &'a [usize],
+    bound: f64,
+}
+
+/// The tile size `given` or, without one, the smallest of `automatic`'s whose halos
+/// `plan` predicts within its bound on the survey's sample (the largest if none); with
+/// the predicted overhead.
 fn tile_points(
     denoiser: &Denoiser,
     plan: &DenoisePlan,
     survey: &Survey,
     given: Option<usize>,
+    automatic: Automatic<'_>,
 ) -> Result<(usize, f64)> {
     let predict = |count: usize| -> Result<f64> {
         if count >= survey.n {
@@ -172,7 +181,7 @@ fn tile_points(
     };
     match given {
         Some(count) => Ok((count, predict(count)?)),
-        None => smallest_within(&AUTO_TILE_POINTS, AUTO_OVERHEAD, predict),
+        None => smallest_within(automatic.sizes, automatic.bound, predict),
     }
 }
 
@@ -280,6 +289,19 @@ impl TileJob {
         points_per_tile: Option<usize>,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Self> {
+        let automatic = Automatic { sizes: &AUTO_TILE_POINTS, bound: AUTO_OVERHEAD };
+        Self::prepare_with(denoiser, input, dir, points_per_tile, automatic, progress)
+    }
+
+    /// [`prepare`](Self::prepare) choosing an automatic tile size by `automatic`.
+    fn prepare_with(
+        denoiser: &Denoiser,
+        input: &Path,
+        dir: &Path,
+        points_per_tile: Option<usize>,
+        automatic: Automatic<'_>,
+        progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
+    ) -> Result<Self> {
         denoiser.check_tiled()?;
         if let Some(count) = points_per_tile {
             check_count("points_per_tile", count, usize::MAX)?;
@@ -301,11 +323,11 @@ impl TileJob {
         let stamp = InputStamp::of(&input)?;
         let survey = Survey::of(&file)?;
         let passes = denoiser.params().passes;
-        let first = points_per_tile.unwrap_or(AUTO_TILE_POINTS[0]);
+        let first = points_per_tile.unwrap_or(automatic.sizes[0]);
         let mut store = DiskStore::bucket(&file, &survey, first, dir, passes)?;
         // The plan does not depend on the tiles: measured on the first, it holds for any.
         let plan = denoiser.plan_streamed(&mut store, progress)?;
-        let (chosen, predicted_overhead) = tile_points(denoiser, &plan, &survey, points_per_tile)?;
+        let (chosen, predicted_overhead) = tile_points(denoiser, &plan, &survey, points_per_tile, automatic)?;
         if chosen != first {
             store.remove_inputs()?;
             store = DiskStore::bucket(&file, &survey, chosen, dir, passes)?;
@@ -733,6 +755,59 @@ impl Drop for WorkDir {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::PointCloud;
+    use nalgebra::Point3;
+
+    #[test]
+    fn a_tile_size_chosen_after_the_plan_cuts_the_tiles_again_and_changes_no_output() {
+        let dir = std::env::temp_dir().join(format!("cd-auto-tiles-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut rng = crate::rng::Rng::new(11);
+        let points: Vec<_> = (0..6000)
+            .map(|_| {
+                let (x, y) = (rng.uniform_in(-1.0, 1.0), rng.uniform_in(-1.0, 1.0));
+                Point3::new(x, y, 0.2 * (2.0 * x).sin() + 0.01 * rng.normal())
+            })
+            .collect();
+        let input = dir.join("in.xyz");
+        super::super::write(&input, &points).unwrap();
+        let denoiser = Denoiser::new(DenoiseParams { learning_iterations: 2, ..Default::default() }).unwrap();
+        let go = &mut |_: Progress| ControlFlow::Continue(());
+        let run = |job: &TileJob, output: &Path| {
+            let mut history = StageHistory::new();
+            for stage in 1..=job.stages() {
+                let outcomes = (0..job.tiles()).map(|t| job.run_tile(stage, t, &history)).collect::<Result<_>>()?;
+                history.push(outcomes);
+            }
+            job.finish(output, &history)
+        };
+        // No overhead is small enough: the largest size, bucketed after the plan.
+        let automatic = Automatic { sizes: &[700, 2500], bound: 0.0 };
+        let chosen = TileJob::prepare_with(&denoiser, &input, &dir.join("auto"), None, automatic, go).unwrap();
+        assert_eq!(chosen.points_per_tile(), 2500);
+        let given = TileJob::prepare(&denoiser, &input, &dir.join("given"), Some(2500), go).unwrap();
+        assert!(chosen.tiles() > 1);
+        assert_eq!(chosen.tile_points(), given.tile_points());
+        assert_eq!(chosen.predicted_overhead().to_bits(), given.predicted_overhead().to_bits());
+        assert!(chosen.predicted_overhead() > 0.0);
+        // Only the chosen size's tile files are left.
+        let inputs = |d: &Path| {
+            let names = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned());
+            names.filter(|n| n.starts_with("input-")).count()
+        };
+        assert_eq!(inputs(&dir.join("auto")), chosen.tiles());
+        let (a, b) = (dir.join("auto.xyz"), dir.join("given.xyz"));
+        let (from_auto, from_given) = (run(&chosen, &a).unwrap(), run(&given, &b).unwrap());
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        assert_eq!(from_auto.points_per_tile, 2500);
+        assert_eq!(from_auto.load_factor.to_bits(), from_given.load_factor.to_bits());
+        // And the in-memory run's points, bit for bit.
+        let memory = denoiser.denoise(&PointCloud::new(points).unwrap()).unwrap();
+        let written = super::super::read(&a).unwrap().points;
+        assert!(memory.points.iter().zip(&written).all(|(p, q)| p.coords.map(f64::to_bits) == q.coords.map(f64::to_bits)));
+        assert_eq!(memory.points.len(), written.len());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn the_automatic_tile_size_is_the_smallest_whose_halos_are_small() {

@@ -398,8 +398,9 @@ impl TileStore for DiskStore {
                 let neighbourhood = before.as_ref().map_or(input, |b| b[k].point);
                 let moved_in = last.as_ref().is_some_and(|l| inside(&l[k].point));
                 // The tile's own points always (a box rebuilt from the grid can miss one by
-                // rounding).
-                if !(u == tile || inside(&input) || inside(&neighbourhood) || moved_in) {
+                // rounding); the input is searched only when the patches are extracted from
+                // it (`neighbourhood` is then the input).
+                if !(u == tile || inside(&neighbourhood) || moved_in) {
                     continue;
                 }
                 let (last, code) = match last.as_mut() {
