@@ -23,14 +23,15 @@ runs only the one-process run, once per tile size, and prints the halos' overhea
 each: the points loaded and the patches fitted over all tile stages per point and stage,
 minus one (`load_factor`, `patch_factor` of the report).
 
-    python3 benches/dask_scale.py --model RUN.json --halo HALO.json --predict 1000000000 --workers-list 1,10,100,1000
+    python3 benches/dask_scale.py --model RUN.json [--halo HALO.json] --predict 1000000000 --workers-list 1,10,100,1000
 
 fits the cost model of `docs/scaling.md` to a Dask run's JSON (each task's time against
 its patches, stage by stage; the serial preparing and writing per point) and predicts the
-wall time of a cloud of `--predict` points like it on each worker count, at the run's
-tile size and at the tile sizes of the `--halo-sizes` JSON: the run's halo overhead
-(patches per point and stage, minus one) scaled by the ratio of the overheads that JSON
-measured at each size and at the run's.
+wall time of a cloud of `--predict` points like it on each worker count, at tile sizes
+around the run's: the run's halo overhead (patches per point and stage, minus one)
+scaled by the ratio of the overheads a `--halo-sizes` JSON measured at each size and at
+the run's when it has the run's size with an overhead, else by the tile's side (one over
+the square root of its points).
 """
 
 import argparse
@@ -165,17 +166,24 @@ def cost_model(args) -> None:
     write = dask["finish_seconds"] / n
     print(f"\npreparing: plan {plan:.1f} s + {bucket * 1e6:.2f} µs per point (survey, bucketing); "
           f"writing: {write * 1e6:.2f} µs per point")
-    with open(args.halo) as f:
-        halos = {r["points_per_tile"]: r["report"]["out_of_core"]["patch_factor"] for r in json.load(f)}
     size0, factor0 = dask["report"]["points_per_tile"], dask["report"]["patch_factor"]
+    halos = {}
+    if args.halo:
+        with open(args.halo) as f:
+            halos = {r["points_per_tile"]: r["report"]["out_of_core"]["patch_factor"] for r in json.load(f)}
     reference = halos.get(size0)
+    if reference is None or reference <= 1.0:
+        # No overhead measured at the run's size to scale from: the overhead falls with the
+        # tile's side, as one over the square root of its points.
+        sizes = [size0 // 4, size0 // 2, size0, 2 * size0, 4 * size0]
+        overheads = {s: (factor0 - 1.0) * math.sqrt(size0 / s) for s in sizes}
+    else:
+        overheads = {s: (factor0 - 1.0) * (m - 1.0) / (reference - 1.0) for s, m in halos.items() if m > 1.0}
     workers = [int(w) for w in args.workers_list.split(",")]
     print(f"\n| points per tile | patches per point and stage | " + " | ".join(f"{w} workers" for w in workers) + " |")
     print("|---:|---:|" + "---:|" * len(workers))
-    for size, measured in sorted(halos.items()):
-        if reference is None or reference <= 1.0 or measured <= 1.0:
-            continue
-        factor = 1.0 + (factor0 - 1.0) * (measured - 1.0) / (reference - 1.0)
+    for size, overhead in sorted(overheads.items()):
+        factor = 1.0 + overhead
         tiles = math.ceil(args.predict / size)
         cells = []
         for w in workers:

@@ -155,6 +155,9 @@ def test_a_tile_job_refuses_steps_out_of_order_and_damaged_outcomes():
         np.savetxt(source, noisy, fmt="%.17g")
         job = cd.TileJob.prepare(source, os.path.join(tmp, "job"), 1000, **QUICK)
         assert job.stages == 3 and sum(job.tile_points) == 3000 and job.noise > 0
+        assert job.points_per_tile == 1000 and job.predicted_overhead > 0
+        auto = cd.TileJob.prepare(source, os.path.join(tmp, "auto"), None, **QUICK)
+        assert (auto.tiles, auto.points_per_tile, auto.predicted_overhead) == (1, 500_000, 0.0)
         with pytest.raises(cd.Error, match="history"):
             job.run_tile(2, 0, [])
         with pytest.raises(cd.Error, match="parameters"):
@@ -170,4 +173,5 @@ def test_a_tile_job_refuses_steps_out_of_order_and_damaged_outcomes():
             history.append([cd.TileJob.open(os.path.join(tmp, "job"), **QUICK).run_tile(stage, t, history) for t in range(job.tiles)])
         report = job.finish(os.path.join(tmp, "out.xyz"), history)
         assert report["points"] == 3000
+        assert report["points_per_tile"] == 1000 and report["predicted_overhead"] == job.predicted_overhead
         assert np.array_equal(np.loadtxt(os.path.join(tmp, "out.xyz")), cd.denoise(noisy, **QUICK).points)

@@ -337,7 +337,8 @@ impl TileStore for MemoryStore<'_> {
             .filter(|&i| {
                 // The input is read at the points loaded, but searched only when the
                 // patches are extracted from it.
-                inside(before.map_or(&points[i], |b| &b.points[i])) || last.is_some_and(|l| inside(&l.points[i]))
+                inside(before.map_or(&points[i], |b| &b.points[i]))
+                    || last.is_some_and(|l| inside(&l.points[i]))
             })
             .collect();
         // The tile's own points always (a box rebuilt from the grid can miss one by

@@ -56,7 +56,7 @@ impl Default for OutOfCore {
 /// whose halos the plan predicts to add at most [`AUTO_OVERHEAD`] loaded points per
 /// point and stage (the largest if none does). The halos are a few patch radii wide, so
 /// a cloud whose noise is large beside its point spacing needs larger tiles. The largest
-/// bounds a tile stage's memory at about 2.5 GB (about 1.1 KB per loaded point,
+/// bounds a tile stage's memory at about 2.6 GB (about 1.15 KB per loaded point,
 /// `docs/scaling.md`).
 pub const AUTO_TILE_POINTS: [usize; 3] = [500_000, 1_000_000, 2_000_000];
 
@@ -776,14 +776,16 @@ mod tests {
         let run = |job: &TileJob, output: &Path| {
             let mut history = StageHistory::new();
             for stage in 1..=job.stages() {
-                let outcomes = (0..job.tiles()).map(|t| job.run_tile(stage, t, &history)).collect::<Result<_>>()?;
+                let outcomes =
+                    (0..job.tiles()).map(|t| job.run_tile(stage, t, &history)).collect::<Result<_>>()?;
                 history.push(outcomes);
             }
             job.finish(output, &history)
         };
         // No overhead is small enough: the largest size, bucketed after the plan.
         let automatic = Automatic { sizes: &[700, 2500], bound: 0.0 };
-        let chosen = TileJob::prepare_with(&denoiser, &input, &dir.join("auto"), None, automatic, go).unwrap();
+        let chosen =
+            TileJob::prepare_with(&denoiser, &input, &dir.join("auto"), None, automatic, go).unwrap();
         assert_eq!(chosen.points_per_tile(), 2500);
         let given = TileJob::prepare(&denoiser, &input, &dir.join("given"), Some(2500), go).unwrap();
         assert!(chosen.tiles() > 1);
@@ -792,7 +794,8 @@ mod tests {
         assert!(chosen.predicted_overhead() > 0.0);
         // Only the chosen size's tile files are left.
         let inputs = |d: &Path| {
-            let names = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned());
+            let names =
+                std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned());
             names.filter(|n| n.starts_with("input-")).count()
         };
         assert_eq!(inputs(&dir.join("auto")), chosen.tiles());
@@ -804,7 +807,11 @@ mod tests {
         // And the in-memory run's points, bit for bit.
         let memory = denoiser.denoise(&PointCloud::new(points).unwrap()).unwrap();
         let written = super::super::read(&a).unwrap().points;
-        assert!(memory.points.iter().zip(&written).all(|(p, q)| p.coords.map(f64::to_bits) == q.coords.map(f64::to_bits)));
+        assert!(memory
+            .points
+            .iter()
+            .zip(&written)
+            .all(|(p, q)| p.coords.map(f64::to_bits) == q.coords.map(f64::to_bits)));
         assert_eq!(memory.points.len(), written.len());
         std::fs::remove_dir_all(&dir).unwrap();
     }
