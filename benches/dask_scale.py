@@ -96,7 +96,7 @@ def run_single(cli, args, output):
     os.makedirs(folder, exist_ok=True)
     start = time.perf_counter()
     child = subprocess.Popen(
-        [cli, "denoise", args.input, "-o", output, "--out-of-core", *tile_points(args),
+        [cli, "denoise", args.input, "-o", output, "--out-of-core", *tile_points(args, "--tile-points"),
          "--work-dir", folder, "--threads", str(args.workers), "-q", "--report", report]
     )
     _, status, usage = os.wait4(child.pid, 0)
@@ -107,14 +107,14 @@ def run_single(cli, args, output):
         return {"seconds": wall, "peak": usage.ru_maxrss * 1024, "report": json.load(f)}
 
 
-def tile_points(args):
-    """The command line's tile size option (none: its automatic choice)."""
-    return [] if args.points_per_tile is None else ["--tile-points", str(args.points_per_tile)]
+def tile_points(args, flag):
+    """A command's tile size option `flag` (none: the run's automatic choice)."""
+    return [] if args.points_per_tile is None else [flag, str(args.points_per_tile)]
 
 
 def run_dask(args, output):
     folder = os.path.join(args.work_dir, "dask-tiles")
-    size = [] if args.points_per_tile is None else ["--points-per-tile", str(args.points_per_tile)]
+    size = tile_points(args, "--points-per-tile")
     child = subprocess.run(
         [sys.executable, __file__, "--dask-child", "--input", args.input, "--output", output, "--folder", folder,
          *size, "--workers", str(args.workers), "--work-dir", args.work_dir],

@@ -312,14 +312,8 @@ impl StageHistory {
 
     /// The bounding box of pass `output`'s positions (`None` for the input).
     fn extent(&self, output: usize) -> Option<([f64; 3], [f64; 3])> {
-        let stage = self.stages.get(output.checked_sub(1)?)?;
         let mut extent = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for o in stage {
-            for a in 0..3 {
-                extent.0[a] = extent.0[a].min(o.low[a]);
-                extent.1[a] = extent.1[a].max(o.high[a]);
-            }
-        }
+        self.stage(output)?.iter().for_each(|o| enclose(&mut extent, (o.low, o.high)));
         Some(extent)
     }
 }
@@ -364,10 +358,15 @@ fn own_box(load: &Load) -> Room {
 }
 
 /// Grows a bounding box to hold `p`.
-fn widen((low, high): &mut ([f64; 3], [f64; 3]), p: &Point3<f64>) {
-    for (a, &x) in p.coords.iter().enumerate() {
-        low[a] = low[a].min(x);
-        high[a] = high[a].max(x);
+fn widen(hull: &mut ([f64; 3], [f64; 3]), p: &Point3<f64>) {
+    enclose(hull, (p.coords.into(), p.coords.into()));
+}
+
+/// Grows a bounding box to hold the box `low..high`.
+fn enclose(hull: &mut ([f64; 3], [f64; 3]), (low, high): ([f64; 3], [f64; 3])) {
+    for a in 0..3 {
+        hull.0[a] = hull.0[a].min(low[a]);
+        hull.1[a] = hull.1[a].max(high[a]);
     }
 }
 
@@ -827,15 +826,9 @@ impl<'a> TiledRun<'a> {
     /// tile, so the motion of earlier passes does not widen them.
     fn core(&self, tile: usize, reads: Reads) -> Room {
         let own = self.store.tiles()[tile];
-        let (mut low, mut high) =
-            self.history.tile_extent(reads.neighbourhoods, tile).unwrap_or((own.low, own.high));
-        if let Some((l, h)) = self.history.tile_extent(reads.last, tile) {
-            for a in 0..3 {
-                low[a] = low[a].min(l[a]);
-                high[a] = high[a].max(h[a]);
-            }
-        }
-        Room { low, high }
+        let mut core = self.history.tile_extent(reads.neighbourhoods, tile).unwrap_or((own.low, own.high));
+        self.history.tile_extent(reads.last, tile).into_iter().for_each(|e| enclose(&mut core, e));
+        Room { low: core.0, high: core.1 }
     }
 
     /// Loads a tile with its halo for `stage` (reading `reads`): every point whose
@@ -846,14 +839,11 @@ impl<'a> TiledRun<'a> {
         let points = self.store.load(tile, low, high, self.farthest(reads), stage)?;
         // Beyond the bounding box of every position the stage reads there is nothing to
         // miss.
-        let (mut bottom, mut top) = self.store.bounds();
+        let mut everything = self.store.bounds();
         for output in [reads.neighbourhoods, reads.last] {
-            let Some((l, h)) = self.history.extent(output) else { continue };
-            for a in 0..3 {
-                bottom[a] = bottom[a].min(l[a]);
-                top[a] = top[a].max(h[a]);
-            }
+            self.history.extent(output).into_iter().for_each(|e| enclose(&mut everything, e));
         }
+        let (bottom, top) = everything;
         let room = Room {
             low: [0, 1, 2].map(|a| if low[a] <= bottom[a] { f64::NEG_INFINITY } else { low[a] }),
             high: [0, 1, 2].map(|a| if high[a] >= top[a] { f64::INFINITY } else { high[a] }),
@@ -983,7 +973,7 @@ impl<'a> TiledRun<'a> {
         // A point without a patch does not move and is inexact, so the relaxation's
         // exactness spreads from the band inward step by step; a tile whose own points it
         // reaches runs again with a wider halo and a narrower share of the band.
-        let band = (halo - relax_margin(self.plan, pass)).max(self.radius(pass));
+        let band = (halo - patch_reach(self.plan, pass)).max(self.radius(pass));
         let near = load.core.grown(band);
         let Some(mut patches) = self.fits(pass, &load, |p| near.near(p, 0.0), &Codes::Given(&given))? else {
             return Ok(None);
@@ -1000,8 +990,8 @@ impl<'a> TiledRun<'a> {
             }
         }
         let share = self.clock.time(Stage::Relax, || self.relax_loaded(&load, relax, patches))?;
-        let own = OwnPositions::of(&load.points.own, &load.points.input, &load.points.last);
-        Ok(share.map(|share| (own, share)))
+        let own = || OwnPositions::of(&load.points.own, &load.points.input, &load.points.last);
+        Ok(share.map(|share| (own(), share)))
     }
 
     /// The relaxation of a loaded tile, step by step, tracking which points moved exactly,
@@ -1059,28 +1049,28 @@ impl<'a> TiledRun<'a> {
 /// The halo a stage of a run with `plan` starts from, around the tile's points where the
 /// stage reads them ([`TiledRun::core`]), the stages before it in `history`.
 ///
-/// - A pass: the patches around the tile's points, their points and their graph
-///   neighbours (a margin of spacings).
+/// - A pass: the centres of the patches around the tile's points (a radius), and what
+///   those patches read ([`patch_reach`]).
 /// - The relaxation: a tile point's result reads the patches around it and its own
 ///   relaxed position, which reads the points its relaxation steps reach (their reach,
 ///   and how far the last pass moved any point from where its patch was extracted) with
-///   each one's own patch; beyond those patches' centres, [`relax_margin`].
+///   each one's own patch; beyond those patches' centres, what they read.
 fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, history: &StageHistory, stage: usize) -> f64 {
     let passes = denoiser.params.passes;
     match denoiser.params.tangential {
         Some(relax) if stage > passes => {
             let steps = relax.iterations as f64 * (1.0 + relax.step) * relax_reach(plan, &relax);
             let radius = plan.pass_radius(passes);
-            radius.max(steps + history.farthest_step(passes)) + relax_margin(plan, passes)
+            radius.max(steps + history.farthest_step(passes)) + patch_reach(plan, passes)
         }
-        _ => 2.0 * plan.pass_radius(stage) + 4.0 * plan.spacing(),
+        _ => plan.pass_radius(stage) + patch_reach(plan, stage),
     }
 }
 
-/// What the relaxation's halo holds beyond the patches it fits: their points (a radius)
-/// and those points' graph neighbours (a margin of spacings).
-fn relax_margin(plan: &DenoisePlan, passes: usize) -> f64 {
-    plan.pass_radius(passes) + 4.0 * plan.spacing()
+/// How far a patch of pass `pass` reads from its centre: its points (a radius) and their
+/// graph neighbours (a margin of spacings).
+fn patch_reach(plan: &DenoisePlan, pass: usize) -> f64 {
+    plan.pass_radius(pass) + 4.0 * plan.spacing()
 }
 
 /// How far a relaxation neighbour can be.

@@ -173,12 +173,8 @@ fn tile_points(
     given: Option<usize>,
     automatic: Automatic<'_>,
 ) -> Result<(usize, f64)> {
-    let predict = |count: usize| -> Result<f64> {
-        if count >= survey.n {
-            return Ok(0.0);
-        }
-        denoiser.predicted_overhead(plan, survey.sample(), survey.n, survey.bounds, count)
-    };
+    // One tile (a count of at least the points) predicts no overhead.
+    let predict = |count| denoiser.predicted_overhead(plan, survey.sample(), survey.n, survey.bounds, count);
     match given {
         Some(count) => Ok((count, predict(count)?)),
         None => smallest_within(automatic.sizes, automatic.bound, predict),
