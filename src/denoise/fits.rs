@@ -4,9 +4,10 @@
 //! A pass's estimate of a point from a patch is the point moved along the patch normal
 //! onto the patch's continuous fit `ŵ(u, v)`; the relaxation's re-projection is the same
 //! operation at the moved points. So one compact record per patch serves both: its frame,
-//! code and weight (about 190 bytes) and its point indices as variable-length differences
-//! (about 1–2 bytes each, as a patch's points lie close in the cloud's spatial order),
-//! instead of every patch's grid, signal and heights (40 bytes per point).
+//! code and weight (about 190 bytes) and its point indices as runs of consecutive indices
+//! (a patch's points are ascending and lie close in the cloud's spatial order, so a few
+//! dozen runs of a few bytes each hold hundreds of points), instead of every patch's grid,
+//! signal and heights (40 bytes per point).
 
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
@@ -30,18 +31,21 @@ pub(crate) struct Fit {
     end: usize,
 }
 
-/// A patch's point indices, decoded from [`Fits::indices`]: each is the previous one
-/// (the centre for the first) plus a zigzag LEB128 difference.
+/// A patch's point indices, decoded from [`Fits::indices`]: runs of consecutive
+/// ascending indices, each a zigzag LEB128 difference from the end of the run before
+/// (the centre for the first) and an LEB128 length minus one.
 #[derive(Clone)]
 pub(crate) struct Points<'a> {
     bytes: &'a [u8],
-    previous: u64,
+    /// The next index of the current run.
+    next: u64,
+    /// The indices left in the current run.
+    left: u64,
 }
 
-impl Iterator for Points<'_> {
-    type Item = usize;
-
-    fn next(&mut self) -> Option<usize> {
+impl Points<'_> {
+    /// The next LEB128 value.
+    fn value(&mut self) -> Option<u64> {
         let mut value = 0u64;
         let mut shift = 0;
         loop {
@@ -50,14 +54,37 @@ impl Iterator for Points<'_> {
             value |= u64::from(byte & 0x7f) << shift;
             shift += 7;
             if byte & 0x80 == 0 {
-                break;
+                return Some(value);
             }
         }
-        // Zigzag: even values are non-negative differences, odd ones negative.
-        let difference = (value >> 1) as i64 ^ -((value & 1) as i64);
-        self.previous = self.previous.wrapping_add(difference as u64);
-        Some(self.previous as usize)
     }
+}
+
+impl Iterator for Points<'_> {
+    type Item = usize;
+
+    fn next(&mut self) -> Option<usize> {
+        if self.left == 0 {
+            // Zigzag: even values are non-negative differences, odd ones negative.
+            let gap = self.value()?;
+            let difference = (gap >> 1) as i64 ^ -((gap & 1) as i64);
+            self.next = self.next.wrapping_add(difference as u64);
+            self.left = self.value()? + 1;
+        }
+        let index = self.next;
+        self.next += 1;
+        self.left -= 1;
+        Some(index as usize)
+    }
+}
+
+/// Appends `value` to `bytes` in LEB128.
+fn push_value(bytes: &mut Vec<u8>, mut value: u64) {
+    while value >= 0x80 {
+        bytes.push((value as u8) | 0x80);
+        value >>= 7;
+    }
+    bytes.push(value as u8);
 }
 
 /// The fits of a pass's patches, in the order of their centres, with their points in one
@@ -82,16 +109,12 @@ impl Fits {
             requested: patch.centre as u128,
             limit: u32::MAX as u128,
         })?;
-        let mut previous = patch.centre as u64;
-        for &i in &patch.indices {
-            let difference = (i as u64).wrapping_sub(previous) as i64;
-            previous = i as u64;
-            let mut value = ((difference << 1) ^ (difference >> 63)) as u64;
-            while value >= 0x80 {
-                self.indices.push((value as u8) | 0x80);
-                value >>= 7;
-            }
-            self.indices.push(value as u8);
+        let mut end = patch.centre as u64;
+        for run in patch.indices.chunk_by(|&a, &b| b == a + 1) {
+            let difference = (run[0] as u64).wrapping_sub(end) as i64;
+            push_value(&mut self.indices, ((difference << 1) ^ (difference >> 63)) as u64);
+            push_value(&mut self.indices, run.len() as u64 - 1);
+            end = run[0] as u64 + run.len() as u64;
         }
         let offset = grid_offset(patch);
         self.fits.push(Fit { centre, frame: patch.frame, code, weight, offset, end: self.indices.len() });
@@ -115,7 +138,7 @@ impl Fits {
     pub(crate) fn get(&self, k: usize) -> (&Fit, Points<'_>) {
         let start = if k == 0 { 0 } else { self.fits[k - 1].end };
         let fit = &self.fits[k];
-        (fit, Points { bytes: &self.indices[start..fit.end], previous: u64::from(fit.centre) })
+        (fit, Points { bytes: &self.indices[start..fit.end], next: u64::from(fit.centre), left: 0 })
     }
 
     /// Every fit with its points, in order.
@@ -220,6 +243,7 @@ mod tests {
         mobility_at_offset, patch_mobility, CentreStrategy, PatchExtractor, PatchParams, PointCloud,
         Weighting,
     };
+    use nalgebra::{DVector, Rotation3};
 
     #[test]
     fn estimates_lie_on_the_fit_and_match_the_patch_records() {
@@ -268,7 +292,40 @@ mod tests {
         let mut again = Fits::default();
         again.push(&set.patches[0], SparseCode::new(), 1.0).unwrap();
         twice.append(again);
-        assert!(twice.get(3).1.eq(set.patches[0].indices.iter().copied()));
+        assert!(twice.get(3).1.eq(twice.get(0).1));
         assert!(twice.get(3).0.code.is_empty());
+    }
+
+    #[test]
+    fn points_come_back_in_order_in_runs_of_a_few_bytes() {
+        let frame = LocalFrame { origin: Point3::origin(), rotation: Rotation3::identity(), radius: 1.0 };
+        let mut fits = Fits::default();
+        let cases: [(usize, Vec<usize>); 4] = [
+            (50, vec![52, 3, 51, 50, 4, 5, 1 << 40, 49, 7]),
+            (0, vec![0]),
+            (1 << 33, vec![9, (1 << 33) + 1, 9, 8]),
+            (7, (0..300).rev().collect()),
+        ];
+        for (centre, indices) in &cases {
+            let patch = Patch {
+                centre: *centre,
+                indices: indices.clone(),
+                frame,
+                grid: vec![],
+                signal: DVector::zeros(0),
+            };
+            if *centre > u32::MAX as usize {
+                assert!(matches!(fits.push(&patch, SparseCode::new(), 1.0), Err(Error::TooLarge { .. })));
+                continue;
+            }
+            fits.push(&patch, SparseCode::new(), 1.0).unwrap();
+            assert!(fits.get(fits.len() - 1).1.eq(indices.iter().copied()));
+        }
+        // 300 consecutive points: one run, a difference and a length (three bytes).
+        let ascending =
+            Patch { centre: 7, indices: (0..300).collect(), frame, grid: vec![], signal: DVector::zeros(0) };
+        fits.push(&ascending, SparseCode::new(), 1.0).unwrap();
+        assert_eq!(fits.fits[3].end - fits.fits[2].end, 3);
+        assert!(fits.get(3).1.eq(0..300));
     }
 }

@@ -11,11 +11,12 @@ use crate::geometry::grid::CellGrid;
 use crate::geometry::PointCloud;
 use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
 use crate::scalar::{cst, to_f64, Real};
-use crate::support::parallel::{map_blocks, map_with};
+use crate::support::parallel::{blocks, fold_blocks, map_mut, map_with};
 use crate::support::rng::Rng;
 use nalgebra::{DVector, Point2, Point3};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
+use std::ops::Range;
 use std::sync::Arc;
 
 /// Which points around a centre form its patch.
@@ -753,72 +754,100 @@ impl<T: Real> KnnGraph<T> {
         let wanted = k;
         // A point has at most n − 1 others: a larger k must not size the edge list.
         let k = k.min(n.saturating_sub(1));
-        // Blocks of neighbouring points (the cloud is in spatial order), each query's ball
-        // sized by the previous point's k-th distance and found in a grid of cells about
-        // that size (the answers depend on neither).
+        // Each point's k nearest others (it has at least k), row after row: blocks of
+        // neighbouring points (the cloud is in spatial order), each query's ball sized by
+        // the previous point's k-th distance and found in a grid of cells about that size
+        // (the answers depend on neither), gathered as the blocks finish.
         let grid = knn_grid(cloud, k + 1);
-        let lists: Vec<Vec<(usize, T)>> = map_blocks(n, GRAPH_BLOCK, |range| {
+        let queries = |range: Range<usize>| {
             let mut hint = 0.0;
-            range
-                .map(|i| {
-                    let (found, kth) =
-                        cloud.nearest_hinted(grid.as_ref(), &cloud.points()[i], k + 1, hint * 1.25);
-                    hint = kth;
-                    found.into_iter().filter(|&(j, _)| j != i).take(k).collect()
-                })
-                .collect::<Vec<_>>()
-        })
-        .into_iter()
-        .flatten()
-        .collect();
+            let mut rows = Vec::with_capacity(range.len() * k);
+            for i in range {
+                let (found, kth) =
+                    cloud.nearest_hinted(grid.as_ref(), &cloud.points()[i], k + 1, hint * 1.25);
+                hint = kth;
+                let before = rows.len();
+                rows.extend(found.into_iter().filter(|&(j, _)| j != i).take(k));
+                debug_assert_eq!(rows.len() - before, k);
+            }
+            rows
+        };
+        let mut nearest: Vec<(usize, T)> = Vec::with_capacity(n * k);
+        // The gathering never fails.
+        let _ = fold_blocks(n, GRAPH_BLOCK, queries, |rows| {
+            nearest.extend(rows);
+            Ok(())
+        });
         let infinity = T::max_value().unwrap_or_else(|| cst(f64::MAX));
-        let kth = lists.iter().map(|l| if l.len() < wanted { infinity } else { l[wanted - 1].1 }).collect();
-        // Every edge both ways, row by row (rows sized by counting), then each row sorted by
-        // target with duplicates dropped (an edge found from both ends has one distance:
-        // the squared differences do not depend on the direction).
+        let kth = (0..n).map(|i| if k < wanted { infinity } else { nearest[i * k + k - 1].1 }).collect();
+        // Every edge both ways, row by row (rows sized by counting).
         let mut starts = vec![0usize; n + 1];
-        for (i, list) in lists.iter().enumerate() {
-            starts[i + 1] += list.len();
-            for &(j, _) in list {
+        for (i, row) in nearest.chunks(k.max(1)).enumerate() {
+            starts[i + 1] += row.len();
+            for &(j, _) in row {
                 starts[j + 1] += 1;
             }
         }
         for i in 0..n {
             starts[i + 1] += starts[i];
         }
-        let mut both = vec![(0usize, T::zero()); starts[n]];
+        let mut targets = vec![(0usize, T::zero()); starts[n]];
         let mut next = starts.clone();
-        for (i, list) in lists.iter().enumerate() {
-            for &(j, d) in list {
-                both[next[i]] = (j, d);
+        for (i, row) in nearest.chunks(k.max(1)).enumerate() {
+            for &(j, d) in row {
+                targets[next[i]] = (j, d);
                 next[i] += 1;
-                both[next[j]] = (i, d);
+                targets[next[j]] = (i, d);
                 next[j] += 1;
             }
         }
-        let rows = map_blocks(n, GRAPH_BLOCK, |range| {
-            let mut targets = Vec::with_capacity(starts[range.end] - starts[range.start]);
-            let mut lengths = Vec::with_capacity(range.len());
-            let mut row = Vec::new();
-            for i in range {
-                row.clear();
-                row.extend_from_slice(&both[starts[i]..starts[i + 1]]);
-                row.sort_unstable_by_key(|e: &(usize, T)| e.0);
-                row.dedup_by_key(|e| e.0);
-                lengths.push(row.len());
-                targets.extend_from_slice(&row);
-            }
-            (targets, lengths)
+        drop((nearest, next));
+        // Each row sorted by target with duplicates dropped (an edge found from both ends
+        // has one distance: the squared differences do not depend on the direction), in
+        // place, block by block, then the blocks moved together.
+        let ranges = blocks(n, GRAPH_BLOCK);
+        let mut parts = Vec::with_capacity(ranges.len());
+        let mut rest = targets.as_mut_slice();
+        for range in &ranges {
+            let (part, after) = rest.split_at_mut(starts[range.end] - starts[range.start]);
+            parts.push((range.clone(), part));
+            rest = after;
+        }
+        let lengths = map_mut(&mut parts, |(range, part)| {
+            let base = starts[range.start];
+            let mut kept = 0;
+            let lengths: Vec<usize> = range
+                .clone()
+                .map(|i| {
+                    let row = &mut part[starts[i] - base..starts[i + 1] - base];
+                    row.sort_unstable_by_key(|e| e.0);
+                    let mut length = 0;
+                    for r in 0..row.len() {
+                        if length == 0 || row[r].0 != row[length - 1].0 {
+                            row[length] = row[r];
+                            length += 1;
+                        }
+                    }
+                    part.copy_within(starts[i] - base..starts[i] - base + length, kept);
+                    kept += length;
+                    length
+                })
+                .collect();
+            lengths
         });
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0);
-        let mut targets = Vec::with_capacity(starts[n]);
-        for (part, lengths) in rows {
-            targets.extend(part);
-            for length in lengths {
-                offsets.push(offsets[offsets.len() - 1] + length);
-            }
+        for (range, lengths) in ranges.iter().zip(lengths) {
+            let (from, to) = (starts[range.start], offsets[offsets.len() - 1]);
+            let kept: usize = lengths.iter().sum();
+            targets.copy_within(from..from + kept, to);
+            offsets.extend(lengths.into_iter().scan(to, |end, length| {
+                *end += length;
+                Some(*end)
+            }));
         }
+        targets.truncate(offsets[n]);
+        targets.shrink_to_fit();
         Self { offsets, targets, kth }
     }
 

@@ -92,6 +92,19 @@ pub(crate) fn map_indices<R: Send>(n: usize, job: impl Fn(usize) -> R + Sync + S
     }
 }
 
+/// `job` on every item, mutably (in parallel under `parallel`), results in item order.
+pub(crate) fn map_mut<I: Send, R: Send>(items: &mut [I], job: impl Fn(&mut I) -> R + Sync + Send) -> Vec<R> {
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        items.par_iter_mut().map(job).collect()
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        items.iter_mut().map(job).collect()
+    }
+}
+
 /// `job` on every item with a per-task scratch made by `init` (rayon's `map_init`; one
 /// scratch in all without `parallel`), results in item order. The scratch must not carry
 /// information from one item to the next, or results would depend on scheduling.
@@ -177,5 +190,8 @@ mod tests {
             scratch[0] + 1
         });
         assert_eq!(with, (1..501).collect::<Vec<_>>());
+        let mut halves = items.clone();
+        assert_eq!(map_mut(&mut halves, |i| std::mem::replace(i, *i / 2)), items);
+        assert!(halves.iter().enumerate().all(|(k, &h)| h == k / 2));
     }
 }
