@@ -32,7 +32,9 @@ pub use params::{
 #[cfg(feature = "io")]
 pub(crate) use sample::PointStream;
 #[cfg(feature = "io")]
-pub(crate) use store::{in_box, stage_reads, Loaded, Partition, PatchCode, StageShare, TileBox, TileStore};
+pub(crate) use store::{
+    in_box, stage_reads, Loaded, Partition, PatchCode, PatchRecord, StageShare, TileBox, TileStore,
+};
 #[cfg(feature = "io")]
 pub(crate) use tiled::PlanNumbers;
 pub use tiled::{DenoisePlan, StageHistory, TileLayout, TileOutcome, TiledReport};

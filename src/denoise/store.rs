@@ -10,10 +10,20 @@
 use crate::code::SparseCode;
 use crate::error::{check_count, Error, Result};
 use crate::geometry::PointCloud;
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 
-/// The code and fit weight of the patch centred on a point (`None`: skipped).
-pub(crate) type PatchCode = Option<(SparseCode<f64>, f64)>;
+/// What a pass keeps of the patch centred on a point (`None`: skipped).
+pub(crate) type PatchCode = Option<PatchRecord>;
+
+/// The code and fit weight of the patch centred on a point, and what the relaxation moves
+/// the point by: the patch normal and `|ḡ|` (kept by the last pass only, else zero).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct PatchRecord {
+    pub(crate) code: SparseCode<f64>,
+    pub(crate) weight: f64,
+    pub(crate) normal: Vector3<f64>,
+    pub(crate) offset: f64,
+}
 
 /// A tile: a cube of the layout's grid holding points.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,7 +41,7 @@ pub(crate) struct Loaded {
     /// The positions the stage's patches are extracted from when they are not the input:
     /// the previous pass's output (for the relaxation, the pass before the last).
     pub(crate) neighbourhoods: Option<Vec<Point3<f64>>>,
-    /// The relaxation only: the last pass's output and its patch codes.
+    /// The relaxation only: the last pass's output and its patch records.
     pub(crate) last: Vec<Point3<f64>>,
     pub(crate) codes: Vec<PatchCode>,
     /// Where the tile's own points are among them, ascending.
@@ -366,10 +376,11 @@ impl TileStore for MemoryStore<'_> {
                 *old = None;
             }
         }
+        let motion = stage == self.passes;
         let arrays = self.stages[stage - 1].get_or_insert_with(|| StageArrays {
             points: vec![Point3::origin(); n],
             coverage: vec![0; n],
-            codes: PatchCodes::new(n),
+            codes: PatchCodes::new(n, motion),
         });
         let members = self.members.get(tile).map_or(&[][..], Vec::as_slice);
         for (k, &i) in members.iter().enumerate() {
@@ -385,22 +396,28 @@ impl TileStore for MemoryStore<'_> {
 
 /// A pass's [`PatchCode`] for every point, compactly: a weight per point (0 for none: fit
 /// weights are positive) and an index into the non-empty codes, which are few (most
-/// patches code as their plane): 12 bytes per point instead of 64.
+/// patches code as their plane): 12 bytes per point instead of 64, and for the last pass
+/// the normals and offsets (32 more).
 struct PatchCodes {
     weights: Vec<f64>,
     code_of: Vec<u32>,
     codes: Vec<SparseCode<f64>>,
+    motion: Vec<(Vector3<f64>, f64)>,
 }
 
 impl PatchCodes {
-    /// No patch at any of `n` points.
-    fn new(n: usize) -> Self {
-        Self { weights: vec![0.0; n], code_of: vec![u32::MAX; n], codes: Vec::new() }
+    /// No patch at any of `n` points, with room for their motion if `motion`.
+    fn new(n: usize, motion: bool) -> Self {
+        let motion = if motion { vec![(Vector3::zeros(), 0.0); n] } else { Vec::new() };
+        Self { weights: vec![0.0; n], code_of: vec![u32::MAX; n], codes: Vec::new(), motion }
     }
 
-    fn set(&mut self, i: usize, code: PatchCode) {
-        let Some((code, weight)) = code else { return };
+    fn set(&mut self, i: usize, record: PatchCode) {
+        let Some(PatchRecord { code, weight, normal, offset }) = record else { return };
         self.weights[i] = weight;
+        if let Some(motion) = self.motion.get_mut(i) {
+            *motion = (normal, offset);
+        }
         if !code.is_empty() {
             // At most one code per point, and points fit in `u32` (`in_spatial_order`).
             self.code_of[i] = self.codes.len() as u32;
@@ -412,7 +429,8 @@ impl PatchCodes {
         let weight = self.weights[i];
         (weight > 0.0).then(|| {
             let code = self.codes.get(self.code_of[i] as usize).cloned().unwrap_or_default();
-            (code, weight)
+            let (normal, offset) = self.motion.get(i).copied().unwrap_or((Vector3::zeros(), 0.0));
+            PatchRecord { code, weight, normal, offset }
         })
     }
 }

@@ -29,7 +29,7 @@
 
 use super::estimate::Estimates;
 use super::fits::Fits;
-use super::store::{in_box, Loaded, MemoryStore, Partition, PatchCode, StageShare, TileStore};
+use super::store::{in_box, Loaded, MemoryStore, Partition, PatchCode, PatchRecord, StageShare, TileStore};
 use super::units::NoiseLevel;
 use super::{
     in_spatial_order, report, to_input_order, Codes, Coding, DenoiseReport, Denoiser, DynDictionary,
@@ -38,7 +38,9 @@ use super::{
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{Error, Result};
-use crate::geometry::{relax_tangentially, CentreStrategy, CloudGraph, PointCloud, RelaxParams, Spacing};
+use crate::geometry::{
+    centre_motion, relax_tangentially, CentreStrategy, CloudGraph, PointCloud, RelaxParams, Spacing,
+};
 use crate::support::parallel::map_indices;
 use nalgebra::Point3;
 use std::ops::ControlFlow;
@@ -298,11 +300,6 @@ impl StageHistory {
         self.stage(output).map_or(0.0, |s| s.iter().fold(0.0, |a: f64, o| a.max(o.moved)))
     }
 
-    /// How far any point moved at most in pass `output` from the positions it read.
-    fn farthest_step(&self, output: usize) -> f64 {
-        self.stage(output).map_or(0.0, |s| s.iter().fold(0.0, |a: f64, o| a.max(o.stepped)))
-    }
-
     /// The bounding box of the positions pass `output` gave the points of `tile` (`None`
     /// for the input, or a tile without points).
     fn tile_extent(&self, output: usize, tile: usize) -> Option<([f64; 3], [f64; 3])> {
@@ -377,8 +374,6 @@ struct TileFits {
     fits: Fits,
     /// Points some inexact patch (or inexact skip) may have reached.
     tainted: Vec<bool>,
-    /// Whether the patch centred on each point (or its skip) is exact.
-    own_exact: Vec<bool>,
 }
 
 impl Denoiser {
@@ -566,11 +561,11 @@ impl Denoiser {
             return Err(Error::Empty { what: "sample" });
         }
         let partition = Partition::new(TileLayout::PointsPerTile(points_per_tile), sample, n, bounds)?;
-        let (stages, none) = (self.stage_count(), StageHistory::new());
+        let stages = self.stage_count();
         let mut loaded = 0usize;
         for stage in 1..=stages {
             let moved = if stage > 1 { 2.0 * plan.noise() } else { 0.0 };
-            let halo = stage_halo(self, plan, &none, stage) + moved;
+            let halo = stage_halo(self, plan, stage) + moved;
             for tile in partition.leaves() {
                 let (low, high) = (tile.low.map(|c| c - halo), tile.high.map(|c| c + halo));
                 loaded += sample.iter().filter(|p| in_box(p, low, high)).count();
@@ -727,8 +722,6 @@ impl OwnPositions {
 struct Load {
     points: Loaded,
     room: Room,
-    /// The box the halo grew from.
-    core: Room,
 }
 
 impl<'a> TiledRun<'a> {
@@ -771,8 +764,8 @@ impl<'a> TiledRun<'a> {
             let halo = self.first_halo(stage);
             self.with_growing_halo(halo, |run, halo| run.relax_tile(passes, tile, halo, reads, &relax))?
         };
-        for (code, _) in share.codes.iter().flatten() {
-            self.outcome.atoms += code.support.len();
+        for record in share.codes.iter().flatten() {
+            self.outcome.atoms += record.code.support.len();
             self.outcome.coded += 1;
         }
         for ((p, r), q) in own.input.iter().zip(&own.read).zip(&share.points) {
@@ -817,7 +810,7 @@ impl<'a> TiledRun<'a> {
 
     /// The halo `stage` starts from: the one given, or [`stage_halo`]'s.
     fn first_halo(&self, stage: usize) -> f64 {
-        self.first_halo.unwrap_or_else(|| stage_halo(self.denoiser, self.plan, self.history, stage))
+        self.first_halo.unwrap_or_else(|| stage_halo(self.denoiser, self.plan, stage))
     }
 
     /// The box a stage's halo grows from: the bounding box of the tile's points where the
@@ -834,8 +827,7 @@ impl<'a> TiledRun<'a> {
     /// Loads a tile with its halo for `stage` (reading `reads`): every point whose
     /// positions the stage searches lie in the box, recording the load.
     fn load(&mut self, tile: usize, halo: f64, stage: usize, reads: Reads) -> Result<Load> {
-        let core = self.core(tile, reads);
-        let Room { low, high } = core.grown(halo);
+        let Room { low, high } = self.core(tile, reads).grown(halo);
         let points = self.store.load(tile, low, high, self.farthest(reads), stage)?;
         // Beyond the bounding box of every position the stage reads there is nothing to
         // miss.
@@ -850,7 +842,7 @@ impl<'a> TiledRun<'a> {
         };
         self.outcome.loaded += points.input.len();
         self.outcome.largest_load = self.outcome.largest_load.max(points.input.len());
-        Ok(Load { points, room, core })
+        Ok(Load { points, room })
     }
 
     /// The fits of a pass around the loaded points `centre` chooses (by the positions the
@@ -884,19 +876,16 @@ impl<'a> TiledRun<'a> {
         let held = |q: usize, within: f64| room.holds(&at[q], within, 0.0);
         let graph_held = |q: usize| reach.is_none_or(|k| held(q, k[q]));
         let mut tainted = vec![false; input.len()];
-        let mut own_exact = vec![false; input.len()];
         for (fit, points) in fits.iter() {
             let centre = fit.centre as usize;
-            own_exact[centre] = held(centre, radius) && points.clone().all(graph_held);
-            if !own_exact[centre] {
+            if !(held(centre, radius) && points.clone().all(graph_held)) {
                 points.for_each(|q| tainted[q] = true);
             }
         }
         for skip in &fits.skipped {
             // A skipped patch's points are unknown; its Euclidean ball holds them all.
             let ball = neighbourhoods.within(&at[skip.centre], radius);
-            own_exact[skip.centre] = held(skip.centre, radius) && ball.iter().all(|&q| graph_held(q));
-            if !own_exact[skip.centre] {
+            if !(held(skip.centre, radius) && ball.iter().all(|&q| graph_held(q))) {
                 ball.iter().for_each(|&q| tainted[q] = true);
             }
         }
@@ -904,7 +893,7 @@ impl<'a> TiledRun<'a> {
             return Ok(None);
         }
         drop(source);
-        Ok(Some(TileFits { neighbourhoods, fits, tainted, own_exact }))
+        Ok(Some(TileFits { neighbourhoods, fits, tainted }))
     }
 
     /// One pass over one tile: its points' input and their share; `None` if a tile point's
@@ -935,9 +924,13 @@ impl<'a> TiledRun<'a> {
         let out = self.clock.time(Stage::Average, || {
             self.denoiser.average(&fits, input, neighbourhoods.points(), None, noise, self.dictionary())
         })?;
+        // The last pass also keeps what the relaxation moves each centre by.
+        let motion = pass == self.denoiser.params.passes;
         let mut codes: Vec<PatchCode> = vec![None; input.len()];
         for fit in fits.into_fits() {
-            codes[fit.centre as usize] = Some((fit.code, fit.weight));
+            let (normal, offset) = if motion { (fit.frame.normal(), fit.offset) } else { Default::default() };
+            codes[fit.centre as usize] =
+                Some(PatchRecord { code: fit.code, weight: fit.weight, normal, offset });
         }
         let own = &load.points.own;
         let read = load.points.neighbourhoods.as_deref().unwrap_or(input);
@@ -962,31 +955,27 @@ impl<'a> TiledRun<'a> {
         relax: &RelaxParams,
     ) -> Result<Option<(OwnPositions, StageShare)>> {
         let load = self.load(tile, halo, pass + 1, reads)?;
-        // The last pass's codes and weights; a patch that exists here but not in the pass
-        // (or the reverse) is inexact.
+        // The patches that may hold a tile point, with the last pass's codes and weights:
+        // a patch that exists here but not in the pass (or the reverse) is inexact and
+        // taints its points.
         let last_codes = &load.points.codes;
-        let given = |centre: usize| last_codes[centre].clone().unwrap_or((SparseCode::new(), 1.0));
-        // A patch around every loaded point but those of the halo's outer band (a radius
-        // and the graph's margin: the patches there would read beyond the load): one whose
-        // ball the room does not hold is inexact and taints its points (a point it would
-        // reach must not miss it).
-        // A point without a patch does not move and is inexact, so the relaxation's
-        // exactness spreads from the band inward step by step; a tile whose own points it
-        // reaches runs again with a wider halo and a narrower share of the band.
-        let band = (halo - patch_reach(self.plan, pass)).max(self.radius(pass));
-        let near = load.core.grown(band);
+        let given = |centre: usize| {
+            last_codes[centre].as_ref().map_or((SparseCode::new(), 1.0), |r| (r.code.clone(), r.weight))
+        };
+        let near = own_box(&load).grown(self.radius(pass));
         let Some(mut patches) = self.fits(pass, &load, |p| near.near(p, 0.0), &Codes::Given(&given))? else {
             return Ok(None);
         };
         for (fit, points) in patches.fits.iter() {
             if last_codes[fit.centre as usize].is_none() {
-                patches.own_exact[fit.centre as usize] = false;
                 points.for_each(|q| patches.tainted[q] = true);
             }
         }
         for skip in &patches.fits.skipped {
             if last_codes[skip.centre].is_some() {
-                patches.own_exact[skip.centre] = false;
+                let at = &patches.neighbourhoods.points()[skip.centre];
+                let ball = patches.neighbourhoods.within(at, self.radius(pass));
+                ball.into_iter().for_each(|q| patches.tainted[q] = true);
             }
         }
         let share = self.clock.time(Stage::Relax, || self.relax_loaded(&load, relax, patches))?;
@@ -1004,11 +993,14 @@ impl<'a> TiledRun<'a> {
         patches: TileFits,
     ) -> Result<Option<StageShare>> {
         let n = load.points.input.len();
-        let (normals, mobility) = patches.fits.centre_motion(n, relax.boundary_guard)?;
+        // Each point moves by the patch the last pass centred on it, as that pass kept it.
+        let centred = load.points.codes.iter().enumerate().filter_map(|(k, r)| Some((k, r.as_ref()?)));
+        let (normals, mobility) =
+            centre_motion(n, centred.map(|(k, r)| (k, r.normal, r.offset)), relax.boundary_guard)?;
         let spacing = self.plan.spacing();
         let reach = relax_reach(self.plan, relax);
         let step = RelaxParams { iterations: 1, ..*relax };
-        let mut exact = patches.own_exact.clone();
+        let mut exact = vec![true; n];
         let mut current = load.points.last.clone();
         for iteration in 0..relax.iterations {
             // Every point whose last-pass position lies in the room was loaded.
@@ -1047,21 +1039,19 @@ impl<'a> TiledRun<'a> {
 }
 
 /// The halo a stage of a run with `plan` starts from, around the tile's points where the
-/// stage reads them ([`TiledRun::core`]), the stages before it in `history`.
+/// stage reads them ([`TiledRun::core`]).
 ///
 /// - A pass: the centres of the patches around the tile's points (a radius), and what
 ///   those patches read ([`patch_reach`]).
-/// - The relaxation: a tile point's result reads the patches around it and its own
-///   relaxed position, which reads the points its relaxation steps reach (their reach,
-///   and how far the last pass moved any point from where its patch was extracted) with
-///   each one's own patch; beyond those patches' centres, what they read.
-fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, history: &StageHistory, stage: usize) -> f64 {
+/// - The relaxation: a tile point's result reads the patches around it (as a pass does)
+///   and its own relaxed position, which reads the points its relaxation steps reach and
+///   how each moves: the normal and offset of its own patch, which the last pass kept.
+fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, stage: usize) -> f64 {
     let passes = denoiser.params.passes;
     match denoiser.params.tangential {
         Some(relax) if stage > passes => {
             let steps = relax.iterations as f64 * (1.0 + relax.step) * relax_reach(plan, &relax);
-            let radius = plan.pass_radius(passes);
-            radius.max(steps + history.farthest_step(passes)) + patch_reach(plan, passes)
+            steps.max(plan.pass_radius(passes) + patch_reach(plan, passes))
         }
         _ => plan.pass_radius(stage) + patch_reach(plan, stage),
     }

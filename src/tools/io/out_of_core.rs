@@ -267,7 +267,7 @@ pub struct TileJob {
 const MANIFEST: &str = "job";
 
 /// The first line of a manifest.
-const MANIFEST_FORMAT: &str = "cloud-dictionary tile job 2";
+const MANIFEST_FORMAT: &str = "cloud-dictionary tile job 3";
 
 impl TileJob {
     /// Prepares a job denoising the point file `input` (XYZ or binary PLY, as

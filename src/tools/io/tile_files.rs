@@ -6,8 +6,8 @@
 use super::stream::PointFile;
 use crate::code::SparseCode;
 use crate::denoise::{
-    in_box, stage_reads, Loaded, Partition, PatchCode, PointStream, StageShare, TileBox, TileLayout,
-    TileStore,
+    in_box, stage_reads, Loaded, Partition, PatchCode, PatchRecord, PointStream, StageShare, TileBox,
+    TileLayout, TileStore,
 };
 use crate::error::{check_at_most, Error, Result};
 use crate::geometry::OrderKey;
@@ -227,6 +227,8 @@ impl DiskStore {
         let bytes = std::fs::read(&path).map_err(|e| Error::io("read", &path, e))?;
         let mut reader = Bytes { bytes: &bytes, pos: 0, path: &path };
         let mut records = Vec::with_capacity(self.sizes[tile]);
+        // The last pass also keeps each patch's normal and offset for the relaxation.
+        let motion = stage == self.passes;
         for _ in 0..self.sizes[tile] {
             let point = Point3::new(reader.f64()?, reader.f64()?, reader.f64()?);
             let coverage = reader.u32()?;
@@ -239,7 +241,12 @@ impl DiskStore {
                     code.support.push(reader.u32()? as usize);
                     code.values.push(reader.f64()?);
                 }
-                Some((code, weight))
+                let mut record = PatchRecord { code, weight, ..PatchRecord::default() };
+                if motion {
+                    record.normal = Vector3::new(reader.f64()?, reader.f64()?, reader.f64()?);
+                    record.offset = reader.f64()?;
+                }
+                Some(record)
             } else {
                 None
             };
@@ -444,6 +451,7 @@ impl TileStore for DiskStore {
         let file = File::create(&path).map_err(|e| Error::io("create", &path, e))?;
         let mut out = BufWriter::new(file);
         let mut bytes = Vec::with_capacity(64);
+        let motion = stage == self.passes;
         for (k, p) in share.points.iter().enumerate() {
             bytes.clear();
             for x in [p.x, p.y, p.z] {
@@ -451,13 +459,18 @@ impl TileStore for DiskStore {
             }
             bytes.extend_from_slice(&share.coverage[k].to_le_bytes());
             match share.codes.get(k).and_then(Option::as_ref) {
-                Some((code, weight)) => {
+                Some(PatchRecord { code, weight, normal, offset }) => {
                     bytes.extend_from_slice(&weight.to_le_bytes());
                     bytes.extend_from_slice(&(code.support.len() as u32).to_le_bytes());
                     bytes.extend_from_slice(&code.residual_norm.to_le_bytes());
                     for (&atom, &value) in code.support.iter().zip(&code.values) {
                         bytes.extend_from_slice(&(atom as u32).to_le_bytes());
                         bytes.extend_from_slice(&value.to_le_bytes());
+                    }
+                    if motion {
+                        for x in [normal.x, normal.y, normal.z, *offset] {
+                            bytes.extend_from_slice(&x.to_le_bytes());
+                        }
                     }
                 }
                 None => {
