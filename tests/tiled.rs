@@ -52,6 +52,10 @@ fn many_tiles_give_the_untiled_output_bit_for_bit() {
     }
     // One tile holding everything is the untiled run too.
     assert_eq!(assert_tiled_equals_untiled(&cloud, &quick(), TileLayout::Side(10.0)), 1);
+    // The halos each stage starts from hold everything its tiles' points read: none grows.
+    let tiled =
+        Denoiser::new(quick()).unwrap().denoise_tiled(&cloud, TileLayout::PointsPerTile(700), &mut go);
+    assert_eq!(tiled.unwrap().halo_growths, 0);
 }
 
 /// `PointsPerTile` fills tiles as asked on a surface that fills little of its bounding box
