@@ -16,7 +16,8 @@ use nalgebra::{Point3, Vector3};
 pub(crate) type PatchCode = Option<PatchRecord>;
 
 /// The code and fit weight of the patch centred on a point, and what the relaxation moves
-/// the point by: the patch normal and `|ḡ|` (kept by the last pass only, else zero).
+/// the point by: the patch normal and `|ḡ|` (the stores keep them for the last pass only;
+/// loaded from another pass, they are zero).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(crate) struct PatchRecord {
     pub(crate) code: SparseCode<f64>,

@@ -924,11 +924,11 @@ impl<'a> TiledRun<'a> {
         let out = self.clock.time(Stage::Average, || {
             self.denoiser.average(&fits, input, neighbourhoods.points(), None, noise, self.dictionary())
         })?;
-        // The last pass also keeps what the relaxation moves each centre by.
-        let motion = pass == self.denoiser.params.passes;
+        // With what the relaxation moves each centre by (the store keeps it for the last
+        // pass only).
         let mut codes: Vec<PatchCode> = vec![None; input.len()];
         for fit in fits.into_fits() {
-            let (normal, offset) = if motion { (fit.frame.normal(), fit.offset) } else { Default::default() };
+            let (normal, offset) = (fit.frame.normal(), fit.offset);
             codes[fit.centre as usize] =
                 Some(PatchRecord { code: fit.code, weight: fit.weight, normal, offset });
         }
@@ -994,9 +994,13 @@ impl<'a> TiledRun<'a> {
     ) -> Result<Option<StageShare>> {
         let n = load.points.input.len();
         // Each point moves by the patch the last pass centred on it, as that pass kept it.
-        let centred = load.points.codes.iter().enumerate().filter_map(|(k, r)| Some((k, r.as_ref()?)));
-        let (normals, mobility) =
-            centre_motion(n, centred.map(|(k, r)| (k, r.normal, r.offset)), relax.boundary_guard)?;
+        let centred = load
+            .points
+            .codes
+            .iter()
+            .enumerate()
+            .filter_map(|(k, r)| r.as_ref().map(|r| (k, r.normal, r.offset)));
+        let (normals, mobility) = centre_motion(n, centred, relax.boundary_guard)?;
         let spacing = self.plan.spacing();
         let reach = relax_reach(self.plan, relax);
         let step = RelaxParams { iterations: 1, ..*relax };

@@ -816,7 +816,7 @@ impl<T: Real> KnnGraph<T> {
         let lengths = map_mut(&mut parts, |(range, part)| {
             let base = starts[range.start];
             let mut kept = 0;
-            let lengths: Vec<usize> = range
+            range
                 .clone()
                 .map(|i| {
                     let row = &mut part[starts[i] - base..starts[i + 1] - base];
@@ -832,8 +832,7 @@ impl<T: Real> KnnGraph<T> {
                     kept += length;
                     length
                 })
-                .collect();
-            lengths
+                .collect::<Vec<usize>>()
         });
         let mut offsets = Vec::with_capacity(n + 1);
         offsets.push(0);

@@ -56,7 +56,7 @@ impl Default for OutOfCore {
 /// whose halos the plan predicts to add at most [`AUTO_OVERHEAD`] loaded points per
 /// point and stage (the largest if none does). The halos are a few patch radii wide, so
 /// a cloud whose noise is large beside its point spacing needs larger tiles. The largest
-/// bounds a tile stage's memory at about 2.6 GB (about 1.15 KB per loaded point,
+/// bounds a tile stage's memory at about 2.3 GB (about 1 KB per loaded point,
 /// `docs/scaling.md`).
 pub const AUTO_TILE_POINTS: [usize; 3] = [500_000, 1_000_000, 2_000_000];
 
