@@ -3,6 +3,7 @@
 
     cargo build --release --features cli
     python3 benches/dev_set.py [--bench ../shared/bench] [--cli target/release/cloud-dictionary]
+                               [--only TEXT] [--flags "--whole-balls ..."]
 
 Denoises the bunny benchmark's three inputs and the development set's eighteen (boot,
 cat, scorpion; mesh vertices and 50,000 Poisson-disk samples; 1/2/3% noise) with the
@@ -13,7 +14,8 @@ of `peers.json` for each metric (PCA plane, jet, bilateral, APSS; each tuned per
 the ground truth, so an upper bound on what it can do). The stragglers column: the input
 points at least 3σ off the mesh, their mean distance to it after denoising (in σ) and
 their share of the output's P2F. Then the counts of inputs where the defaults are at or
-below that peer. Nothing is tuned here: the truth only scores.
+below that peer. Nothing is tuned here: the truth only scores. `--only` keeps the inputs
+whose name contains the text; `--flags` passes more arguments to `denoise` (ablations).
 Set RAYON_NUM_THREADS=2 for the 2-core times (the outputs do not depend on it).
 """
 import argparse
@@ -67,6 +69,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--bench", default="../shared/bench")
     parser.add_argument("--cli", default="target/release/cloud-dictionary")
+    parser.add_argument("--only", default="", help="only the inputs whose name contains this")
+    parser.add_argument("--flags", default="", help="more arguments for `denoise`, space-separated")
     args = parser.parse_args()
     with open(os.path.join(args.bench, "dev", "peers.json")) as f:
         peers = json.load(f)
@@ -80,10 +84,13 @@ def main():
     worst_noise = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, source, sigma, metrics, truth, key in inputs(args.bench):
+            if args.only not in name:
+                continue
             out = os.path.join(tmp, name.replace(" ", "_") + ".xyz")
             report_path = out + ".json"
             start = time.perf_counter()
-            subprocess.run([args.cli, "denoise", source, "-o", out, "--report", report_path, "-q"], check=True)
+            command = [args.cli, "denoise", source, "-o", out, "--report", report_path, "-q"]
+            subprocess.run(command + args.flags.split(), check=True)
             seconds = time.perf_counter() - start
             with open(report_path) as f:
                 report = json.load(f)

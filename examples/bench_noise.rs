@@ -1,7 +1,9 @@
 //! The automatic noise estimate against the truth: every input of the bunny benchmark and
 //! of the development set (`../shared/bench/dev`: boot, cat, scorpion, each as mesh
-//! vertices and as 50,000 Poisson-disk samples), and seeded synthetic spheres with even
-//! and deliberately uneven sampling density, at 1/2/3% noise.
+//! vertices and as 50,000 Poisson-disk samples), seeded synthetic spheres with even and
+//! deliberately uneven sampling density at 1/2/3% noise, a dense sphere whose noise spans
+//! several spacings, and two parallel sheets a few noise levels apart (a thin part, where
+//! balls wider than the gap read it as noise).
 //!
 //! ```sh
 //! cargo run --release --example bench_noise -- [--bench ../shared/bench] [--seeds N]
@@ -30,6 +32,25 @@ struct Args {
 }
 
 const LEVELS: [f64; 3] = [0.01, 0.02, 0.03];
+
+/// Two unit squares `gap` apart (`z = 0` and `z = gap`), each on a grid of spacing 0.02
+/// jittered by up to 30% of it, with Gaussian noise `sigma` along `z` (the cloud of
+/// `benches/thin_sheets.py`, drawn here with the crate's generator).
+fn sheets(gap: f64, sigma: f64, seed: u64) -> Vec<Point3<f64>> {
+    const SPACING: f64 = 0.02;
+    let mut rng = Rng::new(seed ^ 0x7368_6565_7473);
+    let side = (1.0 / SPACING).round() as usize;
+    let mut out = Vec::with_capacity(2 * side * side);
+    for height in [0.0, gap] {
+        for i in 0..side * side {
+            let (u, v) = ((i % side) as f64 + 0.5, (i / side) as f64 + 0.5);
+            let jitter = |rng: &mut Rng| (rng.uniform() - 0.5) * 0.6;
+            let (x, y) = ((u + jitter(&mut rng)) * SPACING, (v + jitter(&mut rng)) * SPACING);
+            out.push(Point3::new(x, y, height + sigma * rng.normal()));
+        }
+    }
+    out
+}
 
 /// The bumpy sphere sampled with a density that varies tenfold from one pole to the other
 /// (points kept with probability `0.1 + 0.9 · (1 + z) / 2`, z the unit height).
@@ -97,6 +118,8 @@ fn main() -> cloud_dictionary::Result<()> {
         ("dev poisson50k", 0.0),
         ("sphere even", 0.0),
         ("sphere uneven 10x", 0.0),
+        ("sphere dense", 0.0),
+        ("two sheets", 0.0),
     ];
     file_rows("bunny", &args.bench.join("inputs"), args.seeds, &mut groups[0].1)?;
     for shape in ["boot", "cat", "scorpion"] {
@@ -112,6 +135,17 @@ fn main() -> cloud_dictionary::Result<()> {
             let clean = if uneven { uneven_sphere(30_000, seed) } else { BumpySphere.sample(30_000, seed) };
             let noisy = add_noise(&clean, sigma, seed + 100);
             row(&format!("{name} {sigma:.2}"), noisy, sigma, args.seeds, &mut groups[group].1)?;
+        }
+    }
+    // 300,000 points on the bumpy sphere: a spacing of about 0.007, so 3% noise spans
+    // four spacings (the balls must grow well beyond the smallest to hold the noise).
+    let dense = add_noise(&BumpySphere.sample(300_000, 21), 0.03, 121);
+    row("sphere dense 0.03", dense, 0.03, args.seeds, &mut groups[5].1)?;
+    for gap in [0.05, 0.1] {
+        for sigma in [0.005, 0.01] {
+            let seed = (gap * 1000.0) as u64 + (sigma * 1e4) as u64;
+            let name = format!("sheets gap {gap} {sigma}");
+            row(&name, sheets(gap, sigma, seed), sigma, args.seeds, &mut groups[6].1)?;
         }
     }
     println!();

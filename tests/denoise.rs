@@ -143,12 +143,11 @@ fn denoising_does_not_depend_on_the_thread_count() {
     assert_eq!(all, one);
 }
 
-/// Two parallel sheets 8σ apart, closer than a patch radius: Euclidean patches straddle them
-/// and pull both toward the middle; the default geodesic patches keep them apart. (The
-/// noise is given: the automatic estimate, from Euclidean balls, reads the gap as noise
-/// here, 5.6σ.)
+/// Two parallel sheets 8σ apart, closer than a patch radius: Euclidean balls straddle them
+/// and pull both toward the middle; geodesic balls and one-sheet patches each keep them
+/// apart, and the defaults (both, with the automatic noise estimate) do.
 #[test]
-fn geodesic_patches_keep_a_thin_part_apart() {
+fn geodesic_and_one_sheet_patches_keep_a_thin_part_apart() {
     use cloud_dictionary::rng::Rng;
     use cloud_dictionary::Neighbourhood;
     let mut rng = Rng::new(5);
@@ -166,10 +165,11 @@ fn geodesic_patches_keep_a_thin_part_apart() {
         })
         .collect();
     let cloud = PointCloud::new(noisy).unwrap();
-    let error = |neighbourhood| {
+    let error = |neighbourhood, one_sheet, noise| {
         let params = DenoiseParams {
             neighbourhood,
-            noise: NoiseChoice::Fixed(sigma),
+            one_sheet,
+            noise,
             training_patches: 1000,
             learning_iterations: 3,
             ..Default::default()
@@ -183,10 +183,14 @@ fn geodesic_patches_keep_a_thin_part_apart() {
             .collect();
         inner.iter().sum::<f64>() / inner.len() as f64
     };
-    let (geodesic, euclidean) =
-        (error(Neighbourhood::Geodesic { neighbours: 6 }), error(Neighbourhood::Euclidean));
-    assert!(geodesic < 0.5 * euclidean, "geodesic {geodesic:e} vs Euclidean {euclidean:e}");
-    assert!(geodesic < 0.2 * sigma * sigma, "geodesic {geodesic:e}");
+    let (geodesic, fixed) = (Neighbourhood::Geodesic { neighbours: 6 }, NoiseChoice::Fixed(sigma));
+    let euclidean = error(Neighbourhood::Euclidean, false, fixed);
+    let geodesic_balls = error(geodesic, false, fixed);
+    let one_sheet = error(Neighbourhood::Euclidean, true, fixed);
+    let defaults = error(geodesic, true, NoiseChoice::Automatic);
+    assert!(geodesic_balls < 0.5 * euclidean, "geodesic {geodesic_balls:e} vs Euclidean {euclidean:e}");
+    assert!(one_sheet < 0.5 * euclidean, "one sheet {one_sheet:e} vs Euclidean {euclidean:e}");
+    assert!(defaults < 0.2 * sigma * sigma, "defaults {defaults:e}");
 }
 
 /// The Stanford bunny from the shared data folder parses with all its faces (skipped with a
@@ -230,6 +234,7 @@ fn learn_dictionary_is_the_first_pass_learner() {
     let cloud = PointCloud::new(cloud.spatial_order().iter().map(|&i| cloud.points()[i]).collect()).unwrap();
     let patches = PatchExtractor::new(PatchParams {
         neighbourhood: params.neighbourhood,
+        sheet_noise: Some(report.noise),
         ..PatchParams::with_radius(report.radius)
     })
     .unwrap()

@@ -94,6 +94,9 @@ pub struct DenoiseFlags {
     /// Raw PCA frames instead of canonical ones.
     #[arg(long)]
     pub raw_frames: bool,
+    /// Patches keep every point of their ball (no one-sheet selection).
+    #[arg(long)]
+    pub whole_balls: bool,
     /// Farthest-point cover with this many rounds instead of a patch at every point.
     #[arg(long, value_name = "ROUNDS")]
     pub fps: Option<usize>,
@@ -155,6 +158,7 @@ impl DenoiseFlags {
             };
         }
         p.canonical_frames = !self.raw_frames;
+        p.one_sheet = !self.whole_balls;
         if let Some(rounds) = self.fps {
             p.centres = CentreStrategy::FarthestPointCover { rounds, seed: 0 };
         }

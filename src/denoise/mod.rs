@@ -498,7 +498,7 @@ impl Denoiser {
         clock: &StageClock,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<Pass> {
-        let extractor = self.extractor(coding.radius)?;
+        let extractor = self.extractor(coding.radius, coding.noise)?;
         let centres = extractor.centres(neighbourhoods, strategy)?;
         let source = extractor.bind_with(neighbourhoods, graph)?;
         let signal = (number > 1).then_some(input);
@@ -635,10 +635,14 @@ impl Denoiser {
         RobustMean { weighting: self.params.weighting, scale, rounds: ROBUST_ROUNDS }
     }
 
-    fn extractor(&self, radius: f64) -> Result<PatchExtractor<f64>> {
+    /// The extractor of patches of `radius` at noise level `noise` (the band of
+    /// [`DenoiseParams::one_sheet`]).
+    fn extractor(&self, radius: f64, noise: NoiseLevel) -> Result<PatchExtractor<f64>> {
+        let sigma = noise.cloud();
         PatchExtractor::new(PatchParams {
             neighbourhood: self.params.neighbourhood,
             canonical: self.params.canonical_frames,
+            sheet_noise: (self.params.one_sheet && sigma > 0.0).then_some(sigma),
             ..PatchParams::with_radius(radius)
         })
     }
@@ -665,7 +669,7 @@ impl Denoiser {
             }
             DictionaryChoice::Learned => {
                 let centres = self.training_centres(cloud);
-                let extractor = self.extractor(estimates.radius)?;
+                let extractor = self.extractor(estimates.radius, estimates.noise)?;
                 let patches = match graph {
                     Some(graph) => extractor.extract_at_with(cloud, graph, &centres)?,
                     None => extractor.extract_at(cloud, &centres)?,

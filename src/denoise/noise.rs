@@ -12,12 +12,16 @@
 //! calibrated by a seeded simulation: the same fit on balls of a noisy plane with the same
 //! point counts and the same radius in units of σ. The ball radius follows the estimate:
 //! [`BALL_SIGMAS`] σ, never below the radius of [`MIN_BALL_POINTS`] points (nor above that
-//! of [`MAX_BALL_POINTS`]), iterated from the radius of 100 points until it settles. The sampling density enters only through
+//! of [`MAX_BALL_POINTS`]), iterated from that smallest radius up until the radius and the
+//! estimate settle: where several radii are consistent (a thin part, whose two sides a
+//! wide ball reads as noise), the search stops at the smallest. After the first step each
+//! ball keeps only its centre's sheet (`geometry::sheet`), at the estimate before. The
+//! sampling density enters only through
 //! the points per ball, which the calibration matches, so the estimate holds on dense,
 //! sparse and unevenly sampled clouds alike (`examples/bench_noise.rs`).
 
 use crate::error::{Error, Result};
-use crate::geometry::{fit_frame, split_local, PointCloud, Spacing};
+use crate::geometry::{centre_sheet, fit_frame, split_local, PointCloud, Spacing};
 use crate::support::parallel::{map, map_indices};
 use crate::support::rng::{hash_key, Rng};
 use nalgebra::{Point3, SMatrix, SVector};
@@ -38,9 +42,6 @@ pub(crate) const BALL_SIGMAS: f64 = 3.0;
 /// Points the smallest ball holds on a locally uniform sampling.
 pub(crate) const MIN_BALL_POINTS: usize = 16;
 
-/// Points the first ball holds.
-const START_BALL_POINTS: usize = 100;
-
 /// Points the widest ball holds on a locally uniform sampling: a bound on the search's
 /// cost where the estimate keeps growing with the radius (a cloud that fills a volume
 /// rather than a surface).
@@ -53,7 +54,7 @@ const FIT_POINTS: usize = 10;
 const SETTLED: f64 = 0.02;
 
 /// Steps of the radius iteration at most.
-const MAX_STEPS: usize = 8;
+const MAX_STEPS: usize = 12;
 
 /// Steps of the calibration's fixed point `σ = m / g(r / σ)` per radius.
 const CALIBRATION_STEPS: usize = 3;
@@ -83,7 +84,7 @@ impl NoiseSearch {
             seed,
             floor: spacing.radius_for_points(MIN_BALL_POINTS)?,
             ceiling: spacing.radius_for_points(MAX_BALL_POINTS)?,
-            radius: spacing.radius_for_points(START_BALL_POINTS)?,
+            radius: spacing.radius_for_points(MIN_BALL_POINTS)?,
             sigma: None,
             steps: 0,
             centres: Vec::new(),
@@ -110,9 +111,11 @@ impl NoiseSearch {
             self.centres = chosen.into_iter().map(|i| points[i]).collect();
         }
         let radius = self.radius;
+        // After the first step, each ball keeps its centre's sheet at the last estimate.
+        let sheet = self.sigma;
         let balls = map(&self.centres, |centre| {
             let ball = cloud.within(centre, radius);
-            Some((ball_scale(points, &ball, centre, radius)?, ball.len()))
+            Some((ball_scale(points, &ball, centre, radius, sheet)?, ball.len()))
         });
         let (scales, counts): (Vec<f64>, Vec<usize>) = balls.into_iter().flatten().unzip();
         if scales.is_empty() {
@@ -125,15 +128,18 @@ impl NoiseSearch {
             if !(sigma > 0.0 && sigma.is_finite()) {
                 break;
             }
-            let calibration = simulated_quantile(radius / sigma, &counts, self.seed);
+            let calibration = simulated_quantile(radius / sigma, &counts, sheet.is_some(), self.seed);
             if calibration > 0.0 {
                 sigma = measured / calibration;
             }
         }
-        self.sigma = Some(sigma);
+        let previous = self.sigma.replace(sigma);
         self.steps += 1;
         let next = (BALL_SIGMAS * sigma).clamp(self.floor, self.ceiling);
-        let settled = (next - radius).abs() <= SETTLED * radius || !next.is_finite();
+        // Settled once a step that kept the centres' sheets (in the band of the estimate
+        // before) left the radius and the estimate in place.
+        let still = |a: f64, b: f64| (a - b).abs() <= SETTLED * b;
+        let settled = previous.is_some_and(|p| still(sigma, p)) && still(next, radius) || !next.is_finite();
         if settled || self.steps >= MAX_STEPS {
             return Ok(Some(sigma));
         }
@@ -174,19 +180,33 @@ fn quantile(mut values: Vec<f64>) -> f64 {
 
 /// The median absolute residual of a least-squares quadratic height field fitted to the
 /// points `ball` of `points` in their PCA frame at `centre`, in the cloud's units; `None`
-/// for fewer than [`FIT_POINTS`] points or a degenerate ball.
-fn ball_scale(points: &[Point3<f64>], ball: &[usize], centre: &Point3<f64>, radius: f64) -> Option<f64> {
+/// for fewer than [`FIT_POINTS`] points or a degenerate ball. Given a noise level `sheet`
+/// (cloud units), only the points of the centre's sheet count ([`centre_sheet`]: a ball
+/// across a thin part would read the gap as noise).
+fn ball_scale(
+    points: &[Point3<f64>],
+    ball: &[usize],
+    centre: &Point3<f64>,
+    radius: f64,
+    sheet: Option<f64>,
+) -> Option<f64> {
     if ball.len() < FIT_POINTS {
         return None;
     }
     let frame = fit_frame(points, ball, centre, radius, None).ok()?;
-    let local: Vec<(f64, f64, f64)> = ball
+    let (grid, heights): (Vec<_>, Vec<_>) = ball.iter().map(|&i| split_local(&frame, &points[i])).unzip();
+    let at_centre = ball.iter().position(|&i| points[i] == *centre);
+    let keep = sheet.zip(at_centre).and_then(|(sigma, at)| centre_sheet(&grid, &heights, at, sigma / radius));
+    let local: Vec<(f64, f64, f64)> = grid
         .iter()
-        .map(|&i| {
-            let (g, w) = split_local(&frame, &points[i]);
-            (g.x, g.y, w)
-        })
+        .zip(&heights)
+        .enumerate()
+        .filter(|(k, _)| keep.as_ref().is_none_or(|keep| keep[*k]))
+        .map(|(_, (g, &w))| (g.x, g.y, w))
         .collect();
+    if local.len() < FIT_POINTS {
+        return None;
+    }
     let terms = |u: f64, v: f64| SVector::<f64, 6>::from([1.0, u, v, u * u, u * v, v * v]);
     let mut gram = SMatrix::<f64, 6, 6>::zeros();
     let mut moment = SVector::<f64, 6>::zeros();
@@ -204,13 +224,15 @@ fn ball_scale(points: &[Point3<f64>], ball: &[usize], centre: &Point3<f64>, radi
 
 /// The [`SCALE_QUANTILE`] quantile of the scales of balls of radius `a` centred on points
 /// of a plane with unit Gaussian noise, ball `j` holding `counts[j]` points (seeded per
-/// ball, so every call draws the same deviates).
-fn simulated_quantile(a: f64, counts: &[usize], seed: u64) -> f64 {
+/// ball, so every call draws the same deviates); `sheet`: each ball keeps its centre's
+/// sheet, as the measured balls do once the estimate is known.
+fn simulated_quantile(a: f64, counts: &[usize], sheet: bool, seed: u64) -> f64 {
+    let unit = sheet.then_some(1.0);
     let scales = map_indices(counts.len(), |j| {
         let mut rng = Rng::new(hash_key(seed ^ CALIBRATION_SEED, &[j as u64]));
         let points = noisy_plane_ball(a, counts[j], &mut rng)?;
         let ball: Vec<usize> = (0..points.len()).collect();
-        ball_scale(&points, &ball, &points[0], a)
+        ball_scale(&points, &ball, &points[0], a, unit)
     });
     let scales: Vec<f64> = scales.into_iter().flatten().collect();
     if scales.is_empty() {
@@ -259,6 +281,23 @@ mod tests {
         }
     }
 
+    /// Two parallel sheets ten σ apart, closer than a 100-point ball: a ball that spans
+    /// both reads the gap as noise (the search started there used to settle at 9.5σ), the
+    /// search from the smallest ball finds the noise.
+    #[test]
+    fn two_close_sheets_are_not_read_as_noise() {
+        let (gap, sigma) = (0.05, 0.005);
+        let mut rng = Rng::new(8);
+        let points = (0..5000)
+            .map(|i| {
+                let height = if i % 2 == 0 { 0.0 } else { gap };
+                Point3::new(rng.uniform(), rng.uniform(), height + sigma * rng.normal())
+            })
+            .collect();
+        let estimate = estimate_noise(&PointCloud::new(points).unwrap(), 0).unwrap();
+        assert!((estimate / sigma - 1.0).abs() < 0.15, "{estimate}");
+    }
+
     /// A cloud that fills a cube has no surface: the estimate follows the ball's size, and
     /// the search still ends in a bounded number of steps with a finite value, its balls
     /// never wider than the cap.
@@ -288,8 +327,8 @@ mod tests {
         let mut rng = Rng::new(1);
         assert!(noisy_plane_ball(1e-9, 20, &mut rng).is_none());
         let counts = vec![40; 400];
-        let wide = simulated_quantile(30.0, &counts, 0);
-        let narrow = simulated_quantile(1.5, &counts, 0);
+        let wide = simulated_quantile(30.0, &counts, false, 0);
+        let narrow = simulated_quantile(1.5, &counts, false, 0);
         // The 10% quantile of the median |r| of 40 unit Gaussian residuals: below the
         // Gaussian's 0.674, and clipped further by a narrow ball.
         assert!(wide > 0.45 && wide < 0.674, "{wide}");

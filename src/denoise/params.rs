@@ -202,6 +202,11 @@ pub struct DenoiseParams {
     pub neighbourhood: Neighbourhood,
     /// Canonical patch frames ([`PatchParams::canonical`](crate::geometry::PatchParams::canonical)).
     pub canonical_frames: bool,
+    /// One sheet per patch: a patch keeps only the points within
+    /// [`SHEET_BAND`](crate::geometry::SHEET_BAND) noise levels of a robust fit of its
+    /// centre's sheet ([`PatchParams::sheet_noise`](crate::geometry::PatchParams::sheet_noise)),
+    /// so thin parts and creases are not averaged across.
+    pub one_sheet: bool,
     /// Centres of the coded patches.
     pub centres: CentreStrategy,
     /// Averaging weights within a patch.
@@ -248,6 +253,7 @@ impl Default for DenoiseParams {
             learning_iterations: 10,
             neighbourhood: Neighbourhood::Geodesic { neighbours: 6 },
             canonical_frames: true,
+            one_sheet: true,
             centres: CentreStrategy::Every,
             weighting: Weighting::DistanceToCentre,
             fit_weight_exponent: 8.0,

@@ -270,7 +270,7 @@ impl Denoiser {
         let balls: Vec<_> = keys.iter().map(|k| (k.point(), reach)).collect();
         let groups = keys.len().div_ceil(TRAINING_GROUP);
         let (samples, _) = gather_groups(stream, &balls, |j| j / TRAINING_GROUP, groups)?;
-        let extractor = self.extractor(estimates.radius)?;
+        let extractor = self.extractor(estimates.radius, estimates.noise)?;
         let mut patches = Vec::with_capacity(keys.len());
         for (sample, centres) in samples.into_iter().zip(keys.chunks(TRAINING_GROUP)) {
             let local: Vec<usize> = centres.iter().filter_map(|c| sample.binary_search(c).ok()).collect();

@@ -862,7 +862,7 @@ impl<'a> TiledRun<'a> {
         })?;
         let centres: Vec<usize> = (0..input.len()).filter(|&k| centre(&neighbourhoods.points()[k])).collect();
         let radius = self.radius(pass);
-        let extractor = self.denoiser.extractor(radius)?;
+        let extractor = self.denoiser.extractor(radius, self.plan.estimates.noise)?;
         let source = extractor.bind(&neighbourhoods)?;
         let signal = (pass > 1).then_some(input.as_slice());
         let fits = self.clock.time(Stage::Patches, || {

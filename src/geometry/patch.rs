@@ -8,6 +8,7 @@
 
 use crate::error::{check_count, Error, Result};
 use crate::geometry::grid::CellGrid;
+use crate::geometry::sheet::{centre_sheet, holds_one_sheet};
 use crate::geometry::PointCloud;
 use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
 use crate::scalar::{cst, to_f64, Real};
@@ -106,6 +107,7 @@ impl CentreStrategy {
 /// | `min_points` | fewer points: the patch is skipped | 6 | `3..` |
 /// | `orientation` | rule for the normal's sign | convex side | normals: one per point, finite |
 /// | `canonical` | canonical frames (`false`: raw PCA axes) | `true` | - |
+/// | `sheet_noise` | σ: keep only the points of the centre's sheet | `None` (the whole ball) | finite, `> 0` |
 #[derive(Debug, Clone, PartialEq)]
 pub struct PatchParams<T: Real> {
     /// Patch radius `r`.
@@ -120,6 +122,11 @@ pub struct PatchParams<T: Real> {
     /// returns them, with no sign or rotation rule and `orientation` ignored (not
     /// invariant; for comparisons).
     pub canonical: bool,
+    /// The noise level σ of the cloud, in its units: a patch keeps only the points within
+    /// [`SHEET_BAND`](crate::geometry::SHEET_BAND) σ of a robust quadratic fit of its
+    /// centre's sheet, so a ball across a thin part or a crease describes one side (the
+    /// frame is fitted again to the points kept). `None`: every point of the ball.
+    pub sheet_noise: Option<T>,
 }
 
 impl<T: Real> PatchParams<T> {
@@ -131,6 +138,7 @@ impl<T: Real> PatchParams<T> {
             min_points: 6,
             orientation: NormalOrientation::Convex,
             canonical: true,
+            sheet_noise: None,
         }
     }
 }
@@ -247,8 +255,9 @@ impl<T: Real> PatchExtractor<T> {
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for a radius that is not finite and positive,
-    /// `min_points < 3`, a geodesic neighbourhood with `neighbours == 0`;
-    /// [`Error::NonFinite`] for non-finite orientation data.
+    /// `min_points < 3`, a geodesic neighbourhood with `neighbours == 0`, a sheet noise
+    /// level that is not finite and positive; [`Error::NonFinite`] for non-finite
+    /// orientation data.
     pub fn new(params: PatchParams<T>) -> Result<Self> {
         if !params.radius.is_finite() || params.radius <= T::zero() {
             return Err(Error::invalid("radius", params.radius, "must be finite and > 0"));
@@ -257,6 +266,11 @@ impl<T: Real> PatchExtractor<T> {
             return Err(Error::invalid("min_points", params.min_points, "must be at least 3"));
         }
         params.neighbourhood.validate()?;
+        if let Some(sigma) = params.sheet_noise {
+            if !sigma.is_finite() || sigma <= T::zero() {
+                return Err(Error::invalid("sheet_noise", sigma, "must be finite and > 0"));
+            }
+        }
         match &params.orientation {
             NormalOrientation::Convex => {}
             NormalOrientation::Toward(p) => crate::error::check_finite("viewpoint", p.coords.iter())?,
@@ -512,16 +526,39 @@ impl<T: Real> PatchExtractor<T> {
             }));
         }
         let orientation = self.params.canonical.then_some(&self.params.orientation);
-        let frame = fit_frame(points, &indices, &c, r, orientation).map_err(skip)?;
-        let mut grid = Vec::with_capacity(indices.len());
-        let mut signal = DVector::zeros(indices.len());
-        for (k, &i) in indices.iter().enumerate() {
-            let (uv, w) = split_local(&frame, &points[i]);
-            grid.push(uv);
-            signal[k] = w;
+        let mut indices = indices;
+        let mut frame = fit_frame(points, &indices, &c, r, orientation).map_err(skip)?;
+        let (mut grid, mut heights) = local_coordinates(points, &indices, &frame);
+        let at_centre = indices.binary_search(&centre).ok();
+        if let (Some(sigma), Some(at)) = (self.params.sheet_noise, at_centre) {
+            let sigma = sigma / r;
+            let keep = (!holds_one_sheet(&grid, &heights, sigma))
+                .then(|| centre_sheet(&grid, &heights, at, sigma))
+                .flatten();
+            if let Some(keep) = keep {
+                let mut kept = keep.iter();
+                indices.retain(|_| *kept.next().unwrap_or(&true));
+                if indices.len() < self.params.min_points {
+                    return Err(skip(Degeneracy::TooFewPoints {
+                        found: indices.len(),
+                        required: self.params.min_points,
+                    }));
+                }
+                frame = fit_frame(points, &indices, &c, r, orientation).map_err(skip)?;
+                (grid, heights) = local_coordinates(points, &indices, &frame);
+            }
         }
-        Ok(Patch { centre, indices, frame, grid, signal })
+        Ok(Patch { centre, indices, frame, grid, signal: DVector::from_vec(heights) })
     }
+}
+
+/// The patch coordinates of `points[indices]` in `frame`: the grid `(u, v)` and heights.
+fn local_coordinates<T: Real>(
+    points: &[Point3<T>],
+    indices: &[usize],
+    frame: &LocalFrame<T>,
+) -> (Vec<Point2<T>>, Vec<T>) {
+    indices.iter().map(|&i| split_local(frame, &points[i])).unzip()
 }
 
 /// A [`PatchExtractor`] bound to one cloud with its neighbourhood graph: the patches of
@@ -962,6 +999,45 @@ mod tests {
             counts.push(centres.len());
         }
         assert!(counts[0] > counts[1] && counts[1] > counts[2], "{counts:?}");
+    }
+
+    /// Two noisy sheets six σ apart under Euclidean balls twice as wide: whole balls hold
+    /// both, one-sheet patches (almost only) their centre's sheet; a sheet noise level must
+    /// be finite and positive.
+    #[test]
+    fn one_sheet_patches_keep_their_centres_sheet() {
+        let (gap, sigma) = (0.3, 0.05);
+        let mut rng = Rng::new(2);
+        let points: Vec<Point3<f64>> = (0..800)
+            .map(|i| {
+                let height = if i < 400 { 0.0 } else { gap };
+                Point3::new(rng.uniform_in(0.0, 4.0), rng.uniform_in(0.0, 4.0), height + sigma * rng.normal())
+            })
+            .collect();
+        let cloud = PointCloud::new(points).unwrap();
+        let centres: Vec<usize> = (0..800).step_by(37).collect();
+        let sheets = |sheet_noise| {
+            let params = PatchParams { sheet_noise, ..PatchParams::with_radius(0.6) };
+            let set = PatchExtractor::new(params).unwrap().extract_at(&cloud, &centres).unwrap();
+            assert_eq!(set.patches.len(), centres.len());
+            set.patches
+                .iter()
+                .map(|p| {
+                    let own = |&i: &usize| (i < 400) == (p.centre < 400);
+                    p.indices.iter().filter(|i| !own(i)).count()
+                })
+                .collect::<Vec<usize>>()
+        };
+        let (whole, one) = (sheets(None), sheets(Some(sigma)));
+        assert!(whole.iter().all(|&other| other > 3), "{whole:?}");
+        // Points of the noise tails between the sheets are ambiguous, and a quadratic
+        // over a patch half made of the other sheet can bend toward a few of its points.
+        let total = |counts: &[usize]| counts.iter().sum::<usize>();
+        assert!(5 * total(&one) <= total(&whole), "{one:?} of {whole:?}");
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let params = PatchParams { sheet_noise: Some(bad), ..PatchParams::with_radius(0.6) };
+            assert!(PatchExtractor::new(params).is_err());
+        }
     }
 
     #[test]

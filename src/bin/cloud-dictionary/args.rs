@@ -104,6 +104,10 @@ pub struct DenoiseArgs {
     /// attributes keep describing their place exactly.
     #[arg(long)]
     pub no_relax: bool,
+    /// Patches keep every point of their ball, instead of only the points of their
+    /// centre's sheet (which keeps thin parts and creases from being averaged across).
+    #[arg(long)]
+    pub whole_balls: bool,
     /// Also write each point's estimated normal (`nx ny nz`, consistently oriented).
     #[arg(long)]
     pub normals: bool,
@@ -224,6 +228,7 @@ impl DenoiseArgs {
                 Auto::Value(r) => RadiusChoice::Fixed(r),
             },
             tangential: (!self.no_relax).then(RelaxParams::default),
+            one_sheet: !self.whole_balls,
             normals: self.normals,
             ..defaults
         }
