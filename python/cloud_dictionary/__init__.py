@@ -127,6 +127,7 @@ def denoise(
     training_patches: Optional[int] = None,
     learning_iterations: Optional[int] = None,
     seed: int = 0,
+    one_sheet: bool = True,
 ) -> DenoiseReport:
     """Denoises ``points``, an ``(n, 3)`` float64 array.
 
@@ -144,6 +145,8 @@ def denoise(
         ``points``).
     atoms, training_patches, learning_iterations: the learned dictionary's size and
         training; seed: every random choice.
+    one_sheet: a patch keeps only the points of its centre's surface sheet, so thin
+        parts and creases are not averaged across (``False``: every point of its ball).
 
     Raises :class:`Error` for bad input (shape, NaN, too few points) or parameters,
     ``TypeError`` for an array that is not float64.
@@ -171,6 +174,7 @@ PARAMETERS = (
     "training_patches",
     "learning_iterations",
     "seed",
+    "one_sheet",
 )
 """The keywords of :func:`denoise` that choose the denoiser's parameters (the ones a
 :class:`TileJob` and :mod:`cloud_dictionary.dask` take too)."""

@@ -62,6 +62,7 @@ def params(
     training_patches: Optional[int] = ...,
     learning_iterations: Optional[int] = ...,
     seed: int = ...,
+    one_sheet: bool = ...,
 ) -> Params: ...
 def denoise(points: np.ndarray, params: Params) -> Dict[str, Any]: ...
 

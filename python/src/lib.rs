@@ -53,7 +53,7 @@ struct Params {
 #[pyo3(signature = (
     *, radius=None, points_per_patch=None, noise=None, dictionary="learned",
     passes=None, refine_radius=None, relax=true, normals=false, outliers=true, atoms=None,
-    training_patches=None, learning_iterations=None, seed=0
+    training_patches=None, learning_iterations=None, seed=0, one_sheet=true
 ))]
 #[allow(clippy::too_many_arguments)]
 fn params(
@@ -70,6 +70,7 @@ fn params(
     training_patches: Option<usize>,
     learning_iterations: Option<usize>,
     seed: u64,
+    one_sheet: bool,
 ) -> PyResult<Params> {
     // The keywords; `None` keeps the default or automatic choice.
     let defaults = DenoiseParams::default();
@@ -103,6 +104,7 @@ fn params(
         training_patches: training_patches.unwrap_or(defaults.training_patches),
         learning_iterations: learning_iterations.unwrap_or(defaults.learning_iterations),
         seed,
+        one_sheet,
         ..defaults
     };
     // Checked here, so that a bad keyword fails before any work.

@@ -47,6 +47,22 @@ def test_far_strays_are_flagged_and_kept():
     assert cd.denoise(noisy, outliers=False, **QUICK).outliers is None
 
 
+def test_one_sheet_patches_keep_two_close_sheets_apart():
+    # Two sheets 0.05 apart at noise 0.01 (five σ): whole balls pull them together.
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(size=(4000, 2))
+    z = np.where(np.arange(4000) % 2 == 0, 0.0, 0.05) + 0.01 * rng.normal(size=4000)
+    noisy = np.c_[xy, z]
+    inner = np.all((xy > 0.1) & (xy < 0.9), axis=1)
+
+    def error(**keywords):
+        out = cd.denoise(noisy, noise=0.01, **QUICK, **keywords).points
+        return np.mean(np.minimum(np.abs(out[inner, 2]), np.abs(out[inner, 2] - 0.05)) ** 2)
+
+    one_sheet, whole = error(), error(one_sheet=False)
+    assert one_sheet < 0.5 * whole, (one_sheet, whole)
+
+
 def test_normals_are_unit_and_point_outward():
     _, noisy = sphere()
     result = cd.denoise(noisy, normals=True, **QUICK)
