@@ -108,17 +108,34 @@ fn terms(u: f64, v: f64) -> SVector<f64, 6> {
 /// The weighted least-squares quadratic through `local` `(u, v, w)`; `None` when the
 /// points with weight do not determine it.
 fn quadratic_fit(local: &[(f64, f64, f64)], weight: impl Fn(&(f64, f64, f64)) -> f64) -> Option<Quadratic> {
-    let mut gram = SMatrix::<f64, 6, 6>::zeros();
-    let mut moment = SVector::<f64, 6>::zeros();
+    // The Gram matrix's upper triangle, row by row (every patch fits at least once).
+    let mut upper = [0.0; 21];
+    let mut moment = [0.0; 6];
     for point in local {
         let weight = weight(point);
         if weight > 0.0 {
             let t = terms(point.0, point.1);
-            gram += t * t.transpose() * weight;
-            moment += t * (point.2 * weight);
+            let mut k = 0;
+            for i in 0..6 {
+                let ti = t[i] * weight;
+                moment[i] += ti * point.2;
+                for j in i..6 {
+                    upper[k] += ti * t[j];
+                    k += 1;
+                }
+            }
         }
     }
-    Some(Quadratic(gram.cholesky()?.solve(&moment)))
+    let mut gram = SMatrix::<f64, 6, 6>::zeros();
+    let mut k = 0;
+    for i in 0..6 {
+        for j in i..6 {
+            gram[(i, j)] = upper[k];
+            gram[(j, i)] = upper[k];
+            k += 1;
+        }
+    }
+    Some(Quadratic(gram.cholesky()?.solve(&SVector::from(moment))))
 }
 
 #[cfg(test)]
