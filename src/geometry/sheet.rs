@@ -1,12 +1,14 @@
 //! One sheet per patch: the points of a neighbourhood that lie on its centre's own sheet.
 //!
 //! A ball around a point of a thin part (the two sides of a wall, a leg beside a leg) holds
-//! points of two sheets, and a ball across a crease points of two faces. A robust quadratic
-//! height field over the patch, started at the centre's height and re-weighted by its
-//! residuals (Tukey's biweight), settles on the centre's sheet; points farther from it than
-//! a band of [`SHEET_BAND`] noise levels belong to another sheet and leave the patch. On a
-//! single noisy sheet the band keeps all but the rare points [`SHEET_BAND`] σ off, whose
-//! own patches then carry them onto the surface.
+//! points of two sheets, and a ball across a crease points of two faces. A patch whose
+//! plain quadratic fits within [`SHEET_GATE`] σ² holds one sheet ([`holds_one_sheet`]).
+//! For the others ([`centre_sheet`]), a robust quadratic height field, started at the
+//! centre's height and re-weighted by its residuals (Tukey's biweight), settles on the
+//! centre's sheet; when at least [`SHEET_EVIDENCE`] of the points lie farther from it than
+//! a band of [`SHEET_BAND`] noise levels, they belong to another sheet and leave the patch.
+//! A single noisy sheet puts 0.27% of its points beyond the band, so its patches stay
+//! whole, noise tails included.
 
 use crate::scalar::{to_f64, Real};
 use nalgebra::{Point2, SMatrix, SVector};
