@@ -8,7 +8,7 @@
 
 use crate::error::{check_count, Error, Result};
 use crate::geometry::grid::CellGrid;
-use crate::geometry::sheet::{centre_sheet, holds_one_sheet};
+use crate::geometry::sheet::centre_sheet_gated;
 use crate::geometry::PointCloud;
 use crate::geometry::{fit_frame, split_local, Degeneracy, LocalFrame, NormalOrientation};
 use crate::scalar::{cst, to_f64, Real};
@@ -531,11 +531,7 @@ impl<T: Real> PatchExtractor<T> {
         let (mut grid, mut heights) = local_coordinates(points, &indices, &frame);
         let at_centre = indices.binary_search(&centre).ok();
         if let (Some(sigma), Some(at)) = (self.params.sheet_noise, at_centre) {
-            let sigma = sigma / r;
-            let keep = (!holds_one_sheet(&grid, &heights, sigma))
-                .then(|| centre_sheet(&grid, &heights, at, sigma))
-                .flatten();
-            if let Some(keep) = keep {
+            if let Some(keep) = centre_sheet_gated(&grid, &heights, at, sigma / r) {
                 let mut kept = keep.iter();
                 indices.retain(|_| *kept.next().unwrap_or(&true));
                 if indices.len() < self.params.min_points {

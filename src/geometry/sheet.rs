@@ -2,7 +2,7 @@
 //!
 //! A ball around a point of a thin part (the two sides of a wall, a leg beside a leg) holds
 //! points of two sheets, and a ball across a crease points of two faces. A patch whose
-//! plain quadratic fits within [`SHEET_GATE`] σ² holds one sheet ([`holds_one_sheet`]).
+//! plain quadratic fits within [`SHEET_GATE`] σ² holds one sheet ([`centre_sheet_gated`]).
 //! For the others ([`centre_sheet`]), a robust quadratic height field, started at the
 //! centre's height and re-weighted by its residuals (Tukey's biweight), settles on the
 //! centre's sheet; when at least [`SHEET_EVIDENCE`] of the points lie farther from it than
@@ -46,12 +46,33 @@ pub(crate) fn centre_sheet<T: Real>(
     centre: usize,
     sigma: T,
 ) -> Option<Vec<bool>> {
-    let sigma = to_f64(sigma);
-    if !(sigma > 0.0 && sigma.is_finite()) || centre >= heights.len() {
+    sheet_of(&to_local(grid, heights), centre, to_f64(sigma))
+}
+
+/// [`centre_sheet`] for a patch that does not plainly hold one sheet: `None` too when its
+/// least-squares quadratic leaves a mean squared residual within [`SHEET_GATE`] σ² (most
+/// patches do, and need no robust fit).
+pub(crate) fn centre_sheet_gated<T: Real>(
+    grid: &[Point2<T>],
+    heights: &[T],
+    centre: usize,
+    sigma: T,
+) -> Option<Vec<bool>> {
+    let (local, sigma) = (to_local(grid, heights), to_f64(sigma));
+    let plain = quadratic_fit(&local, |_| 1.0)?;
+    let squares = local.iter().map(|&(u, v, w)| (w - plain.at(u, v)).powi(2)).sum::<f64>();
+    if squares <= SHEET_GATE * sigma * sigma * local.len() as f64 {
+        return None;
+    }
+    sheet_of(&local, centre, sigma)
+}
+
+/// [`centre_sheet`] on the points' `(u, v, w)`.
+fn sheet_of(local: &[(f64, f64, f64)], centre: usize, sigma: f64) -> Option<Vec<bool>> {
+    if !(sigma > 0.0 && sigma.is_finite()) || centre >= local.len() {
         return None;
     }
     let band = SHEET_BAND * sigma;
-    let local = to_local(grid, heights);
     let biweight = |r: f64, band: f64| {
         let t = r / band;
         if t.abs() < 1.0 {
@@ -65,9 +86,9 @@ pub(crate) fn centre_sheet<T: Real>(
     let start = local[centre].2;
     // Quadratics from the first round: planes first cut the rims of curved patches (the
     // bunny at 1%: P2F 0.069 → 0.072), though they bend less toward a second sheet.
-    let mut fit = quadratic_fit(&local, |&(_, _, w)| biweight(w - start, 2.0 * band))?;
+    let mut fit = quadratic_fit(local, |&(_, _, w)| biweight(w - start, 2.0 * band))?;
     for _ in 0..SHEET_ROUNDS {
-        fit = quadratic_fit(&local, |&(u, v, w)| biweight(w - fit.at(u, v), band))?;
+        fit = quadratic_fit(local, |&(u, v, w)| biweight(w - fit.at(u, v), band))?;
     }
     let keep: Vec<bool> = local
         .iter()
@@ -77,17 +98,6 @@ pub(crate) fn centre_sheet<T: Real>(
     let beyond = keep.iter().filter(|&&k| !k).count();
     let evidence = (SHEET_EVIDENCE * local.len() as f64).max(SHEET_MIN_POINTS as f64);
     (beyond as f64 >= evidence).then_some(keep)
-}
-
-/// Whether a patch (as for [`centre_sheet`]) plainly holds one sheet: its least-squares
-/// quadratic leaves a mean squared residual within [`SHEET_GATE`] σ². Most patches do,
-/// and need no robust fit.
-pub(crate) fn holds_one_sheet<T: Real>(grid: &[Point2<T>], heights: &[T], sigma: T) -> bool {
-    let sigma = to_f64(sigma);
-    let local = to_local(grid, heights);
-    let Some(plain) = quadratic_fit(&local, |_| 1.0) else { return true };
-    let squares = local.iter().map(|&(u, v, w)| (w - plain.at(u, v)).powi(2)).sum::<f64>();
-    squares <= SHEET_GATE * sigma * sigma * local.len() as f64
 }
 
 fn to_local<T: Real>(grid: &[Point2<T>], heights: &[T]) -> Vec<(f64, f64, f64)> {
