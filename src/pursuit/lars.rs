@@ -49,7 +49,7 @@ pub(crate) fn solve<T: Real>(
     let m = problem.n_atoms();
     let b = problem.correlations();
     let norms2 = problem.atom_norms2();
-    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, excluded, is_active } = scratch;
+    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, excluded, is_active, at_bound } = scratch;
     z.clear();
     z.resize(m, T::zero());
     c.clear();
@@ -82,13 +82,21 @@ pub(crate) fn solve<T: Real>(
     let mut left: Option<usize> = None;
     let mut converged = current <= lambda;
     let most_steps = MOST_STEPS_PER_ATOM * m + 16;
+    // Which atoms may be at the bound: all of them at the start and after an atom left
+    // (the exclusions are lifted then); otherwise those the last step's update found.
+    let mut scan_all = true;
+    let infinity = cst::<T>(f64::INFINITY);
     for _ in 0..most_steps {
         if converged {
             break;
         }
         // Every inactive atom at the bound enters (ties enter together).
         let tie = current * cst::<T>(1e-10);
-        for j in 0..m {
+        if scan_all {
+            at_bound.clear();
+            at_bound.extend(0..m);
+        }
+        for &j in at_bound.iter() {
             if excluded[j] || Some(j) == left || is_active[j] || c[j].abs() < current - tie {
                 continue;
             }
@@ -107,34 +115,37 @@ pub(crate) fn solve<T: Real>(
         d.clear();
         d.extend_from_slice(signs);
         cholesky_solve(cholesky, d);
-        a.iter_mut().for_each(|v| *v = T::zero());
-        for (k, &dk) in d.iter().enumerate() {
-            for (aj, &g) in a.iter_mut().zip(&columns[k * m..(k + 1) * m]) {
-                *aj += dk * g;
-            }
-        }
-        // The first event along the segment (steps of zero length are events of the
-        // atom that just left only, which is skipped). A candidate step `n / q` (q > 0)
-        // is compared as `n < γ q` first: only the few that shorten the step are divided.
+        gram_combination(columns, d, m, a);
+        // The first event along the segment: an inactive correlation `c_j` moving at
+        // `a_j` reaches `±λ` after `(λ ∓ c_j) / (1 ∓ a_j)` (the steps of positive rate),
+        // computed for every atom without branches and then reduced; steps of zero
+        // length are events of the atom that just left only, which is skipped.
         let mut gamma = current - lambda;
         let mut event = Event::Target;
         let slack = eps * current;
+        let step = |cj: T, aj: T| {
+            let (up, down) = (T::one() - aj, T::one() + aj);
+            let (to_upper, to_lower) = (current - cj, current + cj);
+            let g_up = if up > eps && to_upper >= T::zero() { to_upper / up } else { infinity };
+            let g_down = if down > eps && to_lower >= T::zero() { to_lower / down } else { infinity };
+            (g_up, g_down)
+        };
+        let just_left = left.unwrap_or(usize::MAX);
+        let mut first = infinity;
         for j in 0..m {
-            if excluded[j] || is_active[j] {
-                continue;
-            }
-            for (numerator, denominator) in
-                [(current - c[j], T::one() - a[j]), (current + c[j], T::one() + a[j])]
-            {
-                if denominator > eps && numerator >= T::zero() && numerator < gamma * denominator {
-                    let g = numerator / denominator;
-                    let fresh = Some(j) != left || g > slack;
-                    if fresh && g < gamma {
-                        gamma = g;
-                        event = Event::Enter;
-                    }
-                }
-            }
+            let (g_up, g_down) = step(c[j], a[j]);
+            let blocked = excluded[j] | is_active[j] | (j == just_left);
+            first = first.min(if blocked { infinity } else { g_up.min(g_down) });
+        }
+        if let Some(j) = left {
+            // The atom that just left counts only with a step longer than the slack.
+            let (g_up, g_down) = step(c[j], a[j]);
+            let fresh = |g: T| if g > slack { g } else { infinity };
+            first = first.min(fresh(g_up).min(fresh(g_down)));
+        }
+        if first < gamma {
+            gamma = first;
+            event = Event::Enter;
         }
         for (k, &dk) in d.iter().enumerate() {
             if dk != T::zero() {
@@ -149,10 +160,14 @@ pub(crate) fn solve<T: Real>(
         for (k, &dk) in d.iter().enumerate() {
             z[active[k]] += gamma * dk;
         }
+        current -= gamma;
+        let bound = current - current * cst::<T>(1e-10);
         for (cj, &aj) in c.iter_mut().zip(a.iter()) {
             *cj -= gamma * aj;
         }
-        current -= gamma;
+        at_bound.clear();
+        at_bound.extend((0..m).filter(|&j| c[j].abs() >= bound));
+        scan_all = false;
         left = None;
         match event {
             Event::Target => converged = true,
@@ -164,6 +179,7 @@ pub(crate) fn solve<T: Real>(
                 is_active[j] = false;
                 leave(k, m, active, signs, columns, cholesky);
                 left = Some(j);
+                scan_all = true;
                 // Atoms the active set explained may not be explained by what is left.
                 for (i, out) in excluded.iter_mut().enumerate() {
                     *out = norms2[i] <= negligible;
@@ -244,6 +260,29 @@ fn enter<T: Real>(
     active.push(j);
     signs.push(if cj >= T::zero() { T::one() } else { -T::one() });
     true
+}
+
+/// `a = Σ_k d_k G_{:A_k}`: the Gram columns of the active atoms (`m` each, in `columns`)
+/// combined with `d`, four columns per sweep over `a`.
+fn gram_combination<T: Real>(columns: &[T], d: &[T], m: usize, a: &mut [T]) {
+    a.iter_mut().for_each(|v| *v = T::zero());
+    let mut k = 0;
+    while k + 4 <= d.len() {
+        let (d0, d1, d2, d3) = (d[k], d[k + 1], d[k + 2], d[k + 3]);
+        let block = &columns[k * m..(k + 4) * m];
+        let (g0, rest) = block.split_at(m);
+        let (g1, rest) = rest.split_at(m);
+        let (g2, g3) = rest.split_at(m);
+        for ((((aj, &x0), &x1), &x2), &x3) in a.iter_mut().zip(g0).zip(g1).zip(g2).zip(g3) {
+            *aj += d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3;
+        }
+        k += 4;
+    }
+    for (k, &dk) in d.iter().enumerate().skip(k) {
+        for (aj, &g) in a.iter_mut().zip(&columns[k * m..(k + 1) * m]) {
+            *aj += dk * g;
+        }
+    }
 }
 
 /// Removes the active atom at position `k` and refactors `G_AA` from the kept columns.
@@ -478,6 +517,22 @@ mod tests {
             let one = lars(lambda).encode(&d, &signals.column(k).into_owned()).unwrap();
             assert_eq!(code.support, one.support);
             assert!(code.values.iter().zip(&one.values).all(|(a, b)| (a - b).abs() < 1e-10));
+        }
+    }
+
+    /// The four-column sweeps combine the Gram columns like one column at a time.
+    #[test]
+    fn gram_combinations_match_the_plain_sum() {
+        let m = 7;
+        for active in 0..10 {
+            let columns: Vec<f64> = (0..active * m).map(|i| ((i * 37 % 23) as f64 - 11.0) * 0.125).collect();
+            let d: Vec<f64> = (0..active).map(|k| 1.0 - 0.3 * k as f64).collect();
+            let mut a = vec![f64::NAN; m];
+            super::gram_combination(&columns, &d, m, &mut a);
+            for (j, &aj) in a.iter().enumerate() {
+                let plain: f64 = (0..active).map(|k| d[k] * columns[k * m + j]).sum();
+                assert!((aj - plain).abs() < 1e-12, "{active} atoms, row {j}: {aj} vs {plain}");
+            }
         }
     }
 }

@@ -90,6 +90,8 @@ pub(crate) struct LarsScratch<T> {
     pub(crate) excluded: Vec<bool>,
     /// Whether each atom is active.
     pub(crate) is_active: Vec<bool>,
+    /// The atoms whose correlation reached the bound in the last step.
+    pub(crate) at_bound: Vec<usize>,
 }
 
 impl<T> Default for LarsScratch<T> {
@@ -105,6 +107,7 @@ impl<T> Default for LarsScratch<T> {
             cholesky: Vec::new(),
             excluded: Vec::new(),
             is_active: Vec::new(),
+            at_bound: Vec::new(),
         }
     }
 }
