@@ -21,7 +21,14 @@
 //!   [`ORACLE_FUNCTIONS`] basis functions fitted to the *clean* points by least squares),
 //!   read at the input points' `(u, v)` and shifted to the input's mean height — what a
 //!   dictionary that knew each patch's shape and never fitted noise would return (patches
-//!   where the clean points fold over the plane keep the plane).
+//!   where the clean points fold over the plane keep the plane);
+//! - the oracle plane: the least-squares plane of the clean points, the same way — only
+//!   the true tilt of the patch, none of its bending;
+//! - a group shape (issue 15's collaborative idea in its plainest form): each patch's
+//!   bending (the `u², uv, v²` terms of a least-squares quadratic) is the mean of the
+//!   noisy fits of its [`GROUP_SIZE`] most similar patches, similarity measured between
+//!   quadratic fits to the frame source's points in canonical frames; its own height and
+//!   tilt are then fitted under that bending.
 //!
 //! The gap between the plane and the oracle shape is what a shape model could add at this
 //! scale; the gap between the two frame sources is what better frames would add; the gap
@@ -45,13 +52,19 @@ use cloud_dictionary::{
     io, Accumulator, AnyBasis, BasisDictionary, CentreStrategy, ContinuousDictionary, Denoiser, Error,
     GridSampler, Patch, PatchExtractor, PatchParams, PointCloud, Pursuit, SparseCode, Weighting, Workspace,
 };
-use nalgebra::{DVector, Point2, Point3};
+use nalgebra::{DMatrix, DVector, Point2, Point3};
 use rayon::prelude::*;
 use std::path::PathBuf;
 
 /// The oracle's model of the true surface in a patch: the smoothest basis functions
 /// (graded order; `k + j ≤ 3` for the cosines), fitted to the clean points.
 const ORACLE_FUNCTIONS: usize = 10;
+
+/// Patches per group (the patch itself included) for the group shape.
+const GROUP_SIZE: usize = 16;
+
+/// A quadratic height `h(u, v) = q · (1, u, v, u², uv, v²)` over a patch plane.
+type Quadratic = [f64; 6];
 
 /// What a patch returns for its points.
 #[derive(Clone, Copy)]
@@ -60,6 +73,10 @@ enum Shape<'a> {
     Codes(&'a DynDictionary, &'a dyn Pursuit<f64>),
     /// The smooth functions that model the true surface, and the clean points.
     Oracle(&'a DynDictionary, &'a [Point3<f64>]),
+    /// The least-squares plane of the clean points.
+    OraclePlane(&'a [Point3<f64>]),
+    /// Each patch's quadratic, by patch (`None`: the plane).
+    Group(&'a [Option<Quadratic>]),
 }
 
 /// The oracle experiment at the refinement scale on the shared bunny benchmark.
@@ -97,8 +114,8 @@ fn main() -> cloud_dictionary::Result<()> {
             ..PatchParams::with_radius(radius)
         })
     };
-    println!("| noise | refinement points | frames from | plane | axiomatic | learned (first pass) | learned (these frames) | oracle shape | atoms per patch (codes) |");
-    println!("|---|---:|---|---:|---:|---:|---:|---:|---|");
+    println!("| noise | refinement points | frames from | plane | axiomatic | learned (first pass) | learned (these frames) | group shape | oracle shape | oracle plane | atoms per patch (codes) |");
+    println!("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---|");
     for sigma in ["0.01", "0.02", "0.03"] {
         let noisy = io::read(data.join(format!("inputs/noisy_s{sigma}.xyz")))?.points;
         let cloud = PointCloud::new(noisy)?;
@@ -115,12 +132,13 @@ fn main() -> cloud_dictionary::Result<()> {
         let omp = omp.as_ref();
         for (source, frames) in [("first pass", report.points.clone()), ("clean (oracle)", clean.clone())] {
             let patches: Vec<Patch<f64>> = extractor(radius)?
-                .extract(&PointCloud::new(frames)?, &CentreStrategy::Every)?
+                .extract(&PointCloud::new(frames.clone())?, &CentreStrategy::Every)?
                 .patches
                 .iter()
                 .map(|p| p.relocated(cloud.points()))
                 .collect::<cloud_dictionary::Result<_>>()?;
             let here = learner.learn_dictionary(&patches, report.noise / radius)?;
+            let groups = group_shapes(&patches, &frames);
             let mut scores = Vec::new();
             let mut atoms = Vec::new();
             for shape in [
@@ -128,7 +146,9 @@ fn main() -> cloud_dictionary::Result<()> {
                 Shape::Codes(&axiomatic, omp),
                 Shape::Codes(&learned, omp),
                 Shape::Codes(&here, omp),
+                Shape::Group(&groups),
                 Shape::Oracle(&surface, &clean),
+                Shape::OraclePlane(&clean),
             ] {
                 let (points, mean_atoms) = reconstruct(&patches, cloud.points(), shape)?;
                 scores.push(mesh.mean_squared_distance(&points)? * 1e4);
@@ -139,12 +159,14 @@ fn main() -> cloud_dictionary::Result<()> {
             let points_per_patch =
                 patches.iter().map(|p| p.n_points()).sum::<usize>() as f64 / patches.len() as f64;
             println!(
-                "| {sigma} | {points_per_patch:.0} | {source} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+                "| {sigma} | {points_per_patch:.0} | {source} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
                 scores[0],
                 scores[1],
                 scores[2],
                 scores[3],
                 scores[4],
+                scores[5],
+                scores[6],
                 atoms.join(" / ")
             );
         }
@@ -160,9 +182,15 @@ fn reconstruct(
     shape: Shape<'_>,
 ) -> cloud_dictionary::Result<(Vec<Point3<f64>>, f64)> {
     let estimate = |(sampler, work): &mut (GridSampler<f64>, Workspace<f64>),
-                    patch: &Patch<f64>|
+                    (k, patch): (usize, &Patch<f64>)|
      -> cloud_dictionary::Result<(Vec<f64>, usize)> {
         match shape {
+            Shape::Group(quadratics) => Ok((centred(patch, quadratics[k].as_ref()), 0)),
+            Shape::OraclePlane(clean) => {
+                let (grid, heights) = local_heights(patch, clean);
+                let plane = least_squares(&grid, &heights, 3).map(|c| [c[0], c[1], c[2], 0.0, 0.0, 0.0]);
+                Ok((centred(patch, plane.as_ref()), 0))
+            }
             Shape::Plane => Ok((vec![0.0; patch.n_points()], 0)),
             Shape::Codes(dictionary, omp) => {
                 let mut code = SparseCode::new();
@@ -177,14 +205,7 @@ fn reconstruct(
             Shape::Oracle(surface, clean) => {
                 // The true surface as a function over the patch plane: a least-squares fit
                 // of the smooth functions to the clean points, read at the input's (u, v).
-                let (grid, heights): (Vec<Point2<f64>>, Vec<f64>) = patch
-                    .indices
-                    .iter()
-                    .map(|&i| {
-                        let l = patch.frame.to_local(&clean[i]);
-                        (Point2::new(l.x, l.y), l.z)
-                    })
-                    .unzip();
+                let (grid, heights) = local_heights(patch, clean);
                 let fit = surface
                     .sample(&grid)?
                     .svd(true, true)
@@ -203,6 +224,7 @@ fn reconstruct(
     };
     let estimates: Vec<(Vec<f64>, usize)> = patches
         .par_iter()
+        .enumerate()
         .map_init(|| (GridSampler::new(), Workspace::new()), estimate)
         .collect::<cloud_dictionary::Result<_>>()?;
     let mut acc = Accumulator::new(input.len(), Weighting::DistanceToCentre).unwrap();
@@ -211,4 +233,98 @@ fn reconstruct(
     }
     let atoms = estimates.iter().map(|(_, n)| n).sum::<usize>() as f64 / estimates.len().max(1) as f64;
     Ok((acc.finish_with(input)?.points, atoms))
+}
+
+/// The patch's points taken from `points`, in its frame: `(u, v)` and height.
+fn local_heights(patch: &Patch<f64>, points: &[Point3<f64>]) -> (Vec<Point2<f64>>, Vec<f64>) {
+    patch
+        .indices
+        .iter()
+        .map(|&i| {
+            let l = patch.frame.to_local(&points[i]);
+            (Point2::new(l.x, l.y), l.z)
+        })
+        .unzip()
+}
+
+/// The first `terms` of `(1, u, v, u², uv, v²)` fitted to `heights` by least squares
+/// (`None` when they are not determined), zero beyond.
+fn least_squares(grid: &[Point2<f64>], heights: &[f64], terms: usize) -> Option<Quadratic> {
+    let (mut gram, mut rhs) = (DMatrix::<f64>::zeros(terms, terms), DVector::<f64>::zeros(terms));
+    for (g, &h) in grid.iter().zip(heights) {
+        let t = monomials(g);
+        for i in 0..terms {
+            rhs[i] += t[i] * h;
+            for j in 0..terms {
+                gram[(i, j)] += t[i] * t[j];
+            }
+        }
+    }
+    let solution = gram.cholesky()?.solve(&rhs);
+    let mut q = [0.0; 6];
+    q[..terms].copy_from_slice(solution.as_slice());
+    Some(q)
+}
+
+fn monomials(g: &Point2<f64>) -> Quadratic {
+    [1.0, g.x, g.y, g.x * g.x, g.x * g.y, g.y * g.y]
+}
+
+/// `q` read at the patch's input points and shifted to their mean height (the signal's,
+/// 0); the plane where `q` is `None` or leaves the patch's unit box (a fold).
+fn centred(patch: &Patch<f64>, q: Option<&Quadratic>) -> Vec<f64> {
+    let plane = vec![0.0; patch.n_points()];
+    let Some(q) = q else { return plane };
+    let mut heights: Vec<f64> =
+        patch.grid.iter().map(|g| monomials(g).iter().zip(q).map(|(t, c)| t * c).sum()).collect();
+    if heights.iter().any(|h| h.abs() > 1.0) {
+        return plane;
+    }
+    let mean = heights.iter().sum::<f64>() / heights.len().max(1) as f64;
+    heights.iter_mut().for_each(|h| *h -= mean);
+    heights
+}
+
+/// Every patch's group shape: the mean bending of the noisy quadratic fits of the
+/// [`GROUP_SIZE`] patches whose quadratic fits to `frames` (the frame source) bend most
+/// alike, with the patch's own height and tilt fitted under it.
+fn group_shapes(patches: &[Patch<f64>], frames: &[Point3<f64>]) -> Vec<Option<Quadratic>> {
+    use rstar::primitives::GeomWithData;
+    let noisy: Vec<Option<Quadratic>> =
+        patches.par_iter().map(|p| least_squares(&p.grid, p.signal.as_slice(), 6)).collect();
+    let bending: Vec<Option<[f64; 3]>> = patches
+        .par_iter()
+        .map(|p| {
+            let (grid, heights) = local_heights(p, frames);
+            least_squares(&grid, &heights, 6).map(|q| [q[3], q[4], q[5]])
+        })
+        .collect();
+    let tree = rstar::RTree::bulk_load(
+        bending.iter().enumerate().filter_map(|(k, b)| b.map(|b| GeomWithData::new(b, k))).collect(),
+    );
+    patches
+        .par_iter()
+        .zip(&bending)
+        .map(|(patch, own)| {
+            let (mut sum, mut members) = ([0.0; 3], 0.0);
+            for member in tree.nearest_neighbor_iter(&(*own)?).take(GROUP_SIZE) {
+                if let Some(q) = noisy[member.data] {
+                    (0..3).for_each(|i| sum[i] += q[i + 3]);
+                    members += 1.0;
+                }
+            }
+            if members == 0.0 {
+                return None;
+            }
+            let bend = sum.map(|s| s / members);
+            let rest: Vec<f64> = patch
+                .grid
+                .iter()
+                .zip(patch.signal.iter())
+                .map(|(g, y)| y - (bend[0] * g.x * g.x + bend[1] * g.x * g.y + bend[2] * g.y * g.y))
+                .collect();
+            let tilt = least_squares(&patch.grid, &rest, 3)?;
+            Some([tilt[0], tilt[1], tilt[2], bend[0], bend[1], bend[2]])
+        })
+        .collect()
 }
