@@ -24,6 +24,8 @@
 //!   where the clean points fold over the plane keep the plane);
 //! - the oracle plane: the least-squares plane of the clean points, the same way — only
 //!   the true tilt of the patch, none of its bending;
+//! - the oracle bending: the `u², uv, v²` terms of a least-squares quadratic fitted to the
+//!   clean points, the same way — only the true bending, in the frame's own tilt;
 //! - a group shape (issue 15's collaborative idea in its plainest form): each patch's
 //!   bending (the `u², uv, v²` terms of a least-squares quadratic) is the mean of the
 //!   noisy fits of its [`GROUP_SIZE`] most similar patches, similarity measured between
@@ -75,6 +77,8 @@ enum Shape<'a> {
     Oracle(&'a DynDictionary, &'a [Point3<f64>]),
     /// The least-squares plane of the clean points.
     OraclePlane(&'a [Point3<f64>]),
+    /// The bending of a least-squares quadratic fitted to the clean points.
+    OracleBending(&'a [Point3<f64>]),
     /// Each patch's quadratic, by patch (`None`: the plane).
     Group(&'a [Option<Quadratic>]),
 }
@@ -114,8 +118,8 @@ fn main() -> cloud_dictionary::Result<()> {
             ..PatchParams::with_radius(radius)
         })
     };
-    println!("| noise | refinement points | frames from | plane | axiomatic | learned (first pass) | learned (these frames) | group shape | oracle shape | oracle plane | atoms per patch (codes) |");
-    println!("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---|");
+    println!("| noise | refinement points | frames from | plane | axiomatic | learned (first pass) | learned (these frames) | group shape | oracle shape | oracle plane | oracle bending | atoms per patch (codes) |");
+    println!("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|");
     for sigma in ["0.01", "0.02", "0.03"] {
         let noisy = io::read(data.join(format!("inputs/noisy_s{sigma}.xyz")))?.points;
         let cloud = PointCloud::new(noisy)?;
@@ -149,6 +153,7 @@ fn main() -> cloud_dictionary::Result<()> {
                 Shape::Group(&groups),
                 Shape::Oracle(&surface, &clean),
                 Shape::OraclePlane(&clean),
+                Shape::OracleBending(&clean),
             ] {
                 let (points, mean_atoms) = reconstruct(&patches, cloud.points(), shape)?;
                 scores.push(mesh.mean_squared_distance(&points)? * 1e4);
@@ -159,7 +164,7 @@ fn main() -> cloud_dictionary::Result<()> {
             let points_per_patch =
                 patches.iter().map(|p| p.n_points()).sum::<usize>() as f64 / patches.len() as f64;
             println!(
-                "| {sigma} | {points_per_patch:.0} | {source} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+                "| {sigma} | {points_per_patch:.0} | {source} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
                 scores[0],
                 scores[1],
                 scores[2],
@@ -167,6 +172,7 @@ fn main() -> cloud_dictionary::Result<()> {
                 scores[4],
                 scores[5],
                 scores[6],
+                scores[7],
                 atoms.join(" / ")
             );
         }
@@ -190,6 +196,11 @@ fn reconstruct(
                 let (grid, heights) = local_heights(patch, clean);
                 let plane = least_squares(&grid, &heights, 3).map(|c| [c[0], c[1], c[2], 0.0, 0.0, 0.0]);
                 Ok((centred(patch, plane.as_ref()), 0))
+            }
+            Shape::OracleBending(clean) => {
+                let (grid, heights) = local_heights(patch, clean);
+                let bending = least_squares(&grid, &heights, 6).map(|q| [0.0, 0.0, 0.0, q[3], q[4], q[5]]);
+                Ok((centred(patch, bending.as_ref()), 0))
             }
             Shape::Plane => Ok((vec![0.0; patch.n_points()], 0)),
             Shape::Codes(dictionary, omp) => {
