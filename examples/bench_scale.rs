@@ -15,7 +15,8 @@
 //! `--out-of-core P` writes each point set to a binary PLY file in `--work-dir` (a process
 //! of its own), then denoises the file into another with `io::denoise_out_of_core` and
 //! tiles of about `P` points (its tile files in `--work-dir` too): the time and peak memory
-//! are the whole job's, reading and writing included.
+//! are the whole job's, reading and writing included; `--format laz` (or `las`, `xyz`)
+//! writes and denoises that format instead (LAS and LAZ need `--features las`).
 //! `--csv FILE` appends one line per size (`mode,points,seconds,peak_rss_bytes,p2f_before,
 //! p2f_after`, mode `untiled` or `tiled:P`) for `benches/plot_scale.py`.
 //!
@@ -51,6 +52,10 @@ struct Args {
     /// (`io::denoise_out_of_core`).
     #[arg(long, conflicts_with = "tiled")]
     out_of_core: Option<usize>,
+    /// With `--out-of-core`: the input file's format, `ply` (binary), `xyz`, `las` or
+    /// `laz` (the last two need the `las` feature).
+    #[arg(long, default_value = "ply", requires = "out_of_core")]
+    format: String,
     /// With `--out-of-core`: the folder for the input, output and tile files.
     #[arg(long, default_value = ".")]
     work_dir: std::path::PathBuf,
@@ -102,11 +107,17 @@ fn stages(t: &cloud_dictionary::denoise::Timings, radius: f64, refine: Option<f6
     )
 }
 
-/// `io::denoise_out_of_core` on the PLY file of `n` points, tiles of about `tile` points.
-fn run_out_of_core(n: usize, tile: usize, dir: &std::path::Path) -> cloud_dictionary::Result<()> {
+/// `io::denoise_out_of_core` on the file of `n` points (extension `format`), tiles of
+/// about `tile` points.
+fn run_out_of_core(
+    n: usize,
+    tile: usize,
+    dir: &std::path::Path,
+    format: &str,
+) -> cloud_dictionary::Result<()> {
     use cloud_dictionary::io;
-    let input = dir.join(format!("scale-{n}.ply"));
-    let output = dir.join(format!("scale-{n}-denoised.ply"));
+    let input = dir.join(format!("scale-{n}.{format}"));
+    let output = dir.join(format!("scale-{n}-denoised.{format}"));
     let options = io::OutOfCore { work_dir: Some(dir.to_path_buf()), points_per_tile: Some(tile) };
     let start = Instant::now();
     let mut last = Instant::now();
@@ -176,7 +187,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             return Ok(cloud_dictionary::io::write(path, &add_noise(&BumpySphere.sample(n, 1), SIGMA, 2))?);
         }
         if let Some(tile) = args.out_of_core {
-            return Ok(run_out_of_core(n, tile, &args.work_dir)?);
+            return Ok(run_out_of_core(n, tile, &args.work_dir, &args.format)?);
         }
         return Ok(run_one(n, args.tiled, args.compare)?);
     }
@@ -187,7 +198,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &n in &args.points {
         let mut child = Command::new(std::env::current_exe()?);
         child.args(["--one", &n.to_string()]);
-        let input = args.work_dir.join(format!("scale-{n}.ply"));
+        let input = args.work_dir.join(format!("scale-{n}.{}", args.format));
         if let Some(tile) = args.out_of_core {
             let written = Command::new(std::env::current_exe()?)
                 .args(["--one", &n.to_string(), "--write"])
@@ -197,7 +208,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 eprintln!("{n} points: writing {} failed", input.display());
                 continue;
             }
-            child.args(["--out-of-core", &tile.to_string(), "--work-dir"]).arg(&args.work_dir);
+            child
+                .args(["--out-of-core", &tile.to_string(), "--format", &args.format, "--work-dir"])
+                .arg(&args.work_dir);
         }
         if let Some(points) = args.tiled {
             child.args(["--tiled", &points.to_string()]);

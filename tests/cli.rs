@@ -399,6 +399,54 @@ fn survey_coordinates_in_laz_are_denoised_in_a_local_frame() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `--out-of-core` on LAS and LAZ at survey coordinates writes the file the in-memory run
+/// writes, byte for byte: every record's fields, the scale, offset and VLRs kept, the
+/// bounds those of the new positions.
+#[test]
+fn out_of_core_las_and_laz_are_the_in_memory_output() {
+    let dir = folder("out-of-core-las");
+    let scan = io::read(scan(&dir)).unwrap();
+    let shift = nalgebra::Vector3::new(500_000.0, 4_000_000.0, 200.0);
+    let mut text = format!("ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty ushort intensity\nproperty double gps_time\nend_header\n", scan.points.len());
+    for (i, p) in scan.points.iter().enumerate() {
+        let p = p + shift;
+        text.push_str(&format!(
+            "{:?} {:?} {:?} {} {} {} {} {}\n",
+            p.x,
+            p.y,
+            p.z,
+            i % 256,
+            3,
+            200,
+            i,
+            i as f64 * 0.5
+        ));
+    }
+    let survey = io::parse_ply(text.as_bytes()).unwrap();
+    for (format, extension) in [(io::FileFormat::Las, "las"), (io::FileFormat::Laz, "laz")] {
+        let input = dir.join(format!("survey.{extension}"));
+        std::fs::write(&input, survey.to_bytes(format).unwrap()).unwrap();
+        let (memory, tiled) =
+            (dir.join(format!("memory.{extension}")), dir.join(format!("tiled.{extension}")));
+        let (i, m, t) = (input.to_str().unwrap(), memory.to_str().unwrap(), tiled.to_str().unwrap());
+        let out = cli(&[&["denoise", i, "-o", m], &QUICK[..]].concat());
+        assert_eq!(status(&out), 0, "{}", stderr(&out));
+        let out =
+            cli(&[&["denoise", i, "-o", t, "--out-of-core", "--tile-points", "400"], &QUICK[..]].concat());
+        assert_eq!(status(&out), 0, "{extension}: {}", stderr(&out));
+        assert_eq!(
+            std::fs::read(&memory).unwrap(),
+            std::fs::read(&tiled).unwrap(),
+            "{extension}: the same bytes"
+        );
+        let (before, after) = (io::read(&input).unwrap(), io::read(&tiled).unwrap());
+        assert_eq!(before.attributes(), after.attributes(), "{extension}");
+        let moved = before.points.iter().zip(&after.points).filter(|(a, b)| (*a - *b).norm() > 1e-4).count();
+        assert!(moved > 2900, "{extension}: {moved} points moved");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// `--out-of-core` writes the file the in-memory run writes, byte for byte, through tile
 /// files it removes; its own flags are checked before any work.
 #[test]

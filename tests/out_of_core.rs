@@ -143,7 +143,7 @@ fn what_cannot_be_streamed_or_read_fails_clearly_and_leaves_no_output() {
     let options = OutOfCore { work_dir: Some(dir.clone()), points_per_tile: Some(1000) };
     let run = |input: &Path, output: &Path| denoise_out_of_core(&quick(), input, output, &options, &mut go);
     let out = dir.join("out.xyz");
-    // A missing input, another output format, an ASCII PLY, a LAS file.
+    // A missing input, another output format, an ASCII PLY, a file that is not LAS.
     assert!(matches!(run(&dir.join("missing.xyz"), &out), Err(Error::Io { .. })));
     let xyz = dir.join("in.xyz");
     std::fs::write(&xyz, "0 0 0\n1 0 0\n0 1 0\n").unwrap();
@@ -152,7 +152,17 @@ fn what_cannot_be_streamed_or_read_fails_clearly_and_leaves_no_output() {
     std::fs::write(&ascii, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n").unwrap();
     let e = run(&ascii, &dir.join("out.ply")).unwrap_err();
     assert!(e.to_string().contains("binary PLY"), "{e}");
-    assert!(matches!(run(&dir.join("in.las"), &dir.join("out.las")), Err(Error::InvalidParameter { .. })));
+    let las = dir.join("in.las");
+    std::fs::write(&las, b"LASF but nothing else").unwrap();
+    let e = run(&las, &dir.join("out.las")).unwrap_err();
+    if cfg!(feature = "las") {
+        assert!(matches!(e, Error::MalformedBinary { .. }) && e.to_string().contains("in.las"), "{e}");
+    } else {
+        assert!(
+            matches!(e, Error::InvalidParameter { .. }) && e.to_string().contains("`las` feature"),
+            "{e}"
+        );
+    }
     // A malformed line is reported with its file and line.
     std::fs::write(&xyz, "0 0 0\n1 0 zero\n").unwrap();
     let e = run(&xyz, &out).unwrap_err();

@@ -126,7 +126,7 @@ pub struct DenoiseArgs {
     pub report: Option<PathBuf>,
     /// Denoise through tile files on disk, for clouds larger than memory: memory grows
     /// with --tile-points, not with the cloud; the output is the same, bit for bit.
-    /// Reads .xyz/.txt and binary .ply; not with --normals or --points-only.
+    /// Reads .xyz/.txt, binary .ply, .las and .laz; not with --normals or --points-only.
     #[arg(long)]
     pub out_of_core: bool,
     /// With --out-of-core: about this many points per tile (more: faster, more memory,

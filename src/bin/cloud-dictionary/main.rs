@@ -229,11 +229,6 @@ fn out_of_core(
     if input_format != output_format {
         return Err(Failure::Usage("--out-of-core writes the input's format: name the output alike".into()));
     }
-    if matches!(input_format, FileFormat::Las | FileFormat::Laz) {
-        return Err(Failure::Usage(
-            "--out-of-core reads .xyz/.txt and binary .ply; run LAS and LAZ in memory".into(),
-        ));
-    }
     if args.normals || args.points_only || args.drop_outliers {
         return Err(Failure::Usage(
             "--out-of-core writes the input's content: not with --normals, --points-only or --drop-outliers"

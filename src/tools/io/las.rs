@@ -5,6 +5,11 @@
 use super::ply::Values;
 use crate::error::{Error, Result};
 use nalgebra::Point3;
+use std::cell::RefCell;
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom};
+use std::mem::ManuallyDrop;
+use std::path::Path;
 
 /// A LAS file's header and point records.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,19 +27,52 @@ fn failed(reason: &'static str) -> impl Fn(las::Error) -> Error {
 /// point per 10 bytes; a flat grid of identical records compresses to about 70 per byte.
 const MOST_POINTS_PER_LAZ_BYTE: u64 = 1024;
 
+/// A LAS file's bytes at any offset: in memory, or read from the file on demand.
+enum LasBytes<'a> {
+    Memory(&'a [u8]),
+    File { file: RefCell<BufReader<File>>, len: u64 },
+}
+
+impl LasBytes<'_> {
+    fn len(&self) -> u64 {
+        match self {
+            LasBytes::Memory(bytes) => bytes.len() as u64,
+            LasBytes::File { len, .. } => *len,
+        }
+    }
+
+    /// The `n` bytes at `at`; `None` beyond the end (or if the file cannot be read there).
+    fn get(&self, at: u64, n: usize) -> Option<Vec<u8>> {
+        if at.checked_add(n as u64)? > self.len() {
+            return None;
+        }
+        match self {
+            LasBytes::Memory(bytes) => Some(bytes[usize::try_from(at).ok()?..][..n].to_vec()),
+            LasBytes::File { file, .. } => {
+                let mut file = file.borrow_mut();
+                file.seek(SeekFrom::Start(at)).ok()?;
+                let mut out = vec![0u8; n];
+                file.read_exact(&mut out).ok()?;
+                Some(out)
+            }
+        }
+    }
+
+    /// The little-endian field of `n ≤ 8` bytes at `at`.
+    fn le(&self, at: u64, n: usize) -> Option<u64> {
+        Some(self.get(at, n)?.iter().rev().fold(0u64, |v, &x| (v << 8) | u64::from(x)))
+    }
+}
+
 /// Checks the sizes a LAS header declares against the file before the `las` crate reads
 /// it (its readers reserve what the header says): the header, VLRs, extended VLRs, point
 /// records and, for LAZ, the chunk table must fit the file.
-fn check_sizes(bytes: &[u8]) -> Result<()> {
+fn check_sizes(bytes: &LasBytes<'_>) -> Result<()> {
     let bad = |offset: usize, reason| Err(Error::malformed_binary(offset, reason));
     // A little-endian field of `n` bytes at `at` (any offset: beyond the file, `None`).
-    let le = |at: u64, n: usize| -> Option<u64> {
-        let at = usize::try_from(at).ok()?;
-        let b = bytes.get(at..at.checked_add(n)?)?;
-        Some(b.iter().rev().fold(0u64, |v, &x| (v << 8) | u64::from(x)))
-    };
-    let len = bytes.len() as u64;
-    if bytes.len() < 227 || &bytes[..4] != b"LASF" {
+    let le = |at: u64, n: usize| bytes.le(at, n);
+    let len = bytes.len();
+    if len < 227 || bytes.get(0, 4).as_deref() != Some(&b"LASF"[..]) {
         return bad(0, "not a LAS file (too short, or no `LASF` signature)");
     }
     let header_size = le(94, 2).unwrap_or(0);
@@ -51,7 +89,7 @@ fn check_sizes(bytes: &[u8]) -> Result<()> {
             return bad(at as usize, "VLRs overlap the point data");
         }
         // The LAZ codec's record: at least one item, 34 bytes then 6 per item.
-        if bytes.get(at as usize + 2..at as usize + 16) == Some(&b"laszip encoded"[..]) {
+        if bytes.get(at + 2, 14).as_deref() == Some(&b"laszip encoded"[..]) {
             let items = le(data + 32, 2).unwrap_or(0);
             if items == 0 || length != 34 + 6 * items {
                 return bad(data as usize, "LAZ codec record without items, or of the wrong size");
@@ -59,10 +97,10 @@ fn check_sizes(bytes: &[u8]) -> Result<()> {
         }
         at = data + length;
     }
-    let compressed = bytes[104] & 0xc0 != 0;
+    let compressed = le(104, 1).unwrap_or(0) & 0xc0 != 0;
     let record = le(105, 2).unwrap_or(0);
     let mut count = le(107, 4).unwrap_or(0);
-    if bytes[25] >= 4 && header_size >= 375 {
+    if le(25, 1).unwrap_or(0) >= 4 && header_size >= 375 {
         count = count.max(le(247, 8).unwrap_or(0));
         let (mut evlr, n) = (le(235, 8).unwrap_or(0), le(243, 4).unwrap_or(0));
         for _ in 0..n {
@@ -96,7 +134,7 @@ fn check_sizes(bytes: &[u8]) -> Result<()> {
 
 /// Reads a LAS or LAZ file: its positions (scaled and offset) and its records.
 pub(super) fn parse(bytes: Vec<u8>) -> Result<(Vec<Point3<f64>>, LasData)> {
-    check_sizes(&bytes)?;
+    check_sizes(&LasBytes::Memory(&bytes))?;
     let mut reader =
         las::Reader::new(std::io::Cursor::new(bytes)).map_err(failed("not a readable LAS/LAZ header"))?;
     let header = reader.header().clone();
@@ -110,10 +148,7 @@ pub(super) fn parse(bytes: Vec<u8>) -> Result<(Vec<Point3<f64>>, LasData)> {
     }
     // What cannot be written back is refused now, not after a long run.
     if !writable(&header, &records) {
-        return Err(Error::malformed_binary(
-            0,
-            "records the file's LAS version or scale cannot hold (written back, they would not fit)",
-        ));
+        return Err(Error::malformed_binary(0, UNWRITABLE_INPUT));
     }
     let points: Vec<Point3<f64>> = records.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect();
     if points.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
@@ -283,19 +318,13 @@ fn write(builder: las::Builder, records: Vec<las::Point>) -> Result<Vec<u8>> {
 /// Whether a writer given `header` can write `records` and finish the file: each record
 /// in the point format, and the final header (counts by return, bounds).
 fn writable(header: &las::Header, records: &[las::Point]) -> bool {
-    let (transforms, format) = (*header.transforms(), *header.point_format());
-    let mut finished = header.clone();
-    finished.clear();
-    let mut scratch = Vec::new();
-    for record in records {
-        scratch.clear();
-        if record.clone().into_raw(&transforms).and_then(|raw| raw.write_to(&mut scratch, &format)).is_err() {
-            return false;
-        }
-        finished.add_point(record);
-    }
-    finished.into_raw().is_ok()
+    let mut check = RecordCheck::new(header);
+    records.iter().all(|record| check.record(record)) && check.finish()
 }
+
+/// Why a file's records are refused although they could be read.
+const UNWRITABLE_INPUT: &str =
+    "records the file's LAS version or scale cannot hold (written back, they would not fit)";
 
 /// Why a record cannot be written.
 const RECORD_MISFIT: &str = "a record does not fit the file: a position beyond the 32-bit range of its scale and offset, or a field its version cannot hold";
@@ -348,4 +377,231 @@ pub(super) fn columns(data: &LasData) -> Option<Vec<(String, Values)>> {
         out.push(("nir".into(), u16s(|p| p.nir.unwrap_or(0))));
     }
     Some(out)
+}
+
+/// A LAS or LAZ file read and rewritten record by record, never whole (out-of-core runs):
+/// every record keeps all its fields and only its position changes; the header, VLRs and
+/// extended VLRs are kept, its bounds follow the new positions.
+pub(super) struct LasStream {
+    header: las::Header,
+}
+
+/// Bytes read or written at a time.
+const STREAM_BUFFER: usize = 1 << 20;
+
+impl LasStream {
+    /// Opens `path`, its declared sizes checked against the file as [`parse`] checks them.
+    ///
+    /// # Errors
+    /// [`Error::Io`]; [`Error::MalformedBinary`] (naming the file) for sizes that do not
+    /// fit the file or a header the `las` crate cannot read.
+    pub(super) fn open(path: &Path) -> Result<Self> {
+        let file = File::open(path).map_err(|e| Error::io("read", path, e))?;
+        let len = file.metadata().map_err(|e| Error::io("read", path, e))?.len();
+        let bytes = LasBytes::File { file: RefCell::new(BufReader::new(file)), len };
+        check_sizes(&bytes).map_err(|e| e.in_file(path))?;
+        Ok(Self { header: Self::reader(path)?.header().clone() })
+    }
+
+    fn reader(path: &Path) -> Result<las::Reader> {
+        let file = File::open(path).map_err(|e| Error::io("read", path, e))?;
+        las::Reader::new(BufReader::with_capacity(STREAM_BUFFER, file))
+            .map_err(|e| failed("not a readable LAS/LAZ header")(e).in_file(path))
+    }
+
+    /// Visits every record's position in the file's order; the number of records. Each
+    /// record is checked as [`parse`] checks them: a finite position, and a record (and
+    /// in the end a header) that could be written back.
+    ///
+    /// # Errors
+    /// [`Error::MalformedBinary`] naming the file; `visit`'s errors.
+    pub(super) fn for_each(
+        &self,
+        path: &Path,
+        visit: &mut dyn FnMut(Point3<f64>) -> Result<()>,
+    ) -> Result<u64> {
+        let mut reader = Self::reader(path)?;
+        let mut check = RecordCheck::new(&self.header);
+        let mut count = 0u64;
+        for record in reader.points() {
+            let record = record
+                .map_err(|e| failed("unreadable point record (truncated or corrupt)")(e).in_file(path))?;
+            let position = Point3::new(record.x, record.y, record.z);
+            if !position.iter().all(|v| v.is_finite()) {
+                return Err(Error::malformed_binary(0, "non-finite point position").in_file(path));
+            }
+            if !check.record(&record) {
+                return Err(Error::malformed_binary(0, UNWRITABLE_INPUT).in_file(path));
+            }
+            count += 1;
+            visit(position)?;
+        }
+        if count != self.header.number_of_points() {
+            let error = Error::malformed_binary(0, "fewer point records than the header declares");
+            return Err(error.in_file(path));
+        }
+        if !check.finish() {
+            return Err(Error::malformed_binary(0, UNWRITABLE_INPUT).in_file(path));
+        }
+        Ok(count)
+    }
+
+    /// Writes `output` (LAZ if `compressed`): the file at `path` with the positions `next`
+    /// gives for each input position, in the file's order.
+    ///
+    /// # Errors
+    /// [`Error::Io`]; [`Error::InvalidParameter`] for a new position the file's scale and
+    /// offset cannot hold; `next`'s errors.
+    pub(super) fn rewrite(
+        &self,
+        path: &Path,
+        output: &Path,
+        compressed: bool,
+        next: &mut dyn FnMut(Point3<f64>) -> Result<Point3<f64>>,
+    ) -> Result<()> {
+        let mut reader = Self::reader(path)?;
+        let mut builder = las::Builder::from(self.header.clone());
+        builder.point_format.is_compressed = compressed;
+        builder.vlrs.retain(|vlr| !is_laszip(vlr));
+        let unwritable = |_| Error::invalid("format", output.display(), "the header cannot be written");
+        let header = builder.into_header().map_err(unwritable)?;
+        let mut check = RecordCheck::new(&header);
+        let file = File::create(output).map_err(|e| Error::io("create", output, e))?;
+        let write_error = |e: las::Error| Error::io("write", output, std::io::Error::other(e.to_string()));
+        // A `las::Writer` that cannot finish panics when dropped. What it checks is
+        // checked first (each record, then the final header); it is dropped only once
+        // closed, and left undropped on any error (its buffers then leak; the caller
+        // removes the partial file).
+        let mut writer = ManuallyDrop::new(
+            las::Writer::new(BufWriter::with_capacity(STREAM_BUFFER, file), header).map_err(unwritable)?,
+        );
+        for record in reader.points() {
+            let record = record
+                .map_err(|e| failed("unreadable point record (truncated or corrupt)")(e).in_file(path))?;
+            let p = next(Point3::new(record.x, record.y, record.z))?;
+            let moved = las::Point { x: p.x, y: p.y, z: p.z, ..record };
+            if !check.record(&moved) {
+                return Err(Error::invalid("points", output.display(), RECORD_MISFIT));
+            }
+            writer.write_point(moved).map_err(write_error)?;
+        }
+        if !check.finish() {
+            return Err(Error::invalid("points", output.display(), RECORD_MISFIT));
+        }
+        writer.close().map_err(write_error)?;
+        drop(ManuallyDrop::into_inner(writer));
+        Ok(())
+    }
+}
+
+/// What a `las::Writer` given a header will check, record by record and at the end: that
+/// each record fits the point format and its scale and offset, and that the header it
+/// finishes with (counts by return, bounds) can be written.
+struct RecordCheck {
+    transforms: las::Vector<las::Transform>,
+    format: las::point::Format,
+    finished: las::Header,
+    scratch: Vec<u8>,
+}
+
+impl RecordCheck {
+    fn new(header: &las::Header) -> Self {
+        let mut finished = header.clone();
+        finished.clear();
+        Self {
+            transforms: *header.transforms(),
+            format: *header.point_format(),
+            finished,
+            scratch: Vec::new(),
+        }
+    }
+
+    fn record(&mut self, record: &las::Point) -> bool {
+        self.scratch.clear();
+        let fits = record
+            .clone()
+            .into_raw(&self.transforms)
+            .and_then(|raw| raw.write_to(&mut self.scratch, &self.format))
+            .is_ok();
+        if fits {
+            self.finished.add_point(record);
+        }
+        fits
+    }
+
+    fn finish(self) -> bool {
+        self.finished.into_raw().is_ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LasStream;
+    use crate::io::{parse_las, parse_ply, FileFormat};
+    use crate::support::rng::Rng;
+    use nalgebra::Point3;
+
+    /// Mutated LAS and LAZ files (bit flips, hostile bytes, cut and repeated ranges) read
+    /// and rewritten record by record: an error or the points, never a panic; what is read
+    /// is what the in-memory reader reads (and what it refuses is refused), and the rewrite
+    /// reads back the same.
+    #[test]
+    fn mutated_files_stream_like_they_read_whole() {
+        let ply = b"ply\nformat ascii 1.0\nelement vertex 5\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty ushort intensity\nend_header\n500000.5 4000000.25 12 255 0 1 900\n500001 4000000 13.5 0 128 2 7\n500002.125 4000003 11 9 9 9 0\n500000 4000001 12.25 1 2 3 65535\n500001.5 4000002 12 4 5 6 1\n";
+        let file = parse_ply(ply).unwrap();
+        let dir = std::env::temp_dir().join(format!("cloud-dictionary-las-stream-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut rng = Rng::new(17);
+        let (mut streamed, mut refused) = (0, 0);
+        for format in [FileFormat::Las, FileFormat::Laz] {
+            let seed = file.to_bytes(format).unwrap();
+            let extension = if format == FileFormat::Las { "las" } else { "laz" };
+            let (input, output) = (dir.join(format!("in.{extension}")), dir.join(format!("out.{extension}")));
+            for mutant in 0..400 {
+                let mut data = seed.clone();
+                for _ in 0..1 + rng.below(3) {
+                    let at = rng.below(data.len());
+                    match rng.below(4) {
+                        0 => data[at] ^= 1 << rng.below(8),
+                        1 => data[at] = [0u8, 0xff, 0x7f, 0x80][rng.below(4)],
+                        2 => data.truncate(at),
+                        _ => {
+                            let copy = data[at..(at + 1 + rng.below(16)).min(data.len())].to_vec();
+                            data.splice(at..at, copy);
+                        }
+                    }
+                    if data.is_empty() {
+                        break;
+                    }
+                }
+                if mutant == 0 {
+                    data = seed.clone();
+                }
+                std::fs::write(&input, &data).unwrap();
+                let whole = parse_las(data.clone());
+                let read = LasStream::open(&input).and_then(|stream| {
+                    let mut points = Vec::new();
+                    stream.for_each(&input, &mut |p| {
+                        points.push(p);
+                        Ok(())
+                    })?;
+                    Ok((stream, points))
+                });
+                let Ok((stream, points)) = read else {
+                    assert!(whole.is_err(), "mutant {mutant}: read whole, refused streamed");
+                    refused += 1;
+                    continue;
+                };
+                streamed += 1;
+                let whole = whole.unwrap_or_else(|e| panic!("mutant {mutant}: streamed, but whole: {e}"));
+                assert_eq!(whole.points, points, "mutant {mutant}");
+                let mut next = |p: Point3<f64>| Ok(p);
+                stream.rewrite(&input, &output, format == FileFormat::Laz, &mut next).unwrap();
+                let back = parse_las(std::fs::read(&output).unwrap()).unwrap();
+                assert_eq!(back.points, points, "mutant {mutant}: rewritten");
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(streamed > 100 && refused > 100, "{streamed} streamed, {refused} refused");
+    }
 }

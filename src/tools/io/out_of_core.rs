@@ -113,10 +113,11 @@ pub struct OutOfCoreReport {
 /// relative to the rounded centre of their bounding box, as the command line does); points
 /// no patch covered keep their input exactly. The output keeps everything else the input
 /// holds (XYZ columns and header comments, every PLY property and element) and is written
-/// in the input's order. Reads XYZ and binary PLY (`vertex` first, fixed-size records,
-/// float or double positions). Progress is reported after each tile of each stage. The
-/// steps are those of a [`TileJob`], run here one after the other in a folder removed at
-/// the end.
+/// in the input's order. Reads XYZ, binary PLY (`vertex` first, fixed-size records,
+/// float or double positions) and, with the `las` feature, LAS and LAZ (every record's
+/// fields, the header's scale, offset and VLRs kept; its bounds those of the output).
+/// Progress is reported after each tile of each stage. The steps are those of a
+/// [`TileJob`], run here one after the other in a folder removed at the end.
 ///
 /// # Errors
 /// As [`Denoiser::denoise_tiled`]; [`Error::InvalidParameter`] for an output of another
@@ -270,7 +271,7 @@ const MANIFEST: &str = "job";
 const MANIFEST_FORMAT: &str = "cloud-dictionary tile job 3";
 
 impl TileJob {
-    /// Prepares a job denoising the point file `input` (XYZ or binary PLY, as
+    /// Prepares a job denoising the point file `input` (XYZ, binary PLY, LAS or LAZ, as
     /// [`denoise_out_of_core`]) in tiles of about `points_per_tile` points (`None`: chosen
     /// from the plan, [`AUTO_TILE_POINTS`]), in the folder `dir` (created if missing; it
     /// must be empty). Progress is reported for the plan's learning.

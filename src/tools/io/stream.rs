@@ -1,8 +1,10 @@
-//! Point files read and rewritten record by record, never whole: XYZ text, and binary PLY
+//! Point files read and rewritten record by record, never whole: XYZ text, binary PLY
 //! whose first element is `vertex` with fixed-size records and floating-point `x`, `y`,
-//! `z`. The rewrite changes the positions only and keeps every other byte's meaning: the
-//! rest of each XYZ line and the XYZ header comments (as [`write_file`](super::write_file)
-//! writes them), the PLY header and every other property and element byte for byte.
+//! `z`, and (feature `las`) LAS and LAZ. The rewrite changes the positions only and keeps
+//! every other byte's meaning: the rest of each XYZ line and the XYZ header comments (as
+//! [`write_file`](super::write_file) writes them), the PLY header and every other property
+//! and element byte for byte, every field of a LAS record and the LAS header's VLRs (its
+//! bounds follow the new positions).
 
 use super::ply::{parse_header_of, PlyFormat, ScalarType};
 use super::FileFormat;
@@ -24,12 +26,16 @@ const MAX_HEADER: usize = 1 << 20;
 /// A point file opened for streaming.
 pub(crate) struct PointFile {
     path: PathBuf,
+    format: FileFormat,
     layout: Layout,
 }
 
 enum Layout {
     Xyz,
     Ply(PlyVertices),
+    /// LAS or LAZ, through the `las` crate (feature `las`); its header is large.
+    #[cfg(feature = "las")]
+    Las(Box<super::las::LasStream>),
 }
 
 /// Where a binary PLY file's vertex records are and how its positions are coded.
@@ -48,29 +54,25 @@ impl PointFile {
     ///
     /// # Errors
     /// [`Error::Io`] if it cannot be read; [`Error::InvalidParameter`] for a format that
-    /// cannot be streamed (LAS, LAZ, ASCII PLY, a PLY whose first element is not `vertex`,
-    /// has lists or has non-float positions); a PLY header's errors.
+    /// cannot be streamed (ASCII PLY, a PLY whose first element is not `vertex`, has
+    /// lists or has non-float positions; LAS and LAZ without the `las` feature); a PLY or
+    /// LAS header's errors.
     pub(crate) fn open(path: &Path) -> Result<Self> {
-        let layout = match FileFormat::of(path)? {
+        let format = FileFormat::of(path)?;
+        let layout = match format {
             FileFormat::Xyz => Layout::Xyz,
             FileFormat::Ply => Layout::Ply(PlyVertices::read(path).map_err(|e| e.in_file(path))?),
-            FileFormat::Las | FileFormat::Laz => {
-                return Err(Error::invalid(
-                    "format",
-                    path.display(),
-                    "out-of-core runs read XYZ and binary PLY; run LAS and LAZ in memory",
-                ))
-            }
+            #[cfg(feature = "las")]
+            FileFormat::Las | FileFormat::Laz => Layout::Las(Box::new(super::las::LasStream::open(path)?)),
+            #[cfg(not(feature = "las"))]
+            FileFormat::Las | FileFormat::Laz => return Err(super::no_las()),
         };
-        Ok(Self { path: path.to_path_buf(), layout })
+        Ok(Self { path: path.to_path_buf(), format, layout })
     }
 
     /// The file's format.
     pub(crate) fn format(&self) -> FileFormat {
-        match self.layout {
-            Layout::Xyz => FileFormat::Xyz,
-            Layout::Ply(_) => FileFormat::Ply,
-        }
+        self.format
     }
 
     fn reader(&self) -> Result<BufReader<File>> {
@@ -88,6 +90,8 @@ impl PointFile {
         let io = |e| Error::io("read", &self.path, e);
         let mut count = 0u64;
         match &self.layout {
+            #[cfg(feature = "las")]
+            Layout::Las(las) => count = las.for_each(&self.path, visit)?,
             Layout::Xyz => {
                 let mut lines = XyzLines::default();
                 let mut line = Vec::new();
@@ -145,13 +149,17 @@ impl PointFile {
         output: &Path,
         next: &mut dyn FnMut(Point3<f64>) -> Result<Point3<f64>>,
     ) -> Result<()> {
-        let mut reader = self.reader()?;
         let read_error = |e| Error::io("read", &self.path, e);
         let write_error = |e| Error::io("write", output, e);
-        let file = File::create(output).map_err(|e| Error::io("create", output, e))?;
-        let mut out = BufWriter::with_capacity(BUFFER, file);
+        let open = || -> Result<(BufReader<File>, BufWriter<File>)> {
+            let file = File::create(output).map_err(|e| Error::io("create", output, e))?;
+            Ok((self.reader()?, BufWriter::with_capacity(BUFFER, file)))
+        };
         match &self.layout {
+            #[cfg(feature = "las")]
+            Layout::Las(las) => las.rewrite(&self.path, output, self.format == FileFormat::Laz, next),
             Layout::Xyz => {
+                let (mut reader, mut out) = open()?;
                 let mut lines = XyzLines::default();
                 let mut line = Vec::new();
                 let mut text = String::new();
@@ -164,8 +172,10 @@ impl PointFile {
                     lines.rewrite(&line, &mut text, &mut *next)?;
                     out.write_all(text.as_bytes()).map_err(write_error)?;
                 }
+                out.flush().map_err(write_error)
             }
             Layout::Ply(ply) => {
+                let (mut reader, mut out) = open()?;
                 let mut header = vec![0u8; ply.header];
                 reader.read_exact(&mut header).map_err(read_error)?;
                 out.write_all(&header).map_err(write_error)?;
@@ -178,9 +188,9 @@ impl PointFile {
                 }
                 // The other elements, byte for byte.
                 std::io::copy(&mut reader, &mut out).map_err(read_error)?;
+                out.flush().map_err(write_error)
             }
         }
-        out.flush().map_err(write_error)
     }
 }
 
