@@ -21,7 +21,9 @@
 //! p2f_after`, mode `untiled` or `tiled:P`) for `benches/plot_scale.py`.
 //!
 //! Each point set is the bumpy sphere of `synthetic::BumpySphere` (radius about 1) with
-//! Gaussian noise of 0.005; prints, per size, the wall time of `Denoiser::denoise` (the
+//! Gaussian noise of 0.005, or with `--mesh FILE` points drawn uniformly by area from a
+//! triangle mesh (the development set's shapes, normalised to the unit sphere) with the
+//! same noise, scored against the mesh; prints, per size, the wall time of `Denoiser::denoise` (the
 //! cloud's index included, generation excluded), the time per point relative to the
 //! smallest size, the peak resident memory of the whole process (Linux `VmHWM`) and the
 //! point-to-surface error before and after against the analytic surface.
@@ -68,6 +70,72 @@ struct Args {
     /// Run one size in this process and print its row's fields (used by the driver).
     #[arg(long, hide = true)]
     one: Option<usize>,
+    /// Draw the point sets from this triangle mesh (a PLY file with faces, such as the
+    /// development set's `inputs/boot/mesh.ply`) instead of the bumpy sphere: points
+    /// uniform by area, the same noise, P2F against the mesh.
+    #[arg(long)]
+    mesh: Option<std::path::PathBuf>,
+}
+
+/// The surface the point sets are drawn from and scored against.
+enum Surface {
+    Sphere,
+    Mesh {
+        vertices: Vec<nalgebra::Point3<f64>>,
+        triangles: Vec<[usize; 3]>,
+        /// Cumulative triangle areas, for sampling by area.
+        cumulative: Vec<f64>,
+        scorer: cloud_dictionary::metrics::TriangleMesh,
+    },
+}
+
+impl Surface {
+    fn new(mesh: Option<&std::path::Path>) -> cloud_dictionary::Result<Self> {
+        let Some(path) = mesh else { return Ok(Surface::Sphere) };
+        let file = cloud_dictionary::io::read(path)?;
+        let (vertices, triangles) = (file.points.clone(), file.triangles());
+        let scorer = cloud_dictionary::metrics::TriangleMesh::new(&vertices, &triangles)?;
+        let mut total = 0.0;
+        let cumulative = triangles
+            .iter()
+            .map(|t| {
+                let (a, b, c) = (vertices[t[0]], vertices[t[1]], vertices[t[2]]);
+                total += 0.5 * (b - a).cross(&(c - a)).norm();
+                total
+            })
+            .collect();
+        Ok(Surface::Mesh { vertices, triangles, cumulative, scorer })
+    }
+
+    /// `n` points with Gaussian noise `SIGMA` (seeded).
+    fn noisy(&self, n: usize) -> Vec<nalgebra::Point3<f64>> {
+        let clean = match self {
+            Surface::Sphere => BumpySphere.sample(n, 1),
+            Surface::Mesh { vertices, triangles, cumulative, .. } => {
+                let mut rng = cloud_dictionary::rng::Rng::new(1);
+                let total = cumulative.last().copied().unwrap_or(0.0);
+                (0..n)
+                    .map(|_| {
+                        let at = rng.uniform() * total;
+                        let k = cumulative.partition_point(|&c| c < at).min(triangles.len() - 1);
+                        let t = triangles[k];
+                        let (s, r) = (rng.uniform().sqrt(), rng.uniform());
+                        let (a, b, c) = (vertices[t[0]].coords, vertices[t[1]].coords, vertices[t[2]].coords);
+                        nalgebra::Point3::from(a * (1.0 - s) + b * (s * (1.0 - r)) + c * (s * r))
+                    })
+                    .collect()
+            }
+        };
+        add_noise(&clean, SIGMA, 2)
+    }
+
+    /// Mean squared distance of `points` to the surface.
+    fn p2f(&self, points: &[nalgebra::Point3<f64>]) -> cloud_dictionary::Result<f64> {
+        match self {
+            Surface::Sphere => Ok(p2f(points)),
+            Surface::Mesh { scorer, .. } => scorer.mean_squared_distance(points),
+        }
+    }
 }
 
 /// Peak resident memory of this process in bytes (Linux; 0 elsewhere).
@@ -114,6 +182,7 @@ fn run_out_of_core(
     tile: usize,
     dir: &std::path::Path,
     format: &str,
+    surface: &Surface,
 ) -> cloud_dictionary::Result<()> {
     use cloud_dictionary::io;
     let input = dir.join(format!("scale-{n}.{format}"));
@@ -143,16 +212,16 @@ fn run_out_of_core(
         report.halo_growths,
         stages(&report.timings, report.radius, report.refine_radius, report.noise)
     );
-    let before = p2f(&io::read(&input)?.points);
-    let after = p2f(&io::read(&output)?.points);
+    let before = surface.p2f(&io::read(&input)?.points)?;
+    let after = surface.p2f(&io::read(&output)?.points)?;
     let _ = std::fs::remove_file(&output);
     println!("{n} {seconds} {rss} {before} {after}");
     Ok(())
 }
 
-fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::Result<()> {
-    let noisy = add_noise(&BumpySphere.sample(n, 1), SIGMA, 2);
-    let before = p2f(&noisy);
+fn run_one(n: usize, tiled: Option<usize>, compare: bool, surface: &Surface) -> cloud_dictionary::Result<()> {
+    let noisy = surface.noisy(n);
+    let before = surface.p2f(&noisy)?;
     let start = Instant::now();
     let cloud = PointCloud::new(noisy)?;
     let report = match tiled {
@@ -174,7 +243,7 @@ fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::R
         let differ = whole.points.iter().zip(&report.points).filter(|(a, b)| a != b).count();
         eprintln!("{n} points: {differ} of {n} output points differ from the untiled run's");
     }
-    let after = p2f(&report.points);
+    let after = surface.p2f(&report.points)?;
     eprintln!("{n} points: {}", stages(&report.timings, report.radius, report.refine_radius, report.noise));
     println!("{n} {seconds} {} {before} {after}", peak_rss());
     Ok(())
@@ -183,13 +252,14 @@ fn run_one(n: usize, tiled: Option<usize>, compare: bool) -> cloud_dictionary::R
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     if let Some(n) = args.one {
+        let surface = Surface::new(args.mesh.as_deref())?;
         if let Some(path) = &args.write {
-            return Ok(cloud_dictionary::io::write(path, &add_noise(&BumpySphere.sample(n, 1), SIGMA, 2))?);
+            return Ok(cloud_dictionary::io::write(path, &surface.noisy(n))?);
         }
         if let Some(tile) = args.out_of_core {
-            return Ok(run_out_of_core(n, tile, &args.work_dir, &args.format)?);
+            return Ok(run_out_of_core(n, tile, &args.work_dir, &args.format, &surface)?);
         }
-        return Ok(run_one(n, args.tiled, args.compare)?);
+        return Ok(run_one(n, args.tiled, args.compare, &surface)?);
     }
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "all".into());
     println!("| points | seconds (threads: {threads}) | µs per point | per point / smallest's | peak RSS | bytes per point | P2F x1e4 before → after |");
@@ -198,12 +268,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &n in &args.points {
         let mut child = Command::new(std::env::current_exe()?);
         child.args(["--one", &n.to_string()]);
+        if let Some(mesh) = &args.mesh {
+            child.arg("--mesh").arg(mesh);
+        }
         let input = args.work_dir.join(format!("scale-{n}.{}", args.format));
         if let Some(tile) = args.out_of_core {
-            let written = Command::new(std::env::current_exe()?)
-                .args(["--one", &n.to_string(), "--write"])
-                .arg(&input)
-                .status()?;
+            let mut writer = Command::new(std::env::current_exe()?);
+            writer.args(["--one", &n.to_string(), "--write"]).arg(&input);
+            if let Some(mesh) = &args.mesh {
+                writer.arg("--mesh").arg(mesh);
+            }
+            let written = writer.status()?;
             if !written.success() {
                 eprintln!("{n} points: writing {} failed", input.display());
                 continue;

@@ -7,9 +7,10 @@ use crate::error::{Error, Result};
 use nalgebra::Point3;
 use std::cell::RefCell;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom};
+use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::mem::ManuallyDrop;
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 
 /// A LAS file's header and point records.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,35 +29,11 @@ fn failed(reason: &'static str) -> impl Fn(las::Error) -> Error {
 const MOST_POINTS_PER_LAZ_BYTE: u64 = 1024;
 
 /// A LAS file's bytes at any offset: in memory, or read from the file on demand.
-enum LasBytes<'a> {
-    Memory(&'a [u8]),
-    File { file: RefCell<BufReader<File>>, len: u64 },
-}
-
-impl LasBytes<'_> {
-    fn len(&self) -> u64 {
-        match self {
-            LasBytes::Memory(bytes) => bytes.len() as u64,
-            LasBytes::File { len, .. } => *len,
-        }
-    }
+trait LasBytes {
+    fn len(&self) -> u64;
 
     /// The `n` bytes at `at`; `None` beyond the end (or if the file cannot be read there).
-    fn get(&self, at: u64, n: usize) -> Option<Vec<u8>> {
-        if at.checked_add(n as u64)? > self.len() {
-            return None;
-        }
-        match self {
-            LasBytes::Memory(bytes) => Some(bytes[usize::try_from(at).ok()?..][..n].to_vec()),
-            LasBytes::File { file, .. } => {
-                let mut file = file.borrow_mut();
-                file.seek(SeekFrom::Start(at)).ok()?;
-                let mut out = vec![0u8; n];
-                file.read_exact(&mut out).ok()?;
-                Some(out)
-            }
-        }
-    }
+    fn get(&self, at: u64, n: usize) -> Option<Vec<u8>>;
 
     /// The little-endian field of `n ≤ 8` bytes at `at`.
     fn le(&self, at: u64, n: usize) -> Option<u64> {
@@ -64,10 +41,67 @@ impl LasBytes<'_> {
     }
 }
 
+impl LasBytes for [u8] {
+    fn len(&self) -> u64 {
+        <[u8]>::len(self) as u64
+    }
+
+    fn get(&self, at: u64, n: usize) -> Option<Vec<u8>> {
+        let at = usize::try_from(at).ok()?;
+        Some(<[u8]>::get(self, at..at.checked_add(n)?)?.to_vec())
+    }
+}
+
+/// A file read where its fields are, with the buffer's position, so that reads a little
+/// ahead keep the buffer.
+struct FileBytes {
+    file: RefCell<(BufReader<File>, u64)>,
+    len: u64,
+}
+
+impl FileBytes {
+    fn open(path: &Path) -> Result<Self> {
+        let file = File::open(path).map_err(|e| Error::io("read", path, e))?;
+        let len = file.metadata().map_err(|e| Error::io("read", path, e))?.len();
+        Ok(Self { file: RefCell::new((BufReader::with_capacity(STREAM_BUFFER, file), 0)), len })
+    }
+
+    /// The file, at its start.
+    fn rewound(self, path: &Path) -> Result<BufReader<File>> {
+        let (mut file, _) = self.file.into_inner();
+        file.seek(SeekFrom::Start(0)).map_err(|e| Error::io("read", path, e))?;
+        Ok(file)
+    }
+}
+
+impl LasBytes for FileBytes {
+    fn len(&self) -> u64 {
+        self.len
+    }
+
+    fn get(&self, at: u64, n: usize) -> Option<Vec<u8>> {
+        if at.checked_add(n as u64)? > self.len {
+            return None;
+        }
+        let (file, position) = &mut *self.file.borrow_mut();
+        // A relative seek keeps the buffer when it lands in it.
+        let step = i64::try_from(at).ok()?.checked_sub(i64::try_from(*position).ok()?)?;
+        let mut out = vec![0u8; n];
+        let read = file.seek_relative(step).and_then(|()| file.read_exact(&mut out));
+        *position = match read {
+            Ok(()) => at + n as u64,
+            Err(_) => file.stream_position().ok()?,
+        };
+        read.ok().map(|()| out)
+    }
+}
+
 /// Checks the sizes a LAS header declares against the file before the `las` crate reads
 /// it (its readers reserve what the header says): the header, VLRs, extended VLRs, point
-/// records and, for LAZ, the chunk table must fit the file.
-fn check_sizes(bytes: &LasBytes<'_>) -> Result<()> {
+/// records and, for LAZ, the chunk table must fit the file. The bytes the `las` crate's
+/// header will hold: the header and VLRs with their padding, the padding after the
+/// points and the first extended VLR (the ones it reads).
+fn check_sizes(bytes: &(impl LasBytes + ?Sized)) -> Result<u64> {
     let bad = |offset: usize, reason| Err(Error::malformed_binary(offset, reason));
     // A little-endian field of `n` bytes at `at` (any offset: beyond the file, `None`).
     let le = |at: u64, n: usize| bytes.le(at, n);
@@ -100,13 +134,24 @@ fn check_sizes(bytes: &LasBytes<'_>) -> Result<()> {
     let compressed = le(104, 1).unwrap_or(0) & 0xc0 != 0;
     let record = le(105, 2).unwrap_or(0);
     let mut count = le(107, 4).unwrap_or(0);
-    if le(25, 1).unwrap_or(0) >= 4 && header_size >= 375 {
+    let mut held = data_start;
+    // LAS 1.4 fields, which the `las` crate reads whatever the header size says.
+    let extended = le(25, 1).unwrap_or(0) >= 4;
+    if extended && header_size < 375 {
+        return bad(94, "LAS 1.4 header shorter than 375 bytes");
+    }
+    let mut first_evlr = None;
+    if extended {
         count = count.max(le(247, 8).unwrap_or(0));
         let (mut evlr, n) = (le(235, 8).unwrap_or(0), le(243, 4).unwrap_or(0));
-        for _ in 0..n {
+        for k in 0..n {
             let Some(length) = le(evlr.saturating_add(20), 8) else {
                 return bad(235, "extended VLR outside the file");
             };
+            if k == 0 {
+                first_evlr = Some(evlr);
+                held = held.saturating_add(60).saturating_add(length);
+            }
             evlr = evlr.saturating_add(60).saturating_add(length);
             if evlr > len {
                 return bad(235, "extended VLR outside the file");
@@ -117,24 +162,39 @@ fn check_sizes(bytes: &LasBytes<'_>) -> Result<()> {
     if !compressed && count.saturating_mul(record) > data {
         return bad(107, "point count exceeds the file size");
     }
+    if !compressed {
+        // The bytes between the point records and the first extended VLR.
+        let end_of_points = data_start + count * record;
+        held = held.saturating_add(first_evlr.map_or(0, |e| e.saturating_sub(end_of_points)));
+    }
     if compressed {
         if count > data.saturating_mul(MOST_POINTS_PER_LAZ_BYTE) {
             return bad(107, "point count exceeds what the compressed file can hold");
         }
-        // The chunk table: its offset first in the point data, then version and count.
-        if let Some(table) = le(data_start, 8).filter(|&t| t > data_start && t < len) {
+        // The chunk table: its offset first in the point data (or, where that offset was
+        // not written, in the file's last 8 bytes), then version and count. Each chunk
+        // but an empty one (a file of no points) starts with one record stored whole.
+        let offset = |at: u64| le(at, 8).map_or(-1, |t| t as i64);
+        let mut table = offset(data_start);
+        if table <= data_start as i64 {
+            table = offset(len.saturating_sub(8));
+        }
+        if table > data_start as i64 {
+            let table = table as u64;
             let chunks = le(table.saturating_add(4), 4).unwrap_or(0);
-            if chunks > count.saturating_add(1) {
-                return bad(table as usize, "more LAZ chunks than points");
+            if chunks > count.saturating_add(1)
+                || (chunks.saturating_sub(1)).saturating_mul(record.max(1)) > data
+            {
+                return bad(table.min(len) as usize, "more LAZ chunks than the points or the file can hold");
             }
         }
     }
-    Ok(())
+    Ok(held)
 }
 
 /// Reads a LAS or LAZ file: its positions (scaled and offset) and its records.
 pub(super) fn parse(bytes: Vec<u8>) -> Result<(Vec<Point3<f64>>, LasData)> {
-    check_sizes(&LasBytes::Memory(&bytes))?;
+    check_sizes(bytes.as_slice())?;
     let mut reader =
         las::Reader::new(std::io::Cursor::new(bytes)).map_err(failed("not a readable LAS/LAZ header"))?;
     let header = reader.header().clone();
@@ -389,6 +449,19 @@ pub(super) struct LasStream {
 /// Bytes read or written at a time.
 const STREAM_BUFFER: usize = 1 << 20;
 
+/// The most bytes of a streamed file's header the `las` crate may hold (the header and
+/// VLRs with their padding, the padding after the points, the first extended VLR): the
+/// header is copied a few times while a file is read and written.
+const MOST_STREAMED_HEADER_BYTES: u64 = 16 << 20;
+
+/// An error of the `las` crate reading `path`: the I/O error it carries, or `reason`.
+fn read_failure<'a>(path: &'a Path, reason: &'static str) -> impl Fn(las::Error) -> Error + 'a {
+    move |e| match e {
+        las::Error::Io(e) => Error::io("read", path, e),
+        _ => Error::malformed_binary(0, reason).in_file(path),
+    }
+}
+
 impl LasStream {
     /// Opens `path`, its declared sizes checked against the file as [`parse`] checks them.
     ///
@@ -396,17 +469,22 @@ impl LasStream {
     /// [`Error::Io`]; [`Error::MalformedBinary`] (naming the file) for sizes that do not
     /// fit the file or a header the `las` crate cannot read.
     pub(super) fn open(path: &Path) -> Result<Self> {
-        let file = File::open(path).map_err(|e| Error::io("read", path, e))?;
-        let len = file.metadata().map_err(|e| Error::io("read", path, e))?.len();
-        let bytes = LasBytes::File { file: RefCell::new(BufReader::new(file)), len };
-        check_sizes(&bytes).map_err(|e| e.in_file(path))?;
         Ok(Self { header: Self::reader(path)?.header().clone() })
     }
 
+    /// A reader of `path`, on the handle whose sizes were checked; a header that would
+    /// hold more than [`MOST_STREAMED_HEADER_BYTES`] is refused.
     fn reader(path: &Path) -> Result<las::Reader> {
-        let file = File::open(path).map_err(|e| Error::io("read", path, e))?;
-        las::Reader::new(BufReader::with_capacity(STREAM_BUFFER, file))
-            .map_err(|e| failed("not a readable LAS/LAZ header")(e).in_file(path))
+        let bytes = FileBytes::open(path)?;
+        let held = check_sizes(&bytes).map_err(|e| e.in_file(path))?;
+        if held > MOST_STREAMED_HEADER_BYTES {
+            return Err(Error::invalid(
+                "LAS file",
+                path.display(),
+                "its header, VLRs and extended VLR hold more than 16 MiB, which out-of-core runs keep in memory; run it in memory",
+            ));
+        }
+        las::Reader::new(bytes.rewound(path)?).map_err(read_failure(path, "not a readable LAS/LAZ header"))
     }
 
     /// Visits every record's position in the file's order; the number of records. Each
@@ -424,8 +502,8 @@ impl LasStream {
         let mut check = RecordCheck::new(&self.header);
         let mut count = 0u64;
         for record in reader.points() {
-            let record = record
-                .map_err(|e| failed("unreadable point record (truncated or corrupt)")(e).in_file(path))?;
+            let record =
+                record.map_err(read_failure(path, "unreadable point record (truncated or corrupt)"))?;
             let position = Point3::new(record.x, record.y, record.z);
             if !position.iter().all(|v| v.is_finite()) {
                 return Err(Error::malformed_binary(0, "non-finite point position").in_file(path));
@@ -467,30 +545,77 @@ impl LasStream {
         let header = builder.into_header().map_err(unwritable)?;
         let mut check = RecordCheck::new(&header);
         let file = File::create(output).map_err(|e| Error::io("create", output, e))?;
-        let write_error = |e: las::Error| Error::io("write", output, std::io::Error::other(e.to_string()));
+        let write_error = |e: las::Error| match e {
+            las::Error::Io(e) => Error::io("write", output, e),
+            e => Error::io("write", output, std::io::Error::other(e.to_string())),
+        };
         // A `las::Writer` that cannot finish panics when dropped. What it checks is
         // checked first (each record, then the final header); it is dropped only once
-        // closed, and left undropped on any error (its buffers then leak; the caller
-        // removes the partial file).
-        let mut writer = ManuallyDrop::new(
-            las::Writer::new(BufWriter::with_capacity(STREAM_BUFFER, file), header).map_err(unwritable)?,
-        );
-        for record in reader.points() {
-            let record = record
-                .map_err(|e| failed("unreadable point record (truncated or corrupt)")(e).in_file(path))?;
-            let p = next(Point3::new(record.x, record.y, record.z))?;
-            let moved = las::Point { x: p.x, y: p.y, z: p.z, ..record };
-            if !check.record(&moved) {
+        // closed. On an error it is left undropped (its buffers leak) and its file is
+        // taken from it and closed, so that the caller can remove it.
+        let file = SharedFile(Arc::new(Mutex::new(Some(BufWriter::with_capacity(STREAM_BUFFER, file)))));
+        let mut writer = ManuallyDrop::new(las::Writer::new(file.clone(), header).map_err(unwritable)?);
+        let mut write = || -> Result<()> {
+            for record in reader.points() {
+                let record =
+                    record.map_err(read_failure(path, "unreadable point record (truncated or corrupt)"))?;
+                let p = next(Point3::new(record.x, record.y, record.z))?;
+                let moved = las::Point { x: p.x, y: p.y, z: p.z, ..record };
+                if !check.record(&moved) {
+                    return Err(Error::invalid("points", output.display(), RECORD_MISFIT));
+                }
+                writer.write_point(moved).map_err(write_error)?;
+            }
+            if !check.finish() {
                 return Err(Error::invalid("points", output.display(), RECORD_MISFIT));
             }
-            writer.write_point(moved).map_err(write_error)?;
+            writer.close().map_err(write_error)
+        };
+        match write() {
+            Ok(()) => {
+                drop(ManuallyDrop::into_inner(writer));
+                file.close().map_err(|e| Error::io("write", output, e))
+            }
+            Err(e) => {
+                let _ = file.close();
+                Err(e)
+            }
         }
-        if !check.finish() {
-            return Err(Error::invalid("points", output.display(), RECORD_MISFIT));
-        }
-        writer.close().map_err(write_error)?;
-        drop(ManuallyDrop::into_inner(writer));
-        Ok(())
+    }
+}
+
+/// The output file behind a `las::Writer`, shared so that it can be taken back from the
+/// writer and closed.
+#[derive(Clone)]
+struct SharedFile(Arc<Mutex<Option<BufWriter<File>>>>);
+
+impl SharedFile {
+    fn with<R>(&self, f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<R>) -> std::io::Result<R> {
+        let mut file =
+            self.0.lock().map_err(|_| std::io::Error::other("the output file's lock is poisoned"))?;
+        f(file.as_mut().ok_or_else(|| std::io::Error::other("the output file is closed"))?)
+    }
+
+    /// Flushes and closes the file (a no-op once closed).
+    fn close(&self) -> std::io::Result<()> {
+        let taken = self.0.lock().map(|mut file| file.take()).unwrap_or_default();
+        taken.map_or(Ok(()), |mut file| file.flush())
+    }
+}
+
+impl Write for SharedFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.with(|file| file.write(buf))
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.with(|file| file.flush())
+    }
+}
+
+impl Seek for SharedFile {
+    fn seek(&mut self, position: SeekFrom) -> std::io::Result<u64> {
+        self.with(|file| file.seek(position))
     }
 }
 
@@ -529,8 +654,8 @@ impl RecordCheck {
         fits
     }
 
-    fn finish(self) -> bool {
-        self.finished.into_raw().is_ok()
+    fn finish(&self) -> bool {
+        self.finished.clone().into_raw().is_ok()
     }
 }
 
@@ -549,12 +674,18 @@ mod tests {
     fn mutated_files_stream_like_they_read_whole() {
         let ply = b"ply\nformat ascii 1.0\nelement vertex 5\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty ushort intensity\nend_header\n500000.5 4000000.25 12 255 0 1 900\n500001 4000000 13.5 0 128 2 7\n500002.125 4000003 11 9 9 9 0\n500000 4000001 12.25 1 2 3 65535\n500001.5 4000002 12 4 5 6 1\n";
         let file = parse_ply(ply).unwrap();
+        // LAS 1.4 (a class above 31 needs it), with an extended VLR appended.
+        let extended = parse_ply(&ply_with_class(ply, 40)).unwrap().to_bytes(FileFormat::Las).unwrap();
         let dir = std::env::temp_dir().join(format!("cloud-dictionary-las-stream-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let mut rng = Rng::new(17);
         let (mut streamed, mut refused) = (0, 0);
-        for format in [FileFormat::Las, FileFormat::Laz] {
-            let seed = file.to_bytes(format).unwrap();
+        let seeds = [
+            (FileFormat::Las, file.to_bytes(FileFormat::Las).unwrap()),
+            (FileFormat::Laz, file.to_bytes(FileFormat::Laz).unwrap()),
+            (FileFormat::Las, with_evlr(&extended, 100)),
+        ];
+        for (format, seed) in seeds {
             let extension = if format == FileFormat::Las { "las" } else { "laz" };
             let (input, output) = (dir.join(format!("in.{extension}")), dir.join(format!("out.{extension}")));
             for mutant in 0..400 {
@@ -603,5 +734,93 @@ mod tests {
         }
         std::fs::remove_dir_all(&dir).unwrap();
         assert!(streamed > 100 && refused > 100, "{streamed} streamed, {refused} refused");
+    }
+
+    /// `ply` with a `classification` column of `class`.
+    fn ply_with_class(ply: &[u8], class: u8) -> Vec<u8> {
+        let text = std::str::from_utf8(ply).unwrap();
+        let text = text.replace("end_header\n", "property uchar classification\nend_header\n");
+        let (head, body) = text.split_once("end_header\n").unwrap();
+        let rows: String = body.lines().map(|l| format!("{l} {class}\n")).collect();
+        format!("{head}end_header\n{rows}").into_bytes()
+    }
+
+    /// A LAS 1.4 file with one extended VLR of `length` bytes appended.
+    fn with_evlr(las: &[u8], length: u64) -> Vec<u8> {
+        assert_eq!(las[25], 4, "a LAS 1.4 file");
+        let mut bytes = las.to_vec();
+        let start = bytes.len() as u64;
+        bytes[235..243].copy_from_slice(&start.to_le_bytes());
+        bytes[243..247].copy_from_slice(&1u32.to_le_bytes());
+        let mut evlr = vec![0u8; 60];
+        evlr[2..9].copy_from_slice(b"testing");
+        evlr[20..28].copy_from_slice(&length.to_le_bytes());
+        bytes.extend_from_slice(&evlr);
+        bytes.resize(bytes.len() + length as usize, 7);
+        bytes
+    }
+
+    fn write(name: &str, bytes: &[u8]) -> std::path::PathBuf {
+        let path = std::env::temp_dir().join(format!("cloud-dictionary-las-{}-{name}", std::process::id()));
+        std::fs::write(&path, bytes).unwrap();
+        path
+    }
+
+    /// Headers the `las` crate would trust too far are refused, whole and streamed: a LAS
+    /// 1.4 header shorter than 1.4's fields, and LAZ chunk tables (at the start of the
+    /// point data, or at the file's end where that offset is missing) with more chunks
+    /// than the file can hold.
+    #[test]
+    fn short_extended_headers_and_oversized_chunk_tables_are_refused() {
+        let ply = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n0 0 0\n1 0 0\n0 1 0\n";
+        let file = parse_ply(ply).unwrap();
+        let mut short = file.to_bytes(FileFormat::Las).unwrap();
+        short[25] = 4;
+        let laz = file.to_bytes(FileFormat::Laz).unwrap();
+        let data_start = u32::from_le_bytes(laz[96..100].try_into().unwrap()) as usize;
+        let table = u64::from_le_bytes(laz[data_start..data_start + 8].try_into().unwrap()) as usize;
+        // 1,000 points declared (within what the file's bytes may compress) in 500 chunks:
+        // more chunks than the file has bytes for their first records.
+        let mut many = laz.clone();
+        many[107..111].copy_from_slice(&1000u32.to_le_bytes());
+        many[table + 4..table + 8].copy_from_slice(&500u32.to_le_bytes());
+        let mut at_end = many.clone();
+        at_end[data_start..data_start + 8].copy_from_slice(&0u64.to_le_bytes());
+        at_end.extend_from_slice(&(table as u64).to_le_bytes());
+        for (name, bytes, reason) in [
+            ("short.las", short, "1.4 header"),
+            ("many.laz", many, "LAZ chunks"),
+            ("at-end.laz", at_end, "LAZ chunks"),
+        ] {
+            let whole = parse_las(bytes.clone()).unwrap_err();
+            assert!(whole.to_string().contains(reason), "{name}: {whole}");
+            let path = write(name, &bytes);
+            let streamed = LasStream::open(&path).err().unwrap();
+            assert!(
+                streamed.to_string().contains(reason) && streamed.to_string().contains(name),
+                "{streamed}"
+            );
+            std::fs::remove_file(&path).unwrap();
+        }
+    }
+
+    /// A streamed file's header is held in memory, a few copies of it: one whose extended
+    /// VLR is above 16 MiB is refused streamed, read whole.
+    #[test]
+    fn streamed_headers_are_bounded() {
+        let ply = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n0 0 0\n1 0 0\n0 1 0\n";
+        let las = parse_ply(&ply_with_class(ply, 40)).unwrap().to_bytes(FileFormat::Las).unwrap();
+        for (length, accepted) in [(1 << 20, true), (17 << 20, false)] {
+            let bytes = with_evlr(&las, length);
+            assert!(parse_las(bytes.clone()).is_ok(), "read whole");
+            let path = write("evlr.las", &bytes);
+            let streamed = LasStream::open(&path);
+            assert_eq!(streamed.is_ok(), accepted, "{length} bytes: {:?}", streamed.err());
+            if !accepted {
+                let e = streamed.err().unwrap().to_string();
+                assert!(e.contains("16 MiB") && e.contains("evlr.las"), "{e}");
+            }
+            std::fs::remove_file(&path).unwrap();
+        }
     }
 }
