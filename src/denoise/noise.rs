@@ -21,10 +21,10 @@
 //! sparse and unevenly sampled clouds alike (`examples/bench_noise.rs`).
 
 use crate::error::{Error, Result};
-use crate::geometry::{centre_sheet, fit_frame, split_local, PointCloud, Spacing};
+use crate::geometry::{centre_sheet, fit_frame, least_squares_quadratic, split_local, PointCloud, Spacing};
 use crate::support::parallel::{map, map_indices};
 use crate::support::rng::{hash_key, Rng};
-use nalgebra::{Point3, SMatrix, SVector};
+use nalgebra::Point3;
 
 /// Centres the noise estimate fits.
 pub(crate) const NOISE_PATCHES: usize = 1000;
@@ -194,30 +194,24 @@ fn ball_scale(
         return None;
     }
     let frame = fit_frame(points, ball, centre, radius, None).ok()?;
-    let (grid, heights): (Vec<_>, Vec<_>) = ball.iter().map(|&i| split_local(&frame, &points[i])).unzip();
-    let at_centre = ball.iter().position(|&i| points[i] == *centre);
-    let keep = sheet.zip(at_centre).and_then(|(sigma, at)| centre_sheet(&grid, &heights, at, sigma / radius));
-    let local: Vec<(f64, f64, f64)> = grid
+    let mut local: Vec<(f64, f64, f64)> = ball
         .iter()
-        .zip(&heights)
-        .enumerate()
-        .filter(|(k, _)| keep.as_ref().is_none_or(|keep| keep[*k]))
-        .map(|(_, (g, &w))| (g.x, g.y, w))
+        .map(|&i| {
+            let (g, w) = split_local(&frame, &points[i]);
+            (g.x, g.y, w)
+        })
         .collect();
-    if local.len() < FIT_POINTS {
-        return None;
+    let at_centre = ball.iter().position(|&i| points[i] == *centre);
+    if let Some(keep) = sheet.zip(at_centre).and_then(|(sigma, at)| centre_sheet(&local, at, sigma / radius))
+    {
+        let mut kept = keep.iter();
+        local.retain(|_| *kept.next().unwrap_or(&true));
+        if local.len() < FIT_POINTS {
+            return None;
+        }
     }
-    let terms = |u: f64, v: f64| SVector::<f64, 6>::from([1.0, u, v, u * u, u * v, v * v]);
-    let mut gram = SMatrix::<f64, 6, 6>::zeros();
-    let mut moment = SVector::<f64, 6>::zeros();
-    for &(u, v, w) in &local {
-        let t = terms(u, v);
-        gram += t * t.transpose();
-        moment += t * w;
-    }
-    let coefficients = gram.cholesky()?.solve(&moment);
-    let mut residuals: Vec<f64> =
-        local.iter().map(|&(u, v, w)| (w - terms(u, v).dot(&coefficients)).abs() * radius).collect();
+    let fit = least_squares_quadratic(&local)?;
+    let mut residuals: Vec<f64> = local.iter().map(|&(u, v, w)| (w - fit.at(u, v)).abs() * radius).collect();
     let k = residuals.len() / 2;
     Some(*residuals.select_nth_unstable_by(k, f64::total_cmp).1)
 }

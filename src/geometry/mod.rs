@@ -27,8 +27,8 @@ pub use outliers::{surface_distances, OUTLIER_NEIGHBOURS};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub(crate) use patch::{CloudGraph, PatchSource};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
-pub(crate) use sheet::centre_sheet;
 pub use sheet::SHEET_BAND;
+pub(crate) use sheet::{centre_sheet, least_squares_quadratic};
 #[cfg(test)]
 pub(crate) use tangential::mobility_at_offset;
 pub(crate) use tangential::{centre_motion, grid_offset};

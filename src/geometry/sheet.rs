@@ -35,23 +35,9 @@ const SHEET_MIN_POINTS: usize = 2;
 /// height).
 const SHEET_ROUNDS: usize = 3;
 
-/// Which points of a patch lie on its centre's sheet: `grid` and `heights` are the points'
-/// patch coordinates (`(u, v)` and `w`, divided by the radius), `centre` the centre's
-/// position among them and `sigma` the noise level in the same units. `None` when every
-/// point is kept (or the fit is degenerate: fewer than six points with weight in general
-/// position), else a mask with the centre always kept.
-pub(crate) fn centre_sheet<T: Real>(
-    grid: &[Point2<T>],
-    heights: &[T],
-    centre: usize,
-    sigma: T,
-) -> Option<Vec<bool>> {
-    sheet_of(&to_local(grid, heights), centre, to_f64(sigma))
-}
-
-/// [`centre_sheet`] for a patch that does not plainly hold one sheet: `None` too when its
-/// least-squares quadratic leaves a mean squared residual within [`SHEET_GATE`] σ² (most
-/// patches do, and need no robust fit).
+/// [`centre_sheet`] for a patch that does not plainly hold one sheet, on its grid and
+/// heights: `None` too when its least-squares quadratic leaves a mean squared residual
+/// within [`SHEET_GATE`] σ² (most patches do, and need no robust fit).
 pub(crate) fn centre_sheet_gated<T: Real>(
     grid: &[Point2<T>],
     heights: &[T],
@@ -59,16 +45,20 @@ pub(crate) fn centre_sheet_gated<T: Real>(
     sigma: T,
 ) -> Option<Vec<bool>> {
     let (local, sigma) = (to_local(grid, heights), to_f64(sigma));
-    let plain = quadratic_fit(&local, |_| 1.0)?;
+    let plain = least_squares_quadratic(&local)?;
     let squares = local.iter().map(|&(u, v, w)| (w - plain.at(u, v)).powi(2)).sum::<f64>();
     if squares <= SHEET_GATE * sigma * sigma * local.len() as f64 {
         return None;
     }
-    sheet_of(&local, centre, sigma)
+    centre_sheet(&local, centre, sigma)
 }
 
-/// [`centre_sheet`] on the points' `(u, v, w)`.
-fn sheet_of(local: &[(f64, f64, f64)], centre: usize, sigma: f64) -> Option<Vec<bool>> {
+/// Which points of a patch lie on its centre's sheet: `local` holds the points' patch
+/// coordinates `(u, v, w)` (divided by the radius), `centre` the centre's position among
+/// them and `sigma` the noise level in the same units. `None` when every point is kept (or
+/// the fit is degenerate: fewer than six points with weight in general position), else a
+/// mask with the centre always kept.
+pub(crate) fn centre_sheet(local: &[(f64, f64, f64)], centre: usize, sigma: f64) -> Option<Vec<bool>> {
     if !(sigma > 0.0 && sigma.is_finite()) || centre >= local.len() {
         return None;
     }
@@ -105,12 +95,19 @@ fn to_local<T: Real>(grid: &[Point2<T>], heights: &[T]) -> Vec<(f64, f64, f64)> 
 }
 
 /// A quadratic height field `w = c · (1, u, v, u², uv, v²)`.
-struct Quadratic(SVector<f64, 6>);
+pub(crate) struct Quadratic(SVector<f64, 6>);
 
 impl Quadratic {
-    fn at(&self, u: f64, v: f64) -> f64 {
+    /// The height at `(u, v)`.
+    pub(crate) fn at(&self, u: f64, v: f64) -> f64 {
         terms(u, v).dot(&self.0)
     }
+}
+
+/// The least-squares quadratic through `local` `(u, v, w)`; `None` when the points do not
+/// determine it.
+pub(crate) fn least_squares_quadratic(local: &[(f64, f64, f64)]) -> Option<Quadratic> {
+    quadratic_fit(local, |_| 1.0)
 }
 
 fn terms(u: f64, v: f64) -> SVector<f64, 6> {
@@ -171,6 +168,11 @@ mod tests {
         (grid, heights)
     }
 
+    /// [`centre_sheet`] on a grid and heights.
+    fn sheet(grid: &[Point2<f64>], heights: &[f64], centre: usize, sigma: f64) -> Option<Vec<bool>> {
+        centre_sheet(&to_local(grid, heights), centre, sigma)
+    }
+
     /// Five noise levels apart, each sheet's centre keeps its own sheet: almost none of
     /// the other's points, almost all of its own.
     #[test]
@@ -178,7 +180,7 @@ mod tests {
         let (sigma, gap) = (0.02, 0.1);
         let (grid, heights) = two_sheets(200, gap, sigma, 3);
         for centre in [0, 1, 2, 200, 201, 202] {
-            let keep = centre_sheet(&grid, &heights, centre, sigma).unwrap();
+            let keep = sheet(&grid, &heights, centre, sigma).unwrap();
             let own = if centre < 200 { 0..200 } else { 200..400 };
             let other = if centre < 200 { 200..400 } else { 0..200 };
             let kept_own = own.filter(|&k| keep[k]).count();
@@ -199,15 +201,15 @@ mod tests {
         grid.truncate(300);
         heights.truncate(300);
         heights[7] += 0.5;
-        assert_eq!(centre_sheet(&grid, &heights, 0, sigma), None);
+        assert_eq!(sheet(&grid, &heights, 0, sigma), None);
         heights[10..30].iter_mut().for_each(|h| *h += 0.5);
-        let keep = centre_sheet(&grid, &heights, 0, sigma).unwrap();
+        let keep = sheet(&grid, &heights, 0, sigma).unwrap();
         assert!(!keep[7] && keep[10..30].iter().all(|&k| !k));
         assert!(keep.iter().filter(|&&k| k).count() >= 275);
         // Seen from the far points, the far points are the sheet.
-        let keep = centre_sheet(&grid, &heights, 7, sigma).unwrap();
+        let keep = sheet(&grid, &heights, 7, sigma).unwrap();
         assert!(keep[7] && keep[10..30].iter().all(|&k| k) && !keep[0]);
-        assert_eq!(centre_sheet(&grid[..3], &heights[..3], 0, sigma), None);
-        assert_eq!(centre_sheet(&grid, &heights, 0, f64::NAN), None);
+        assert_eq!(sheet(&grid[..3], &heights[..3], 0, sigma), None);
+        assert_eq!(sheet(&grid, &heights, 0, f64::NAN), None);
     }
 }

@@ -84,7 +84,8 @@ pub(crate) fn solve<T: Real>(
     let most_steps = MOST_STEPS_PER_ATOM * m + 16;
     // Which atoms may be at the bound: all of them at the start and after an atom left
     // (the exclusions are lifted then); otherwise those the last step's update found.
-    let mut scan_all = true;
+    at_bound.clear();
+    at_bound.extend(0..m);
     let infinity = cst::<T>(f64::INFINITY);
     for _ in 0..most_steps {
         if converged {
@@ -92,10 +93,6 @@ pub(crate) fn solve<T: Real>(
         }
         // Every inactive atom at the bound enters (ties enter together).
         let tie = current * cst::<T>(1e-10);
-        if scan_all {
-            at_bound.clear();
-            at_bound.extend(0..m);
-        }
         for &j in at_bound.iter() {
             if excluded[j] || Some(j) == left || is_active[j] || c[j].abs() < current - tie {
                 continue;
@@ -167,7 +164,6 @@ pub(crate) fn solve<T: Real>(
         }
         at_bound.clear();
         at_bound.extend((0..m).filter(|&j| c[j].abs() >= bound));
-        scan_all = false;
         left = None;
         match event {
             Event::Target => converged = true,
@@ -179,7 +175,8 @@ pub(crate) fn solve<T: Real>(
                 is_active[j] = false;
                 leave(k, m, active, signs, columns, cholesky);
                 left = Some(j);
-                scan_all = true;
+                at_bound.clear();
+                at_bound.extend(0..m);
                 // Atoms the active set explained may not be explained by what is left.
                 for (i, out) in excluded.iter_mut().enumerate() {
                     *out = norms2[i] <= negligible;

@@ -10,6 +10,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::mem::ManuallyDrop;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// A LAS file's header and point records.
@@ -220,13 +221,8 @@ pub(super) fn parse(bytes: Vec<u8>) -> Result<(Vec<Point3<f64>>, LasData)> {
 /// The file's bytes with `points` as the positions (quantised by the header's scale and
 /// offset), compressed (LAZ) or not.
 pub(super) fn bytes(data: &LasData, points: &[Point3<f64>], compressed: bool) -> Result<Vec<u8>> {
-    let mut builder = las::Builder::from(data.header.clone());
-    builder.point_format.is_compressed = compressed;
-    // The codec's own record describes the compression read, not the one written: the
-    // writer adds its own for LAZ.
-    builder.vlrs.retain(|vlr| !is_laszip(vlr));
     write(
-        builder,
+        rewritten(&data.header, compressed),
         data.records
             .iter()
             .zip(points)
@@ -236,6 +232,16 @@ pub(super) fn bytes(data: &LasData, points: &[Point3<f64>], compressed: bool) ->
 }
 
 /// Whether `vlr` is the LAZ codec's own record.
+/// The header a file read with `header` is written back with (LAZ if `compressed`).
+fn rewritten(header: &las::Header, compressed: bool) -> las::Builder {
+    let mut builder = las::Builder::from(header.clone());
+    builder.point_format.is_compressed = compressed;
+    // The codec's own record describes the compression read, not the one written: the
+    // writer adds its own for LAZ.
+    builder.vlrs.retain(|vlr| !is_laszip(vlr));
+    builder
+}
+
 pub(super) fn is_laszip(vlr: &las::Vlr) -> bool {
     vlr.user_id == "laszip encoded"
 }
@@ -444,6 +450,9 @@ pub(super) fn columns(data: &LasData) -> Option<Vec<(String, Values)>> {
 /// extended VLRs are kept, its bounds follow the new positions.
 pub(super) struct LasStream {
     header: las::Header,
+    /// Whether a pass has checked that every record can be written back (the later
+    /// passes need not check again).
+    records_checked: AtomicBool,
 }
 
 /// Bytes read or written at a time.
@@ -469,7 +478,7 @@ impl LasStream {
     /// [`Error::Io`]; [`Error::MalformedBinary`] (naming the file) for sizes that do not
     /// fit the file or a header the `las` crate cannot read.
     pub(super) fn open(path: &Path) -> Result<Self> {
-        Ok(Self { header: Self::reader(path)?.header().clone() })
+        Ok(Self { header: Self::reader(path)?.header().clone(), records_checked: AtomicBool::new(false) })
     }
 
     /// A reader of `path`, on the handle whose sizes were checked; a header that would
@@ -488,8 +497,8 @@ impl LasStream {
     }
 
     /// Visits every record's position in the file's order; the number of records. Each
-    /// record is checked as [`parse`] checks them: a finite position, and a record (and
-    /// in the end a header) that could be written back.
+    /// record is checked as [`parse`] checks them: a finite position, and (until a pass
+    /// has passed) a record, and in the end a header, that could be written back.
     ///
     /// # Errors
     /// [`Error::MalformedBinary`] naming the file; `visit`'s errors.
@@ -499,7 +508,8 @@ impl LasStream {
         visit: &mut dyn FnMut(Point3<f64>) -> Result<()>,
     ) -> Result<u64> {
         let mut reader = Self::reader(path)?;
-        let mut check = RecordCheck::new(&self.header);
+        let mut check =
+            (!self.records_checked.load(Ordering::Relaxed)).then(|| RecordCheck::new(&self.header));
         let mut count = 0u64;
         for record in reader.points() {
             let record =
@@ -508,7 +518,7 @@ impl LasStream {
             if !position.iter().all(|v| v.is_finite()) {
                 return Err(Error::malformed_binary(0, "non-finite point position").in_file(path));
             }
-            if !check.record(&record) {
+            if check.as_mut().is_some_and(|check| !check.record(&record)) {
                 return Err(Error::malformed_binary(0, UNWRITABLE_INPUT).in_file(path));
             }
             count += 1;
@@ -518,9 +528,10 @@ impl LasStream {
             let error = Error::malformed_binary(0, "fewer point records than the header declares");
             return Err(error.in_file(path));
         }
-        if !check.finish() {
+        if check.is_some_and(|check| !check.finish()) {
             return Err(Error::malformed_binary(0, UNWRITABLE_INPUT).in_file(path));
         }
+        self.records_checked.store(true, Ordering::Relaxed);
         Ok(count)
     }
 
@@ -538,11 +549,8 @@ impl LasStream {
         next: &mut dyn FnMut(Point3<f64>) -> Result<Point3<f64>>,
     ) -> Result<()> {
         let mut reader = Self::reader(path)?;
-        let mut builder = las::Builder::from(self.header.clone());
-        builder.point_format.is_compressed = compressed;
-        builder.vlrs.retain(|vlr| !is_laszip(vlr));
         let unwritable = |_| Error::invalid("format", output.display(), "the header cannot be written");
-        let header = builder.into_header().map_err(unwritable)?;
+        let header = rewritten(&self.header, compressed).into_header().map_err(unwritable)?;
         let mut check = RecordCheck::new(&header);
         let file = File::create(output).map_err(|e| Error::io("create", output, e))?;
         let write_error = |e: las::Error| match e {
