@@ -26,6 +26,7 @@ pub use code::SparseCode;
 pub use denoise::{
     DenoiseParams, DenoisePlan, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, PatchPursuit,
     Progress, RadiusChoice, StageHistory, StoppingRule, TileLayout, TileOutcome, TiledReport,
+    PATCHES_PER_POINT,
 };
 pub use dictionary::{BasisDictionary, ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};

@@ -88,7 +88,10 @@ fn every_stage_combination_is_exact() {
         DenoiseParams { dictionary: DictionaryChoice::PlaneProjection, ..base.clone() },
         DenoiseParams { dictionary: DictionaryChoice::Axiomatic, ..base.clone() },
         DenoiseParams { neighbourhood: Neighbourhood::Euclidean, ..base.clone() },
-        DenoiseParams { neighbourhood: Neighbourhood::Geodesic { neighbours: 12 }, seed: 9, ..base },
+        DenoiseParams { neighbourhood: Neighbourhood::Geodesic { neighbours: 12 }, seed: 9, ..base.clone() },
+        DenoiseParams { centres: CentreStrategy::Every, ..base.clone() },
+        // Few centres: most points move by a neighbour's patch in the relaxation.
+        DenoiseParams { centres: CentreStrategy::Covering { patches_per_point: 8, seed: 2 }, ..base },
     ];
     for params in &variants {
         assert_tiled_equals_untiled(&cloud, params, TileLayout::Side(0.6));
@@ -120,6 +123,9 @@ fn seams_through_thin_parts_outliers_and_duplicates_are_exact() {
         let tiles = assert_tiled_equals_untiled(&cloud, &quick(), TileLayout::Side(side));
         assert!(tiles >= 8);
     }
+    let thinned =
+        DenoiseParams { centres: CentreStrategy::Covering { patches_per_point: 10, seed: 1 }, ..quick() };
+    assert_tiled_equals_untiled(&cloud, &thinned, TileLayout::Side(0.25));
 }
 
 #[test]

@@ -128,6 +128,7 @@ def denoise(
     learning_iterations: Optional[int] = None,
     seed: int = 0,
     one_sheet: bool = True,
+    patches_per_point: Optional[int] = None,
 ) -> DenoiseReport:
     """Denoises ``points``, an ``(n, 3)`` float64 array.
 
@@ -147,6 +148,10 @@ def denoise(
         training; seed: every random choice.
     one_sheet: a patch keeps only the points of its centre's surface sheet, so thin
         parts and creases are not averaged across (``False``: every point of its ball).
+    patches_per_point: about this many patches around each point (default 100): where
+        points are denser, only some of them (spread evenly, chosen by position) centre a
+        patch, so the cost per point stops growing with the density; ``0``: a patch around
+        every point.
 
     Raises :class:`Error` for bad input (shape, NaN, too few points) or parameters,
     ``TypeError`` for an array that is not float64.
@@ -175,6 +180,7 @@ PARAMETERS = (
     "learning_iterations",
     "seed",
     "one_sheet",
+    "patches_per_point",
 )
 """The keywords of :func:`denoise` that choose the denoiser's parameters (the ones a
 :class:`TileJob` and :mod:`cloud_dictionary.dask` take too)."""

@@ -63,6 +63,7 @@ def params(
     learning_iterations: Optional[int] = ...,
     seed: int = ...,
     one_sheet: bool = ...,
+    patches_per_point: Optional[int] = ...,
 ) -> Params: ...
 def denoise(points: np.ndarray, params: Params) -> Dict[str, Any]: ...
 

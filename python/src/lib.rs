@@ -7,9 +7,9 @@
 use cloud_dictionary::denoise::Timings;
 use cloud_dictionary::nalgebra::{DMatrix, Point2, Point3};
 use cloud_dictionary::{
-    AnyBasis, BasisDescriptor, BasisDictionary, ContinuousDictionary, DenoiseParams, Denoiser,
-    DictionaryChoice, Lasso, LassoAlgorithm, LassoParams, NoiseChoice, Omp, OmpParams, PointCloud, Pursuit,
-    RadiusChoice, RelaxParams, SparseCode, StageHistory, TileOutcome,
+    AnyBasis, BasisDescriptor, BasisDictionary, CentreStrategy, ContinuousDictionary, DenoiseParams,
+    Denoiser, DictionaryChoice, Lasso, LassoAlgorithm, LassoParams, NoiseChoice, Omp, OmpParams, PointCloud,
+    Pursuit, RadiusChoice, RelaxParams, SparseCode, StageHistory, TileOutcome,
 };
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
@@ -53,7 +53,7 @@ struct Params {
 #[pyo3(signature = (
     *, radius=None, points_per_patch=None, noise=None, dictionary="learned",
     passes=None, refine_radius=None, relax=true, normals=false, outliers=true, atoms=None,
-    training_patches=None, learning_iterations=None, seed=0, one_sheet=true
+    training_patches=None, learning_iterations=None, seed=0, one_sheet=true, patches_per_point=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn params(
@@ -71,6 +71,7 @@ fn params(
     learning_iterations: Option<usize>,
     seed: u64,
     one_sheet: bool,
+    patches_per_point: Option<usize>,
 ) -> PyResult<Params> {
     // The keywords; `None` keeps the default or automatic choice.
     let defaults = DenoiseParams::default();
@@ -105,6 +106,11 @@ fn params(
         learning_iterations: learning_iterations.unwrap_or(defaults.learning_iterations),
         seed,
         one_sheet,
+        centres: match patches_per_point {
+            None => defaults.centres,
+            Some(0) => CentreStrategy::Every,
+            Some(n) => CentreStrategy::Covering { patches_per_point: n, seed },
+        },
         ..defaults
     };
     // Checked here, so that a bad keyword fails before any work.
@@ -406,6 +412,7 @@ fn outcome_dict<'py>(py: Python<'py>, o: &TileOutcome) -> PyResult<Bound<'py, Py
     out.set_item("high", o.high.to_vec())?;
     out.set_item("coded", o.coded)?;
     out.set_item("atoms", o.atoms)?;
+    out.set_item("skipped", o.skipped)?;
     out.set_item("loaded", o.loaded)?;
     out.set_item("largest_load", o.largest_load)?;
     out.set_item("patches", o.patches)?;
@@ -434,6 +441,7 @@ fn outcome_of(d: &Bound<'_, PyDict>) -> PyResult<TileOutcome> {
     o.high = item(d, "high")?;
     o.coded = item(d, "coded")?;
     o.atoms = item(d, "atoms")?;
+    o.skipped = item(d, "skipped")?;
     o.loaded = item(d, "loaded")?;
     o.largest_load = item(d, "largest_load")?;
     o.patches = item(d, "patches")?;

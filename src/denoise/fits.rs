@@ -12,7 +12,9 @@
 use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{Error, Result};
-use crate::geometry::{centre_motion, grid_offset, Accumulator, LocalFrame, Patch, SkippedPatch};
+use crate::geometry::{
+    centre_motion, grid_offset, mobility_at_offset, Accumulator, LocalFrame, Patch, SkippedPatch,
+};
 use nalgebra::{Point2, Point3, Vector3};
 
 /// One coded patch.
@@ -222,9 +224,64 @@ impl Fits {
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] for a centre outside the points.
-    pub(crate) fn centre_motion(&self, n_points: usize, guard: f64) -> Result<(Vec<Vector3<f64>>, Vec<f64>)> {
+    pub(crate) fn centre_motion(
+        &self,
+        positions: &[Point3<f64>],
+        guard: f64,
+    ) -> Result<(Vec<Vector3<f64>>, Vec<f64>)> {
         let centred = self.fits.iter().map(|f| (f.centre as usize, f.frame.normal(), f.offset));
-        centre_motion(n_points, centred, guard)
+        let (mut normals, mut mobility) = centre_motion(positions.len(), centred, guard)?;
+        let centring = self.centring(positions.len())?;
+        self.lend_motion(positions, &centring, guard, &mut normals, &mut mobility);
+        Ok((normals, mobility))
+    }
+
+    /// Which of `n_points` points centre a patch, made or skipped.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a centre outside the points.
+    pub(crate) fn centring(&self, n_points: usize) -> Result<Vec<bool>> {
+        let mut centring = vec![false; n_points];
+        let centres =
+            self.fits.iter().map(|f| f.centre as usize).chain(self.skipped.iter().map(|s| s.centre));
+        for c in centres {
+            let slot = centring.get_mut(c);
+            let slot = slot.ok_or(Error::DimensionMismatch {
+                what: "patch centre vs points",
+                expected: n_points,
+                found: c,
+            })?;
+            *slot = true;
+        }
+        Ok(centring)
+    }
+
+    /// Gives each point that centres no patch (`!centring[i]`, thinned centres) the
+    /// normal and mobility of the patch holding it whose centre lies nearest to it by
+    /// `positions` (first in patch order on ties); points in no patch keep theirs.
+    pub(crate) fn lend_motion(
+        &self,
+        positions: &[Point3<f64>],
+        centring: &[bool],
+        guard: f64,
+        normals: &mut [Vector3<f64>],
+        mobility: &mut [f64],
+    ) {
+        if centring.iter().all(|&c| c) {
+            return;
+        }
+        let mut nearest = vec![f64::INFINITY; positions.len()];
+        for (fit, points) in self.iter() {
+            let centre = positions[fit.centre as usize];
+            for i in points.filter(|&i| !centring[i]) {
+                let d2 = (positions[i] - centre).norm_squared();
+                if d2 < nearest[i] {
+                    nearest[i] = d2;
+                    normals[i] = fit.frame.normal();
+                    mobility[i] = mobility_at_offset(fit.offset, guard);
+                }
+            }
+        }
     }
 
     /// Mean number of atoms per code.
@@ -281,10 +338,12 @@ mod tests {
                 assert_eq!(out.coverage[i], 1);
             }
         }
-        let (normals, mobility) = fits.centre_motion(400, 0.3).unwrap();
+        let (normals, mobility) = fits.centre_motion(&points, 0.3).unwrap();
         assert!((normals[210] - set.patches[1].frame.normal()).norm() < 1e-15 && mobility[210] > 0.9);
         assert!(normals[0].norm() == 0.0 && mobility[0] == 0.0);
-        assert!(fits.centre_motion(100, 0.3).is_err());
+        // A point that centres no patch moves by the patch holding it whose centre is nearest.
+        assert_eq!((normals[211], mobility[211]), (normals[210], mobility[210]));
+        assert!(fits.centre_motion(&points[..100], 0.3).is_err());
         assert!((fits.mean_code_size() - 2.0).abs() < 1e-15);
         // Appending keeps every fit's points.
         let mut twice = Fits::default();

@@ -26,7 +26,7 @@ mod sample;
 pub use noise::estimate_noise;
 pub use params::{
     DenoiseParams, DictionaryChoice, DynDictionary, NoiseChoice, PatchPursuit, PursuitRule, RadiusChoice,
-    StoppingRule,
+    StoppingRule, PATCHES_PER_POINT,
 };
 // For the out-of-core driver (`io`).
 #[cfg(feature = "io")]
@@ -611,7 +611,7 @@ impl Denoiser {
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
         relax: &crate::geometry::RelaxParams,
     ) -> Result<Reconstruction<f64>> {
-        let (normals, mobility) = last.fits.centre_motion(last.out.points.len(), relax.boundary_guard)?;
+        let (normals, mobility) = last.fits.centre_motion(&last.out.points, relax.boundary_guard)?;
         let spacing = estimates.spacing.mean_nearest();
         let moved = relax_tangentially(&last.out.points, &normals, &mobility, spacing, relax)?;
         self.reproject(&last.fits, &moved, estimates.noise, dictionary)

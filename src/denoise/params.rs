@@ -153,6 +153,11 @@ impl PatchPursuit {
     }
 }
 
+/// The patches wanted per point by the default centres
+/// ([`CentreStrategy::Covering`]): where a patch's ball holds more points, only a share of
+/// them centre one.
+pub const PATCHES_PER_POINT: usize = 100;
+
 /// Parameters of [`Denoiser`](super::Denoiser).
 ///
 /// | field | meaning | default |
@@ -167,7 +172,7 @@ impl PatchPursuit {
 /// | `learning_iterations` | K-SVD sweeps | 10 |
 /// | `neighbourhood` | Euclidean or geodesic patches | geodesic, 6-NN graph |
 /// | `canonical_frames` | canonical patch frames (`false`: raw PCA axes) | `true` |
-/// | `centres` | where the coded patches are | every point |
+/// | `centres` | where the coded patches are | about [`PATCHES_PER_POINT`] patches per point ([`CentreStrategy::Covering`]) |
 /// | `weighting` | averaging weights within a patch | distance to centre |
 /// | `fit_weight_exponent` | `γ`: a patch counts `min(1, σ²/mse)^γ` | 8 |
 /// | `robust_scale` | robust averaging scale in units of `σ` (`None`: plain mean) | 1 |
@@ -254,7 +259,7 @@ impl Default for DenoiseParams {
             neighbourhood: Neighbourhood::Geodesic { neighbours: 6 },
             canonical_frames: true,
             one_sheet: true,
-            centres: CentreStrategy::Every,
+            centres: CentreStrategy::Covering { patches_per_point: PATCHES_PER_POINT, seed: 0 },
             weighting: Weighting::DistanceToCentre,
             fit_weight_exponent: 8.0,
             robust_scale: Some(1.0),

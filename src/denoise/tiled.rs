@@ -39,7 +39,8 @@ use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{Error, Result};
 use crate::geometry::{
-    centre_motion, relax_tangentially, CentreStrategy, CloudGraph, PointCloud, RelaxParams, Spacing,
+    centre_motion, covering_cell, covering_centres, relax_tangentially, CentreStrategy, CloudGraph,
+    PointCloud, RelaxParams, Spacing,
 };
 use crate::support::parallel::map_indices;
 use nalgebra::Point3;
@@ -195,6 +196,8 @@ pub struct TileOutcome {
     pub coded: usize,
     /// The atoms of those patches' codes, added up.
     pub atoms: usize,
+    /// The tile's points centring a patch too small to code (passes only).
+    pub skipped: usize,
     /// Points loaded, over every attempt (halo growths included).
     pub loaded: usize,
     /// The most points one attempt loaded.
@@ -218,6 +221,7 @@ impl Default for TileOutcome {
             high: [f64::NEG_INFINITY; 3],
             coded: 0,
             atoms: 0,
+            skipped: 0,
             loaded: 0,
             largest_load: 0,
             patches: 0,
@@ -431,8 +435,8 @@ impl Denoiser {
     ///
     /// # Errors
     /// As [`denoise`](Self::denoise); [`Error::InvalidParameter`] for centres other than
-    /// [`CentreStrategy::Every`] (the other strategies choose centres over the whole
-    /// cloud), [`DenoiseParams::normals`](super::DenoiseParams::normals) (oriented over
+    /// [`CentreStrategy::Every`] and [`CentreStrategy::Covering`] (the other strategies
+    /// choose centres over the whole cloud), [`DenoiseParams::normals`](super::DenoiseParams::normals) (oriented over
     /// the whole cloud) or an invalid layout.
     pub fn denoise_tiled(
         &self,
@@ -498,11 +502,11 @@ impl Denoiser {
 
     /// The parameters a tiled run refuses: centres other than every point, normals.
     pub(crate) fn check_tiled(&self) -> Result<()> {
-        if self.params.centres != CentreStrategy::Every {
+        if !matches!(self.params.centres, CentreStrategy::Every | CentreStrategy::Covering { .. }) {
             return Err(Error::invalid(
                 "centres",
                 format_args!("{:?}", self.params.centres),
-                "a tiled run centres a patch on every point (CentreStrategy::Every)",
+                "a tiled run centres patches by the positions alone (CentreStrategy::Every or Covering)",
             ));
         }
         if self.params.normals {
@@ -623,11 +627,11 @@ impl Denoiser {
                 atoms as f64 / coded.max(1) as f64
             })
             .collect();
-        let coded = passes.clone().next_back().map_or(0, |s| s.iter().map(|o| o.coded).sum::<usize>());
+        let skipped = passes.clone().next_back().map_or(0, |s| s.iter().map(|o| o.skipped).sum::<usize>());
         let timings = all().fold(Timings::default(), |t, o| add_timings(t, o.timings));
         TilesRun {
             tiles: outcomes.first().map_or(0, Vec::len),
-            skipped: n.saturating_sub(coded),
+            skipped,
             code_sizes,
             halo_growths: all().map(|o| o.halo_growths).sum(),
             largest_load: all().map(|o| o.largest_load).max().unwrap_or(0),
@@ -860,8 +864,21 @@ impl<'a> TiledRun<'a> {
             Some(p) => p.clone(),
             None => input.to_vec(),
         })?;
-        let centres: Vec<usize> = (0..input.len()).filter(|&k| centre(&neighbourhoods.points()[k])).collect();
         let radius = self.radius(pass);
+        let candidates: Vec<usize> =
+            (0..input.len()).filter(|&k| centre(&neighbourhoods.points()[k])).collect();
+        let covering = match self.denoiser.params.centres {
+            CentreStrategy::Covering { patches_per_point, seed } => Some((patches_per_point, seed)),
+            _ => None,
+        };
+        let cell_reach =
+            covering.map_or(0.0, |(per_point, _)| 3f64.sqrt() * covering_cell(radius, per_point));
+        let centres = match covering {
+            Some((per_point, seed)) => {
+                covering_centres(&neighbourhoods, radius, &candidates, per_point, seed)
+            }
+            None => candidates.clone(),
+        };
         let extractor = self.denoiser.extractor(radius, self.plan.estimates.noise)?;
         let source = extractor.bind(&neighbourhoods)?;
         let signal = (pass > 1).then_some(input.as_slice());
@@ -887,6 +904,12 @@ impl<'a> TiledRun<'a> {
             let ball = neighbourhoods.within(&at[skip.centre], radius);
             if !(held(skip.centre, radius) && ball.iter().all(|&q| graph_held(q))) {
                 ball.iter().for_each(|&q| tainted[q] = true);
+            }
+        }
+        if covering.is_some() {
+            // Whether a candidate centres a patch reads the points of its cell.
+            for &c in candidates.iter().filter(|&&c| !held(c, cell_reach)) {
+                neighbourhoods.within(&at[c], radius).into_iter().for_each(|q| tainted[q] = true);
             }
         }
         if load.points.own.iter().any(|&k| tainted[k] || !room.holds(&at[k], radius, 0.0)) {
@@ -926,6 +949,7 @@ impl<'a> TiledRun<'a> {
         })?;
         // With what the relaxation moves each centre by (the store keeps it for the last
         // pass only).
+        let fits_skipped: Vec<usize> = fits.skipped.iter().map(|s| s.centre).collect();
         let mut codes: Vec<PatchCode> = vec![None; input.len()];
         for fit in fits.into_fits() {
             let (normal, offset) = (fit.frame.normal(), fit.offset);
@@ -933,6 +957,7 @@ impl<'a> TiledRun<'a> {
                 Some(PatchRecord { code: fit.code, weight: fit.weight, normal, offset });
         }
         let own = &load.points.own;
+        self.outcome.skipped = fits_skipped.iter().filter(|&&c| own.binary_search(&c).is_ok()).count();
         let read = load.points.neighbourhoods.as_deref().unwrap_or(input);
         Ok(Some((
             OwnPositions::of(own, input, read),
@@ -962,7 +987,10 @@ impl<'a> TiledRun<'a> {
         let given = |centre: usize| {
             last_codes[centre].as_ref().map_or((SparseCode::new(), 1.0), |r| (r.code.clone(), r.weight))
         };
-        let near = own_box(&load).grown(self.radius(pass));
+        // The patches around the points a tile point's relaxation reads too: a point that
+        // centres none moves by the nearest centre's patch that holds it.
+        let steps = relax_steps(self.plan, relax);
+        let near = own_box(&load).grown(self.radius(pass) + steps);
         let Some(mut patches) = self.fits(pass, &load, |p| near.near(p, 0.0), &Codes::Given(&given))? else {
             return Ok(None);
         };
@@ -1000,11 +1028,19 @@ impl<'a> TiledRun<'a> {
             .iter()
             .enumerate()
             .filter_map(|(k, r)| r.as_ref().map(|r| (k, r.normal, r.offset)));
-        let (normals, mobility) = centre_motion(n, centred, relax.boundary_guard)?;
+        let (mut normals, mut mobility) = centre_motion(n, centred, relax.boundary_guard)?;
+        // The others move by the nearest centre's patch that holds them, found among the
+        // patches made: all of them for the points whose relaxation a tile point can read.
+        let centring = patches.fits.centring(n)?;
+        let last = &load.points.last;
+        patches.fits.lend_motion(last, &centring, relax.boundary_guard, &mut normals, &mut mobility);
+        let complete = own_box(load).grown(relax_steps(self.plan, relax));
+        let at = patches.neighbourhoods.points();
         let spacing = self.plan.spacing();
         let reach = relax_reach(self.plan, relax);
         let step = RelaxParams { iterations: 1, ..*relax };
-        let mut exact = vec![true; n];
+        let mut exact: Vec<bool> =
+            (0..n).map(|j| centring[j] || !patches.tainted[j] && complete.near(&at[j], 0.0)).collect();
         let mut current = load.points.last.clone();
         for iteration in 0..relax.iterations {
             // Every point whose last-pass position lies in the room was loaded.
@@ -1054,8 +1090,13 @@ fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, stage: usize) -> f64 {
     let passes = denoiser.params.passes;
     match denoiser.params.tangential {
         Some(relax) if stage > passes => {
-            let steps = relax.iterations as f64 * (1.0 + relax.step) * relax_reach(plan, &relax);
-            steps.max(plan.pass_radius(passes) + patch_reach(plan, passes))
+            let patches = plan.pass_radius(passes) + patch_reach(plan, passes);
+            let steps = relax_steps(plan, &relax);
+            match denoiser.params.centres {
+                // A point that centres no patch moves by the patches around it.
+                CentreStrategy::Covering { .. } => steps + patches,
+                _ => steps.max(patches),
+            }
         }
         _ => plan.pass_radius(stage) + patch_reach(plan, stage),
     }
@@ -1065,6 +1106,11 @@ fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, stage: usize) -> f64 {
 /// graph neighbours (a margin of spacings).
 fn patch_reach(plan: &DenoisePlan, pass: usize) -> f64 {
     plan.pass_radius(pass) + 4.0 * plan.spacing()
+}
+
+/// How far the relaxation's steps read from a point: its neighbours, step after step.
+fn relax_steps(plan: &DenoisePlan, relax: &RelaxParams) -> f64 {
+    relax.iterations as f64 * (1.0 + relax.step) * relax_reach(plan, relax)
 }
 
 /// How far a relaxation neighbour can be.

@@ -24,12 +24,10 @@ pub(crate) use frame::{fit_frame, split_local};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
 pub use orient::{orient_normals, ORIENTATION_NEIGHBOURS};
 pub use outliers::{surface_distances, OUTLIER_NEIGHBOURS};
+pub(crate) use patch::{covering_cell, covering_centres, CloudGraph, PatchSource};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
-pub(crate) use patch::{CloudGraph, PatchSource};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
 pub use sheet::SHEET_BAND;
 pub(crate) use sheet::{centre_sheet, least_squares_quadratic};
-#[cfg(test)]
-pub(crate) use tangential::mobility_at_offset;
-pub(crate) use tangential::{centre_motion, grid_offset};
+pub(crate) use tangential::{centre_motion, grid_offset, mobility_at_offset};
 pub use tangential::{patch_mobility, relax_along_patches, relax_tangentially, RelaxParams};

@@ -78,24 +78,78 @@ pub enum CentreStrategy {
     },
     /// The given point indices.
     Given(Vec<usize>),
+    /// About `patches_per_point` patches around each point, spread evenly: space is cut
+    /// into cubes of side `r·√(π / patches_per_point)` (from the origin), and in each the
+    /// points with the smallest [position key](PointCloud::position_keys) under `seed`
+    /// centre a patch. Where the points are sparser than the cubes every point centres
+    /// one; where they are denser, the cost per point stops growing with the density. The
+    /// choice depends on the positions alone, so a tiled run makes the same one.
+    Covering {
+        /// Patches wanted per point, `1..=`[`CentreStrategy::MAX_PATCHES_PER_POINT`].
+        patches_per_point: usize,
+        /// Seed of the position keys.
+        seed: u64,
+    },
 }
 
 impl CentreStrategy {
     /// The most farthest-point-cover rounds accepted.
     pub const MAX_ROUNDS: usize = 64;
 
-    /// Checks what can be checked without the cloud: `rounds` in `1..=`[`Self::MAX_ROUNDS`].
+    /// The largest [`Covering`](Self::Covering) target accepted.
+    pub const MAX_PATCHES_PER_POINT: usize = 1 << 20;
+
+    /// Checks what can be checked without the cloud: `rounds` in `1..=`[`Self::MAX_ROUNDS`],
+    /// `patches_per_point` in `1..=`[`Self::MAX_PATCHES_PER_POINT`].
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for 0 rounds, [`Error::TooLarge`] above the limit.
+    /// [`Error::InvalidParameter`] for 0 rounds or patches, [`Error::TooLarge`] above the
+    /// limits.
     pub fn validate(&self) -> Result<()> {
         match self {
             CentreStrategy::FarthestPointCover { rounds, .. } => {
                 check_count("rounds", *rounds, Self::MAX_ROUNDS)
             }
+            CentreStrategy::Covering { patches_per_point, .. } => {
+                check_count("patches_per_point", *patches_per_point, Self::MAX_PATCHES_PER_POINT)
+            }
             _ => Ok(()),
         }
     }
+}
+
+/// The points among `candidates` that a [`CentreStrategy::Covering`] with
+/// `patches_per_point` and `seed` makes centres of patches of `radius` on `cloud`, in the
+/// candidates' order: space is cut into cubic cells of [`covering_cell`] (from the
+/// origin, so the cells do not depend on which points are held), and in each cell the
+/// points with the smallest position key are centres. A ball of `radius` on a surface
+/// then holds about `patches_per_point` centres, spread evenly; where the points are
+/// sparser than the cells, every point is a centre.
+pub(crate) fn covering_centres<T: Real>(
+    cloud: &PointCloud<T>,
+    radius: T,
+    candidates: &[usize],
+    patches_per_point: usize,
+    seed: u64,
+) -> Vec<usize> {
+    let side = covering_cell(to_f64(radius), patches_per_point);
+    let coords = |p: &Point3<T>| [to_f64(p.x), to_f64(p.y), to_f64(p.z)];
+    let cell = |p: &[f64; 3]| p.map(|c| (c / side).floor() as i64);
+    let keys = cloud.position_keys(seed);
+    let mut smallest: std::collections::HashMap<[i64; 3], u64> = std::collections::HashMap::new();
+    for (p, &key) in cloud.points().iter().zip(&keys) {
+        let slot = smallest.entry(cell(&coords(p))).or_insert(key);
+        *slot = (*slot).min(key);
+    }
+    let is_centre = |i: usize| smallest.get(&cell(&coords(&cloud.points()[i]))) == Some(&keys[i]);
+    candidates.iter().copied().filter(|&i| is_centre(i)).collect()
+}
+
+/// The side of the cells a [`CentreStrategy::Covering`] takes one centre from, for patches
+/// of `radius`: `radius · √(π / patches_per_point)`, so a disc of `radius` covers
+/// `patches_per_point` cells' faces.
+pub(crate) fn covering_cell(radius: f64, patches_per_point: usize) -> f64 {
+    radius * (std::f64::consts::PI / patches_per_point as f64).sqrt()
 }
 
 /// Parameters of [`PatchExtractor`].
@@ -317,6 +371,11 @@ impl<T: Real> PatchExtractor<T> {
                     ));
                 }
                 Ok(centres)
+            }
+            CentreStrategy::Covering { patches_per_point, seed } => {
+                strategy.validate()?;
+                let all: Vec<usize> = (0..n).collect();
+                Ok(covering_centres(cloud, self.params.radius, &all, *patches_per_point, *seed))
             }
             CentreStrategy::Given(list) => {
                 if let Some(&bad) = list.iter().find(|&&i| i >= n) {
@@ -1078,5 +1137,58 @@ mod tests {
         let cloud = plane(10);
         let (most, all) = (with_k(Neighbourhood::MAX_NEIGHBOURS).unwrap(), with_k(99).unwrap());
         assert_eq!(most.extract_at(&cloud, &[45]).unwrap(), all.extract_at(&cloud, &[45]).unwrap());
+    }
+
+    #[test]
+    fn covering_centres_thin_dense_parts_by_position_alone() {
+        // A grid of spacing 0.01 on [0, 1]² whose left half is four times as dense, and a
+        // sparse strip beside it: a ball of 0.05 holds about 79 points in the right half,
+        // 314 in the left and a handful in the strip.
+        let mut points: Vec<Point3<f64>> = Vec::new();
+        for i in 0..100 {
+            for j in 0..100 {
+                let (x, y) = (i as f64 * 0.01, j as f64 * 0.01);
+                points.push(Point3::new(x, y, 0.0));
+                if x < 0.5 {
+                    points.extend(
+                        [(0.005, 0.0), (0.0, 0.005), (0.005, 0.005)]
+                            .map(|(a, b)| Point3::new(x + a, y + b, 0.0)),
+                    );
+                }
+            }
+        }
+        points.extend((0..40).map(|k| Point3::new(1.5, k as f64 * 0.025, 0.0)));
+        let cloud = PointCloud::new(points.clone()).unwrap();
+        let extractor = PatchExtractor::new(PatchParams::with_radius(0.05)).unwrap();
+        let strategy = CentreStrategy::Covering { patches_per_point: 40, seed: 3 };
+        let centres = extractor.centres(&cloud, &strategy).unwrap();
+        let share = |range: std::ops::Range<f64>| {
+            let inside: Vec<usize> = (0..points.len()).filter(|&i| range.contains(&points[i].x)).collect();
+            inside.iter().filter(|i| centres.binary_search(i).is_ok()).count() as f64 / inside.len() as f64
+        };
+        // About 40 / n of the points centre a patch away from the edges; all in the strip.
+        let (dense, plain) = (share(0.1..0.4), share(0.6..0.9));
+        assert!((0.10..0.16).contains(&dense), "dense share {dense}");
+        assert!((0.44..0.58).contains(&plain), "plain share {plain}");
+        assert!(share(1.4..1.6) > 0.999);
+        // Every point lies in about 40 patches, whatever the density.
+        let holding = |i: usize| centres.iter().filter(|&&c| (points[c] - points[i]).norm() <= 0.05).count();
+        for i in [10_200, 22_550] {
+            assert!((25..60).contains(&holding(i)), "point {i} in {} patches", holding(i));
+        }
+        // The same points in another order are chosen as the same positions.
+        let mut order: Vec<usize> = (0..points.len()).collect();
+        Rng::new(5).shuffle(&mut order);
+        let shuffled = PointCloud::new(order.iter().map(|&i| points[i]).collect()).unwrap();
+        let mut again: Vec<usize> =
+            extractor.centres(&shuffled, &strategy).unwrap().into_iter().map(|k| order[k]).collect();
+        again.sort_unstable();
+        assert_eq!(again, centres);
+        // Another seed draws other centres; 0 patches per point is refused.
+        let other =
+            extractor.centres(&cloud, &CentreStrategy::Covering { patches_per_point: 40, seed: 4 }).unwrap();
+        assert_ne!(other, centres);
+        let zero = CentreStrategy::Covering { patches_per_point: 0, seed: 3 };
+        assert!(matches!(extractor.centres(&cloud, &zero), Err(Error::InvalidParameter { .. })));
     }
 }
