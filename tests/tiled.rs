@@ -223,3 +223,14 @@ fn a_halo_started_at_zero_grows_to_the_exact_output() {
         assert!(matches!(result, Err(Error::InvalidParameter { name: "first_halo", .. })));
     }
 }
+
+/// Noise of several point spacings (as in a dense scan) and halos wider than the tiles:
+/// most points centre no patch and relax by the patches around them, found wherever the
+/// passes moved them.
+#[test]
+fn dense_noisy_clouds_relax_exactly_with_few_centres() {
+    let cloud = bumpy(5_000, 0.2, 13);
+    let params = DenoiseParams { dictionary: DictionaryChoice::PlaneProjection, ..quick() };
+    let tiles = assert_tiled_equals_untiled(&cloud, &params, TileLayout::Side(0.5));
+    assert!(tiles >= 8);
+}

@@ -304,6 +304,11 @@ impl StageHistory {
         self.stage(output).map_or(0.0, |s| s.iter().fold(0.0, |a: f64, o| a.max(o.moved)))
     }
 
+    /// How far any point moved at most in pass `output` from where that pass read it.
+    fn largest_step(&self, output: usize) -> f64 {
+        self.stage(output).map_or(0.0, |s| s.iter().fold(0.0, |a: f64, o| a.max(o.stepped)))
+    }
+
     /// The bounding box of the positions pass `output` gave the points of `tile` (`None`
     /// for the input, or a tile without points).
     fn tile_extent(&self, output: usize, tile: usize) -> Option<([f64; 3], [f64; 3])> {
@@ -814,7 +819,24 @@ impl<'a> TiledRun<'a> {
 
     /// The halo `stage` starts from: the one given, or [`stage_halo`]'s.
     fn first_halo(&self, stage: usize) -> f64 {
-        self.first_halo.unwrap_or_else(|| stage_halo(self.denoiser, self.plan, stage))
+        let centres = match stage > self.denoiser.params.passes {
+            true => self.lent_motion_reach() - relax_steps_of(self.denoiser, self.plan),
+            false => 0.0,
+        };
+        self.first_halo.unwrap_or_else(|| stage_halo(self.denoiser, self.plan, stage) + centres)
+    }
+
+    /// How far from a tile's points (where the last pass read them) the relaxation reads
+    /// the points that centre no patch: its steps, and the last pass's largest step twice
+    /// (a tile point's and a neighbour's). Each moves by the patches around it.
+    fn lent_motion_reach(&self) -> f64 {
+        let steps = relax_steps_of(self.denoiser, self.plan);
+        match self.denoiser.params.centres {
+            CentreStrategy::Covering { .. } => {
+                steps + 2.0 * self.history.largest_step(self.denoiser.params.passes)
+            }
+            _ => steps,
+        }
     }
 
     /// The box a stage's halo grows from: the bounding box of the tile's points where the
@@ -989,8 +1011,15 @@ impl<'a> TiledRun<'a> {
         };
         // The patches around the points a tile point's relaxation reads too: a point that
         // centres none moves by the nearest centre's patch that holds it.
-        let steps = relax_steps(self.plan, relax);
-        let near = own_box(&load).grown(self.radius(pass) + steps);
+        // They lie within the relaxation's steps of the tile's points where the relaxation
+        // reads them, near where the patches are made; a wider halo takes in more of them.
+        let around = (halo - patch_reach(self.plan, pass)).max(self.lent_motion_reach());
+        let mut own = own_box(&load);
+        let mut hull = (own.low, own.high);
+        load.points.own.iter().for_each(|&k| widen(&mut hull, &load.points.last[k]));
+        (own.low, own.high) = hull;
+        let complete = own.grown(around);
+        let near = complete.grown(self.radius(pass));
         let Some(mut patches) = self.fits(pass, &load, |p| near.near(p, 0.0), &Codes::Given(&given))? else {
             return Ok(None);
         };
@@ -1006,19 +1035,21 @@ impl<'a> TiledRun<'a> {
                 ball.into_iter().for_each(|q| patches.tainted[q] = true);
             }
         }
-        let share = self.clock.time(Stage::Relax, || self.relax_loaded(&load, relax, patches))?;
+        let share = self.clock.time(Stage::Relax, || self.relax_loaded(&load, relax, patches, &complete))?;
         let own = || OwnPositions::of(&load.points.own, &load.points.input, &load.points.last);
         Ok(share.map(|share| (own(), share)))
     }
 
     /// The relaxation of a loaded tile, step by step, tracking which points moved exactly,
     /// and its re-projection; `None` if a tile point's result may have read beyond the
-    /// halo.
+    /// halo. The points that centre no patch move by the patches made around them: those
+    /// in `complete` have all of theirs.
     fn relax_loaded(
         &self,
         load: &Load,
         relax: &RelaxParams,
         patches: TileFits,
+        complete: &Room,
     ) -> Result<Option<StageShare>> {
         let n = load.points.input.len();
         // Each point moves by the patch the last pass centred on it, as that pass kept it.
@@ -1034,7 +1065,6 @@ impl<'a> TiledRun<'a> {
         let centring = patches.fits.centring(n)?;
         let last = &load.points.last;
         patches.fits.lend_motion(last, &centring, relax.boundary_guard, &mut normals, &mut mobility);
-        let complete = own_box(load).grown(relax_steps(self.plan, relax));
         let at = patches.neighbourhoods.points();
         let spacing = self.plan.spacing();
         let reach = relax_reach(self.plan, relax);
@@ -1111,6 +1141,11 @@ fn patch_reach(plan: &DenoisePlan, pass: usize) -> f64 {
 /// How far the relaxation's steps read from a point: its neighbours, step after step.
 fn relax_steps(plan: &DenoisePlan, relax: &RelaxParams) -> f64 {
     relax.iterations as f64 * (1.0 + relax.step) * relax_reach(plan, relax)
+}
+
+/// [`relax_steps`] of the denoiser's relaxation (0 without one).
+fn relax_steps_of(denoiser: &Denoiser, plan: &DenoisePlan) -> f64 {
+    denoiser.params.tangential.map_or(0.0, |relax| relax_steps(plan, &relax))
 }
 
 /// How far a relaxation neighbour can be.
