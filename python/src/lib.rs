@@ -106,11 +106,7 @@ fn params(
         learning_iterations: learning_iterations.unwrap_or(defaults.learning_iterations),
         seed,
         one_sheet,
-        centres: match patches_per_point {
-            None => defaults.centres,
-            Some(0) => CentreStrategy::Every,
-            Some(n) => CentreStrategy::Covering { patches_per_point: n, seed },
-        },
+        centres: patches_per_point.map_or(defaults.centres, |n| CentreStrategy::per_point(n, seed)),
         ..defaults
     };
     // Checked here, so that a bad keyword fails before any work.

@@ -39,7 +39,7 @@ use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::{Error, Result};
 use crate::geometry::{
-    centre_motion, covering_cell, covering_centres, relax_tangentially, CentreStrategy, CloudGraph,
+    centre_motion, covering_centres, covering_reach, relax_tangentially, CentreStrategy, CloudGraph,
     PointCloud, RelaxParams, Spacing,
 };
 use crate::support::parallel::map_indices;
@@ -574,7 +574,7 @@ impl Denoiser {
         let mut loaded = 0usize;
         for stage in 1..=stages {
             let moved = if stage > 1 { 2.0 * plan.noise() } else { 0.0 };
-            let halo = stage_halo(self, plan, stage) + moved;
+            let halo = stage_halo(self, plan, stage, 0.0) + moved;
             for tile in partition.leaves() {
                 let (low, high) = (tile.low.map(|c| c - halo), tile.high.map(|c| c + halo));
                 loaded += sample.iter().filter(|p| in_box(p, low, high)).count();
@@ -819,24 +819,12 @@ impl<'a> TiledRun<'a> {
 
     /// The halo `stage` starts from: the one given, or [`stage_halo`]'s.
     fn first_halo(&self, stage: usize) -> f64 {
-        let centres = match stage > self.denoiser.params.passes {
-            true => self.lent_motion_reach() - relax_steps_of(self.denoiser, self.plan),
-            false => 0.0,
-        };
-        self.first_halo.unwrap_or_else(|| stage_halo(self.denoiser, self.plan, stage) + centres)
+        self.first_halo.unwrap_or_else(|| stage_halo(self.denoiser, self.plan, stage, self.last_step()))
     }
 
-    /// How far from a tile's points (where the last pass read them) the relaxation reads
-    /// the points that centre no patch: its steps, and the last pass's largest step twice
-    /// (a tile point's and a neighbour's). Each moves by the patches around it.
-    fn lent_motion_reach(&self) -> f64 {
-        let steps = relax_steps_of(self.denoiser, self.plan);
-        match self.denoiser.params.centres {
-            CentreStrategy::Covering { .. } => {
-                steps + 2.0 * self.history.largest_step(self.denoiser.params.passes)
-            }
-            _ => steps,
-        }
+    /// How far the last pass moved any point at most from where it read it.
+    fn last_step(&self) -> f64 {
+        self.history.largest_step(self.denoiser.params.passes)
     }
 
     /// The box a stage's halo grows from: the bounding box of the tile's points where the
@@ -893,8 +881,7 @@ impl<'a> TiledRun<'a> {
             CentreStrategy::Covering { patches_per_point, seed } => Some((patches_per_point, seed)),
             _ => None,
         };
-        let cell_reach =
-            covering.map_or(0.0, |(per_point, _)| 3f64.sqrt() * covering_cell(radius, per_point));
+        let cell_reach = covering.map_or(0.0, |(per_point, _)| covering_reach(radius, per_point));
         let centres = match covering {
             Some((per_point, seed)) => {
                 covering_centres(&neighbourhoods, radius, &candidates, per_point, seed)
@@ -969,17 +956,16 @@ impl<'a> TiledRun<'a> {
         let out = self.clock.time(Stage::Average, || {
             self.denoiser.average(&fits, input, neighbourhoods.points(), None, noise, self.dictionary())
         })?;
+        let own = &load.points.own;
+        self.outcome.skipped = fits.skipped.iter().filter(|s| own.binary_search(&s.centre).is_ok()).count();
         // With what the relaxation moves each centre by (the store keeps it for the last
         // pass only).
-        let fits_skipped: Vec<usize> = fits.skipped.iter().map(|s| s.centre).collect();
         let mut codes: Vec<PatchCode> = vec![None; input.len()];
         for fit in fits.into_fits() {
             let (normal, offset) = (fit.frame.normal(), fit.offset);
             codes[fit.centre as usize] =
                 Some(PatchRecord { code: fit.code, weight: fit.weight, normal, offset });
         }
-        let own = &load.points.own;
-        self.outcome.skipped = fits_skipped.iter().filter(|&&c| own.binary_search(&c).is_ok()).count();
         let read = load.points.neighbourhoods.as_deref().unwrap_or(input);
         Ok(Some((
             OwnPositions::of(own, input, read),
@@ -1013,12 +999,9 @@ impl<'a> TiledRun<'a> {
         // centres none moves by the nearest centre's patch that holds it.
         // They lie within the relaxation's steps of the tile's points where the relaxation
         // reads them, near where the patches are made; a wider halo takes in more of them.
-        let around = (halo - patch_reach(self.plan, pass)).max(self.lent_motion_reach());
-        let mut own = own_box(&load);
-        let mut hull = (own.low, own.high);
-        load.points.own.iter().for_each(|&k| widen(&mut hull, &load.points.last[k]));
-        (own.low, own.high) = hull;
-        let complete = own.grown(around);
+        let lent = lent_reach(self.denoiser, self.plan, relax, self.last_step());
+        let around = (halo - patch_reach(self.plan, pass)).max(lent);
+        let complete = self.core(tile, reads).grown(around);
         let near = complete.grown(self.radius(pass));
         let Some(mut patches) = self.fits(pass, &load, |p| near.near(p, 0.0), &Codes::Given(&given))? else {
             return Ok(None);
@@ -1116,16 +1099,16 @@ impl<'a> TiledRun<'a> {
 /// - The relaxation: a tile point's result reads the patches around it (as a pass does)
 ///   and its own relaxed position, which reads the points its relaxation steps reach and
 ///   how each moves: the normal and offset of its own patch, which the last pass kept.
-fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, stage: usize) -> f64 {
+fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, stage: usize, last_step: f64) -> f64 {
     let passes = denoiser.params.passes;
     match denoiser.params.tangential {
         Some(relax) if stage > passes => {
             let patches = plan.pass_radius(passes) + patch_reach(plan, passes);
-            let steps = relax_steps(plan, &relax);
+            let lent = lent_reach(denoiser, plan, &relax, last_step);
             match denoiser.params.centres {
                 // A point that centres no patch moves by the patches around it.
-                CentreStrategy::Covering { .. } => steps + patches,
-                _ => steps.max(patches),
+                CentreStrategy::Covering { .. } => lent + patches,
+                _ => lent.max(patches),
             }
         }
         _ => plan.pass_radius(stage) + patch_reach(plan, stage),
@@ -1143,9 +1126,16 @@ fn relax_steps(plan: &DenoisePlan, relax: &RelaxParams) -> f64 {
     relax.iterations as f64 * (1.0 + relax.step) * relax_reach(plan, relax)
 }
 
-/// [`relax_steps`] of the denoiser's relaxation (0 without one).
-fn relax_steps_of(denoiser: &Denoiser, plan: &DenoisePlan) -> f64 {
-    denoiser.params.tangential.map_or(0.0, |relax| relax_steps(plan, &relax))
+/// How far from a tile's points (where the last pass read them) the relaxation reads
+/// points and what moves them: its steps; with thinned centres also the last pass's
+/// largest step twice (a tile point's and a neighbour's), for a point that centres no
+/// patch moves by the patches around where that pass put it.
+fn lent_reach(denoiser: &Denoiser, plan: &DenoisePlan, relax: &RelaxParams, last_step: f64) -> f64 {
+    let steps = relax_steps(plan, relax);
+    match denoiser.params.centres {
+        CentreStrategy::Covering { .. } => steps + 2.0 * last_step,
+        _ => steps,
+    }
 }
 
 /// How far a relaxation neighbour can be.

@@ -24,7 +24,7 @@ pub(crate) use frame::{fit_frame, split_local};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
 pub use orient::{orient_normals, ORIENTATION_NEIGHBOURS};
 pub use outliers::{surface_distances, OUTLIER_NEIGHBOURS};
-pub(crate) use patch::{covering_cell, covering_centres, CloudGraph, PatchSource};
+pub(crate) use patch::{covering_centres, covering_reach, CloudGraph, PatchSource};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};
 pub use sheet::SHEET_BAND;

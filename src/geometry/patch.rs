@@ -99,6 +99,15 @@ impl CentreStrategy {
     /// The largest [`Covering`](Self::Covering) target accepted.
     pub const MAX_PATCHES_PER_POINT: usize = 1 << 20;
 
+    /// [`Covering`](Self::Covering) with `patches_per_point` and `seed`, or
+    /// [`Every`](Self::Every) for 0 (the command line's and Python's convention).
+    pub fn per_point(patches_per_point: usize, seed: u64) -> Self {
+        match patches_per_point {
+            0 => CentreStrategy::Every,
+            n => CentreStrategy::Covering { patches_per_point: n, seed },
+        }
+    }
+
     /// Checks what can be checked without the cloud: `rounds` in `1..=`[`Self::MAX_ROUNDS`],
     /// `patches_per_point` in `1..=`[`Self::MAX_PATCHES_PER_POINT`].
     ///
@@ -148,8 +157,14 @@ pub(crate) fn covering_centres<T: Real>(
 /// The side of the cells a [`CentreStrategy::Covering`] takes one centre from, for patches
 /// of `radius`: `radius · √(π / patches_per_point)`, so a disc of `radius` covers
 /// `patches_per_point` cells' faces.
-pub(crate) fn covering_cell(radius: f64, patches_per_point: usize) -> f64 {
+fn covering_cell(radius: f64, patches_per_point: usize) -> f64 {
     radius * (std::f64::consts::PI / patches_per_point as f64).sqrt()
+}
+
+/// How far from a point [`covering_centres`] reads to decide whether it centres a patch:
+/// the diagonal of its cell.
+pub(crate) fn covering_reach(radius: f64, patches_per_point: usize) -> f64 {
+    3f64.sqrt() * covering_cell(radius, patches_per_point)
 }
 
 /// Parameters of [`PatchExtractor`].

@@ -236,10 +236,7 @@ impl DenoiseArgs {
             },
             tangential: (!self.no_relax).then(RelaxParams::default),
             one_sheet: !self.whole_balls,
-            centres: match self.patches_per_point {
-                0 => CentreStrategy::Every,
-                n => CentreStrategy::Covering { patches_per_point: n as usize, seed: defaults.seed },
-            },
+            centres: CentreStrategy::per_point(self.patches_per_point as usize, defaults.seed),
             normals: self.normals,
             ..defaults
         }
