@@ -107,7 +107,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--rounds", type=int, default=7)
-    parser.add_argument("--kernels", default="omp,paper-omp,paper-sample-omp,fista,lars")
+    parser.add_argument("--kernels", default="omp,paper-omp,paper-sample-omp,paper-grid-omp,fista,lars")
     parser.add_argument("--dir", help="where the problems go (default: a temporary folder)")
     args = parser.parse_args()
     if not os.path.exists(BINARY):
@@ -151,6 +151,8 @@ def main():
         "paper-omp": (spams_paper, len(p.paper), "paper regime, `D(G)` given, L = 4", "`omp` in a loop"),
         "paper-sample-omp": (spams_paper, len(p.paper), "paper regime, the crate samples `D(G)`",
                              "`omp` in a loop, `D(G)` given"),
+        "paper-grid-omp": (spams_paper, len(p.paper), "paper regime, the crate codes from the grid",
+                           "`omp` in a loop, `D(G)` given"),
         "fista": (spams_fista, s["lasso_signals"], "FISTA, 200 iterations, λ = 0.156", "`fistaFlat`"),
         "lars": (spams_lars, s["lasso_signals"], "exact LASSO (LARS), λ = 0.156", "`lasso`"),
     }

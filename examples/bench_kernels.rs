@@ -69,6 +69,17 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
             recovered += same_support(&code, t) as usize;
         }
     });
+    // The same problems coded from the grid: the dictionary builds the normal equations in
+    // its basis (from the grid's cosine moments) and never forms D(G).
+    let mut patch_work = Workspace::new();
+    let mut recovered_grid = 0;
+    let t_grid = skip(omp_rows, &mut || {
+        recovered_grid = 0;
+        for ((g, y), t) in grids.iter().zip(&signals).zip(&truths) {
+            omp.encode_at(&dict, g, y, &mut patch_work, &mut code).unwrap();
+            recovered_grid += same_support(&code, t) as usize;
+        }
+    });
     let lasso =
         Lasso::new(LassoParams { lambda: 0.05, max_iterations: 200, tolerance: 1e-6, ..Default::default() })
             .unwrap();
@@ -96,8 +107,13 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
         rate(t_both),
         rate(t_both) * (flops_sample + flops_omp) * 1e-9
     );
+    println!("| OMP from the grid (`Pursuit::encode_at`) | {t_grid:.4} | {:.0} | - |", rate(t_grid));
     println!("| FISTA (λ 0.05, ≤ 200 it.), D(G) given | {t_lasso:.4} | {:.0} | - |", rate(t_lasso));
-    println!("support recovery (sample + OMP): {:.2}%\n", 100.0 * recovered as f64 / n_problems as f64);
+    println!(
+        "support recovery: sample + OMP {:.2}%, from the grid {:.2}%\n",
+        100.0 * recovered as f64 / n_problems as f64,
+        100.0 * recovered_grid as f64 / n_problems as f64
+    );
 }
 
 fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {

@@ -13,7 +13,8 @@
 //! Kernels: `omp` (batch OMP, standard size, L = 8), `fista` (200 FISTA iterations,
 //! λ = 0.156, the first 5,000 signals), `lars` (the exact LASSO, same signals), `paper-omp`
 //! (OMP with each problem's `D(G)` given, L = 4), `paper-sample-omp` (the crate samples
-//! `D(G)` from the continuous dictionary, then OMP).
+//! `D(G)` from the continuous dictionary, then OMP), `paper-grid-omp` (the crate codes
+//! each problem from its grid, `Pursuit::encode_at`, without forming `D(G)`).
 
 #[path = "support/problems.rs"]
 mod problems;
@@ -109,7 +110,7 @@ fn run(dir: &Path, kernel: &str) -> Result<(), Failure> {
             }
             (count, seconds)
         }
-        "paper-omp" | "paper-sample-omp" => {
+        "paper-omp" | "paper-sample-omp" | "paper-grid-omp" => {
             let lengths: Vec<usize> =
                 read_f64(&dir.join("paper_lengths.f64"))?.iter().map(|&l| l as usize).collect();
             let (all_atoms, all_signals) =
@@ -129,6 +130,18 @@ fn run(dir: &Path, kernel: &str) -> Result<(), Failure> {
                     omp.encode_into(d, &all_signals[s..s + l], &mut work, &mut code)?;
                     codes.push(code.clone());
                     (a, s) = (a + l * 25, s + l);
+                }
+                start.elapsed().as_secs_f64()
+            } else if kernel == "paper-grid-omp" {
+                // The grids come from the same seeded generator as the exported `D(G)`.
+                let paper = PaperProblems::new(PAPER_PROBLEMS);
+                let mut patch_work = Workspace::new();
+                let start = Instant::now();
+                let mut s = 0;
+                for (g, &l) in paper.grids.iter().zip(&lengths) {
+                    omp.encode_at(&paper.dictionary, g, &all_signals[s..s + l], &mut patch_work, &mut code)?;
+                    codes.push(code.clone());
+                    s += l;
                 }
                 start.elapsed().as_secs_f64()
             } else {

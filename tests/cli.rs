@@ -268,7 +268,7 @@ fn denoising_keeps_every_attribute_and_face_and_writes_normals_and_a_report() {
     assert!(report["tangential_move_in_spacings"]["median"].as_f64().is_some());
     assert!(report["left_in_place"].is_array());
     assert_eq!(report["outliers"].as_array().map(Vec::len), Some(0), "a clean synthetic scan has none");
-    let stages = ["estimate", "learn", "extract", "code", "average", "relax"];
+    let stages = ["estimate", "learn", "extract", "code", "average", "relax", "outliers"];
     let seconds = |key: &str| report["timings_seconds"][key].as_f64().unwrap();
     assert!(stages.iter().all(|&s| seconds(s) > 0.0), "{report}");
     assert!(stages.iter().map(|&s| seconds(s)).sum::<f64>() <= seconds("total"), "{report}");

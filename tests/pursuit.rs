@@ -208,3 +208,57 @@ fn pursuit_errors_are_reported_not_panicked() {
         assert!(code.residual_norm.is_finite());
     }
 }
+
+/// Coding from the grid ([`Pursuit::encode_at`]) equals coding the sampled atoms up to
+/// rounding, for OMP and LASSO: in the basis for cosines with `l >= N`, by sampling for
+/// smaller grids and for families without the hook; bad signals and grids get the sampled
+/// path's errors.
+#[test]
+fn coding_from_the_grid_matches_coding_the_sampled_atoms() {
+    use cloud_dictionary::{CosineBasis, ZernikeBasis};
+    use nalgebra::Point2;
+    let mut rng = Rng::new(11);
+    let cosine = BasisDictionary::random(CosineBasis::new(5).unwrap(), 30, 4).unwrap();
+    let zernike = BasisDictionary::random(ZernikeBasis::new(15).unwrap(), 20, 4).unwrap();
+    let omp = Omp::new(OmpParams { sparsity: 4, ..Default::default() }).unwrap();
+    let lasso = Lasso::new(LassoParams { lambda: 0.05, ..Default::default() }).unwrap();
+    let pursuits: [&dyn Pursuit<f64>; 2] = [&omp, &lasso];
+    let dictionaries: [&dyn ContinuousDictionary<f64>; 2] = [&cosine, &zernike];
+    let mut work = Workspace::new();
+    let (mut code, mut sampled) = (SparseCode::new(), SparseCode::new());
+    for l in [10, 25, 60, 130] {
+        let grid: Vec<Point2<f64>> =
+            (0..l).map(|_| Point2::new(rng.uniform_in(-0.7, 0.7), rng.uniform_in(-0.7, 0.7))).collect();
+        let signal: Vec<f64> =
+            grid.iter().map(|u| u.x * u.y + 0.3 * u.x.powi(2) + 0.01 * rng.normal()).collect();
+        for pursuit in pursuits {
+            for dictionary in dictionaries {
+                pursuit.encode_at(dictionary, &grid, &signal, &mut work, &mut code).unwrap();
+                let atoms = dictionary.sample(&grid).unwrap();
+                pursuit.encode_into(atoms.as_view(), &signal, &mut Workspace::new(), &mut sampled).unwrap();
+                assert_eq!(code.support, sampled.support, "l = {l}");
+                for (a, b) in code.values.iter().zip(&sampled.values) {
+                    assert!((a - b).abs() < 1e-8 * (1.0 + b.abs()), "l = {l}: {a} vs {b}");
+                }
+                assert!((code.residual_norm - sampled.residual_norm).abs() < 1e-9, "l = {l}");
+            }
+        }
+    }
+    let grid: Vec<Point2<f64>> = (0..40).map(|i| Point2::new(i as f64 / 50.0, 0.1)).collect();
+    let mut signal = vec![0.5; 40];
+    assert!(matches!(
+        omp.encode_at(&cosine, &grid, &signal[..39], &mut work, &mut code),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    signal[3] = f64::NAN;
+    assert!(matches!(
+        omp.encode_at(&cosine, &grid, &signal, &mut work, &mut code),
+        Err(Error::NonFinite { .. })
+    ));
+    let mut bad_grid = grid.clone();
+    bad_grid[0].x = f64::INFINITY;
+    assert!(matches!(
+        omp.encode_at(&cosine, &bad_grid, &[0.5; 40], &mut work, &mut code),
+        Err(Error::NonFinite { what: "grid", .. })
+    ));
+}

@@ -108,7 +108,7 @@ class DenoiseReport:
     seconds: float
     """Wall time of the run."""
     stage_seconds: Dict[str, float]
-    """Wall time per stage: estimate, learn, extract, code, average, relax."""
+    """Wall time per stage: estimate, learn, extract, code, average, relax, outliers."""
 
 
 def denoise(

@@ -160,6 +160,7 @@ fn stage_seconds<'py>(py: Python<'py>, t: &Timings) -> PyResult<Bound<'py, PyDic
         ("code", t.code),
         ("average", t.average),
         ("relax", t.relax),
+        ("outliers", t.outliers),
     ] {
         stages.set_item(name, d.as_secs_f64())?;
     }

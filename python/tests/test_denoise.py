@@ -31,7 +31,7 @@ def test_a_noisy_sphere_is_denoised_with_the_automatic_estimates():
     assert result.coverage.shape == (3000,) and result.normals is None
     assert len(result.mean_code_sizes) == 2 and result.refine_radius is not None
     assert abs(cd.estimated_noise(noisy) - result.noise) < 1e-12
-    stages = ["estimate", "learn", "extract", "code", "average", "relax"]
+    stages = ["estimate", "learn", "extract", "code", "average", "relax", "outliers"]
     assert sorted(result.stage_seconds) == sorted(stages)
     assert all(result.stage_seconds[s] > 0 for s in stages)
     assert sum(result.stage_seconds.values()) <= result.seconds

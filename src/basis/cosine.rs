@@ -1,10 +1,10 @@
 //! The paper's family: Cartesian products of cosines.
 
-use super::tensor::{sin_small, sin_taylor, Factors, GradedPairs, Tables};
-use super::Basis;
+use super::tensor::{sin_small, sin_taylor, Factors, GradedPairs, Tables, CHUNK, MAX_ORDER};
+use super::{check_normal_equations_args, Basis};
 use crate::error::Result;
 use crate::scalar::Real;
-use nalgebra::Point2;
+use nalgebra::{DMatrixView, DMatrixViewMut, Point2};
 
 /// Products of cosines, `phi_{k,j}(u, v) = cos(π k s(u)) · cos(π j s(v))`, `k, j = 0..K-1`.
 ///
@@ -120,6 +120,88 @@ impl<T: Real> Basis<T> for CosineBasis {
         // degree ~ e·π(K−1)/2·√2 + 30 resolves it to machine precision on the disk.
         6 * self.order() + 30
     }
+
+    /// From the grid's moments: `cos a · cos c = (cos(a − c) + cos(a + c)) / 2` on each
+    /// axis, so `(ΦᵀΦ)_{(k,j),(k',j')}` is a quarter of four entries of
+    /// `H_pq = Σ_i cos(π p s(u_i)) cos(π q s(v_i))`, `p, q < 2K − 1`: `l·(2K − 1)²`
+    /// products (81 per point for `K = 5`) instead of `l·N²` (625). For `K <= 16`.
+    fn sampled_normal_equations_into(
+        &self,
+        grid: &[Point2<T>],
+        signal: &[T],
+        gram: &mut [T],
+        correlations: &mut [T],
+        scratch: &mut Vec<T>,
+    ) -> Result<bool> {
+        let (order, n) = (self.order(), self.pairs.len());
+        let moments = 2 * order - 1;
+        if moments > MAX_ORDER {
+            return Ok(false);
+        }
+        check_normal_equations_args(grid, signal, gram, correlations, n)?;
+        // The cosines of each axis at every point: `left` (one column per point) holds
+        // the 2K − 1 of `u` and then the first K of them times `y`, `cv` (one column per
+        // cosine) those of `v`; then one product gives `H = cuᵀ cv`
+        // ((2K − 1) x (2K − 1)) and, below it, `Y_kj = Σ_i y_i cos(π k s(u_i)) cos(π j s(v_i))`.
+        let l = grid.len();
+        let rows = moments + order;
+        let needed = l * (rows + moments) + rows * moments;
+        if scratch.len() < needed {
+            scratch.resize(needed, T::zero());
+        }
+        let (left, rest) = scratch[..needed].split_at_mut(l * rows);
+        let (cv, product) = rest.split_at_mut(l * moments);
+        let (mut xs, mut ys) = ([T::zero(); CHUNK], [T::zero(); CHUNK]);
+        let mut fu: Tables<T> = [[T::zero(); CHUNK]; MAX_ORDER];
+        let mut fv: Tables<T> = [[T::zero(); CHUNK]; MAX_ORDER];
+        for start in (0..l).step_by(CHUNK) {
+            let len = CHUNK.min(l - start);
+            for (i, p) in grid[start..start + len].iter().enumerate() {
+                (xs[i], ys[i]) = (p.x, p.y);
+            }
+            Cosines::tables(moments, &xs[..len], &mut fu);
+            Cosines::tables(moments, &ys[..len], &mut fv);
+            for p in 0..moments {
+                cv[p * l + start..][..len].copy_from_slice(&fv[p][..len]);
+            }
+            let columns = left[start * rows..(start + len) * rows].chunks_exact_mut(rows);
+            for (i, (column, &y)) in columns.zip(&signal[start..start + len]).enumerate() {
+                let (cosines_u, weighted) = column.split_at_mut(moments);
+                for (c, f) in cosines_u.iter_mut().zip(&fu) {
+                    *c = f[i];
+                }
+                for (w, f) in weighted.iter_mut().zip(&fu) {
+                    *w = f[i] * y;
+                }
+            }
+        }
+        let left = DMatrixView::from_slice(left, rows, l);
+        let cv = DMatrixView::from_slice(cv, l, moments);
+        let mut product = DMatrixViewMut::from_slice(product, rows, moments);
+        product.gemm(T::one(), &left, &cv, T::zero());
+        for (a, (k, j)) in self.pairs.iter().enumerate() {
+            correlations[a] = product[(moments + k, j)];
+        }
+        // Axis by axis: for each pair of u-frequencies (k, k'), the row sums
+        // `H_{|k−k'|,q} + H_{k+k',q}`; then each (j, j') adds two of them.
+        let quarter = crate::scalar::cst::<T>(0.25);
+        let mut row_sums = [T::zero(); MAX_ORDER];
+        for k in 0..order {
+            for k2 in 0..order {
+                for (q, sum) in row_sums.iter_mut().enumerate().take(moments) {
+                    *sum = product[(k.abs_diff(k2), q)] + product[(k + k2, q)];
+                }
+                for j in 0..order {
+                    let row = self.pairs.position(k, j) * n;
+                    for j2 in 0..order {
+                        let value = quarter * (row_sums[j.abs_diff(j2)] + row_sums[j + j2]);
+                        gram[row + self.pairs.position(k2, j2)] = value;
+                    }
+                }
+            }
+        }
+        Ok(true)
+    }
 }
 
 #[cfg(test)]
@@ -141,6 +223,72 @@ mod tests {
                 assert_relative_eq!(*value, expected, epsilon = 1e-13);
             }
         }
+    }
+
+    #[test]
+    fn normal_equations_from_moments_match_the_sampled_ones() {
+        let mut rng = crate::support::rng::Rng::new(5);
+        for order in [1, 2, 5, 8, 16] {
+            let b = CosineBasis::new(order).unwrap();
+            let n = order * order;
+            // 70 points: two full chunks and a partial one, a few beyond the square.
+            let grid: Vec<Point2<f64>> =
+                (0..70).map(|_| Point2::new(rng.uniform_in(-1.1, 1.1), rng.uniform_in(-1.0, 1.0))).collect();
+            let signal: Vec<f64> = (0..70).map(|_| rng.normal()).collect();
+            let (mut gram, mut correlations) = (vec![0.0; n * n], vec![0.0; n]);
+            assert!(b
+                .sampled_normal_equations_into(&grid, &signal, &mut gram, &mut correlations, &mut Vec::new())
+                .unwrap());
+            let phi = b.sample(&grid).unwrap();
+            let expected = phi.transpose() * &phi;
+            let scale = expected.amax();
+            for (x, y) in gram.iter().zip(expected.iter()) {
+                assert!((x - y).abs() < 1e-12 * scale, "order {order}: {x} vs {y}");
+            }
+            let expected = phi.tr_mul(&nalgebra::DVector::from_vec(signal.clone()));
+            for (x, y) in correlations.iter().zip(expected.iter()) {
+                assert!((x - y).abs() < 1e-12 * scale, "order {order}: {x} vs {y}");
+            }
+        }
+        // Above K = 16 the moments do not fit the tables: the caller samples Φ(G).
+        let wide = CosineBasis::new(17).unwrap();
+        let (mut gram, mut correlations) = (vec![0.0; 289 * 289], vec![0.0; 289]);
+        let grid = [Point2::new(0.0, 0.0)];
+        assert!(!wide
+            .sampled_normal_equations_into(&grid, &[1.0], &mut gram, &mut correlations, &mut Vec::new())
+            .unwrap());
+        let b = CosineBasis::new(2).unwrap();
+        let (mut gram, mut correlations) = (vec![0.0; 16], vec![0.0; 4]);
+        assert!(matches!(
+            b.sampled_normal_equations_into(
+                &grid,
+                &[1.0, 2.0],
+                &mut gram,
+                &mut correlations,
+                &mut Vec::new()
+            ),
+            Err(crate::Error::DimensionMismatch { expected: 1, found: 2, .. })
+        ));
+        assert!(matches!(
+            b.sampled_normal_equations_into(
+                &grid,
+                &[1.0],
+                &mut gram[..15],
+                &mut correlations,
+                &mut Vec::new()
+            ),
+            Err(crate::Error::DimensionMismatch { .. })
+        ));
+        assert!(matches!(
+            b.sampled_normal_equations_into(
+                &[Point2::new(f64::NAN, 0.0)],
+                &[1.0],
+                &mut gram,
+                &mut correlations,
+                &mut Vec::new()
+            ),
+            Err(crate::Error::NonFinite { what: "grid", .. })
+        ));
     }
 
     #[test]

@@ -121,6 +121,52 @@ pub trait Basis<T: Real>: Send + Sync {
     fn gram(&self) -> DMatrix<T> {
         DiskQuadrature::rule(self.quadrature_degree()).gram(self)
     }
+
+    /// The sampled normal equations of a grid without forming `Phi(G)`: `Phi(G)ᵀPhi(G)`
+    /// into `gram` (`N x N`, column-major) and `Phi(G)ᵀy` into `correlations` (`N`), for
+    /// families that have a faster way than sampling `Phi(G)` (cosines: from the grid's
+    /// moments, `l·(2K − 1)²` products instead of `l·N²`); `scratch` is a buffer the
+    /// family may grow and reuse between calls. Returns `Ok(false)`, writing nothing, for
+    /// a family without one (the default).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `signal` does not have one value per grid point or
+    /// the buffers are not `N²` and `N` long; [`Error::NonFinite`] if a grid coordinate is
+    /// NaN or infinite.
+    fn sampled_normal_equations_into(
+        &self,
+        grid: &[Point2<T>],
+        signal: &[T],
+        gram: &mut [T],
+        correlations: &mut [T],
+        scratch: &mut Vec<T>,
+    ) -> Result<bool> {
+        let _ = (grid, signal, gram, correlations, scratch);
+        Ok(false)
+    }
+}
+
+/// The checks of [`Basis::sampled_normal_equations_into`], for implementations.
+///
+/// # Errors
+/// As [`Basis::sampled_normal_equations_into`].
+pub fn check_normal_equations_args<T: Real>(
+    grid: &[Point2<T>],
+    signal: &[T],
+    gram: &[T],
+    correlations: &[T],
+    n_functions: usize,
+) -> Result<()> {
+    for (what, expected, found) in [
+        ("signal length vs grid points", grid.len(), signal.len()),
+        ("sampled gram buffer", n_functions * n_functions, gram.len()),
+        ("sampled correlations buffer", n_functions, correlations.len()),
+    ] {
+        if found != expected {
+            return Err(Error::DimensionMismatch { what, expected, found });
+        }
+    }
+    check_grid(grid)
 }
 
 /// The parameters that identify one of the crate's families (what a saved dictionary
@@ -270,6 +316,16 @@ impl<T: Real> Basis<T> for AnyBasis {
     fn sample_into(&self, grid: &[Point2<T>], out: &mut [T]) -> Result<()> {
         self.inner::<T>().sample_into(grid, out)
     }
+    fn sampled_normal_equations_into(
+        &self,
+        grid: &[Point2<T>],
+        signal: &[T],
+        gram: &mut [T],
+        correlations: &mut [T],
+        scratch: &mut Vec<T>,
+    ) -> Result<bool> {
+        self.inner::<T>().sampled_normal_equations_into(grid, signal, gram, correlations, scratch)
+    }
 }
 
 impl KnownBasis for AnyBasis {
@@ -303,6 +359,16 @@ impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
     }
     fn gram(&self) -> DMatrix<T> {
         (**self).gram()
+    }
+    fn sampled_normal_equations_into(
+        &self,
+        grid: &[Point2<T>],
+        signal: &[T],
+        gram: &mut [T],
+        correlations: &mut [T],
+        scratch: &mut Vec<T>,
+    ) -> Result<bool> {
+        (**self).sampled_normal_equations_into(grid, signal, gram, correlations, scratch)
     }
 }
 

@@ -65,6 +65,8 @@ pub(crate) trait Factors<T: Real> {
 pub(crate) struct GradedPairs {
     order: usize,
     pairs: Vec<(usize, usize)>,
+    /// `positions[k * K + j]`: the index of pair `(k, j)`.
+    positions: Vec<usize>,
 }
 
 impl GradedPairs {
@@ -76,7 +78,11 @@ impl GradedPairs {
         let mut pairs: Vec<(usize, usize)> =
             (0..order).flat_map(|k| (0..order).map(move |j| (k, j))).collect();
         pairs.sort_by_key(|&(k, j)| (k + j, j));
-        Ok(Self { order, pairs })
+        let mut positions = vec![0; order * order];
+        for (index, &(k, j)) in pairs.iter().enumerate() {
+            positions[k * order + j] = index;
+        }
+        Ok(Self { order, pairs, positions })
     }
 
     pub(crate) fn order(&self) -> usize {
@@ -89,6 +95,17 @@ impl GradedPairs {
 
     pub(crate) fn get(&self, index: usize) -> Option<(usize, usize)> {
         self.pairs.get(index).copied()
+    }
+
+    /// The index of pair `(k, j)` (`k, j < K`).
+    #[inline]
+    pub(crate) fn position(&self, k: usize, j: usize) -> usize {
+        self.positions[k * self.order + j]
+    }
+
+    /// The pairs in order.
+    pub(crate) fn iter(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.pairs.iter().copied()
     }
 
     /// [`Basis::eval_strided`](super::Basis::eval_strided) of the family with factors

@@ -2,7 +2,7 @@
 
 use super::units::NoiseLevel;
 use crate::code::SparseCode;
-use crate::dictionary::{ContinuousDictionary, GridSampler};
+use crate::dictionary::ContinuousDictionary;
 use crate::error::Result;
 use crate::geometry::Patch;
 use crate::pursuit::{Pursuit, Workspace};
@@ -13,7 +13,6 @@ use crate::pursuit::{Pursuit, Workspace};
 pub(crate) struct Coder<'a> {
     dictionary: Option<&'a dyn ContinuousDictionary<f64>>,
     pursuit: &'a dyn Pursuit<f64>,
-    sampler: GridSampler<f64>,
     work: Workspace<f64>,
 }
 
@@ -22,7 +21,7 @@ impl<'a> Coder<'a> {
         dictionary: Option<&'a dyn ContinuousDictionary<f64>>,
         pursuit: &'a dyn Pursuit<f64>,
     ) -> Self {
-        Self { dictionary, pursuit, sampler: GridSampler::new(), work: Workspace::new() }
+        Self { dictionary, pursuit, work: Workspace::new() }
     }
 
     /// `patch`'s code and mean squared residual.
@@ -34,9 +33,14 @@ impl<'a> Coder<'a> {
         let Some(dictionary) = self.dictionary else {
             return Ok((SparseCode::new(), patch.signal.norm_squared() / l));
         };
-        let atoms = self.sampler.sample(dictionary, &patch.grid)?;
         let mut code = SparseCode::new();
-        self.pursuit.encode_into(atoms, patch.signal.as_slice(), &mut self.work, &mut code)?;
+        self.pursuit.encode_at(
+            dictionary,
+            &patch.grid,
+            patch.signal.as_slice(),
+            &mut self.work,
+            &mut code,
+        )?;
         let mse = code.residual_norm * code.residual_norm / l;
         Ok((code, mse))
     }

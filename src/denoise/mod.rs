@@ -181,6 +181,8 @@ pub struct Timings {
     pub average: Duration,
     /// Tangential relaxation and its re-projection onto the fits.
     pub relax: Duration,
+    /// Flagging the outliers ([`DenoiseParams::outliers`]).
+    pub outliers: Duration,
     /// Everything, with the spatial ordering and what the stages above leave out.
     pub total: Duration,
 }
@@ -425,6 +427,7 @@ impl Denoiser {
             }
             None => last.out,
         };
+        let outliers_start = Instant::now();
         let outliers = match self.params.outliers {
             true => {
                 let limit = OUTLIER_SIGMAS * estimates.noise.cloud();
@@ -442,7 +445,11 @@ impl Denoiser {
             refine_radius: estimates.refine_radius,
             noise: estimates.noise.cloud(),
             dictionary,
-            timings: clock.fill(Timings { total: start.elapsed(), ..timings }),
+            timings: clock.fill(Timings {
+                outliers: outliers_start.elapsed(),
+                total: start.elapsed(),
+                ..timings
+            }),
             normals,
             outliers,
         })

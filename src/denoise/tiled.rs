@@ -656,6 +656,7 @@ fn add_timings(a: Timings, b: Timings) -> Timings {
         code: a.code + b.code,
         average: a.average + b.average,
         relax: a.relax + b.relax,
+        outliers: a.outliers + b.outliers,
         total: a.total + b.total,
     }
 }

@@ -168,6 +168,28 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T> for BasisDictionary<T, B> {
         self.basis.quadrature_degree()
     }
 
+    /// When the family computes them without `Φ(G)`
+    /// ([`Basis::sampled_normal_equations_into`]) and the grid has at least `N` points
+    /// (below that, sampling `D(G)` costs less).
+    fn normal_equations_in_basis(
+        &self,
+        grid: &[Point2<T>],
+        signal: &[T],
+        gram: &mut Vec<T>,
+        correlations: &mut Vec<T>,
+        scratch: &mut Vec<T>,
+    ) -> Result<Option<&DMatrix<T>>> {
+        let n = self.n_functions();
+        if grid.len() < n {
+            return Ok(None);
+        }
+        // The family writes every entry.
+        gram.resize(n * n, T::zero());
+        correlations.resize(n, T::zero());
+        let done = self.basis.sampled_normal_equations_into(grid, signal, gram, correlations, scratch)?;
+        Ok(done.then_some(&self.coefficients))
+    }
+
     /// `c = A z` (only the support), then `ŵ(u) = Φ(u) c` point by point.
     fn synthesize_into(
         &self,

@@ -133,6 +133,29 @@ pub trait ContinuousDictionary<T: Real>: Send + Sync {
         Ok(())
     }
 
+    /// The coding problem of `signal`, sampled at `grid`, in a basis, for dictionaries
+    /// `D = Φ A` that can build it without sampling `D(G)` and find that cheaper:
+    /// `Φ(G)ᵀΦ(G)` into `gram` (`N x N`, column-major) and `Φ(G)ᵀy` into `correlations`
+    /// (`N`), returning `A`; `scratch` is a buffer the dictionary may grow and reuse.
+    /// [`Pursuit::encode_at`](crate::Pursuit::encode_at) codes from these
+    /// (`DᵀD = Aᵀ(Φ(G)ᵀΦ(G))A`, `Dᵀy = Aᵀ(Φ(G)ᵀy)`) instead of `D(G)`. The default, and
+    /// a dictionary for which sampling is cheaper, returns `Ok(None)`.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `signal` does not have one value per grid point;
+    /// [`Error::NonFinite`] if a grid coordinate is NaN or infinite.
+    fn normal_equations_in_basis(
+        &self,
+        grid: &[Point2<T>],
+        signal: &[T],
+        gram: &mut Vec<T>,
+        correlations: &mut Vec<T>,
+        scratch: &mut Vec<T>,
+    ) -> Result<Option<&DMatrix<T>>> {
+        let _ = (grid, signal, gram, correlations, scratch);
+        Ok(None)
+    }
+
     /// [`synthesize_into`](Self::synthesize_into) into a new vector.
     ///
     /// # Errors
@@ -200,6 +223,16 @@ impl<T: Real, D: ContinuousDictionary<T> + ?Sized> ContinuousDictionary<T> for B
         out: &mut [T],
     ) -> Result<()> {
         (**self).synthesize_into(grid, code, scratch, out)
+    }
+    fn normal_equations_in_basis(
+        &self,
+        grid: &[Point2<T>],
+        signal: &[T],
+        gram: &mut Vec<T>,
+        correlations: &mut Vec<T>,
+        scratch: &mut Vec<T>,
+    ) -> Result<Option<&DMatrix<T>>> {
+        (**self).normal_equations_in_basis(grid, signal, gram, correlations, scratch)
     }
     fn atom_norms(&self) -> DVector<T> {
         (**self).atom_norms()

@@ -5,9 +5,14 @@
 //! them, which does not grow where the plane misfits (a tube thinner than the
 //! neighbourhood), whichever is smaller.
 
+use crate::geometry::patch::knn_grid;
 use crate::geometry::PointCloud;
-use crate::support::parallel::map_indices;
+use crate::support::parallel::map_blocks;
 use nalgebra::{Matrix3, Point3, Vector3};
+
+/// Input points per block of queries (each block's queries run in order, each ball sized
+/// by the one before).
+const QUERY_BLOCK: usize = 1024;
 
 /// Output points whose plane an input point is measured against.
 pub const OUTLIER_NEIGHBOURS: usize = 16;
@@ -18,34 +23,55 @@ pub const OUTLIER_NEIGHBOURS: usize = 16;
 /// denoised positions, indexed as `input`. With fewer than three other points, the
 /// distance to the nearest one (0 without any). The same result on any thread count.
 ///
-/// Costs a nearest-neighbour query per point.
+/// Costs a nearest-neighbour query per point (ball queries in a grid of cells).
 ///
 /// # Panics
 /// Never: an `output` of another length than `input` measures every point against all of
 /// `output`'s points.
 pub fn surface_distances(input: &[Point3<f64>], output: &PointCloud<f64>) -> Vec<f64> {
-    map_indices(input.len(), |i| {
-        let p = input[i];
-        let others: Vec<(usize, f64)> =
-            output.nearest(&p, OUTLIER_NEIGHBOURS + 1).into_iter().filter(|&(j, _)| j != i).collect();
-        let nearest = others.first().map_or(0.0, |&(_, d)| d);
-        let near: Vec<Point3<f64>> =
-            others.iter().take(OUTLIER_NEIGHBOURS).map(|&(j, _)| output.points()[j]).collect();
-        match near.len() {
-            0..=2 => nearest,
-            count => {
-                let centroid = near.iter().fold(Vector3::zeros(), |acc, q| acc + q.coords) / count as f64;
-                let covariance = near.iter().fold(Matrix3::zeros(), |acc, q| {
-                    let d = q.coords - centroid;
-                    acc + d * d.transpose()
-                });
-                let eigen = covariance.symmetric_eigen();
-                let smallest = eigen.eigenvalues.imin();
-                let normal = eigen.eigenvectors.column(smallest).into_owned();
-                (p.coords - centroid).dot(&normal).abs().min(nearest)
-            }
+    // The nearest outputs by ball queries in a grid of cells about their size, each
+    // ball sized from the previous query's (the same answers as a nearest-neighbour
+    // search, whatever the sizes).
+    let grid = knn_grid(output, OUTLIER_NEIGHBOURS + 1);
+    let queries = |range: std::ops::Range<usize>| {
+        let mut hint = 0.0;
+        let mut distances = Vec::with_capacity(range.len());
+        for i in range {
+            let (nearest, kth) =
+                output.nearest_hinted(grid.as_ref(), &input[i], OUTLIER_NEIGHBOURS + 1, hint * 1.25);
+            hint = kth;
+            distances.push(distance_to_surface(input[i], i, nearest, output));
         }
-    })
+        distances
+    };
+    map_blocks(input.len(), QUERY_BLOCK, queries).concat()
+}
+
+/// [`surface_distances`] of input point `i` at `p`, given its nearest outputs.
+fn distance_to_surface(
+    p: Point3<f64>,
+    i: usize,
+    nearest: Vec<(usize, f64)>,
+    output: &PointCloud<f64>,
+) -> f64 {
+    let others: Vec<(usize, f64)> = nearest.into_iter().filter(|&(j, _)| j != i).collect();
+    let nearest = others.first().map_or(0.0, |&(_, d)| d);
+    let near: Vec<Point3<f64>> =
+        others.iter().take(OUTLIER_NEIGHBOURS).map(|&(j, _)| output.points()[j]).collect();
+    match near.len() {
+        0..=2 => nearest,
+        count => {
+            let centroid = near.iter().fold(Vector3::zeros(), |acc, q| acc + q.coords) / count as f64;
+            let covariance = near.iter().fold(Matrix3::zeros(), |acc, q| {
+                let d = q.coords - centroid;
+                acc + d * d.transpose()
+            });
+            let eigen = covariance.symmetric_eigen();
+            let smallest = eigen.eigenvalues.imin();
+            let normal = eigen.eigenvectors.column(smallest).into_owned();
+            (p.coords - centroid).dot(&normal).abs().min(nearest)
+        }
+    }
 }
 
 #[cfg(test)]

@@ -811,7 +811,7 @@ impl<T: Real> Scratch<T> {
 /// A grid for the `k`-nearest queries of every point of `cloud`: cells 1.25 times the median
 /// `k`-th distance of 64 points spread over the cloud (`None` when that is 0 or the points
 /// are too spread out for a grid).
-fn knn_grid<T: Real>(cloud: &PointCloud<T>, k: usize) -> Option<CellGrid> {
+pub(crate) fn knn_grid<T: Real>(cloud: &PointCloud<T>, k: usize) -> Option<CellGrid> {
     let n = cloud.n_points();
     let mut kth: Vec<f64> = (0..64.min(n))
         .map(|s| {

@@ -15,16 +15,17 @@ mod lars;
 mod lasso;
 
 pub use lasso::{Lasso, LassoAlgorithm, LassoParams};
-pub(crate) use normal::{batch_gram, zeroed};
+pub(crate) use normal::{batch_gram, signal_energy, zeroed};
 pub use normal::{Gram, NormalEquations};
 pub use omp::{Omp, OmpParams, NEGLIGIBLE_ATOM_NORM};
 pub use scratch::{Scratch, Workspace};
 
 use crate::code::SparseCode;
+use crate::dictionary::ContinuousDictionary;
 use crate::error::Result;
 use crate::scalar::Real;
 use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
-use nalgebra::{DMatrix, DMatrixView, DVector};
+use nalgebra::{DMatrix, DMatrixView, DVector, Point2};
 
 /// Finds a sparse code `z` with `D z ≈ y`.
 ///
@@ -112,6 +113,66 @@ pub trait Pursuit<T: Real>: Send + Sync {
         self.encode_normal(&problem, &mut work.scratch, code)
     }
 
+    /// Codes `signal`, sampled at `grid`, against a continuous dictionary, reusing `work`
+    /// and overwriting `code`: the code of `y ≈ D(G) z`. From the normal equations in the
+    /// dictionary's basis where it builds them
+    /// ([`ContinuousDictionary::normal_equations_in_basis`]: a [`BasisDictionary`] over
+    /// cosines, from the grid's moments, never forming `D(G)`), otherwise from `D(G)`
+    /// sampled into `work`; the two give the same code up to rounding.
+    ///
+    /// # Example
+    /// ```
+    /// use cloud_dictionary::{BasisDictionary, ContinuousDictionary, CosineBasis, Omp, OmpParams};
+    /// use cloud_dictionary::{Pursuit, SparseCode, Workspace};
+    /// use nalgebra::Point2;
+    /// let dict = BasisDictionary::identity(CosineBasis::new(5)?, 25)?;
+    /// let grid: Vec<_> = (0..100)
+    ///     .map(|i| Point2::new((i % 10) as f64 / 5.0 - 0.9, (i / 10) as f64 / 5.0 - 0.9))
+    ///     .collect();
+    /// // y = 2 d_3 − d_7 on the grid.
+    /// let atoms = dict.sample(&grid)?;
+    /// let signal: Vec<f64> = (atoms.column(3) * 2.0 - atoms.column(7)).iter().copied().collect();
+    /// let omp = Omp::new(OmpParams { sparsity: 4, ..Default::default() })?;
+    /// let (mut work, mut code) = (Workspace::new(), SparseCode::new());
+    /// omp.encode_at(&dict, &grid, &signal, &mut work, &mut code)?;
+    /// assert_eq!(code.support, vec![3, 7]);
+    /// assert!(code.residual_norm < 1e-6);
+    /// # Ok::<(), cloud_dictionary::Error>(())
+    /// ```
+    ///
+    /// [`BasisDictionary`]: crate::BasisDictionary
+    ///
+    /// # Errors
+    /// As [`encode_into`](Pursuit::encode_into); [`Error::NonFinite`](crate::Error::NonFinite)
+    /// for a non-finite grid point.
+    fn encode_at(
+        &self,
+        dictionary: &dyn ContinuousDictionary<T>,
+        grid: &[Point2<T>],
+        signal: &[T],
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) -> Result<()> {
+        let Workspace { problem, scratch, sampler, basis_gram, basis_correlations, basis_scratch } = work;
+        let energy = signal_energy(grid.len(), dictionary.n_atoms(), signal)?;
+        if let Some(coefficients) = dictionary.normal_equations_in_basis(
+            grid,
+            signal,
+            basis_gram,
+            basis_correlations,
+            basis_scratch,
+        )? {
+            let in_basis = problem.in_basis(coefficients, basis_gram, basis_correlations, energy, grid.len());
+            // Norms that overflow: the sampled atoms' checks report them.
+            if in_basis.atom_norms2().iter().all(|x| x.is_finite()) {
+                return self.encode_normal(&in_basis, scratch, code);
+            }
+        }
+        let atoms = sampler.sample(dictionary, grid)?;
+        let sampled = problem.for_atoms(atoms, signal)?;
+        self.encode_normal(&sampled, scratch, code)
+    }
+
     /// Codes one signal, allocating a fresh workspace and code.
     ///
     /// # Errors
@@ -158,6 +219,16 @@ impl<T: Real, P: Pursuit<T> + ?Sized> Pursuit<T> for Box<P> {
         code: &mut SparseCode<T>,
     ) -> Result<()> {
         (**self).encode_into(atoms, signal, work, code)
+    }
+    fn encode_at(
+        &self,
+        dictionary: &dyn ContinuousDictionary<T>,
+        grid: &[Point2<T>],
+        signal: &[T],
+        work: &mut Workspace<T>,
+        code: &mut SparseCode<T>,
+    ) -> Result<()> {
+        (**self).encode_at(dictionary, grid, signal, work, code)
     }
     fn encode_batch(&self, atoms: &DMatrix<T>, signals: &DMatrix<T>) -> Result<Vec<SparseCode<T>>> {
         (**self).encode_batch(atoms, signals)

@@ -291,7 +291,13 @@ pub(crate) fn zeroed<T: Real>(buffer: &mut Vec<T>, len: usize) -> &mut [T] {
 
 /// Shape checks of a single signal against sampled atoms; returns `‖y‖²`.
 pub(crate) fn check_signal<T: Real>(atoms: &DMatrixView<'_, T>, signal: &[T]) -> Result<T> {
-    check_shapes(atoms.nrows(), atoms.ncols(), signal.len())?;
+    signal_energy(atoms.nrows(), atoms.ncols(), signal)
+}
+
+/// The checks of a single signal against `rows x cols` sampled atoms (shapes, finite
+/// values, an energy that does not overflow); returns `‖y‖²`.
+pub(crate) fn signal_energy<T: Real>(rows: usize, cols: usize, signal: &[T]) -> Result<T> {
+    check_shapes(rows, cols, signal.len())?;
     let energy = dot(signal, signal);
     if !energy.is_finite() {
         check_finite("signal", signal.iter())?;

@@ -1,20 +1,36 @@
 //! Named scratch buffers: what each solver reuses between calls.
 
 use super::normal::ProblemBuffers;
+use crate::dictionary::GridSampler;
+use crate::scalar::Real;
 
-/// Everything [`Pursuit::encode_into`](super::Pursuit::encode_into) reuses between calls:
-/// the buffers of the coding problem it builds from `D(G)` and `y`, and the solver's
-/// [`Scratch`]. Opaque: create one per thread and pass it to every call.
+/// Everything [`Pursuit::encode_into`](super::Pursuit::encode_into) and
+/// [`Pursuit::encode_at`](super::Pursuit::encode_at) reuse between calls: the buffers of
+/// the coding problem they build (from `D(G)` and `y`, or in the dictionary's basis), the
+/// sampled atoms and the solver's [`Scratch`]. Opaque: create one per thread and pass it
+/// to every call.
 #[derive(Debug, Clone)]
 pub struct Workspace<T> {
     pub(crate) problem: ProblemBuffers<T>,
     pub(crate) scratch: Scratch<T>,
+    pub(crate) sampler: GridSampler<T>,
+    /// `Φ(G)ᵀΦ(G)`, `Φ(G)ᵀy` and the dictionary's own buffer.
+    pub(crate) basis_gram: Vec<T>,
+    pub(crate) basis_correlations: Vec<T>,
+    pub(crate) basis_scratch: Vec<T>,
 }
 
-impl<T> Workspace<T> {
+impl<T: Real> Workspace<T> {
     /// Empty buffers; they grow to the largest problem seen.
     pub fn new() -> Self {
-        Self { problem: ProblemBuffers::new(), scratch: Scratch::new() }
+        Self {
+            problem: ProblemBuffers::new(),
+            scratch: Scratch::new(),
+            sampler: GridSampler::new(),
+            basis_gram: Vec::new(),
+            basis_correlations: Vec::new(),
+            basis_scratch: Vec::new(),
+        }
     }
 
     /// The solver scratch, for calling [`Pursuit::encode_normal`](super::Pursuit::encode_normal)
@@ -127,7 +143,7 @@ pub(crate) struct LassoScratch<T> {
 }
 
 // Derived `Default` would require `T: Default`.
-impl<T> Default for Workspace<T> {
+impl<T: Real> Default for Workspace<T> {
     fn default() -> Self {
         Self::new()
     }

@@ -299,6 +299,7 @@ fn timings_json(t: &cloud_dictionary::denoise::Timings) -> serde_json::Value {
         "code": t.code.as_secs_f64(),
         "average": t.average.as_secs_f64(),
         "relax": t.relax.as_secs_f64(),
+        "outliers": t.outliers.as_secs_f64(),
         "total": t.total.as_secs_f64(),
     })
 }
