@@ -44,7 +44,7 @@ use crate::dictionary::{BasisDictionary, ContinuousDictionary};
 use crate::error::check_at_most;
 use crate::error::Result;
 use crate::geometry::{
-    orient_normals, surface_distances, CentreStrategy, CloudGraph, Reconstruction, RobustMean,
+    far_from_surface, orient_normals, CentreStrategy, CloudGraph, Reconstruction, RobustMean,
     ORIENTATION_NEIGHBOURS,
 };
 use crate::geometry::{
@@ -431,8 +431,7 @@ impl Denoiser {
         let outliers = match self.params.outliers {
             true => {
                 let limit = OUTLIER_SIGMAS * estimates.noise.cloud();
-                let output = PointCloud::new(points.points.clone())?;
-                Some(surface_distances(cloud.points(), &output).into_iter().map(|d| d > limit).collect())
+                Some(far_from_surface(cloud.points(), &points.points, limit)?)
             }
             false => None,
         };

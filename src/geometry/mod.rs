@@ -23,7 +23,7 @@ pub use cloud::{PointCloud, Spacing};
 pub(crate) use frame::{fit_frame, split_local};
 pub use frame::{Degeneracy, LocalFrame, NormalOrientation, ISOTROPY_TOLERANCE};
 pub use orient::{orient_normals, ORIENTATION_NEIGHBOURS};
-pub use outliers::{surface_distances, OUTLIER_NEIGHBOURS};
+pub use outliers::{far_from_surface, surface_distances, INDEX_WINDOW, OUTLIER_NEIGHBOURS};
 pub(crate) use patch::{covering_centres, covering_reach, CloudGraph, PatchSource};
 pub use patch::{CentreStrategy, Neighbourhood, Patch, PatchExtractor, PatchParams, PatchSet, SkippedPatch};
 pub use reconstruct::{Accumulator, Reconstruction, RobustMean, Weighting};

@@ -5,9 +5,11 @@
 //! them, which does not grow where the plane misfits (a tube thinner than the
 //! neighbourhood), whichever is smaller.
 
+use crate::error::Result;
+use crate::geometry::grid::distance2;
 use crate::geometry::patch::knn_grid;
 use crate::geometry::PointCloud;
-use crate::support::parallel::map_blocks;
+use crate::support::parallel::{map, map_blocks};
 use nalgebra::{Matrix3, Point3, Vector3};
 
 /// Input points per block of queries (each block's queries run in order, each ball sized
@@ -46,6 +48,43 @@ pub fn surface_distances(input: &[Point3<f64>], output: &PointCloud<f64>) -> Vec
     };
     map_blocks(input.len(), QUERY_BLOCK, queries).concat()
 }
+
+/// Whether each point of `input` is farther than `limit` from the surface the points of
+/// `output` (indexed as `input`) describe: `surface_distances(input, output)[i] > limit`,
+/// with the same answers. A point with another output within `limit` among its
+/// [`INDEX_WINDOW`] neighbours in index order on either side (a cloud in spatial order
+/// has them nearby) is within `limit` of the surface, so only the others are measured,
+/// in a spatial index built for them.
+///
+/// # Errors
+/// [`Error::NonFinite`](crate::Error::NonFinite) if a point of `output` is not finite and
+/// a point must be measured.
+pub fn far_from_surface(input: &[Point3<f64>], output: &[Point3<f64>], limit: f64) -> Result<Vec<bool>> {
+    let as_array = |p: &Point3<f64>| [p.x, p.y, p.z];
+    let vouched = |i: usize| {
+        let window = i.saturating_sub(INDEX_WINDOW)..(i + INDEX_WINDOW + 1).min(output.len());
+        let p = as_array(&input[i]);
+        // The distance as the spatial index computes it, so the bound is exact.
+        window.filter(|&j| j != i).any(|j| distance2(&p, &as_array(&output[j])).sqrt() <= limit)
+    };
+    let unsure: Vec<usize> = (0..input.len()).filter(|&i| !vouched(i)).collect();
+    let mut flags = vec![false; input.len()];
+    if unsure.is_empty() {
+        return Ok(flags);
+    }
+    let output = PointCloud::new(output.to_vec())?;
+    let distances = map(&unsure, |&i| {
+        distance_to_surface(input[i], i, output.nearest(&input[i], OUTLIER_NEIGHBOURS + 1), &output)
+    });
+    for (&i, d) in unsure.iter().zip(distances) {
+        flags[i] = d > limit;
+    }
+    Ok(flags)
+}
+
+/// Output points before and after a point in index order that
+/// [`far_from_surface`] tries before measuring the point.
+pub const INDEX_WINDOW: usize = 4;
 
 /// [`surface_distances`] of input point `i` at `p`, given its nearest outputs.
 fn distance_to_surface(
@@ -98,8 +137,14 @@ mod tests {
                 .enumerate()
                 .map(|(i, p)| if i < 2000 { Point3::new(p.x, p.y, 0.0) } else { *p })
                 .collect();
-            let d = surface_distances(&input, &PointCloud::new(output).unwrap());
+            let output = PointCloud::new(output).unwrap();
+            let d = surface_distances(&input, &output);
             assert!((d[2000] - 0.4).abs() < 1e-9 && (d[2001] - 0.3).abs() < 1e-9, "{:?}", &d[2000..]);
+            // The flags skip the planes of points near another output, with the same answers.
+            for limit in [0.0, 0.005, 0.02, 0.35, 1.0] {
+                let flags = far_from_surface(&input, output.points(), limit).unwrap();
+                assert!(flags.iter().zip(&d).all(|(&f, &x)| f == (x > limit)), "limit {limit}");
+            }
             assert!(
                 d[..2000].iter().all(|&x| x < 0.06),
                 "{}",
@@ -116,9 +161,17 @@ mod tests {
             .collect();
         let d = surface_distances(&tube, &PointCloud::new(tube.clone()).unwrap());
         assert!(d.iter().all(|&x| x <= 0.0105), "{}", d.iter().fold(0.0f64, |a, &b| a.max(b)));
+        // In index order each ring's points vouch for each other (0.0105 apart): the same
+        // flags with and without measuring.
+        for limit in [0.001, 0.0105, 0.02] {
+            let flags = far_from_surface(&tube, &tube, limit).unwrap();
+            assert!(flags.iter().zip(&d).all(|(&f, &x)| f == (x > limit)), "limit {limit}");
+        }
         // Fewer than three others: the nearest one's distance; none: 0.
         let pair = PointCloud::new(vec![Point3::origin(), Point3::new(5.0, 0.0, 0.0)]).unwrap();
-        assert_eq!(surface_distances(&[Point3::new(1.0, 0.0, 0.0), Point3::origin()], &pair), vec![4.0, 0.0]);
+        let far_and_near = [Point3::new(1.0, 0.0, 0.0), Point3::origin()];
+        assert_eq!(surface_distances(&far_and_near, &pair), vec![4.0, 0.0]);
+        assert_eq!(far_from_surface(&far_and_near, pair.points(), 3.9).unwrap(), vec![true, false]);
         let single = PointCloud::new(vec![Point3::origin()]).unwrap();
         assert_eq!(surface_distances(single.points(), &single), vec![0.0]);
     }
