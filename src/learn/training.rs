@@ -149,6 +149,22 @@ impl<T: Real> Cache<T> {
                 .map(|g| {
                     let grid = &data.grids[members[g][0]];
                     let l = grid.len();
+                    // A grid of one signal: the family's own normal equations where it
+                    // has them (no Φ(G)), for grids of at least N points.
+                    if let [only] = members[g][..] {
+                        let (mut p, mut b) = (vec![T::zero(); n * n], vec![T::zero(); n]);
+                        if l >= n
+                            && basis.sampled_normal_equations_into(
+                                grid,
+                                data.signals[only].as_slice(),
+                                &mut p,
+                                &mut b,
+                                &mut Vec::new(),
+                            )?
+                        {
+                            return Ok((p, l, vec![b]));
+                        }
+                    }
                     let mut phi = vec![T::zero(); l * n];
                     basis.sample_into(grid, &mut phi)?;
                     let phi = DMatrixView::from_slice(&phi, l, n);
