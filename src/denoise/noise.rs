@@ -14,9 +14,7 @@
 //! [`BALL_SIGMAS`] σ, never below the radius of [`MIN_BALL_POINTS`] points (nor above that
 //! of [`MAX_BALL_POINTS`]), iterated from that smallest radius up until the radius and the
 //! estimate settle: where several radii are consistent (a thin part, whose two sides a
-//! wide ball reads as noise), the search stops at the smallest; one that comes back to a
-//! radius it read (the sheets and counts tipping the estimate back and forth) stops with
-//! the median of the estimates around the cycle. After the first step each
+//! wide ball reads as noise), the search stops at the smallest. After the first step each
 //! ball keeps only its centre's sheet (`geometry::sheet`), at the estimate before. The
 //! sampling density enters only through
 //! the points per ball, which the calibration matches, so the estimate holds on dense,
@@ -77,9 +75,6 @@ pub(crate) struct NoiseSearch {
     steps: usize,
     /// The centres, chosen on the first step's cloud.
     centres: Vec<Point3<f64>>,
-    /// The radius and the estimate of each step after the first (whose balls keep every
-    /// sheet).
-    read: Vec<(f64, f64)>,
 }
 
 impl NoiseSearch {
@@ -93,7 +88,6 @@ impl NoiseSearch {
             sigma: None,
             steps: 0,
             centres: Vec::new(),
-            read: Vec::new(),
         })
     }
 
@@ -149,28 +143,9 @@ impl NoiseSearch {
         if settled || self.steps >= MAX_STEPS {
             return Ok(Some(sigma));
         }
-        // Back to a radius read before: the search cycles (a ball size where the sheets
-        // and counts tip the estimate back and forth), so it stops there.
-        if sheet.is_some() {
-            self.read.push((radius, sigma));
-            if let Some(sigma) = cycle_estimate(&self.read, next) {
-                return Ok(Some(sigma));
-            }
-        }
         self.radius = next;
         Ok(None)
     }
-}
-
-/// When the next radius `next` is one already read (within [`SETTLED`]) in `read`
-/// (radius, estimate per step, in order): the median of the estimates from that step on,
-/// around the cycle.
-fn cycle_estimate(read: &[(f64, f64)], next: f64) -> Option<f64> {
-    let start = read.iter().position(|&(r, _)| (next - r).abs() <= SETTLED * r)?;
-    let mut cycle: Vec<f64> = read[start..].iter().map(|&(_, s)| s).collect();
-    cycle.sort_by(f64::total_cmp);
-    let mid = cycle.len() / 2;
-    Some(if cycle.len() % 2 == 1 { cycle[mid] } else { 0.5 * (cycle[mid - 1] + cycle[mid]) })
 }
 
 /// Estimates the noise standard deviation of a sampled surface, in the cloud's units: the
@@ -337,19 +312,6 @@ mod tests {
         assert!(search.steps <= MAX_STEPS);
         // About a third of the ball it settled in: the volume reads as noise.
         assert!(sigma.is_finite() && sigma > 0.05, "{sigma}");
-    }
-
-    /// A search back at a radius it read stops with the median of the cycle's estimates;
-    /// a new radius goes on.
-    #[test]
-    fn a_search_that_cycles_stops_at_the_median_of_the_cycle() {
-        let read = [(0.0331, 0.0105), (0.0324, 0.0116), (0.0347, 0.0112), (0.0335, 0.0108)];
-        // Back at the second radius: three steps around the cycle.
-        assert_eq!(cycle_estimate(&read, 0.0324), Some(0.0112));
-        // Back at the third: two steps, their mean.
-        assert!(cycle_estimate(&read, 0.0347).is_some_and(|s| (s - 0.0110).abs() < 1e-12));
-        assert_eq!(cycle_estimate(&read, 0.0360), None);
-        assert_eq!(cycle_estimate(&[], 0.0325), None);
     }
 
     /// The calibration is the estimator itself on simulated balls: a plane's noise comes
