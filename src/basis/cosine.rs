@@ -129,8 +129,8 @@ impl<T: Real> Basis<T> for CosineBasis {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut [T],
-        correlations: &mut [T],
+        gram: &mut Vec<T>,
+        correlations: &mut Vec<T>,
         scratch: &mut Vec<T>,
     ) -> Result<bool> {
         let (order, n) = (self.order(), self.pairs.len());
@@ -138,7 +138,10 @@ impl<T: Real> Basis<T> for CosineBasis {
         if moments > MAX_ORDER {
             return Ok(false);
         }
-        check_normal_equations_args(grid, signal, gram, correlations, n)?;
+        check_normal_equations_args(grid, signal)?;
+        // Every entry is written below.
+        gram.resize(n * n, T::zero());
+        correlations.resize(n, T::zero());
         // The cosines of each axis at every point: `left` (one column per point) holds
         // the 2K − 1 of `u` and then the first K of them times `y`, `cv` (one column per
         // cosine) those of `v`; then one product gives `H = cuᵀ cv`
@@ -252,11 +255,12 @@ mod tests {
         }
         // Above K = 16 the moments do not fit the tables: the caller samples Φ(G).
         let wide = CosineBasis::new(17).unwrap();
-        let (mut gram, mut correlations) = (vec![0.0; 289 * 289], vec![0.0; 289]);
+        let (mut gram, mut correlations) = (Vec::new(), Vec::new());
         let grid = [Point2::new(0.0, 0.0)];
         assert!(!wide
             .sampled_normal_equations_into(&grid, &[1.0], &mut gram, &mut correlations, &mut Vec::new())
             .unwrap());
+        assert!(gram.is_empty() && correlations.is_empty());
         let b = CosineBasis::new(2).unwrap();
         let (mut gram, mut correlations) = (vec![0.0; 16], vec![0.0; 4]);
         assert!(matches!(
@@ -268,16 +272,6 @@ mod tests {
                 &mut Vec::new()
             ),
             Err(crate::Error::DimensionMismatch { expected: 1, found: 2, .. })
-        ));
-        assert!(matches!(
-            b.sampled_normal_equations_into(
-                &grid,
-                &[1.0],
-                &mut gram[..15],
-                &mut correlations,
-                &mut Vec::new()
-            ),
-            Err(crate::Error::DimensionMismatch { .. })
         ));
         assert!(matches!(
             b.sampled_normal_equations_into(

@@ -123,22 +123,22 @@ pub trait Basis<T: Real>: Send + Sync {
     }
 
     /// The sampled normal equations of a grid without forming `Phi(G)`: `Phi(G)ᵀPhi(G)`
-    /// into `gram` (`N x N`, column-major) and `Phi(G)ᵀy` into `correlations` (`N`), for
+    /// into `gram` (resized to `N x N`, column-major) and `Phi(G)ᵀy` into `correlations`
+    /// (resized to `N`), for
     /// families that have a faster way than sampling `Phi(G)` (cosines: from the grid's
     /// moments, `l·(2K − 1)²` products instead of `l·N²`); `scratch` is a buffer the
     /// family may grow and reuse between calls. Returns `Ok(false)`, writing nothing, for
     /// a family without one (the default).
     ///
     /// # Errors
-    /// [`Error::DimensionMismatch`] if `signal` does not have one value per grid point or
-    /// the buffers are not `N²` and `N` long; [`Error::NonFinite`] if a grid coordinate is
-    /// NaN or infinite.
+    /// [`Error::DimensionMismatch`] if `signal` does not have one value per grid point;
+    /// [`Error::NonFinite`] if a grid coordinate is NaN or infinite.
     fn sampled_normal_equations_into(
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut [T],
-        correlations: &mut [T],
+        gram: &mut Vec<T>,
+        correlations: &mut Vec<T>,
         scratch: &mut Vec<T>,
     ) -> Result<bool> {
         let _ = (grid, signal, gram, correlations, scratch);
@@ -150,21 +150,13 @@ pub trait Basis<T: Real>: Send + Sync {
 ///
 /// # Errors
 /// As [`Basis::sampled_normal_equations_into`].
-pub fn check_normal_equations_args<T: Real>(
-    grid: &[Point2<T>],
-    signal: &[T],
-    gram: &[T],
-    correlations: &[T],
-    n_functions: usize,
-) -> Result<()> {
-    for (what, expected, found) in [
-        ("signal length vs grid points", grid.len(), signal.len()),
-        ("sampled gram buffer", n_functions * n_functions, gram.len()),
-        ("sampled correlations buffer", n_functions, correlations.len()),
-    ] {
-        if found != expected {
-            return Err(Error::DimensionMismatch { what, expected, found });
-        }
+pub fn check_normal_equations_args<T: Real>(grid: &[Point2<T>], signal: &[T]) -> Result<()> {
+    if signal.len() != grid.len() {
+        return Err(Error::DimensionMismatch {
+            what: "signal length vs grid points",
+            expected: grid.len(),
+            found: signal.len(),
+        });
     }
     check_grid(grid)
 }
@@ -320,8 +312,8 @@ impl<T: Real> Basis<T> for AnyBasis {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut [T],
-        correlations: &mut [T],
+        gram: &mut Vec<T>,
+        correlations: &mut Vec<T>,
         scratch: &mut Vec<T>,
     ) -> Result<bool> {
         self.inner::<T>().sampled_normal_equations_into(grid, signal, gram, correlations, scratch)
@@ -364,8 +356,8 @@ impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut [T],
-        correlations: &mut [T],
+        gram: &mut Vec<T>,
+        correlations: &mut Vec<T>,
         scratch: &mut Vec<T>,
     ) -> Result<bool> {
         (**self).sampled_normal_equations_into(grid, signal, gram, correlations, scratch)

@@ -183,9 +183,6 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T> for BasisDictionary<T, B> {
         if grid.len() < n {
             return Ok(None);
         }
-        // The family writes every entry.
-        gram.resize(n * n, T::zero());
-        correlations.resize(n, T::zero());
         let done = self.basis.sampled_normal_equations_into(grid, signal, gram, correlations, scratch)?;
         Ok(done.then_some(&self.coefficients))
     }

@@ -152,7 +152,7 @@ impl<T: Real> Cache<T> {
                     // A grid of one signal: the family's own normal equations where it
                     // has them (no Φ(G)), for grids of at least N points.
                     if let [only] = members[g][..] {
-                        let (mut p, mut b) = (vec![T::zero(); n * n], vec![T::zero(); n]);
+                        let (mut p, mut b) = (Vec::new(), Vec::new());
                         if l >= n
                             && basis.sampled_normal_equations_into(
                                 grid,
