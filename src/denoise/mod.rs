@@ -262,7 +262,7 @@ pub struct DenoiseReport {
     pub normals: Option<Vec<Vector3<f64>>>,
     /// With [`DenoiseParams::outliers`]: per point, in input order, whether the input point
     /// lies farther than [`OUTLIER_SIGMAS`] noise levels from the surface the outputs
-    /// around it describe ([`surface_distances`]): a stray point no patch explains.
+    /// around it describe ([`surface_distances`](crate::geometry::surface_distances)): a stray point no patch explains.
     pub outliers: Option<Vec<bool>>,
 }
 
