@@ -1,5 +1,6 @@
 //! Criterion benchmarks for pursuit: OMP in the paper's regime (many small problems with
-//! their own `D(G)`, l in 60..200, N = M = 25, L = 4), batch OMP and batch FISTA at the
+//! their own `D(G)`, l in 60..200, N = M = 25, L = 4: `D(G)` given, sampled, or never
+//! formed when coding from the grid), batch OMP and batch FISTA at the
 //! standard size (n = 64, M = 256, L = 8, fixed `D`).
 //!
 //! `cargo bench --bench pursuit` (prefix `RAYON_NUM_THREADS=1` for one thread); figures in
@@ -32,6 +33,14 @@ fn paper_regime(c: &mut Criterion) {
             for (g, y) in grids.iter().zip(&signals) {
                 let d = sampler.sample(&dict, g).unwrap();
                 omp.encode_into(d, y, &mut work, &mut code).unwrap();
+            }
+            black_box(&code);
+        })
+    });
+    group.bench_function("OMP from the grid (Pursuit::encode_at)", |b| {
+        b.iter(|| {
+            for (g, y) in grids.iter().zip(&signals) {
+                omp.encode_at(&dict, g, y, &mut work, &mut code).unwrap();
             }
             black_box(&code);
         })
