@@ -143,8 +143,8 @@ impl<T: Real> Basis<T> for CosineBasis {
         gram.resize(n * n, T::zero());
         correlations.resize(n, T::zero());
         // The cosines of each axis at every point: `left` (one column per point) holds
-        // the 2K − 1 of `u` and then the first K of them times `y`, `cv` (one column per
-        // cosine) those of `v`; then one product gives `H = cuᵀ cv`
+        // the 2K − 1 of `u`, then the first K of them times `y`; `cv` (one column per
+        // cosine) those of `v`. One product `left · cv` then gives `H`
         // ((2K − 1) x (2K − 1)) and, below it, `Y_kj = Σ_i y_i cos(π k s(u_i)) cos(π j s(v_i))`.
         let l = grid.len();
         let rows = moments + order;
