@@ -71,12 +71,11 @@ fn paper_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     });
     // The same problems coded from the grid: the dictionary builds the normal equations in
     // its basis (from the grid's cosine moments) and never forms D(G).
-    let mut patch_work = Workspace::new();
     let mut recovered_grid = 0;
     let t_grid = skip(omp_rows, &mut || {
         recovered_grid = 0;
         for ((g, y), t) in grids.iter().zip(&signals).zip(&truths) {
-            omp.encode_at(&dict, g, y, &mut patch_work, &mut code).unwrap();
+            omp.encode_at(&dict, g, y, &mut work, &mut code).unwrap();
             recovered_grid += same_support(&code, t) as usize;
         }
     });

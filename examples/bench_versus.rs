@@ -132,27 +132,21 @@ fn run(dir: &Path, kernel: &str) -> Result<(), Failure> {
                     (a, s) = (a + l * 25, s + l);
                 }
                 start.elapsed().as_secs_f64()
-            } else if kernel == "paper-grid-omp" {
-                // The grids come from the same seeded generator as the exported `D(G)`.
-                let paper = PaperProblems::new(PAPER_PROBLEMS);
-                let mut patch_work = Workspace::new();
-                let start = Instant::now();
-                let mut s = 0;
-                for (g, &l) in paper.grids.iter().zip(&lengths) {
-                    omp.encode_at(&paper.dictionary, g, &all_signals[s..s + l], &mut patch_work, &mut code)?;
-                    codes.push(code.clone());
-                    s += l;
-                }
-                start.elapsed().as_secs_f64()
             } else {
-                // The grids come from the same seeded generator as the exported `D(G)`.
+                // The grids come from the same seeded generator as the exported `D(G)`;
+                // the crate samples `D(G)` or codes from the grid without it.
                 let paper = PaperProblems::new(PAPER_PROBLEMS);
+                let from_grid = kernel == "paper-grid-omp";
                 let mut sampler = GridSampler::new();
                 let start = Instant::now();
                 let mut s = 0;
                 for (g, &l) in paper.grids.iter().zip(&lengths) {
-                    let d = sampler.sample(&paper.dictionary, g)?;
-                    omp.encode_into(d, &all_signals[s..s + l], &mut work, &mut code)?;
+                    let y = &all_signals[s..s + l];
+                    if from_grid {
+                        omp.encode_at(&paper.dictionary, g, y, &mut work, &mut code)?;
+                    } else {
+                        omp.encode_into(sampler.sample(&paper.dictionary, g)?, y, &mut work, &mut code)?;
+                    }
                     codes.push(code.clone());
                     s += l;
                 }

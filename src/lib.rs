@@ -20,7 +20,8 @@ pub mod denoise;
 mod tools;
 
 pub use basis::{
-    AnyBasis, Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis, ZernikeBasis,
+    AnyBasis, Basis, BasisDescriptor, CosineBasis, DiskQuadrature, KnownBasis, LegendreBasis,
+    SampledNormalEquations, ZernikeBasis,
 };
 pub use code::SparseCode;
 pub use denoise::{

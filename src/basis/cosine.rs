@@ -1,7 +1,7 @@
 //! The paper's family: Cartesian products of cosines.
 
 use super::tensor::{sin_small, sin_taylor, Factors, GradedPairs, Tables, CHUNK, MAX_ORDER};
-use super::{check_normal_equations_args, Basis};
+use super::{check_normal_equations_args, Basis, SampledNormalEquations};
 use crate::error::Result;
 use crate::scalar::Real;
 use nalgebra::{DMatrixView, DMatrixViewMut, Point2};
@@ -129,9 +129,7 @@ impl<T: Real> Basis<T> for CosineBasis {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut Vec<T>,
-        correlations: &mut Vec<T>,
-        scratch: &mut Vec<T>,
+        out: &mut SampledNormalEquations<T>,
     ) -> Result<bool> {
         let (order, n) = (self.order(), self.pairs.len());
         let moments = 2 * order - 1;
@@ -140,8 +138,7 @@ impl<T: Real> Basis<T> for CosineBasis {
         }
         check_normal_equations_args(grid, signal)?;
         // Every entry is written below.
-        gram.resize(n * n, T::zero());
-        correlations.resize(n, T::zero());
+        let (gram, correlations, scratch) = out.parts_mut(n);
         // The cosines of each axis at every point: `left` (one column per point) holds
         // the 2K − 1 of `u`, then the first K of them times `y`; `cv` (one column per
         // cosine) those of `v`. One product `left · cv` then gives `H`
@@ -233,15 +230,13 @@ mod tests {
         let mut rng = crate::support::rng::Rng::new(5);
         for order in [1, 2, 5, 8, 16] {
             let b = CosineBasis::new(order).unwrap();
-            let n = order * order;
             // 70 points: two full chunks and a partial one, a few beyond the square.
             let grid: Vec<Point2<f64>> =
                 (0..70).map(|_| Point2::new(rng.uniform_in(-1.1, 1.1), rng.uniform_in(-1.0, 1.0))).collect();
             let signal: Vec<f64> = (0..70).map(|_| rng.normal()).collect();
-            let (mut gram, mut correlations) = (vec![0.0; n * n], vec![0.0; n]);
-            assert!(b
-                .sampled_normal_equations_into(&grid, &signal, &mut gram, &mut correlations, &mut Vec::new())
-                .unwrap());
+            let mut out = SampledNormalEquations::new();
+            assert!(b.sampled_normal_equations_into(&grid, &signal, &mut out).unwrap());
+            let (gram, correlations) = (out.gram(), out.correlations());
             let phi = b.sample(&grid).unwrap();
             let expected = phi.transpose() * &phi;
             let scale = expected.amax();
@@ -255,32 +250,17 @@ mod tests {
         }
         // Above K = 16 the moments do not fit the tables: the caller samples Φ(G).
         let wide = CosineBasis::new(17).unwrap();
-        let (mut gram, mut correlations) = (Vec::new(), Vec::new());
+        let mut out = SampledNormalEquations::new();
         let grid = [Point2::new(0.0, 0.0)];
-        assert!(!wide
-            .sampled_normal_equations_into(&grid, &[1.0], &mut gram, &mut correlations, &mut Vec::new())
-            .unwrap());
-        assert!(gram.is_empty() && correlations.is_empty());
+        assert!(!wide.sampled_normal_equations_into(&grid, &[1.0], &mut out).unwrap());
+        assert!(out.gram().is_empty() && out.correlations().is_empty());
         let b = CosineBasis::new(2).unwrap();
-        let (mut gram, mut correlations) = (vec![0.0; 16], vec![0.0; 4]);
         assert!(matches!(
-            b.sampled_normal_equations_into(
-                &grid,
-                &[1.0, 2.0],
-                &mut gram,
-                &mut correlations,
-                &mut Vec::new()
-            ),
+            b.sampled_normal_equations_into(&grid, &[1.0, 2.0], &mut out),
             Err(crate::Error::DimensionMismatch { expected: 1, found: 2, .. })
         ));
         assert!(matches!(
-            b.sampled_normal_equations_into(
-                &[Point2::new(f64::NAN, 0.0)],
-                &[1.0],
-                &mut gram,
-                &mut correlations,
-                &mut Vec::new()
-            ),
+            b.sampled_normal_equations_into(&[Point2::new(f64::NAN, 0.0)], &[1.0], &mut out),
             Err(crate::Error::NonFinite { what: "grid", .. })
         ));
     }

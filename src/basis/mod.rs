@@ -123,12 +123,10 @@ pub trait Basis<T: Real>: Send + Sync {
     }
 
     /// The sampled normal equations of a grid without forming `Phi(G)`: `Phi(G)ᵀPhi(G)`
-    /// into `gram` (resized to `N x N`, column-major) and `Phi(G)ᵀy` into `correlations`
-    /// (resized to `N`), for
-    /// families that have a faster way than sampling `Phi(G)` (cosines: from the grid's
-    /// moments, `l·(2K − 1)²` products instead of `l·N²`); `scratch` is a buffer the
-    /// family may grow and reuse between calls. Returns `Ok(false)`, writing nothing, for
-    /// a family without one (the default).
+    /// and `Phi(G)ᵀy` into `out`, for families that have a faster way than sampling
+    /// `Phi(G)` (cosines: from the grid's moments, `l·(2K − 1)²` products instead of
+    /// `l·N²`). Returns `Ok(false)`, writing nothing, for a family without one (the
+    /// default).
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] if `signal` does not have one value per grid point;
@@ -137,12 +135,57 @@ pub trait Basis<T: Real>: Send + Sync {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut Vec<T>,
-        correlations: &mut Vec<T>,
-        scratch: &mut Vec<T>,
+        out: &mut SampledNormalEquations<T>,
     ) -> Result<bool> {
-        let _ = (grid, signal, gram, correlations, scratch);
+        let _ = (grid, signal, out);
         Ok(false)
+    }
+}
+
+/// A grid's normal equations in a basis, `Phi(G)ᵀPhi(G)` and `Phi(G)ᵀy`, as
+/// [`Basis::sampled_normal_equations_into`] writes them, with a buffer the family may
+/// reuse. Keep one across calls: its buffers grow to the largest basis seen.
+#[derive(Debug, Clone)]
+pub struct SampledNormalEquations<T> {
+    gram: Vec<T>,
+    correlations: Vec<T>,
+    scratch: Vec<T>,
+}
+
+impl<T: Real> SampledNormalEquations<T> {
+    /// Empty buffers.
+    pub fn new() -> Self {
+        Self { gram: Vec::new(), correlations: Vec::new(), scratch: Vec::new() }
+    }
+
+    /// `Phi(G)ᵀPhi(G)`, `N x N`, column-major, as last written.
+    pub fn gram(&self) -> &[T] {
+        &self.gram
+    }
+
+    /// `Phi(G)ᵀy` (`N` values), as last written.
+    pub fn correlations(&self) -> &[T] {
+        &self.correlations
+    }
+
+    /// For implementations: `Phi(G)ᵀPhi(G)` (`n²` values) and `Phi(G)ᵀy` (`n`) to fill
+    /// for a family of `n` functions, and a buffer of the family's own.
+    pub fn parts_mut(&mut self, n: usize) -> (&mut [T], &mut [T], &mut Vec<T>) {
+        self.gram.resize(n * n, T::zero());
+        self.correlations.resize(n, T::zero());
+        (&mut self.gram, &mut self.correlations, &mut self.scratch)
+    }
+
+    /// `Phi(G)ᵀPhi(G)` and `Phi(G)ᵀy`.
+    pub(crate) fn into_parts(self) -> (Vec<T>, Vec<T>) {
+        (self.gram, self.correlations)
+    }
+}
+
+// Derived `Default` would require `T: Default`.
+impl<T: Real> Default for SampledNormalEquations<T> {
+    fn default() -> Self {
+        Self::new()
     }
 }
 
@@ -312,11 +355,9 @@ impl<T: Real> Basis<T> for AnyBasis {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut Vec<T>,
-        correlations: &mut Vec<T>,
-        scratch: &mut Vec<T>,
+        out: &mut SampledNormalEquations<T>,
     ) -> Result<bool> {
-        self.inner::<T>().sampled_normal_equations_into(grid, signal, gram, correlations, scratch)
+        self.inner::<T>().sampled_normal_equations_into(grid, signal, out)
     }
 }
 
@@ -356,11 +397,9 @@ impl<T: Real, B: Basis<T> + ?Sized> Basis<T> for Box<B> {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut Vec<T>,
-        correlations: &mut Vec<T>,
-        scratch: &mut Vec<T>,
+        out: &mut SampledNormalEquations<T>,
     ) -> Result<bool> {
-        (**self).sampled_normal_equations_into(grid, signal, gram, correlations, scratch)
+        (**self).sampled_normal_equations_into(grid, signal, out)
     }
 }
 

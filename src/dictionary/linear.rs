@@ -2,7 +2,7 @@
 //! as `D(G) = Φ(G) A`.
 
 use super::{check_synthesis, ContinuousDictionary};
-use crate::basis::Basis;
+use crate::basis::{Basis, SampledNormalEquations};
 use crate::code::SparseCode;
 use crate::error::{check_at_most, check_count, check_finite, Error, Result};
 use crate::scalar::{cst, to_f64, Real};
@@ -175,15 +175,13 @@ impl<T: Real, B: Basis<T>> ContinuousDictionary<T> for BasisDictionary<T, B> {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut Vec<T>,
-        correlations: &mut Vec<T>,
-        scratch: &mut Vec<T>,
+        out: &mut SampledNormalEquations<T>,
     ) -> Result<Option<&DMatrix<T>>> {
         let n = self.n_functions();
         if grid.len() < n {
             return Ok(None);
         }
-        let done = self.basis.sampled_normal_equations_into(grid, signal, gram, correlations, scratch)?;
+        let done = self.basis.sampled_normal_equations_into(grid, signal, out)?;
         Ok(done.then_some(&self.coefficients))
     }
 

@@ -14,7 +14,7 @@ mod sampler;
 pub use linear::BasisDictionary;
 pub use sampler::GridSampler;
 
-use crate::basis::{check_grid, DiskQuadrature};
+use crate::basis::{check_grid, DiskQuadrature, SampledNormalEquations};
 use crate::code::SparseCode;
 use crate::error::{Error, Result};
 use crate::scalar::Real;
@@ -135,8 +135,7 @@ pub trait ContinuousDictionary<T: Real>: Send + Sync {
 
     /// The coding problem of `signal`, sampled at `grid`, in a basis, for dictionaries
     /// `D = Φ A` that can build it without sampling `D(G)` and find that cheaper:
-    /// `Φ(G)ᵀΦ(G)` into `gram` (`N x N`, column-major) and `Φ(G)ᵀy` into `correlations`
-    /// (`N`), returning `A`; `scratch` is a buffer the dictionary may grow and reuse.
+    /// `Φ(G)ᵀΦ(G)` and `Φ(G)ᵀy` into `out`, returning `A`.
     /// [`Pursuit::encode_at`](crate::Pursuit::encode_at) codes from these
     /// (`DᵀD = Aᵀ(Φ(G)ᵀΦ(G))A`, `Dᵀy = Aᵀ(Φ(G)ᵀy)`) instead of `D(G)`. The default, and
     /// a dictionary for which sampling is cheaper, returns `Ok(None)`.
@@ -148,11 +147,9 @@ pub trait ContinuousDictionary<T: Real>: Send + Sync {
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut Vec<T>,
-        correlations: &mut Vec<T>,
-        scratch: &mut Vec<T>,
+        out: &mut SampledNormalEquations<T>,
     ) -> Result<Option<&DMatrix<T>>> {
-        let _ = (grid, signal, gram, correlations, scratch);
+        let _ = (grid, signal, out);
         Ok(None)
     }
 
@@ -228,11 +225,9 @@ impl<T: Real, D: ContinuousDictionary<T> + ?Sized> ContinuousDictionary<T> for B
         &self,
         grid: &[Point2<T>],
         signal: &[T],
-        gram: &mut Vec<T>,
-        correlations: &mut Vec<T>,
-        scratch: &mut Vec<T>,
+        out: &mut SampledNormalEquations<T>,
     ) -> Result<Option<&DMatrix<T>>> {
-        (**self).normal_equations_in_basis(grid, signal, gram, correlations, scratch)
+        (**self).normal_equations_in_basis(grid, signal, out)
     }
     fn atom_norms(&self) -> DVector<T> {
         (**self).atom_norms()

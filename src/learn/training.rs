@@ -1,7 +1,7 @@
 //! Training signals `(G_i, y_i)` of different sizes, and the per-signal pieces the learner
 //! caches.
 
-use crate::basis::{check_grid, Basis};
+use crate::basis::{check_grid, Basis, SampledNormalEquations};
 use crate::error::{check_finite, Error, Result};
 use crate::geometry::Patch;
 use crate::linalg::max_eigenvalue_symmetric;
@@ -152,16 +152,15 @@ impl<T: Real> Cache<T> {
                     // A grid of one signal: the family's own normal equations where it
                     // has them (no Φ(G)), for grids of at least N points.
                     if let [only] = members[g][..] {
-                        let (mut p, mut b) = (Vec::new(), Vec::new());
+                        let mut out = SampledNormalEquations::new();
                         if l >= n
                             && basis.sampled_normal_equations_into(
                                 grid,
                                 data.signals[only].as_slice(),
-                                &mut p,
-                                &mut b,
-                                &mut Vec::new(),
+                                &mut out,
                             )?
                         {
+                            let (p, b) = out.into_parts();
                             return Ok((p, l, vec![b]));
                         }
                     }

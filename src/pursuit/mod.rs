@@ -153,16 +153,11 @@ pub trait Pursuit<T: Real>: Send + Sync {
         work: &mut Workspace<T>,
         code: &mut SparseCode<T>,
     ) -> Result<()> {
-        let Workspace { problem, scratch, sampler, basis_gram, basis_correlations, basis_scratch } = work;
+        let Workspace { problem, scratch, sampler, in_basis } = work;
         let energy = signal_energy(grid.len(), dictionary.n_atoms(), signal)?;
-        if let Some(coefficients) = dictionary.normal_equations_in_basis(
-            grid,
-            signal,
-            basis_gram,
-            basis_correlations,
-            basis_scratch,
-        )? {
-            let in_basis = problem.in_basis(coefficients, basis_gram, basis_correlations, energy, grid.len());
+        if let Some(coefficients) = dictionary.normal_equations_in_basis(grid, signal, in_basis)? {
+            let (gram, correlations) = (in_basis.gram(), in_basis.correlations());
+            let in_basis = problem.in_basis(coefficients, gram, correlations, energy, grid.len());
             // Norms that overflow: the sampled atoms' checks report them.
             if in_basis.atom_norms2().iter().all(|x| x.is_finite()) {
                 return self.encode_normal(&in_basis, scratch, code);

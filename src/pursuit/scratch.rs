@@ -1,6 +1,7 @@
 //! Named scratch buffers: what each solver reuses between calls.
 
 use super::normal::ProblemBuffers;
+use crate::basis::SampledNormalEquations;
 use crate::dictionary::GridSampler;
 use crate::scalar::Real;
 
@@ -14,10 +15,8 @@ pub struct Workspace<T> {
     pub(crate) problem: ProblemBuffers<T>,
     pub(crate) scratch: Scratch<T>,
     pub(crate) sampler: GridSampler<T>,
-    /// `Φ(G)ᵀΦ(G)`, `Φ(G)ᵀy` and the dictionary's own buffer.
-    pub(crate) basis_gram: Vec<T>,
-    pub(crate) basis_correlations: Vec<T>,
-    pub(crate) basis_scratch: Vec<T>,
+    /// The normal equations in the dictionary's basis.
+    pub(crate) in_basis: SampledNormalEquations<T>,
 }
 
 impl<T: Real> Workspace<T> {
@@ -27,9 +26,7 @@ impl<T: Real> Workspace<T> {
             problem: ProblemBuffers::new(),
             scratch: Scratch::new(),
             sampler: GridSampler::new(),
-            basis_gram: Vec::new(),
-            basis_correlations: Vec::new(),
-            basis_scratch: Vec::new(),
+            in_basis: SampledNormalEquations::new(),
         }
     }
 
