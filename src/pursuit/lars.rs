@@ -49,7 +49,8 @@ pub(crate) fn solve<T: Real>(
     let m = problem.n_atoms();
     let b = problem.correlations();
     let norms2 = problem.atom_norms2();
-    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, excluded, is_active, at_bound } = scratch;
+    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, excluded, is_active, at_bound, blocked } =
+        scratch;
     z.clear();
     z.resize(m, T::zero());
     c.clear();
@@ -59,22 +60,26 @@ pub(crate) fn solve<T: Real>(
     active.clear();
     signs.clear();
     columns.clear();
+    let mut columns = ActiveColumns { full: problem.gram().held_in_full(), kept: columns, m };
     cholesky.clear();
     excluded.clear();
     is_active.clear();
     is_active.resize(m, false);
     // Atoms of (numerically) zero norm never enter.
-    let largest_norm = norms2.iter().fold(T::zero(), |acc, &v| acc.max(v));
-    let negligible = largest_norm * cst::<T>(1e-14);
+    let negligible = largest(norms2.iter().copied()) * cst::<T>(1e-14);
     excluded.extend(norms2.iter().map(|&v| v <= negligible));
+    let infinity = cst::<T>(f64::INFINITY);
+    blocked.clear();
+    blocked.extend(excluded.iter().map(|&out| if out { infinity } else { T::zero() }));
     let eps = cst::<T>(1e-12);
 
     // The start: λ = max |b_j|, where z = 0.
-    let mut current = (0..m).filter(|&j| !excluded[j]).fold(T::zero(), |acc, j| acc.max(c[j].abs()));
+    let mut current =
+        largest(c.iter().zip(excluded.iter()).map(|(cj, &out)| if out { T::zero() } else { cj.abs() }));
     if current > lambda {
         if let Some(path) = path.as_deref_mut() {
             let mut start = SparseCode::new();
-            write_code(z, b, c, problem.energy(), &mut start);
+            write_code(z, b, c, problem.energy(), active, &mut start);
             path.push((current, start));
         }
     }
@@ -86,7 +91,6 @@ pub(crate) fn solve<T: Real>(
     // (the exclusions are lifted then); otherwise those the last step's update found.
     at_bound.clear();
     at_bound.extend(0..m);
-    let infinity = cst::<T>(f64::INFINITY);
     for _ in 0..most_steps {
         if converged {
             break;
@@ -97,12 +101,13 @@ pub(crate) fn solve<T: Real>(
             if excluded[j] || Some(j) == left || is_active[j] || c[j].abs() < current - tie {
                 continue;
             }
-            if enter(problem, j, c[j], active, signs, columns, cholesky) {
+            if enter(problem, j, c[j], active, signs, &mut columns, cholesky) {
                 is_active[j] = true;
             } else {
                 // Dependent on the active atoms: it can never move the fit.
                 excluded[j] = true;
             }
+            blocked[j] = infinity;
         }
         if active.is_empty() {
             converged = true;
@@ -112,7 +117,7 @@ pub(crate) fn solve<T: Real>(
         d.clear();
         d.extend_from_slice(signs);
         cholesky_solve(cholesky, d);
-        gram_combination(columns, d, m, a);
+        gram_combination(&columns, active, d, a);
         // The first event along the segment: an inactive correlation `c_j` moving at
         // `a_j` reaches `±λ` after `(λ ∓ c_j) / (1 ∓ a_j)` (the steps of positive rate),
         // computed for every atom without branches and then reduced; steps of zero
@@ -127,14 +132,12 @@ pub(crate) fn solve<T: Real>(
             let g_down = if down > eps && to_lower >= T::zero() { to_lower / down } else { infinity };
             (g_up, g_down)
         };
-        let just_left = left.unwrap_or(usize::MAX);
-        let mut first = infinity;
-        for j in 0..m {
-            let (g_up, g_down) = step(c[j], a[j]);
-            let blocked = excluded[j] | is_active[j] | (j == just_left);
-            first = first.min(if blocked { infinity } else { g_up.min(g_down) });
-        }
         if let Some(j) = left {
+            blocked[j] = infinity;
+        }
+        let mut first = first_step(c, a, blocked, step);
+        if let Some(j) = left {
+            blocked[j] = T::zero();
             // The atom that just left counts only with a step longer than the slack.
             let (g_up, g_down) = step(c[j], a[j]);
             let fresh = |g: T| if g > slack { g } else { infinity };
@@ -159,11 +162,7 @@ pub(crate) fn solve<T: Real>(
         }
         current -= gamma;
         let bound = current - current * cst::<T>(1e-10);
-        for (cj, &aj) in c.iter_mut().zip(a.iter()) {
-            *cj -= gamma * aj;
-        }
-        at_bound.clear();
-        at_bound.extend((0..m).filter(|&j| c[j].abs() >= bound));
+        move_correlations(c, a, gamma, bound, at_bound);
         left = None;
         match event {
             Event::Target => converged = true,
@@ -173,20 +172,21 @@ pub(crate) fn solve<T: Real>(
                 let j = active[k];
                 z[j] = T::zero();
                 is_active[j] = false;
-                leave(k, m, active, signs, columns, cholesky);
+                leave(k, active, signs, &mut columns, cholesky);
                 left = Some(j);
                 at_bound.clear();
                 at_bound.extend(0..m);
                 // Atoms the active set explained may not be explained by what is left.
                 for (i, out) in excluded.iter_mut().enumerate() {
                     *out = norms2[i] <= negligible;
+                    blocked[i] = if *out || is_active[i] { infinity } else { T::zero() };
                 }
             }
         }
         if let Some(path) = path.as_deref_mut() {
             if !converged {
                 let mut point = SparseCode::new();
-                write_code(z, b, c, problem.energy(), &mut point);
+                write_code(z, b, c, problem.energy(), active, &mut point);
                 path.push((current, point));
             }
         }
@@ -194,18 +194,18 @@ pub(crate) fn solve<T: Real>(
     // A coefficient on the point of leaving can end a rounding error past zero, on the
     // wrong side of its correlation's sign: it is zero. A larger one on the wrong side
     // means the path went astray (checked below).
-    let largest = z.iter().fold(T::zero(), |acc, v| acc.max(v.abs()));
+    let largest_value = largest(active.iter().map(|&j| z[j].abs()));
     let mut astray = false;
     for (k, &j) in active.iter().enumerate() {
         if z[j] * signs[k] < T::zero() {
-            if z[j].abs() <= eps * largest {
+            if z[j].abs() <= eps * largest_value {
                 z[j] = T::zero();
             } else {
                 astray = true;
             }
         }
     }
-    write_code(z, b, c, problem.energy(), code);
+    write_code(z, b, c, problem.energy(), active, code);
     if let Some(path) = path {
         path.push((lambda, code.clone()));
     }
@@ -222,6 +222,58 @@ pub(crate) fn solve<T: Real>(
     converged && optimal && !astray
 }
 
+/// The shortest of the atoms' steps (`step(c_j, a_j)`: to the upper and to the lower
+/// bound) plus `blocked_j`, in four independent lanes so that the reduction pipelines.
+fn first_step<T: Real>(c: &[T], a: &[T], blocked: &[T], step: impl Fn(T, T) -> (T, T)) -> T {
+    let infinity = cst::<T>(f64::INFINITY);
+    let shorter = |x: T, y: T| if y < x { y } else { x };
+    let mut lanes = [infinity; 4];
+    let split = c.len() - c.len() % 4;
+    for ((c4, a4), b4) in
+        c[..split].chunks_exact(4).zip(a[..split].chunks_exact(4)).zip(blocked[..split].chunks_exact(4))
+    {
+        for lane in 0..4 {
+            let (up, down) = step(c4[lane], a4[lane]);
+            lanes[lane] = shorter(lanes[lane], shorter(up, down) + b4[lane]);
+        }
+    }
+    let mut first = shorter(shorter(lanes[0], lanes[1]), shorter(lanes[2], lanes[3]));
+    for j in split..c.len() {
+        let (up, down) = step(c[j], a[j]);
+        first = shorter(first, shorter(up, down) + blocked[j]);
+    }
+    first
+}
+
+/// `c -= gamma a`, and `at_bound` the atoms with `|c_j| >= bound` afterwards; four atoms
+/// at a time, with one test per four (few reach the bound).
+fn move_correlations<T: Real>(c: &mut [T], a: &[T], gamma: T, bound: T, at_bound: &mut Vec<usize>) {
+    at_bound.clear();
+    let split = c.len() - c.len() % 4;
+    let (body, tail) = c.split_at_mut(split);
+    for (block, (c4, a4)) in body.chunks_exact_mut(4).zip(a.chunks_exact(4)).enumerate() {
+        let mut reached = false;
+        for lane in 0..4 {
+            c4[lane] -= gamma * a4[lane];
+            reached |= c4[lane].abs() >= bound;
+        }
+        if reached {
+            at_bound.extend((0..4).filter(|&lane| c4[lane].abs() >= bound).map(|lane| 4 * block + lane));
+        }
+    }
+    for (j, (cj, &aj)) in tail.iter_mut().zip(&a[split..]).enumerate() {
+        *cj -= gamma * aj;
+        if cj.abs() >= bound {
+            at_bound.push(split + j);
+        }
+    }
+}
+
+/// The largest of `values` (all at least zero), `0` when empty.
+fn largest<T: Real>(values: impl Iterator<Item = T>) -> T {
+    values.fold(T::zero(), |acc, v| if v > acc { v } else { acc })
+}
+
 /// Adds atom `j` (correlation `cj`) to the active set: its Gram column and a new row of
 /// the Cholesky factor. `false` (nothing added) when `G_jj` minus what the active atoms
 /// explain of it is negligible.
@@ -231,25 +283,22 @@ fn enter<T: Real>(
     cj: T,
     active: &mut Vec<usize>,
     signs: &mut Vec<T>,
-    columns: &mut Vec<T>,
+    columns: &mut ActiveColumns<'_, T>,
     cholesky: &mut Vec<T>,
 ) -> bool {
-    let m = problem.n_atoms();
-    let start = columns.len();
-    columns.resize(start + m, T::zero());
-    problem.gram().column_into(j, &mut columns[start..]);
+    let column = columns.add(problem, j);
     // Row k of L: L w = G_{A j} by forward substitution (in place, after the rows so
     // far), then the diagonal.
     let offset = cholesky.len();
-    cholesky.extend(active.iter().map(|&i| columns[start + i]));
+    cholesky.extend(active.iter().map(|&i| column[i]));
+    let gjj = column[j];
     let (factor, row) = cholesky.split_at_mut(offset);
     forward_substitute(factor, row);
-    let gjj = columns[start + j];
     let rest = gjj - dot(row, row);
     // Also refuses a non-finite remainder.
     let independent = rest > cst::<T>(1e-10) * gjj;
     if !independent {
-        columns.truncate(start);
+        columns.remove(active.len());
         cholesky.truncate(offset);
         return false;
     }
@@ -259,24 +308,62 @@ fn enter<T: Real>(
     true
 }
 
-/// `a = Σ_k d_k G_{:A_k}`: the Gram columns of the active atoms (`m` each, in `columns`)
-/// combined with `d`, four columns per sweep over `a`.
-fn gram_combination<T: Real>(columns: &[T], d: &[T], m: usize, a: &mut [T]) {
+/// The Gram columns of the active atoms, in the active set's order: read in place when
+/// the problem holds `DᵀD` in full, computed once into `kept` (`M` values each) otherwise.
+struct ActiveColumns<'a, T> {
+    full: Option<&'a [T]>,
+    kept: &'a mut Vec<T>,
+    m: usize,
+}
+
+impl<T: Real> ActiveColumns<'_, T> {
+    /// The column of the `k`-th active atom (`active[k]`).
+    fn column(&self, active: &[usize], k: usize) -> &[T] {
+        let m = self.m;
+        match self.full {
+            Some(g) => &g[active[k] * m..(active[k] + 1) * m],
+            None => &self.kept[k * m..(k + 1) * m],
+        }
+    }
+
+    /// Makes atom `j`'s column the next one, and returns it.
+    fn add(&mut self, problem: &NormalEquations<'_, T>, j: usize) -> &[T] {
+        let m = self.m;
+        match self.full {
+            Some(g) => &g[j * m..(j + 1) * m],
+            None => {
+                let start = self.kept.len();
+                self.kept.resize(start + m, T::zero());
+                problem.gram().column_into(j, &mut self.kept[start..]);
+                &self.kept[start..]
+            }
+        }
+    }
+
+    /// Forgets the `k`-th column.
+    fn remove(&mut self, k: usize) {
+        if self.full.is_none() {
+            self.kept.drain(k * self.m..(k + 1) * self.m);
+        }
+    }
+}
+
+/// `a = Σ_k d_k G_{:A_k}`: the Gram columns of the active atoms combined with `d`, four
+/// columns per sweep over `a`.
+fn gram_combination<T: Real>(columns: &ActiveColumns<'_, T>, active: &[usize], d: &[T], a: &mut [T]) {
     a.iter_mut().for_each(|v| *v = T::zero());
     let mut k = 0;
     while k + 4 <= d.len() {
         let (d0, d1, d2, d3) = (d[k], d[k + 1], d[k + 2], d[k + 3]);
-        let block = &columns[k * m..(k + 4) * m];
-        let (g0, rest) = block.split_at(m);
-        let (g1, rest) = rest.split_at(m);
-        let (g2, g3) = rest.split_at(m);
+        let (g0, g1) = (columns.column(active, k), columns.column(active, k + 1));
+        let (g2, g3) = (columns.column(active, k + 2), columns.column(active, k + 3));
         for ((((aj, &x0), &x1), &x2), &x3) in a.iter_mut().zip(g0).zip(g1).zip(g2).zip(g3) {
             *aj += d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3;
         }
         k += 4;
     }
     for (k, &dk) in d.iter().enumerate().skip(k) {
-        for (aj, &g) in a.iter_mut().zip(&columns[k * m..(k + 1) * m]) {
+        for (aj, &g) in a.iter_mut().zip(columns.column(active, k)) {
             *aj += dk * g;
         }
     }
@@ -285,18 +372,18 @@ fn gram_combination<T: Real>(columns: &[T], d: &[T], m: usize, a: &mut [T]) {
 /// Removes the active atom at position `k` and refactors `G_AA` from the kept columns.
 fn leave<T: Real>(
     k: usize,
-    m: usize,
     active: &mut Vec<usize>,
     signs: &mut Vec<T>,
-    columns: &mut Vec<T>,
+    columns: &mut ActiveColumns<'_, T>,
     cholesky: &mut Vec<T>,
 ) {
+    columns.remove(k);
     active.remove(k);
     signs.remove(k);
-    columns.drain(k * m..(k + 1) * m);
     cholesky.clear();
     for r in 0..active.len() {
-        let mut row: Vec<T> = (0..=r).map(|i| columns[r * m + active[i]]).collect();
+        let column = columns.column(active, r);
+        let mut row: Vec<T> = (0..=r).map(|i| column[active[i]]).collect();
         forward_substitute(cholesky, &mut row[..r]);
         // The kept atoms were independent with the removed one among them, so they stay so.
         let gjj = row[r];
@@ -329,15 +416,14 @@ fn cholesky_solve<T: Real>(cholesky: &[T], v: &mut [T]) {
 }
 
 /// The sparse code of `z`, with `‖y − D z‖² = ‖y‖² − bᵀz − zᵀc` (as `G z = b − c`).
-fn write_code<T: Real>(z: &[T], b: &[T], c: &[T], energy: T, code: &mut SparseCode<T>) {
+/// Only the active atoms' coefficients can be nonzero.
+fn write_code<T: Real>(z: &[T], b: &[T], c: &[T], energy: T, active: &[usize], code: &mut SparseCode<T>) {
     code.clear();
-    for (i, &v) in z.iter().enumerate() {
-        if v != T::zero() {
-            code.support.push(i);
-            code.values.push(v);
-        }
-    }
-    code.residual_norm = (energy - dot(b, z) - dot(z, c)).max(T::zero()).sqrt();
+    code.support.extend(active.iter().copied().filter(|&j| z[j] != T::zero()));
+    code.support.sort_unstable();
+    code.values.extend(code.support.iter().map(|&j| z[j]));
+    let explained = code.support.iter().fold(T::zero(), |acc, &j| acc + z[j] * (b[j] + c[j]));
+    code.residual_norm = (energy - explained).max(T::zero()).sqrt();
 }
 
 #[cfg(test)]
@@ -517,18 +603,29 @@ mod tests {
         }
     }
 
-    /// The four-column sweeps combine the Gram columns like one column at a time.
+    /// The four-column sweeps combine the Gram columns like one column at a time, whether
+    /// the columns are kept or read in place from the full Gram matrix.
     #[test]
     fn gram_combinations_match_the_plain_sum() {
-        let m = 7;
-        for active in 0..10 {
-            let columns: Vec<f64> = (0..active * m).map(|i| ((i * 37 % 23) as f64 - 11.0) * 0.125).collect();
-            let d: Vec<f64> = (0..active).map(|k| 1.0 - 0.3 * k as f64).collect();
-            let mut a = vec![f64::NAN; m];
-            super::gram_combination(&columns, &d, m, &mut a);
-            for (j, &aj) in a.iter().enumerate() {
-                let plain: f64 = (0..active).map(|k| d[k] * columns[k * m + j]).sum();
-                assert!((aj - plain).abs() < 1e-12, "{active} atoms, row {j}: {aj} vs {plain}");
+        let m = 11;
+        let full: Vec<f64> = (0..m * m).map(|i| ((i * 37 % 23) as f64 - 11.0) * 0.125).collect();
+        for count in 0..10 {
+            // Active atoms in a scrambled order; their columns copied in that order.
+            let active: Vec<usize> = (0..count).map(|k| (k * 7 + 3) % m).collect();
+            let mut kept: Vec<f64> = active.iter().flat_map(|&j| full[j * m..(j + 1) * m].to_vec()).collect();
+            let d: Vec<f64> = (0..count).map(|k| 1.0 - 0.3 * k as f64).collect();
+            let mut unused = Vec::new();
+            let sources = [
+                super::ActiveColumns { full: None, kept: &mut kept, m },
+                super::ActiveColumns { full: Some(&full), kept: &mut unused, m },
+            ];
+            for columns in &sources {
+                let mut a = vec![f64::NAN; m];
+                super::gram_combination(columns, &active, &d, &mut a);
+                for (i, &ai) in a.iter().enumerate() {
+                    let plain: f64 = (0..count).map(|k| d[k] * full[active[k] * m + i]).sum();
+                    assert!((ai - plain).abs() < 1e-12, "{count} atoms, row {i}: {ai} vs {plain}");
+                }
             }
         }
     }

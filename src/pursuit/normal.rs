@@ -27,7 +27,7 @@ pub enum Gram<'a, T: Real> {
     },
 }
 
-impl<T: Real> Gram<'_, T> {
+impl<'a, T: Real> Gram<'a, T> {
     /// Writes column `j` of `DᵀD` into `out` (`M` values; `j < M`).
     pub(crate) fn column_into(&self, j: usize, out: &mut [T]) {
         match self {
@@ -48,6 +48,14 @@ impl<T: Real> Gram<'_, T> {
                     out[k] = dot(a.as_slice(), paj);
                 }
             }
+        }
+    }
+
+    /// `DᵀD` when it is held in full ([`Gram::Full`]).
+    pub(crate) fn held_in_full(&self) -> Option<&'a [T]> {
+        match *self {
+            Gram::Full(g) => Some(g),
+            _ => None,
         }
     }
 

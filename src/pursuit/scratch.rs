@@ -105,6 +105,9 @@ pub(crate) struct LarsScratch<T> {
     pub(crate) is_active: Vec<bool>,
     /// The atoms whose correlation reached the bound in the last step.
     pub(crate) at_bound: Vec<usize>,
+    /// `0` for the atoms that may enter, `∞` for the active and the excluded ones: added
+    /// to each atom's step, so the search for the next breakpoint has no branches.
+    pub(crate) blocked: Vec<T>,
 }
 
 impl<T> Default for LarsScratch<T> {
@@ -121,6 +124,7 @@ impl<T> Default for LarsScratch<T> {
             excluded: Vec::new(),
             is_active: Vec::new(),
             at_bound: Vec::new(),
+            blocked: Vec::new(),
         }
     }
 }
