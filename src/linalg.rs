@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector};
 extern "C" {}
 
 /// `Σ a_i b_i` with four accumulators, so the compiler vectorises it.
-#[inline]
+#[inline(always)]
 pub(crate) fn dot<T: Real>(a: &[T], b: &[T]) -> T {
     debug_assert_eq!(a.len(), b.len());
     let mut acc = [T::zero(); 4];

@@ -20,6 +20,7 @@ use super::scratch::LarsScratch;
 use crate::code::SparseCode;
 use crate::linalg::dot;
 use crate::scalar::{cst, Real};
+use crate::support::simd::vectorized;
 
 /// Breakpoints at most, in units of the number of atoms (a guard against cycling on
 /// degenerate problems; the homotopy rarely takes more than the final support's size).
@@ -40,6 +41,21 @@ enum Event {
 /// `lambda`) to the target. `false` if the step cap ended the path before the target, or
 /// if the code found does not meet the optimality conditions (degenerate problems).
 pub(crate) fn solve<T: Real>(
+    problem: &NormalEquations<'_, T>,
+    lambda: T,
+    scratch: &mut LarsScratch<T>,
+    code: &mut SparseCode<T>,
+    path: Option<&mut Vec<(T, SparseCode<T>)>>,
+) -> bool {
+    vectorized(
+        #[inline(always)]
+        || follow_path(problem, lambda, scratch, code, path),
+    )
+}
+
+/// [`solve`], in the copy [`vectorized`] compiles.
+#[inline(always)]
+fn follow_path<T: Real>(
     problem: &NormalEquations<'_, T>,
     lambda: T,
     scratch: &mut LarsScratch<T>,
@@ -224,6 +240,7 @@ pub(crate) fn solve<T: Real>(
 
 /// The shortest of the atoms' steps (`step(c_j, a_j)`: to the upper and to the lower
 /// bound) plus `blocked_j`, in four independent lanes so that the reduction pipelines.
+#[inline(always)]
 fn first_step<T: Real>(c: &[T], a: &[T], blocked: &[T], step: impl Fn(T, T) -> (T, T)) -> T {
     let infinity = cst::<T>(f64::INFINITY);
     let shorter = |x: T, y: T| if y < x { y } else { x };
@@ -247,6 +264,7 @@ fn first_step<T: Real>(c: &[T], a: &[T], blocked: &[T], step: impl Fn(T, T) -> (
 
 /// `c -= gamma a`, and `at_bound` the atoms with `|c_j| >= bound` afterwards; four atoms
 /// at a time, with one test per four (few reach the bound).
+#[inline(always)]
 fn move_correlations<T: Real>(c: &mut [T], a: &[T], gamma: T, bound: T, at_bound: &mut Vec<usize>) {
     at_bound.clear();
     let split = c.len() - c.len() % 4;
@@ -270,6 +288,7 @@ fn move_correlations<T: Real>(c: &mut [T], a: &[T], gamma: T, bound: T, at_bound
 }
 
 /// The largest of `values` (all at least zero), `0` when empty.
+#[inline(always)]
 fn largest<T: Real>(values: impl Iterator<Item = T>) -> T {
     values.fold(T::zero(), |acc, v| if v > acc { v } else { acc })
 }
@@ -350,6 +369,7 @@ impl<T: Real> ActiveColumns<'_, T> {
 
 /// `a = Σ_k d_k G_{:A_k}`: the Gram columns of the active atoms combined with `d`, four
 /// columns per sweep over `a`.
+#[inline(always)]
 fn gram_combination<T: Real>(columns: &ActiveColumns<'_, T>, active: &[usize], d: &[T], a: &mut [T]) {
     a.iter_mut().for_each(|v| *v = T::zero());
     let mut k = 0;
@@ -394,6 +414,7 @@ fn leave<T: Real>(
 }
 
 /// Solves `L x = v` in place for the first `v.len()` rows of `L`, packed by rows.
+#[inline(always)]
 fn forward_substitute<T: Real>(cholesky: &[T], v: &mut [T]) {
     for r in 0..v.len() {
         let offset = r * (r + 1) / 2;
@@ -403,6 +424,7 @@ fn forward_substitute<T: Real>(cholesky: &[T], v: &mut [T]) {
 }
 
 /// Solves `L Lᵀ x = v` in place, `L` packed by rows.
+#[inline(always)]
 fn cholesky_solve<T: Real>(cholesky: &[T], v: &mut [T]) {
     let n = v.len();
     forward_substitute(cholesky, v);

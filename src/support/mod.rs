@@ -3,3 +3,4 @@
 
 pub mod rng;
 pub(crate) mod parallel;
+pub(crate) mod simd;
