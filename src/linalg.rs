@@ -2,7 +2,7 @@
 //! knows about the `lapack` feature.
 
 use crate::error::{Error, Result};
-use crate::scalar::Real;
+use crate::scalar::{cst, to_f64, Real};
 use nalgebra::{DMatrix, DVector};
 
 // The `lapack` feature's library: the system OpenBLAS, which holds BLAS and LAPACK.
@@ -53,34 +53,47 @@ pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
 
 /// `argmax_i c_i² w_i` among scores strictly above `floor`, ties to the lowest index.
 ///
-/// Two vectorisable passes: the maximum over four independent lanes, then the first entry
-/// reaching it (the score expression is recomputed identically, so the match is exact).
-#[inline]
+/// One vectorisable pass over four independent lanes, each keeping its largest score and
+/// where it first occurs (the position held as a `T`, so the lanes stay in vector
+/// registers; exact below 2²⁴ atoms in `f32`, 2⁵³ in `f64`); then the lanes' best, ties to the lowest position.
+#[inline(always)]
 pub(crate) fn argmax_weighted_square<T: Real>(c: &[T], w: &[T], floor: T) -> Option<usize> {
     debug_assert_eq!(c.len(), w.len());
     let mut top = [floor; 4];
+    let mut at = [-T::one(); 4];
     let split = c.len() - c.len() % 4;
+    let mut base = T::zero();
+    let offsets = [T::zero(), T::one(), cst::<T>(2.0), cst::<T>(3.0)];
     for (cc, ww) in c[..split].chunks_exact(4).zip(w[..split].chunks_exact(4)) {
         for lane in 0..4 {
             let score = cc[lane] * cc[lane] * ww[lane];
-            top[lane] = if score > top[lane] { score } else { top[lane] };
+            let better = score > top[lane];
+            top[lane] = if better { score } else { top[lane] };
+            at[lane] = if better { base + offsets[lane] } else { at[lane] };
+        }
+        base += cst::<T>(4.0);
+    }
+    let (mut best, mut position) = (floor, None);
+    for lane in 0..4 {
+        let earlier = position.is_none_or(|p: T| at[lane] < p);
+        if top[lane] > best || (top[lane] == best && position.is_some() && earlier) {
+            best = top[lane];
+            position = Some(at[lane]);
         }
     }
-    let mut best = top[0].max(top[1]).max(top[2].max(top[3]));
-    for (&ci, &wi) in c[split..].iter().zip(&w[split..]) {
+    let mut position = position.map(|p| to_f64(p) as usize);
+    for (j, (&ci, &wi)) in c.iter().zip(w).enumerate().skip(split) {
         let score = ci * ci * wi;
         if score > best {
             best = score;
+            position = Some(j);
         }
     }
-    if best <= floor {
-        return None;
-    }
-    c.iter().zip(w).position(|(&ci, &wi)| ci * ci * wi >= best)
+    position
 }
 
 /// `y += alpha x`.
-#[inline]
+#[inline(always)]
 pub(crate) fn axpy<T: Real>(alpha: T, x: &[T], y: &mut [T]) {
     debug_assert_eq!(x.len(), y.len());
     for (yi, xi) in y.iter_mut().zip(x) {
@@ -202,6 +215,17 @@ mod tests {
         // Equal scores in different lanes: the lowest index wins.
         assert_eq!(argmax_weighted_square(&[0.0, 2.0, -2.0, 2.0, 2.0], &[1.0; 5], 0.0), Some(1));
         assert_eq!(argmax_weighted_square(&[0.0, 0.0], &[1.0; 2], 0.0), None);
+        // Few distinct scores: ties within lanes, across lanes and with the tail.
+        for n in 1..40 {
+            for shift in 0..5 {
+                let c: Vec<f64> = (0..n).map(|i| ((i * 7 + shift) % 5) as f64 - 2.0).collect();
+                let w: Vec<f64> = (0..n).map(|i| if (i + shift) % 6 == 0 { 0.0 } else { 1.0 }).collect();
+                let scores: Vec<f64> = c.iter().zip(&w).map(|(x, y)| x * x * y).collect();
+                let top = scores.iter().fold(0.5, |a: f64, &b| a.max(b));
+                let expected = scores.iter().position(|&s| s >= top && s > 0.5);
+                assert_eq!(argmax_weighted_square(&c, &w, 0.5), expected, "n = {n}, shift {shift}");
+            }
+        }
     }
 
     #[test]

@@ -6,6 +6,7 @@ use crate::code::SparseCode;
 use crate::error::{Error, Result};
 use crate::linalg::{argmax_weighted_square, axpy};
 use crate::scalar::{cst, Real};
+use crate::support::simd::vectorized;
 
 /// An atom whose sampled norm is below this fraction of the largest sampled norm of the
 /// same matrix is never selected: the patch does not "see" it (for example a function that
@@ -138,7 +139,7 @@ impl<T: Real> Columns<'_, '_, T> {
     }
 
     /// The Gram column last loaded into `slot` (for atom `j`).
-    #[inline]
+    #[inline(always)]
     fn column(&self, slot: usize, j: usize) -> &[T] {
         let m = self.problem.n_atoms();
         match self.problem.gram() {
@@ -157,6 +158,23 @@ impl<T: Real> Pursuit<T> for Omp<T> {
         scratch: &mut Scratch<T>,
         code: &mut SparseCode<T>,
     ) -> Result<()> {
+        vectorized(
+            #[inline(always)]
+            || self.pursue(problem, scratch, code),
+        );
+        Ok(())
+    }
+
+    /// `L`: a training signal needs at least as many samples as atoms it may use.
+    fn min_samples(&self) -> usize {
+        self.params.sparsity
+    }
+}
+
+impl<T: Real> Omp<T> {
+    /// [`Pursuit::encode_normal`], in the copy [`vectorized`] compiles.
+    #[inline(always)]
+    fn pursue(&self, problem: &NormalEquations<'_, T>, scratch: &mut Scratch<T>, code: &mut SparseCode<T>) {
         let (c0, norms2, energy) = (problem.correlations(), problem.atom_norms2(), problem.energy());
         let n_samples = problem.n_samples();
         code.clear();
@@ -164,7 +182,7 @@ impl<T: Real> Pursuit<T> for Omp<T> {
         let target = cst::<T>(n_samples as f64) * self.params.residual_tolerance;
         let max_atoms = self.params.sparsity.min(c0.len()).min(n_samples);
         if energy <= target || max_atoms == 0 {
-            return Ok(());
+            return;
         }
         let OmpScratch { cholesky, z, row, weights, correlations, columns } = &mut scratch.omp;
         let c = zeroed(correlations, c0.len());
@@ -209,17 +227,12 @@ impl<T: Real> Pursuit<T> for Omp<T> {
         }
         code.values.extend_from_slice(&z[..code.support.len()]);
         code.residual_norm = residual.sqrt();
-        Ok(())
-    }
-
-    /// `L`: a training signal needs at least as many samples as atoms it may use.
-    fn min_samples(&self) -> usize {
-        self.params.sparsity
     }
 }
 
 /// Selection weights `1/‖d_m‖²`, 0 for atoms that may not be chosen (negligible norm; the
 /// pursuit zeroes chosen and dependent ones as it goes).
+#[inline(always)]
 fn selection_weights<'w, T: Real>(norms2: &[T], weights: &'w mut Vec<T>) -> &'w mut [T] {
     let largest = norms2.iter().fold(T::zero(), |a, &b| a.max(b));
     let floor = largest * cst::<T>(NEGLIGIBLE_ATOM_NORM * NEGLIGIBLE_ATOM_NORM);
@@ -239,13 +252,14 @@ struct Cholesky<'a, T> {
 }
 
 impl<T: Real> Cholesky<'_, T> {
-    #[inline]
+    #[inline(always)]
     fn at(&self, i: usize, p: usize) -> T {
         self.values[i * self.stride + p]
     }
 
     /// The next row for a candidate with Gram column `column` and squared norm `g_jj`:
     /// solves `L w = G_{I,j}` into `row` and returns the pivot² `g_jj − wᵀw`.
+    #[inline(always)]
     fn new_row(&self, column: &[T], support: &[usize], g_jj: T, row: &mut [T]) -> T {
         let mut pivot2 = g_jj;
         for (i, &atom) in support.iter().enumerate() {
@@ -267,6 +281,7 @@ impl<T: Real> Cholesky<'_, T> {
     }
 
     /// Solves `L Lᵀ z = c0_I` for the `k = support.len()` rows in use.
+    #[inline(always)]
     fn solve(&self, support: &[usize], c0: &[T], z: &mut [T]) {
         let k = support.len();
         for i in 0..k {
