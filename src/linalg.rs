@@ -31,7 +31,7 @@ pub(crate) fn dot<T: Real>(a: &[T], b: &[T]) -> T {
 }
 
 /// `(a·a, a·b)` in one pass.
-#[inline]
+#[inline(always)]
 pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
     debug_assert_eq!(a.len(), b.len());
     let mut aa = [T::zero(); 4];

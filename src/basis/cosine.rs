@@ -4,6 +4,7 @@ use super::tensor::{sin_small, sin_taylor, Factors, GradedPairs, Tables, CHUNK, 
 use super::{check_normal_equations_args, Basis, SampledNormalEquations};
 use crate::error::Result;
 use crate::scalar::Real;
+use crate::support::simd::vectorized;
 use nalgebra::{DMatrixView, DMatrixViewMut, Point2};
 
 /// Products of cosines, `phi_{k,j}(u, v) = cos(π k s(u)) · cos(π j s(v))`, `k, j = 0..K-1`.
@@ -77,6 +78,7 @@ impl<T: Real> Factors<T> for Cosines {
         cosines(x, out)
     }
 
+    #[inline(always)]
     fn tables(order: usize, xs: &[T], table: &mut Tables<T>) {
         let n = xs.len();
         table[0][..n].fill(T::one());
@@ -139,6 +141,28 @@ impl<T: Real> Basis<T> for CosineBasis {
         check_normal_equations_args(grid, signal)?;
         // Every entry is written below.
         let (gram, correlations, scratch) = out.parts_mut(n);
+        vectorized(
+            #[inline(always)]
+            || self.moments_into(grid, signal, gram, correlations, scratch),
+        );
+        Ok(true)
+    }
+}
+
+impl CosineBasis {
+    /// [`Basis::sampled_normal_equations_into`] after its checks, in the copy
+    /// [`vectorized`] compiles (`2K − 1 <= MAX_ORDER`).
+    #[inline(always)]
+    fn moments_into<T: Real>(
+        &self,
+        grid: &[Point2<T>],
+        signal: &[T],
+        gram: &mut [T],
+        correlations: &mut [T],
+        scratch: &mut Vec<T>,
+    ) {
+        let (order, n) = (self.order(), self.pairs.len());
+        let moments = 2 * order - 1;
         // The cosines of each axis at every point: `left` (one column per point) holds
         // the 2K − 1 of `u`, then the first K of them times `y`; `cv` (one column per
         // cosine) those of `v`. One product `left · cv` then gives `H`
@@ -200,7 +224,6 @@ impl<T: Real> Basis<T> for CosineBasis {
                 }
             }
         }
-        Ok(true)
     }
 }
 

@@ -70,6 +70,7 @@ impl<T: Real> Factors<T> for Polynomials {
         legendre(x, out)
     }
 
+    #[inline(always)]
     fn tables(order: usize, xs: &[T], table: &mut Tables<T>) {
         // Unnormalised P_k by Bonnet's recurrence, then the normalisation per row.
         let n = xs.len();

@@ -416,8 +416,23 @@ pub fn check_sample_args<T: Real>(grid: &[Point2<T>], out: &[T], n_functions: us
     check_grid(grid)
 }
 
-/// Checks that every grid coordinate is finite.
+/// Checks that every grid coordinate is finite (the error names the first bad
+/// coordinate, counted `u, v` point after point). One sum over the grid, since a sum of
+/// `x − x` is NaN exactly when some `x` is not finite; the position only on failure.
 pub(crate) fn check_grid<T: Real>(grid: &[Point2<T>]) -> Result<()> {
+    let flag = |p: &Point2<T>| (p.x - p.x) + (p.y - p.y);
+    let mut lanes = [T::zero(); 4];
+    let mut chunks = grid.chunks_exact(4);
+    for chunk in &mut chunks {
+        for (lane, p) in lanes.iter_mut().zip(chunk) {
+            *lane += flag(p);
+        }
+    }
+    let flags =
+        chunks.remainder().iter().fold((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]), |acc, p| acc + flag(p));
+    if flags == T::zero() {
+        return Ok(());
+    }
     check_finite("grid", grid.iter().flat_map(|p| p.coords.iter()))
 }
 

@@ -4,6 +4,7 @@
 use super::check_sample_args;
 use crate::error::{Error, Result};
 use crate::scalar::Real;
+use crate::support::simd::vectorized;
 use nalgebra::Point2;
 
 /// Largest `K` a tensor family accepts (so `N <= 1024`); 1-D tables live on the stack.
@@ -32,7 +33,7 @@ const SIN_FACTORS: [f64; 10] = [
 /// `sin(x)` for `|x| ≤ π/2` by its Taylor series to `x²¹` in nested form
 /// (`x (1 − x²/6 (1 − x²/20 (…)))`, truncation error below `1.2e-18`): branch-free, so a
 /// chunk of points vectorises and sampling needs no libm call per point.
-#[inline]
+#[inline(always)]
 pub(crate) fn sin_taylor<T: Real>(x: T) -> T {
     let x2 = x * x;
     let mut acc = T::one();
@@ -43,7 +44,7 @@ pub(crate) fn sin_taylor<T: Real>(x: T) -> T {
 }
 
 /// `sin(x)`: [`sin_taylor`] on `[-π/2, π/2]`, `T::sin` elsewhere.
-#[inline]
+#[inline(always)]
 pub(crate) fn sin_small<T: Real>(x: T) -> T {
     if x.abs() > T::frac_pi_2() {
         x.sin()
@@ -134,6 +135,17 @@ impl GradedPairs {
         out: &mut [T],
     ) -> Result<()> {
         check_sample_args(grid, out, self.len())?;
+        vectorized(
+            #[inline(always)]
+            || self.fill_columns::<T, F>(grid, out),
+        );
+        Ok(())
+    }
+
+    /// [`sample_into`](Self::sample_into) after its checks, in the copy [`vectorized`]
+    /// compiles.
+    #[inline(always)]
+    fn fill_columns<T: Real, F: Factors<T>>(&self, grid: &[Point2<T>], out: &mut [T]) {
         let order = self.order;
         let tables = |xs: &[T], table: &mut Tables<T>| F::tables(order, xs, table);
         let l = grid.len();
@@ -156,7 +168,6 @@ impl GradedPairs {
                 }
             }
         }
-        Ok(())
     }
 }
 

@@ -8,6 +8,7 @@
 use crate::error::{check_finite, Error, Result};
 use crate::linalg::{dot, norm2_and_dot};
 use crate::scalar::{to_f64, Real};
+use crate::support::simd::vectorized;
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
 
 /// Where the Gram matrix `DᵀD` of a coding problem comes from (`M x M`, symmetric).
@@ -29,6 +30,7 @@ pub enum Gram<'a, T: Real> {
 
 impl<'a, T: Real> Gram<'a, T> {
     /// Writes column `j` of `DᵀD` into `out` (`M` values; `j < M`).
+    #[inline(always)]
     pub(crate) fn column_into(&self, j: usize, out: &mut [T]) {
         match self {
             Gram::Full(g) => {
@@ -249,11 +251,16 @@ impl<T: Real> ProblemBuffers<T> {
     ) -> Result<NormalEquations<'a, T>> {
         let energy = check_signal(&atoms, signal)?;
         let m = atoms.ncols();
-        zeroed(&mut self.correlations, m);
-        zeroed(&mut self.norms2, m);
-        for (k, column) in atoms.column_iter().enumerate() {
-            (self.norms2[k], self.correlations[k]) = norm2_and_dot(column.as_slice(), signal);
-        }
+        let correlations = zeroed(&mut self.correlations, m);
+        let norms2 = zeroed(&mut self.norms2, m);
+        vectorized(
+            #[inline(always)]
+            || {
+                for (k, column) in atoms.column_iter().enumerate() {
+                    (norms2[k], correlations[k]) = norm2_and_dot(column.as_slice(), signal);
+                }
+            },
+        );
         check_atom_norms(&atoms, self.norms2.iter().copied())?;
         Ok(NormalEquations::new_unchecked(
             Gram::Atoms(atoms),
