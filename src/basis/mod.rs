@@ -418,9 +418,9 @@ pub fn check_sample_args<T: Real>(grid: &[Point2<T>], out: &[T], n_functions: us
 
 /// Checks that every grid coordinate is finite (the error names the first bad
 /// coordinate, counted `u, v` point after point). One sum over the grid, since a sum of
-/// `x − x` is NaN exactly when some `x` is not finite; the position only on failure.
+/// `0 · x` is NaN exactly when some `x` is not finite; the position only on failure.
 pub(crate) fn check_grid<T: Real>(grid: &[Point2<T>]) -> Result<()> {
-    let flag = |p: &Point2<T>| (p.x - p.x) + (p.y - p.y);
+    let flag = |p: &Point2<T>| p.x * T::zero() + p.y * T::zero();
     let mut lanes = [T::zero(); 4];
     let mut chunks = grid.chunks_exact(4);
     for chunk in &mut chunks {
