@@ -127,6 +127,7 @@ struct Columns<'p, 's, T: Real> {
 
 impl<T: Real> Columns<'_, '_, T> {
     /// Makes the Gram column of atom `j` available as `slot`.
+    #[inline(always)]
     fn load(&mut self, slot: usize, j: usize) {
         let m = self.problem.n_atoms();
         if let Gram::Full(_) = self.problem.gram() {
