@@ -287,11 +287,17 @@ impl<T: Real> ProblemBuffers<T> {
         zeroed(&mut self.norms2, m);
         let p = DMatrixView::from_slice(p, n, n);
         DMatrixViewMut::from_slice(&mut self.pa, n, m).gemm(T::one(), &p, coefficients, T::zero());
-        for (j, a) in coefficients.column_iter().enumerate() {
-            let a = a.as_slice();
-            self.correlations[j] = dot(a, b);
-            self.norms2[j] = dot(a, &self.pa[j * n..(j + 1) * n]);
-        }
+        let (pa, correlations, norms2) = (&self.pa, &mut self.correlations, &mut self.norms2);
+        vectorized(
+            #[inline(always)]
+            || {
+                for (j, a) in coefficients.column_iter().enumerate() {
+                    let a = a.as_slice();
+                    correlations[j] = dot(a, b);
+                    norms2[j] = dot(a, &pa[j * n..(j + 1) * n]);
+                }
+            },
+        );
         let gram = Gram::Factored { coefficients, pa: &self.pa };
         NormalEquations::new_unchecked(gram, &self.correlations, &self.norms2, energy, n_samples)
     }
