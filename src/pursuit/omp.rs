@@ -220,10 +220,22 @@ impl<T: Real> Omp<T> {
             if residual <= target || code.support.len() == max_atoms {
                 break;
             }
-            // c = c0 − G_{:,I} z_I.
+            // c = c0 − G_{:,I} z_I, four columns per sweep, each subtracted in turn (the
+            // same roundings as one column at a time).
             c.copy_from_slice(c0);
-            for (i, &atom) in code.support.iter().enumerate() {
-                axpy(-z[i], gram.column(i, atom), c);
+            let support = &code.support;
+            let mut i = 0;
+            while i + 4 <= support.len() {
+                let (g0, g1) = (gram.column(i, support[i]), gram.column(i + 1, support[i + 1]));
+                let (g2, g3) = (gram.column(i + 2, support[i + 2]), gram.column(i + 3, support[i + 3]));
+                let (z0, z1, z2, z3) = (z[i], z[i + 1], z[i + 2], z[i + 3]);
+                for ((((cj, &x0), &x1), &x2), &x3) in c.iter_mut().zip(g0).zip(g1).zip(g2).zip(g3) {
+                    *cj = (((*cj + -z0 * x0) + -z1 * x1) + -z2 * x2) + -z3 * x3;
+                }
+                i += 4;
+            }
+            for (k, &atom) in support.iter().enumerate().skip(i) {
+                axpy(-z[k], gram.column(k, atom), c);
             }
         }
         code.values.extend_from_slice(&z[..code.support.len()]);
