@@ -30,6 +30,37 @@ pub(crate) fn dot<T: Real>(a: &[T], b: &[T]) -> T {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// [`dot`] of four vectors with one `b` at once: each result is computed exactly as
+/// `dot` computes it (the same lanes, tail and sums), but the four independent chains
+/// keep the processor's adders busy where one chain waits on each addition.
+#[inline(always)]
+pub(crate) fn dot4<T: Real>(a: [&[T]; 4], b: &[T]) -> [T; 4] {
+    let len = b.len();
+    debug_assert!(a.iter().all(|x| x.len() == len));
+    let split = len - len % 4;
+    let mut acc = [[T::zero(); 4]; 4];
+    let [a0, a1, a2, a3] = a;
+    let columns = a0[..split].chunks_exact(4).zip(a1[..split].chunks_exact(4));
+    let columns = columns.zip(a2[..split].chunks_exact(4)).zip(a3[..split].chunks_exact(4));
+    for (y, (((x0, x1), x2), x3)) in b[..split].chunks_exact(4).zip(columns) {
+        for lane in 0..4 {
+            acc[0][lane] += x0[lane] * y[lane];
+            acc[1][lane] += x1[lane] * y[lane];
+            acc[2][lane] += x2[lane] * y[lane];
+            acc[3][lane] += x3[lane] * y[lane];
+        }
+    }
+    let mut out = [T::zero(); 4];
+    for ((o, acc), x) in out.iter_mut().zip(&acc).zip(&a) {
+        let mut tail = T::zero();
+        for (xi, yi) in x[split..].iter().zip(&b[split..]) {
+            tail += *xi * *yi;
+        }
+        *o = (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail;
+    }
+    out
+}
+
 /// `(a·a, a·b)` in one pass.
 #[inline(always)]
 pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
@@ -189,6 +220,22 @@ mod tests {
             axpy(2.0, &a, &mut y);
             for i in 0..n {
                 assert_relative_eq!(y[i], b[i] + 2.0 * a[i], epsilon = 1e-14);
+            }
+        }
+    }
+
+    /// Four dot products at once are bit for bit four calls of `dot`.
+    #[test]
+    fn four_dots_at_once_are_four_dots() {
+        for n in [0, 1, 3, 4, 7, 17, 130] {
+            let column = |k: usize| -> Vec<f64> {
+                (0..n).map(|i| ((i * 31 + k * 7) % 13) as f64 / 7.0 - 0.9).collect()
+            };
+            let (a0, a1, a2, a3) = (column(0), column(1), column(2), column(3));
+            let b = column(9);
+            let four = dot4([&a0, &a1, &a2, &a3], &b);
+            for (got, a) in four.iter().zip([&a0, &a1, &a2, &a3]) {
+                assert_eq!(got.to_bits(), dot(a, &b).to_bits(), "n = {n}");
             }
         }
     }

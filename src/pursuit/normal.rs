@@ -6,7 +6,7 @@
 //! `DᵀD = Aᵀ (ΦᵀΦ) A`).
 
 use crate::error::{check_finite, Error, Result};
-use crate::linalg::{dot, norm2_and_dot};
+use crate::linalg::{dot, dot4, norm2_and_dot};
 use crate::scalar::{to_f64, Real};
 use crate::support::simd::vectorized;
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
@@ -37,18 +37,10 @@ impl<'a, T: Real> Gram<'a, T> {
                 let m = out.len();
                 out.copy_from_slice(&g[j * m..(j + 1) * m]);
             }
-            Gram::Atoms(d) => {
-                let dj = d.column(j);
-                for (k, value) in out.iter_mut().enumerate() {
-                    *value = dot(d.column(k).as_slice(), dj.as_slice());
-                }
-            }
+            Gram::Atoms(d) => dots_with_columns(d, d.column(j).as_slice(), out),
             Gram::Factored { coefficients, pa } => {
                 let n = coefficients.nrows();
-                let paj = &pa[j * n..(j + 1) * n];
-                for (k, a) in coefficients.column_iter().enumerate() {
-                    out[k] = dot(a.as_slice(), paj);
-                }
+                dots_with_columns(&coefficients.as_view(), &pa[j * n..(j + 1) * n], out)
             }
         }
     }
@@ -300,6 +292,23 @@ impl<T: Real> ProblemBuffers<T> {
         );
         let gram = Gram::Factored { coefficients, pa: &self.pa };
         NormalEquations::new_unchecked(gram, &self.correlations, &self.norms2, energy, n_samples)
+    }
+}
+
+/// `out_k = matrix_kᵀ v` for every column `k` of `matrix` ([`dot`]'s results, four
+/// columns at a time).
+#[inline(always)]
+fn dots_with_columns<T: Real>(matrix: &DMatrixView<'_, T>, v: &[T], out: &mut [T]) {
+    let mut k = 0;
+    while k + 4 <= out.len() {
+        let (c0, c1, c2, c3) =
+            (matrix.column(k), matrix.column(k + 1), matrix.column(k + 2), matrix.column(k + 3));
+        let four = dot4([c0.as_slice(), c1.as_slice(), c2.as_slice(), c3.as_slice()], v);
+        out[k..k + 4].copy_from_slice(&four);
+        k += 4;
+    }
+    for (k, value) in out.iter_mut().enumerate().skip(k) {
+        *value = dot(matrix.column(k).as_slice(), v);
     }
 }
 
