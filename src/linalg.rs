@@ -85,11 +85,22 @@ pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
 /// `argmax_i c_i² w_i` among scores strictly above `floor`, ties to the lowest index.
 ///
 /// One vectorisable pass over four independent lanes, each keeping its largest score and
-/// where it first occurs (the position held as a `T`, so the lanes stay in vector
-/// registers; exact below 2²⁴ atoms in `f32`, 2⁵³ in `f64`); then the lanes' best, ties to the lowest position.
+/// where it first occurs, then the lanes' best (ties to the lowest position). The
+/// positions are held as `T`, so the lanes stay in vector registers; they are exact
+/// below 2²⁴ (`f32`'s integers), and longer inputs take a plain scan instead.
 #[inline(always)]
 pub(crate) fn argmax_weighted_square<T: Real>(c: &[T], w: &[T], floor: T) -> Option<usize> {
     debug_assert_eq!(c.len(), w.len());
+    if c.len() >= 1 << 24 {
+        let mut best = (floor, None);
+        for (j, (&ci, &wi)) in c.iter().zip(w).enumerate() {
+            let score = ci * ci * wi;
+            if score > best.0 {
+                best = (score, Some(j));
+            }
+        }
+        return best.1;
+    }
     let mut top = [floor; 4];
     let mut at = [-T::one(); 4];
     let split = c.len() - c.len() % 4;
@@ -106,8 +117,8 @@ pub(crate) fn argmax_weighted_square<T: Real>(c: &[T], w: &[T], floor: T) -> Opt
     }
     let (mut best, mut position) = (floor, None);
     for lane in 0..4 {
-        let earlier = position.is_none_or(|p: T| at[lane] < p);
-        if top[lane] > best || (top[lane] == best && position.is_some() && earlier) {
+        let earlier = position.is_some_and(|p: T| at[lane] < p);
+        if top[lane] > best || (top[lane] == best && earlier) {
             best = top[lane];
             position = Some(at[lane]);
         }

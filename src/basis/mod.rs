@@ -453,6 +453,38 @@ mod tests {
         assert!(matches!(b.sample_into(&grid, &mut out), Err(Error::DimensionMismatch { .. })));
     }
 
+    /// Every non-finite coordinate is found, wherever it sits (in the four-lane sums or
+    /// after them, `u` or `v`), in `f64` and `f32`, and finite grids pass (signed zeros,
+    /// subnormals and the largest values included).
+    #[test]
+    fn the_grid_check_finds_every_non_finite_coordinate() {
+        let finite = [0.0, -0.0, 1e-310, -f64::MAX, f64::MAX, 0.5];
+        for n in [1, 4, 5, 11] {
+            let grid: Vec<Point2<f64>> =
+                (0..n).map(|i| Point2::new(finite[i % 6], finite[(i + 3) % 6])).collect();
+            assert!(check_grid(&grid).is_ok());
+            let finite32 = [0.0, -0.0, 1e-40, -f32::MAX, f32::MAX, 0.5];
+            let small: Vec<Point2<f32>> =
+                (0..n).map(|i| Point2::new(finite32[i % 6], finite32[(i + 3) % 6])).collect();
+            assert!(check_grid(&small).is_ok());
+            for at in 0..n {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    for axis in 0..2 {
+                        let mut broken = grid.clone();
+                        broken[at][axis] = bad;
+                        let found = check_grid(&broken);
+                        assert!(
+                            matches!(found, Err(Error::NonFinite { what: "grid", index }) if index == 2 * at + axis)
+                        );
+                        let mut small = small.clone();
+                        small[at][axis] = bad as f32;
+                        assert!(matches!(check_grid(&small), Err(Error::NonFinite { .. })));
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn empty_grid_gives_empty_matrix() {
         let b = LegendreBasis::new(2).unwrap();

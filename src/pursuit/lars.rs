@@ -296,6 +296,7 @@ fn largest<T: Real>(values: impl Iterator<Item = T>) -> T {
 /// Adds atom `j` (correlation `cj`) to the active set: its Gram column and a new row of
 /// the Cholesky factor. `false` (nothing added) when `G_jj` minus what the active atoms
 /// explain of it is negligible.
+#[inline(always)]
 fn enter<T: Real>(
     problem: &NormalEquations<'_, T>,
     j: usize,
@@ -337,6 +338,7 @@ struct ActiveColumns<'a, T> {
 
 impl<T: Real> ActiveColumns<'_, T> {
     /// The column of the `k`-th active atom (`active[k]`).
+    #[inline(always)]
     fn column(&self, active: &[usize], k: usize) -> &[T] {
         let m = self.m;
         match self.full {
@@ -346,6 +348,7 @@ impl<T: Real> ActiveColumns<'_, T> {
     }
 
     /// Makes atom `j`'s column the next one, and returns it.
+    #[inline(always)]
     fn add(&mut self, problem: &NormalEquations<'_, T>, j: usize) -> &[T] {
         let m = self.m;
         match self.full {
@@ -437,15 +440,15 @@ fn cholesky_solve<T: Real>(cholesky: &[T], v: &mut [T]) {
     }
 }
 
-/// The sparse code of `z`, with `‖y − D z‖² = ‖y‖² − bᵀz − zᵀc` (as `G z = b − c`).
-/// Only the active atoms' coefficients can be nonzero.
+/// The sparse code of `z`, with `‖y − D z‖² = ‖y‖² − bᵀz − zᵀc` (as `G z = b − c`; two
+/// dot products over every atom, so the residual rounds as it always has). Only the
+/// active atoms' coefficients can be nonzero.
 fn write_code<T: Real>(z: &[T], b: &[T], c: &[T], energy: T, active: &[usize], code: &mut SparseCode<T>) {
     code.clear();
     code.support.extend(active.iter().copied().filter(|&j| z[j] != T::zero()));
     code.support.sort_unstable();
     code.values.extend(code.support.iter().map(|&j| z[j]));
-    let explained = code.support.iter().fold(T::zero(), |acc, &j| acc + z[j] * (b[j] + c[j]));
-    code.residual_norm = (energy - explained).max(T::zero()).sqrt();
+    code.residual_norm = (energy - dot(b, z) - dot(z, c)).max(T::zero()).sqrt();
 }
 
 #[cfg(test)]

@@ -274,12 +274,12 @@ impl<T: Real> ProblemBuffers<T> {
         n_samples: usize,
     ) -> NormalEquations<'a, T> {
         let (n, m) = coefficients.shape();
-        zeroed(&mut self.pa, n * m);
-        zeroed(&mut self.correlations, m);
-        zeroed(&mut self.norms2, m);
+        let pa = zeroed(&mut self.pa, n * m);
+        let correlations = zeroed(&mut self.correlations, m);
+        let norms2 = zeroed(&mut self.norms2, m);
         let p = DMatrixView::from_slice(p, n, n);
-        DMatrixViewMut::from_slice(&mut self.pa, n, m).gemm(T::one(), &p, coefficients, T::zero());
-        let (pa, correlations, norms2) = (&self.pa, &mut self.correlations, &mut self.norms2);
+        DMatrixViewMut::from_slice(pa, n, m).gemm(T::one(), &p, coefficients, T::zero());
+        let pa = &*pa;
         vectorized(
             #[inline(always)]
             || {

@@ -234,8 +234,8 @@ impl<T: Real> Omp<T> {
                 }
                 i += 4;
             }
-            for (k, &atom) in support.iter().enumerate().skip(i) {
-                axpy(-z[k], gram.column(k, atom), c);
+            for (s, &atom) in support.iter().enumerate().skip(i) {
+                axpy(-z[s], gram.column(s, atom), c);
             }
         }
         code.values.extend_from_slice(&z[..code.support.len()]);

@@ -95,7 +95,8 @@ pub(crate) struct LarsScratch<T> {
     /// The active atoms and the signs of their correlations.
     pub(crate) active: Vec<usize>,
     pub(crate) signs: Vec<T>,
-    /// Gram columns of the active atoms, `M` each.
+    /// Gram columns of the active atoms, `M` each (empty when the problem holds `DᵀD` in
+    /// full: its columns are read in place).
     pub(crate) columns: Vec<T>,
     /// The Cholesky factor of `G_AA`, packed by rows.
     pub(crate) cholesky: Vec<T>,

@@ -31,13 +31,38 @@ pub(crate) fn vectorized<R>(f: impl FnOnce() -> R) -> R {
 #[cfg(test)]
 mod tests {
     use super::vectorized;
+    use crate::linalg::{argmax_weighted_square, axpy, dot, dot4, norm2_and_dot};
 
+    /// The crate's vectorisable kernels (four-lane sums, which the wide copy packs into
+    /// one AVX2 register and the baseline into two SSE2 ones; multiplies followed by
+    /// adds) give the same bits in both copies.
     #[test]
     fn vectorized_loops_give_the_baseline_results() {
-        let a: Vec<f64> = (0..1001).map(|i| (i as f64 * 0.37).sin()).collect();
-        let b: Vec<f64> = (0..1001).map(|i| (i as f64 * 0.11).cos() / 3.0).collect();
-        let sum = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0, |acc, (x, y)| acc + x * y);
-        let (plain, wide) = (sum(&a, &b), vectorized(|| sum(&a, &b)));
-        assert_eq!(plain.to_bits(), wide.to_bits());
+        let column = |k: usize, n: usize| -> Vec<f64> {
+            (0..n).map(|i| ((i * (2 * k + 3)) as f64 * 0.37).sin() * 10f64.powi(k as i32 % 5 - 2)).collect()
+        };
+        for n in [1, 7, 130, 1001] {
+            let (a0, a1, a2, a3, b) = (column(0, n), column(1, n), column(2, n), column(3, n), column(4, n));
+            let run = || {
+                let mut y = b.clone();
+                axpy(-0.3, &a0, &mut y);
+                (
+                    dot(&a0, &b),
+                    dot4([&a0, &a1, &a2, &a3], &b),
+                    norm2_and_dot(&a1, &b),
+                    argmax_weighted_square(&a2, &a3, 0.0),
+                    y,
+                )
+            };
+            let (plain, wide) = (run(), vectorized(run));
+            assert_eq!(plain.0.to_bits(), wide.0.to_bits(), "dot, n = {n}");
+            assert!(plain.1.iter().zip(&wide.1).all(|(x, y)| x.to_bits() == y.to_bits()), "dot4, n = {n}");
+            assert_eq!(
+                (plain.2 .0.to_bits(), plain.2 .1.to_bits()),
+                (wide.2 .0.to_bits(), wide.2 .1.to_bits())
+            );
+            assert_eq!(plain.3, wide.3, "argmax, n = {n}");
+            assert!(plain.4.iter().zip(&wide.4).all(|(x, y)| x.to_bits() == y.to_bits()), "axpy, n = {n}");
+        }
     }
 }
