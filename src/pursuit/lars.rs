@@ -15,7 +15,7 @@
 //! 2004; Osborne, Presnell, Turlach, "A new approach to variable selection in least
 //! squares problems", IMA J. Numerical Analysis, 2000.
 
-use super::normal::NormalEquations;
+use super::normal::{GramColumns, NormalEquations};
 use super::scratch::LarsScratch;
 use crate::code::SparseCode;
 use crate::linalg::dot;
@@ -65,8 +65,7 @@ fn follow_path<T: Real>(
     let m = problem.n_atoms();
     let b = problem.correlations();
     let norms2 = problem.atom_norms2();
-    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, excluded, is_active, at_bound, blocked } =
-        scratch;
+    let LarsScratch { z, c, a, d, active, signs, columns, cholesky, at_bound, blocked } = scratch;
     z.clear();
     z.resize(m, T::zero());
     c.clear();
@@ -75,23 +74,23 @@ fn follow_path<T: Real>(
     a.resize(m, T::zero());
     active.clear();
     signs.clear();
-    columns.clear();
-    let mut columns = ActiveColumns { full: problem.gram().held_in_full(), kept: columns, m };
+    let mut columns = GramColumns { problem, storage: columns };
     cholesky.clear();
-    excluded.clear();
-    is_active.clear();
-    is_active.resize(m, false);
     // Atoms of (numerically) zero norm never enter.
     let negligible = largest(norms2.iter().copied()) * cst::<T>(1e-14);
-    excluded.extend(norms2.iter().map(|&v| v <= negligible));
     let infinity = cst::<T>(f64::INFINITY);
+    let blocked_by_norm = |norm2: T| if norm2 <= negligible { infinity } else { T::zero() };
     blocked.clear();
-    blocked.extend(excluded.iter().map(|&out| if out { infinity } else { T::zero() }));
+    blocked.extend(norms2.iter().map(|&v| blocked_by_norm(v)));
     let eps = cst::<T>(1e-12);
 
     // The start: λ = max |b_j|, where z = 0.
     let mut current =
-        largest(c.iter().zip(excluded.iter()).map(|(cj, &out)| if out { T::zero() } else { cj.abs() }));
+        largest(
+            c.iter()
+                .zip(blocked.iter())
+                .map(|(cj, &out)| if out == T::zero() { cj.abs() } else { T::zero() }),
+        );
     if current > lambda {
         if let Some(path) = path.as_deref_mut() {
             let mut start = SparseCode::new();
@@ -114,15 +113,12 @@ fn follow_path<T: Real>(
         // Every inactive atom at the bound enters (ties enter together).
         let tie = current * cst::<T>(1e-10);
         for &j in at_bound.iter() {
-            if excluded[j] || Some(j) == left || is_active[j] || c[j].abs() < current - tie {
+            if blocked[j] != T::zero() || Some(j) == left || c[j].abs() < current - tie {
                 continue;
             }
-            if enter(problem, j, c[j], active, signs, &mut columns, cholesky) {
-                is_active[j] = true;
-            } else {
-                // Dependent on the active atoms: it can never move the fit.
-                excluded[j] = true;
-            }
+            // Active now, or dependent on the active atoms (it can never move the fit):
+            // either way it may not enter again.
+            enter(j, c[j], active, signs, &mut columns, cholesky);
             blocked[j] = infinity;
         }
         if active.is_empty() {
@@ -187,15 +183,17 @@ fn follow_path<T: Real>(
             Event::Leave(k) => {
                 let j = active[k];
                 z[j] = T::zero();
-                is_active[j] = false;
                 leave(k, active, signs, &mut columns, cholesky);
                 left = Some(j);
                 at_bound.clear();
                 at_bound.extend(0..m);
-                // Atoms the active set explained may not be explained by what is left.
-                for (i, out) in excluded.iter_mut().enumerate() {
-                    *out = norms2[i] <= negligible;
-                    blocked[i] = if *out || is_active[i] { infinity } else { T::zero() };
+                // Atoms the active set explained may not be explained by what is left:
+                // only the active and the negligible stay blocked.
+                for (out, &v) in blocked.iter_mut().zip(norms2) {
+                    *out = blocked_by_norm(v);
+                }
+                for &i in active.iter() {
+                    blocked[i] = infinity;
                 }
             }
         }
@@ -294,19 +292,20 @@ fn largest<T: Real>(values: impl Iterator<Item = T>) -> T {
 }
 
 /// Adds atom `j` (correlation `cj`) to the active set: its Gram column and a new row of
-/// the Cholesky factor. `false` (nothing added) when `G_jj` minus what the active atoms
-/// explain of it is negligible.
+/// the Cholesky factor. Nothing is added when `G_jj` minus what the active atoms explain
+/// of it is negligible.
 #[inline(always)]
 fn enter<T: Real>(
-    problem: &NormalEquations<'_, T>,
     j: usize,
     cj: T,
     active: &mut Vec<usize>,
     signs: &mut Vec<T>,
-    columns: &mut ActiveColumns<'_, T>,
+    columns: &mut GramColumns<'_, '_, T>,
     cholesky: &mut Vec<T>,
-) -> bool {
-    let column = columns.add(problem, j);
+) {
+    // Its column goes in the next slot; a refused atom's is overwritten by the next one.
+    columns.load(active.len(), j);
+    let column = columns.column(active.len(), j);
     // Row k of L: L w = G_{A j} by forward substitution (in place, after the rows so
     // far), then the diagonal.
     let offset = cholesky.len();
@@ -318,75 +317,31 @@ fn enter<T: Real>(
     // Also refuses a non-finite remainder.
     let independent = rest > cst::<T>(1e-10) * gjj;
     if !independent {
-        columns.remove(active.len());
         cholesky.truncate(offset);
-        return false;
+        return;
     }
     cholesky.push(rest.sqrt());
     active.push(j);
     signs.push(if cj >= T::zero() { T::one() } else { -T::one() });
-    true
 }
 
-/// The Gram columns of the active atoms, in the active set's order: read in place when
-/// the problem holds `DᵀD` in full, computed once into `kept` (`M` values each) otherwise.
-struct ActiveColumns<'a, T> {
-    full: Option<&'a [T]>,
-    kept: &'a mut Vec<T>,
-    m: usize,
-}
-
-impl<T: Real> ActiveColumns<'_, T> {
-    /// The column of the `k`-th active atom (`active[k]`).
-    #[inline(always)]
-    fn column(&self, active: &[usize], k: usize) -> &[T] {
-        let m = self.m;
-        match self.full {
-            Some(g) => &g[active[k] * m..(active[k] + 1) * m],
-            None => &self.kept[k * m..(k + 1) * m],
-        }
-    }
-
-    /// Makes atom `j`'s column the next one, and returns it.
-    #[inline(always)]
-    fn add(&mut self, problem: &NormalEquations<'_, T>, j: usize) -> &[T] {
-        let m = self.m;
-        match self.full {
-            Some(g) => &g[j * m..(j + 1) * m],
-            None => {
-                let start = self.kept.len();
-                self.kept.resize(start + m, T::zero());
-                problem.gram().column_into(j, &mut self.kept[start..]);
-                &self.kept[start..]
-            }
-        }
-    }
-
-    /// Forgets the `k`-th column.
-    fn remove(&mut self, k: usize) {
-        if self.full.is_none() {
-            self.kept.drain(k * self.m..(k + 1) * self.m);
-        }
-    }
-}
-
-/// `a = Σ_k d_k G_{:A_k}`: the Gram columns of the active atoms combined with `d`, four
-/// columns per sweep over `a`.
+/// `a = Σ_k d_k G_{:A_k}`: the Gram columns of the active atoms (slot `k` for `A_k`)
+/// combined with `d`, four columns per sweep over `a`.
 #[inline(always)]
-fn gram_combination<T: Real>(columns: &ActiveColumns<'_, T>, active: &[usize], d: &[T], a: &mut [T]) {
+fn gram_combination<T: Real>(columns: &GramColumns<'_, '_, T>, active: &[usize], d: &[T], a: &mut [T]) {
     a.iter_mut().for_each(|v| *v = T::zero());
     let mut k = 0;
     while k + 4 <= d.len() {
         let (d0, d1, d2, d3) = (d[k], d[k + 1], d[k + 2], d[k + 3]);
-        let (g0, g1) = (columns.column(active, k), columns.column(active, k + 1));
-        let (g2, g3) = (columns.column(active, k + 2), columns.column(active, k + 3));
+        let (g0, g1) = (columns.column(k, active[k]), columns.column(k + 1, active[k + 1]));
+        let (g2, g3) = (columns.column(k + 2, active[k + 2]), columns.column(k + 3, active[k + 3]));
         for ((((aj, &x0), &x1), &x2), &x3) in a.iter_mut().zip(g0).zip(g1).zip(g2).zip(g3) {
             *aj += d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3;
         }
         k += 4;
     }
     for (k, &dk) in d.iter().enumerate().skip(k) {
-        for (aj, &g) in a.iter_mut().zip(columns.column(active, k)) {
+        for (aj, &g) in a.iter_mut().zip(columns.column(k, active[k])) {
             *aj += dk * g;
         }
     }
@@ -397,7 +352,7 @@ fn leave<T: Real>(
     k: usize,
     active: &mut Vec<usize>,
     signs: &mut Vec<T>,
-    columns: &mut ActiveColumns<'_, T>,
+    columns: &mut GramColumns<'_, '_, T>,
     cholesky: &mut Vec<T>,
 ) {
     columns.remove(k);
@@ -405,7 +360,7 @@ fn leave<T: Real>(
     signs.remove(k);
     cholesky.clear();
     for r in 0..active.len() {
-        let column = columns.column(active, r);
+        let column = columns.column(r, active[r]);
         let mut row: Vec<T> = (0..=r).map(|i| column[active[i]]).collect();
         forward_substitute(cholesky, &mut row[..r]);
         // The kept atoms were independent with the removed one among them, so they stay so.
@@ -629,24 +584,32 @@ mod tests {
     }
 
     /// The four-column sweeps combine the Gram columns like one column at a time, whether
-    /// the columns are kept or read in place from the full Gram matrix.
+    /// the columns are computed into slots or read in place from the full Gram matrix.
     #[test]
     fn gram_combinations_match_the_plain_sum() {
-        let m = 11;
-        let full: Vec<f64> = (0..m * m).map(|i| ((i * 37 % 23) as f64 - 11.0) * 0.125).collect();
+        use crate::pursuit::normal::{Gram, GramColumns, NormalEquations};
+        let (l, m) = (5, 11);
+        // Atoms of eighths: their Gram matrix is exact however it is summed.
+        let atoms = DMatrix::from_fn(l, m, |i, j| (((i * m + j) * 37 % 23) as f64 - 11.0) * 0.125);
+        let gram = atoms.transpose() * &atoms;
+        let full = gram.as_slice();
+        let (b, norms2) = (vec![0.0; m], gram.diagonal().as_slice().to_vec());
+        let problems = [
+            NormalEquations::new_unchecked(Gram::Atoms(atoms.as_view()), &b, &norms2, 1.0, l),
+            NormalEquations::new_unchecked(Gram::Full(full), &b, &norms2, 1.0, l),
+        ];
         for count in 0..10 {
-            // Active atoms in a scrambled order; their columns copied in that order.
+            // Active atoms in a scrambled order, loaded slot by slot in that order.
             let active: Vec<usize> = (0..count).map(|k| (k * 7 + 3) % m).collect();
-            let mut kept: Vec<f64> = active.iter().flat_map(|&j| full[j * m..(j + 1) * m].to_vec()).collect();
             let d: Vec<f64> = (0..count).map(|k| 1.0 - 0.3 * k as f64).collect();
-            let mut unused = Vec::new();
-            let sources = [
-                super::ActiveColumns { full: None, kept: &mut kept, m },
-                super::ActiveColumns { full: Some(&full), kept: &mut unused, m },
-            ];
-            for columns in &sources {
+            for problem in &problems {
+                let mut storage = Vec::new();
+                let mut columns = GramColumns { problem, storage: &mut storage };
+                for (slot, &j) in active.iter().enumerate() {
+                    columns.load(slot, j);
+                }
                 let mut a = vec![f64::NAN; m];
-                super::gram_combination(columns, &active, &d, &mut a);
+                super::gram_combination(&columns, &active, &d, &mut a);
                 for (i, &ai) in a.iter().enumerate() {
                     let plain: f64 = (0..count).map(|k| d[k] * full[active[k] * m + i]).sum();
                     assert!((ai - plain).abs() < 1e-12, "{count} atoms, row {i}: {ai} vs {plain}");

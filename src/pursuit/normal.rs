@@ -28,7 +28,7 @@ pub enum Gram<'a, T: Real> {
     },
 }
 
-impl<'a, T: Real> Gram<'a, T> {
+impl<T: Real> Gram<'_, T> {
     /// Writes column `j` of `DᵀD` into `out` (`M` values; `j < M`).
     #[inline(always)]
     pub(crate) fn column_into(&self, j: usize, out: &mut [T]) {
@@ -42,14 +42,6 @@ impl<'a, T: Real> Gram<'a, T> {
                 let n = coefficients.nrows();
                 dots_with_columns(&coefficients.as_view(), &pa[j * n..(j + 1) * n], out)
             }
-        }
-    }
-
-    /// `DᵀD` when it is held in full ([`Gram::Full`]).
-    pub(crate) fn held_in_full(&self) -> Option<&'a [T]> {
-        match *self {
-            Gram::Full(g) => Some(g),
-            _ => None,
         }
     }
 
@@ -292,6 +284,46 @@ impl<T: Real> ProblemBuffers<T> {
         );
         let gram = Gram::Factored { coefficients, pa: &self.pa };
         NormalEquations::new_unchecked(gram, &self.correlations, &self.norms2, energy, n_samples)
+    }
+}
+
+/// Gram columns `Dᵀd_j` of a pursuit's chosen atoms, by slot (slot `k` for the `k`-th
+/// chosen): read in place from a full `DᵀD`, or computed on demand into `storage`.
+pub(crate) struct GramColumns<'p, 's, T: Real> {
+    pub(crate) problem: &'p NormalEquations<'p, T>,
+    pub(crate) storage: &'s mut Vec<T>,
+}
+
+impl<T: Real> GramColumns<'_, '_, T> {
+    /// Makes the Gram column of atom `j` available as `slot`.
+    #[inline(always)]
+    pub(crate) fn load(&mut self, slot: usize, j: usize) {
+        let m = self.problem.n_atoms();
+        if let Gram::Full(_) = self.problem.gram() {
+            return;
+        }
+        if self.storage.len() < (slot + 1) * m {
+            self.storage.resize((slot + 1) * m, T::zero());
+        }
+        self.problem.gram().column_into(j, &mut self.storage[slot * m..(slot + 1) * m]);
+    }
+
+    /// The Gram column last loaded into `slot` (for atom `j`).
+    #[inline(always)]
+    pub(crate) fn column(&self, slot: usize, j: usize) -> &[T] {
+        let m = self.problem.n_atoms();
+        match self.problem.gram() {
+            Gram::Full(g) => &g[j * m..(j + 1) * m],
+            _ => &self.storage[slot * m..(slot + 1) * m],
+        }
+    }
+
+    /// Forgets `slot` (a loaded one): the slots after it move down by one.
+    pub(crate) fn remove(&mut self, slot: usize) {
+        let m = self.problem.n_atoms();
+        if !matches!(self.problem.gram(), Gram::Full(_)) {
+            self.storage.drain(slot * m..(slot + 1) * m);
+        }
     }
 }
 

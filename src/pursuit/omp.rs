@@ -1,7 +1,8 @@
 //! Orthogonal matching pursuit with progressive Cholesky updates.
 
+use super::normal::GramColumns;
 use super::scratch::OmpScratch;
-use super::{zeroed, Gram, NormalEquations, Pursuit, Scratch};
+use super::{zeroed, NormalEquations, Pursuit, Scratch};
 use crate::code::SparseCode;
 use crate::error::{Error, Result};
 use crate::linalg::{argmax_weighted_square, axpy};
@@ -118,38 +119,6 @@ impl<T: Real> Omp<T> {
     }
 }
 
-/// Gram columns `Dᵀd_j` of the chosen atoms: read from a full `DᵀD`, or computed on
-/// demand into the scratch (slot `k` holds the column of the `k`-th chosen atom).
-struct Columns<'p, 's, T: Real> {
-    problem: &'p NormalEquations<'p, T>,
-    storage: &'s mut Vec<T>,
-}
-
-impl<T: Real> Columns<'_, '_, T> {
-    /// Makes the Gram column of atom `j` available as `slot`.
-    #[inline(always)]
-    fn load(&mut self, slot: usize, j: usize) {
-        let m = self.problem.n_atoms();
-        if let Gram::Full(_) = self.problem.gram() {
-            return;
-        }
-        if self.storage.len() < (slot + 1) * m {
-            self.storage.resize((slot + 1) * m, T::zero());
-        }
-        self.problem.gram().column_into(j, &mut self.storage[slot * m..(slot + 1) * m]);
-    }
-
-    /// The Gram column last loaded into `slot` (for atom `j`).
-    #[inline(always)]
-    fn column(&self, slot: usize, j: usize) -> &[T] {
-        let m = self.problem.n_atoms();
-        match self.problem.gram() {
-            Gram::Full(g) => &g[j * m..(j + 1) * m],
-            _ => &self.storage[slot * m..(slot + 1) * m],
-        }
-    }
-}
-
 impl<T: Real> Pursuit<T> for Omp<T> {
     /// The pursuit proper: selection by the largest normalised correlation, a Cholesky
     /// factor of `G_II` grown by one row per atom, `c = Dᵀy − G_{:,I} z_I`.
@@ -192,7 +161,7 @@ impl<T: Real> Omp<T> {
         let z = zeroed(z, max_atoms);
         let row = zeroed(row, max_atoms);
         let weights = selection_weights(norms2, weights);
-        let mut gram = Columns { problem, storage: columns };
+        let mut gram = GramColumns { problem, storage: columns };
         let progress_floor = energy * cst::<T>(1e-28);
         let mut residual = energy;
         while code.support.len() < max_atoms {

@@ -95,19 +95,16 @@ pub(crate) struct LarsScratch<T> {
     /// The active atoms and the signs of their correlations.
     pub(crate) active: Vec<usize>,
     pub(crate) signs: Vec<T>,
-    /// Gram columns of the active atoms, `M` each (empty when the problem holds `DᵀD` in
-    /// full: its columns are read in place).
+    /// Gram columns of the active atoms by slot, `M` each (unused when the problem holds
+    /// `DᵀD` in full: its columns are read in place).
     pub(crate) columns: Vec<T>,
     /// The Cholesky factor of `G_AA`, packed by rows.
     pub(crate) cholesky: Vec<T>,
-    /// Atoms that may not enter (zero norm, or dependent on the active ones).
-    pub(crate) excluded: Vec<bool>,
-    /// Whether each atom is active.
-    pub(crate) is_active: Vec<bool>,
     /// The atoms whose correlation reached the bound in the last step.
     pub(crate) at_bound: Vec<usize>,
-    /// `0` for the atoms that may enter, `∞` for the active and the excluded ones: added
-    /// to each atom's step, so the search for the next breakpoint has no branches.
+    /// `0` for the atoms that may enter, `∞` for those that may not (active, of zero
+    /// norm, or dependent on the active ones): added to each atom's step, so the search
+    /// for the next breakpoint has no branches.
     pub(crate) blocked: Vec<T>,
 }
 
@@ -122,8 +119,6 @@ impl<T> Default for LarsScratch<T> {
             signs: Vec::new(),
             columns: Vec::new(),
             cholesky: Vec::new(),
-            excluded: Vec::new(),
-            is_active: Vec::new(),
             at_bound: Vec::new(),
             blocked: Vec::new(),
         }
