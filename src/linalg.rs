@@ -82,15 +82,32 @@ pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
     ((aa[0] + aa[1]) + (aa[2] + aa[3]) + ta, (ab[0] + ab[1]) + (ab[2] + ab[3]) + tb)
 }
 
+/// The largest of `values` and 0, in four vectorisable lanes (exact: a maximum does not
+/// round, so the lanes' order changes nothing). NaNs are ignored.
+#[inline(always)]
+pub(crate) fn max_or_zero<T: Real>(values: &[T]) -> T {
+    let mut top = [T::zero(); 4];
+    let split = values.len() - values.len() % 4;
+    for chunk in values[..split].chunks_exact(4) {
+        for lane in 0..4 {
+            top[lane] = if chunk[lane] > top[lane] { chunk[lane] } else { top[lane] };
+        }
+    }
+    let tail = values[split..].iter().fold(T::zero(), |a, &b| if b > a { b } else { a });
+    top.iter().fold(tail, |a, &b| if b > a { b } else { a })
+}
+
 /// `argmax_i c_i² w_i` among scores strictly above `floor`, ties to the lowest index.
 ///
-/// One vectorisable pass over four independent lanes, each keeping its largest score and
+/// One vectorisable pass over eight independent lanes, each keeping its largest score and
 /// where it first occurs, then the lanes' best (ties to the lowest position). The
 /// positions are held as `T`, so the lanes stay in vector registers; they are exact
 /// below 2²⁴ (`f32`'s integers), and longer inputs take a plain scan instead.
 #[inline(always)]
 pub(crate) fn argmax_weighted_square<T: Real>(c: &[T], w: &[T], floor: T) -> Option<usize> {
     debug_assert_eq!(c.len(), w.len());
+    // Eight lanes fill two AVX2 registers each for the scores and the positions.
+    const LANES: usize = 8;
     if c.len() >= 1 << 24 {
         let mut best = (floor, None);
         for (j, (&ci, &wi)) in c.iter().zip(w).enumerate() {
@@ -101,22 +118,22 @@ pub(crate) fn argmax_weighted_square<T: Real>(c: &[T], w: &[T], floor: T) -> Opt
         }
         return best.1;
     }
-    let mut top = [floor; 4];
-    let mut at = [-T::one(); 4];
-    let split = c.len() - c.len() % 4;
+    let mut top = [floor; LANES];
+    let mut at = [-T::one(); LANES];
+    let split = c.len() - c.len() % LANES;
     let mut base = T::zero();
-    let offsets = [T::zero(), T::one(), cst::<T>(2.0), cst::<T>(3.0)];
-    for (cc, ww) in c[..split].chunks_exact(4).zip(w[..split].chunks_exact(4)) {
-        for lane in 0..4 {
+    let offsets: [T; LANES] = std::array::from_fn(|lane| cst::<T>(lane as f64));
+    for (cc, ww) in c[..split].chunks_exact(LANES).zip(w[..split].chunks_exact(LANES)) {
+        for lane in 0..LANES {
             let score = cc[lane] * cc[lane] * ww[lane];
             let better = score > top[lane];
             top[lane] = if better { score } else { top[lane] };
             at[lane] = if better { base + offsets[lane] } else { at[lane] };
         }
-        base += cst::<T>(4.0);
+        base += cst::<T>(LANES as f64);
     }
     let (mut best, mut position) = (floor, None);
-    for lane in 0..4 {
+    for lane in 0..LANES {
         let earlier = position.is_some_and(|p: T| at[lane] < p);
         if top[lane] > best || (top[lane] == best && earlier) {
             best = top[lane];
@@ -283,6 +300,16 @@ mod tests {
                 let expected = scores.iter().position(|&s| s >= top && s > 0.5);
                 assert_eq!(argmax_weighted_square(&c, &w, 0.5), expected, "n = {n}, shift {shift}");
             }
+        }
+    }
+
+    #[test]
+    fn lane_maximum_is_the_maximum() {
+        assert_eq!(max_or_zero::<f64>(&[]), 0.0);
+        assert_eq!(max_or_zero(&[-1.0, -2.0]), 0.0);
+        for n in 1..20 {
+            let v: Vec<f64> = (0..n).map(|i| ((i * 13 + 5) % 17) as f64).collect();
+            assert_eq!(max_or_zero(&v), v.iter().fold(0.0, |a: f64, &b| a.max(b)), "n = {n}");
         }
     }
 

@@ -5,7 +5,7 @@ use super::scratch::OmpScratch;
 use super::{zeroed, NormalEquations, Pursuit, Scratch};
 use crate::code::SparseCode;
 use crate::error::{Error, Result};
-use crate::linalg::{argmax_weighted_square, axpy};
+use crate::linalg::{argmax_weighted_square, axpy, max_or_zero};
 use crate::scalar::{cst, Real};
 use crate::support::simd::vectorized;
 
@@ -154,10 +154,11 @@ impl<T: Real> Omp<T> {
         if energy <= target || max_atoms == 0 {
             return;
         }
-        let OmpScratch { cholesky, z, row, weights, correlations, columns } = &mut scratch.omp;
+        let OmpScratch { cholesky, forward, z, row, weights, correlations, columns } = &mut scratch.omp;
         let c = zeroed(correlations, c0.len());
         c.copy_from_slice(c0);
         let factor = &mut Cholesky { values: zeroed(cholesky, max_atoms * max_atoms), stride: max_atoms };
+        let forward = zeroed(forward, max_atoms);
         let z = zeroed(z, max_atoms);
         let row = zeroed(row, max_atoms);
         let weights = selection_weights(norms2, weights);
@@ -181,7 +182,8 @@ impl<T: Real> Omp<T> {
             }
             factor.push_row(k, row, pivot2);
             code.support.push(j);
-            factor.solve(&code.support, c0, z);
+            forward[k] = factor.forward_entry(k, c0[j], forward);
+            factor.solve_back(&forward[..=k], z);
             // ‖y − D_I z‖² = ‖y‖² − c0_Iᵀ z at the least-squares solution.
             let explained =
                 code.support.iter().zip(z.iter()).map(|(&a, &zi)| c0[a] * zi).fold(T::zero(), |a, b| a + b);
@@ -216,7 +218,7 @@ impl<T: Real> Omp<T> {
 /// pursuit zeroes chosen and dependent ones as it goes).
 #[inline(always)]
 fn selection_weights<'w, T: Real>(norms2: &[T], weights: &'w mut Vec<T>) -> &'w mut [T] {
-    let largest = norms2.iter().fold(T::zero(), |a, &b| a.max(b));
+    let largest = max_or_zero(norms2);
     let floor = largest * cst::<T>(NEGLIGIBLE_ATOM_NORM * NEGLIGIBLE_ATOM_NORM);
     let weights = zeroed(weights, norms2.len());
     for (wm, &n2) in weights.iter_mut().zip(norms2) {
@@ -262,17 +264,25 @@ impl<T: Real> Cholesky<'_, T> {
         self.values[start + k] = pivot2.sqrt();
     }
 
-    /// Solves `L Lᵀ z = c0_I` for the `k = support.len()` rows in use.
+    /// Entry `k` of `v = L⁻¹ c0_I` from the entries before it, for the row `k` just
+    /// pushed (`c0_k`: the new atom's correlation). The earlier entries do not change
+    /// as rows are added, so each step computes only its own.
     #[inline(always)]
-    fn solve(&self, support: &[usize], c0: &[T], z: &mut [T]) {
-        let k = support.len();
-        for i in 0..k {
-            let mut s = c0[support[i]];
-            for (p, &zp) in z[..i].iter().enumerate() {
-                s -= self.at(i, p) * zp;
-            }
-            z[i] = s / self.at(i, i);
+    fn forward_entry(&self, k: usize, c0_k: T, forward: &[T]) -> T {
+        let row = &self.values[k * self.stride..k * self.stride + k + 1];
+        let mut s = c0_k;
+        for (&l, &v) in row[..k].iter().zip(&forward[..k]) {
+            s -= l * v;
         }
+        s / row[k]
+    }
+
+    /// Solves `Lᵀ z = v` for the `v.len()` rows in use (`L Lᵀ z = c0_I` with `v` from
+    /// [`forward_entry`](Self::forward_entry)).
+    #[inline(always)]
+    fn solve_back(&self, forward: &[T], z: &mut [T]) {
+        let k = forward.len();
+        z[..k].copy_from_slice(forward);
         for i in (0..k).rev() {
             let mut s = z[i];
             for (p, &zp) in z.iter().enumerate().take(k).skip(i + 1) {

@@ -70,6 +70,8 @@ impl<T> Scratch<T> {
 pub(crate) struct OmpScratch<T> {
     /// The Cholesky factor of `G_II`, row by row, `L x L`.
     pub(crate) cholesky: Vec<T>,
+    /// `L⁻¹ c0_I`, one entry per chosen atom.
+    pub(crate) forward: Vec<T>,
     /// The least-squares code on the support.
     pub(crate) z: Vec<T>,
     /// The new row of the Cholesky factor.
@@ -156,6 +158,7 @@ impl<T> Default for OmpScratch<T> {
     fn default() -> Self {
         Self {
             cholesky: Vec::new(),
+            forward: Vec::new(),
             z: Vec::new(),
             row: Vec::new(),
             weights: Vec::new(),
