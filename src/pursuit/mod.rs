@@ -24,7 +24,7 @@ use crate::code::SparseCode;
 use crate::dictionary::ContinuousDictionary;
 use crate::error::Result;
 use crate::scalar::Real;
-use crate::support::parallel::{try_concat_blocks, SIGNAL_BLOCK};
+use crate::support::parallel::{try_concat_blocks_with, SIGNAL_BLOCK};
 use nalgebra::{DMatrix, DMatrixView, DVector, Point2};
 
 /// Finds a sparse code `z` with `D z ≈ y`.
@@ -239,10 +239,13 @@ pub(crate) fn batch_by_signal<T: Real, P: Pursuit<T> + ?Sized>(
 ) -> Result<Vec<SparseCode<T>>> {
     let (atoms_t, gram) = batch_gram(atoms, signals)?;
     let norms2: Vec<T> = gram.diagonal().iter().copied().collect();
-    try_concat_blocks(signals.ncols(), SIGNAL_BLOCK, |range| {
+    // Each task keeps its block's correlations (`M x 256`, 512 KiB for 256 atoms) and
+    // its scratch from block to block: a new matrix per block cost a page fault per 4 KiB.
+    let init = || (DMatrix::<T>::zeros(atoms.ncols(), SIGNAL_BLOCK), Scratch::new());
+    try_concat_blocks_with(signals.ncols(), SIGNAL_BLOCK, init, |(buffer, scratch), range| {
         let block = signals.columns(range.start, range.len());
-        let correlations = &atoms_t * block;
-        let mut scratch = Scratch::new();
+        let mut correlations = buffer.columns_mut(0, range.len());
+        correlations.gemm(T::one(), &atoms_t, &block, T::zero());
         range
             .enumerate()
             .map(|(b, i)| {
@@ -256,7 +259,7 @@ pub(crate) fn batch_by_signal<T: Real, P: Pursuit<T> + ?Sized>(
                     atoms.nrows(),
                 );
                 let mut code = SparseCode::new();
-                pursuit.encode_normal(&problem, &mut scratch, &mut code)?;
+                pursuit.encode_normal(&problem, scratch, &mut code)?;
                 Ok(code)
             })
             .collect()

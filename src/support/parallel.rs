@@ -66,6 +66,22 @@ pub(crate) fn try_concat_blocks<R: Send>(
     Ok(out)
 }
 
+/// [`try_concat_blocks`] with a per-task scratch made by `init` ([`map_with`]): blocks
+/// reuse one task's buffers instead of allocating their own. The scratch must not carry
+/// information from one block to the next.
+pub(crate) fn try_concat_blocks_with<S, R: Send>(
+    n: usize,
+    block: usize,
+    init: impl Fn() -> S + Sync + Send,
+    job: impl Fn(&mut S, Range<usize>) -> Result<Vec<R>> + Sync + Send,
+) -> Result<Vec<R>> {
+    let mut out = Vec::with_capacity(n);
+    for part in map_with(&blocks(n, block), init, |scratch, range| job(scratch, range.clone())) {
+        out.extend(part?);
+    }
+    Ok(out)
+}
+
 /// `job` on every item (in parallel under `parallel`), results in item order.
 pub(crate) fn map<I: Sync, R: Send>(items: &[I], job: impl Fn(&I) -> R + Sync + Send) -> Vec<R> {
     #[cfg(feature = "parallel")]
@@ -135,6 +151,12 @@ mod tests {
         assert!(blocks(0, 4).is_empty());
         let out = try_concat_blocks(1000, 256, |r| Ok(r.collect())).unwrap();
         assert_eq!(out, (0..1000).collect::<Vec<usize>>());
+        let with = try_concat_blocks_with(1000, 256, Vec::new, |buffer: &mut Vec<usize>, r| {
+            buffer.clear();
+            buffer.extend(r);
+            Ok(buffer.clone())
+        });
+        assert_eq!(with.unwrap(), out);
     }
 
     #[test]
