@@ -305,11 +305,13 @@ mod tests {
 
     #[test]
     fn lane_maximum_is_the_maximum() {
-        assert_eq!(max_or_zero::<f64>(&[]), 0.0);
-        assert_eq!(max_or_zero(&[-1.0, -2.0]), 0.0);
+        // Exact: a maximum is one of its inputs.
+        assert_eq!(max_or_zero::<f64>(&[]).to_bits(), 0.0f64.to_bits());
+        assert_eq!(max_or_zero(&[-1.0f64, -2.0]).to_bits(), 0.0f64.to_bits());
         for n in 1..20 {
             let v: Vec<f64> = (0..n).map(|i| ((i * 13 + 5) % 17) as f64).collect();
-            assert_eq!(max_or_zero(&v), v.iter().fold(0.0, |a: f64, &b| a.max(b)), "n = {n}");
+            let scan = v.iter().fold(0.0, |a: f64, &b| a.max(b));
+            assert_eq!(max_or_zero(&v).to_bits(), scan.to_bits(), "n = {n}");
         }
     }
 
