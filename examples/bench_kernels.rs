@@ -14,6 +14,7 @@ mod problems;
 use cloud_dictionary::{
     GridSampler, Lasso, LassoAlgorithm, LassoParams, Omp, OmpParams, Pursuit, SparseCode, Workspace,
 };
+use nalgebra::DMatrix;
 use problems::{lasso_objective, same_support, PaperProblems, StandardProblems};
 use std::time::Instant;
 
@@ -132,6 +133,19 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     };
     let t_omp = skip(omp_rows, &mut || codes = omp.encode_batch(&atoms, &signals).unwrap());
     let recovered = codes.iter().zip(&truths).filter(|(c, t)| same_support(c, t)).count();
+    // The correlation stage alone, on this thread: the products `Dᵀ Y` batch OMP makes,
+    // one block of signals at a time into one buffer.
+    let (atoms_t, block) = (atoms.transpose(), 256);
+    let mut correlations = DMatrix::<f64>::zeros(atoms.ncols(), block);
+    let t_correlations = skip(omp_rows, &mut || {
+        for start in (0..count).step_by(block) {
+            let len = block.min(count - start);
+            let mut out = correlations.columns_mut(0, len);
+            out.gemm(1.0, &atoms_t, &signals.columns(start, len), 0.0);
+        }
+        std::hint::black_box(&correlations);
+    });
+    let correlation_flops = 2.0 * (atoms.nrows() * atoms.ncols() * count) as f64;
     let n_lasso = 5_000;
     let few = signals.columns(0, n_lasso).into_owned();
     let lasso =
@@ -162,21 +176,34 @@ fn standard_regime(runs: usize, omp_rows: bool, lasso_rows: bool) {
     println!("## Standard size: n = 64, M = 256, fixed D, threads: {threads}");
     println!("| kernel | signals | median s | signals/s |");
     println!("|---|---:|---:|---:|");
-    println!("| batch OMP, L = 8 | {count} | {t_omp:.4} | {:.0} |", count as f64 / t_omp);
-    println!(
-        "| batch FISTA, λ = 0.156, 200 iterations | {n_lasso} | {t_lasso:.4} | {:.0} |",
-        n_lasso as f64 / t_lasso
-    );
-    println!(
-        "| batch FISTA to a duality gap of 1e-6, λ = 0.156 | {n_lasso} | {t_fista_exact:.4} | {:.0} |",
-        n_lasso as f64 / t_fista_exact
-    );
-    println!(
-        "| batch LARS (exact LASSO), λ = 0.156 | {n_lasso} | {t_lars:.4} | {:.0} |",
-        n_lasso as f64 / t_lars
-    );
-    println!("support recovery (batch OMP): {:.2}%", 100.0 * recovered as f64 / count as f64);
-    println!("LARS: {atoms_per_code:.1} atoms per code; FISTA's objective above LARS's by at most {worst_gap:.1e} (relative)");
+    if omp_rows {
+        println!("| batch OMP, L = 8 | {count} | {t_omp:.4} | {:.0} |", count as f64 / t_omp);
+        println!(
+            "| its correlations `DᵀY` alone, 256-signal blocks, one thread | {count} | {t_correlations:.4} | {:.0} ({:.1} GFLOP/s) |",
+            count as f64 / t_correlations,
+            correlation_flops / t_correlations * 1e-9
+        );
+    }
+    if lasso_rows {
+        println!(
+            "| batch FISTA, λ = 0.156, 200 iterations | {n_lasso} | {t_lasso:.4} | {:.0} |",
+            n_lasso as f64 / t_lasso
+        );
+        println!(
+            "| batch FISTA to a duality gap of 1e-6, λ = 0.156 | {n_lasso} | {t_fista_exact:.4} | {:.0} |",
+            n_lasso as f64 / t_fista_exact
+        );
+        println!(
+            "| batch LARS (exact LASSO), λ = 0.156 | {n_lasso} | {t_lars:.4} | {:.0} |",
+            n_lasso as f64 / t_lars
+        );
+    }
+    if omp_rows {
+        println!("support recovery (batch OMP): {:.2}%", 100.0 * recovered as f64 / count as f64);
+    }
+    if lasso_rows {
+        println!("LARS: {atoms_per_code:.1} atoms per code; FISTA's objective above LARS's by at most {worst_gap:.1e} (relative)");
+    }
 }
 
 fn main() {
