@@ -240,7 +240,7 @@ pub(crate) fn batch_by_signal<T: Real, P: Pursuit<T> + ?Sized>(
     let (atoms_t, gram) = batch_gram(atoms, signals)?;
     let norms2: Vec<T> = gram.diagonal().iter().copied().collect();
     // Each task keeps its block's correlations (`M x 256`, 512 KiB for 256 atoms) and
-    // its scratch from block to block: a new matrix per block cost a page fault per 4 KiB.
+    // its scratch from block to block instead of allocating them for every block.
     let init = || (DMatrix::<T>::zeros(atoms.ncols(), SIGNAL_BLOCK), Scratch::new());
     try_concat_blocks_with(signals.ncols(), SIGNAL_BLOCK, init, |(buffer, scratch), range| {
         let block = signals.columns(range.start, range.len());
