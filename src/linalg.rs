@@ -82,8 +82,14 @@ pub(crate) fn norm2_and_dot<T: Real>(a: &[T], b: &[T]) -> (T, T) {
     ((aa[0] + aa[1]) + (aa[2] + aa[3]) + ta, (ab[0] + ab[1]) + (ab[2] + ab[3]) + tb)
 }
 
-/// The largest of `values` and 0, in four vectorisable lanes (exact: a maximum does not
-/// round, so the lanes' order changes nothing). NaNs are ignored.
+/// The largest of `values` and 0 (NaNs are ignored).
+#[inline(always)]
+pub(crate) fn largest<T: Real>(values: impl IntoIterator<Item = T>) -> T {
+    values.into_iter().fold(T::zero(), |a, b| if b > a { b } else { a })
+}
+
+/// [`largest`] of a slice, in four vectorisable lanes (exact: a maximum does not round,
+/// so the lanes' order changes nothing).
 #[inline(always)]
 pub(crate) fn max_or_zero<T: Real>(values: &[T]) -> T {
     let mut top = [T::zero(); 4];
@@ -93,8 +99,7 @@ pub(crate) fn max_or_zero<T: Real>(values: &[T]) -> T {
             top[lane] = if chunk[lane] > top[lane] { chunk[lane] } else { top[lane] };
         }
     }
-    let tail = values[split..].iter().fold(T::zero(), |a, &b| if b > a { b } else { a });
-    top.iter().fold(tail, |a, &b| if b > a { b } else { a })
+    largest(top.into_iter().chain(values[split..].iter().copied()))
 }
 
 /// `argmax_i c_i² w_i` among scores strictly above `floor`, ties to the lowest index.

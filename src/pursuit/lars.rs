@@ -18,7 +18,7 @@
 use super::normal::{GramColumns, NormalEquations};
 use super::scratch::LarsScratch;
 use crate::code::SparseCode;
-use crate::linalg::dot;
+use crate::linalg::{dot, largest, max_or_zero};
 use crate::scalar::{cst, Real};
 use crate::support::simd::vectorized;
 
@@ -77,7 +77,7 @@ fn follow_path<T: Real>(
     let mut columns = GramColumns { problem, storage: columns };
     cholesky.clear();
     // Atoms of (numerically) zero norm never enter.
-    let negligible = largest(norms2.iter().copied()) * cst::<T>(1e-14);
+    let negligible = max_or_zero(norms2) * cst::<T>(1e-14);
     let infinity = cst::<T>(f64::INFINITY);
     let blocked_by_norm = |norm2: T| if norm2 <= negligible { infinity } else { T::zero() };
     blocked.clear();
@@ -283,12 +283,6 @@ fn move_correlations<T: Real>(c: &mut [T], a: &[T], gamma: T, bound: T, at_bound
             at_bound.push(split + j);
         }
     }
-}
-
-/// The largest of `values` (all at least zero), `0` when empty.
-#[inline(always)]
-fn largest<T: Real>(values: impl Iterator<Item = T>) -> T {
-    values.fold(T::zero(), |acc, v| if v > acc { v } else { acc })
 }
 
 /// Adds atom `j` (correlation `cj`) to the active set: its Gram column and a new row of

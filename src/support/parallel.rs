@@ -59,11 +59,7 @@ pub(crate) fn try_concat_blocks<R: Send>(
     block: usize,
     job: impl Fn(Range<usize>) -> Result<Vec<R>> + Sync + Send,
 ) -> Result<Vec<R>> {
-    let mut out = Vec::with_capacity(n);
-    for part in map_blocks(n, block, job) {
-        out.extend(part?);
-    }
-    Ok(out)
+    try_concat_blocks_with(n, block, || (), |_, range| job(range))
 }
 
 /// [`try_concat_blocks`] with a per-task scratch made by `init` ([`map_with`]): blocks
