@@ -27,7 +27,7 @@ pub use code::SparseCode;
 pub use denoise::{
     DenoiseParams, DenoisePlan, DenoiseReport, Denoiser, DictionaryChoice, NoiseChoice, PatchPursuit,
     Progress, RadiusChoice, StageHistory, StoppingRule, TileLayout, TileOutcome, TiledReport,
-    PATCHES_PER_POINT,
+    PATCHES_PER_POINT, REFINE_PATCHES_PER_POINT,
 };
 pub use dictionary::{BasisDictionary, ContinuousDictionary, GridSampler};
 pub use error::{Error, Result};

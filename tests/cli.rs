@@ -86,6 +86,7 @@ fn help_documents_every_flag_and_the_exit_status() {
         "--work-dir",
         "--drop-outliers",
         "--patches-per-point",
+        "--refine-patches-per-point",
         "Exit status",
     ] {
         assert!(text.contains(flag), "{flag} missing from denoise --help");
@@ -152,6 +153,17 @@ fn bad_command_lines_fail_with_status_2_before_any_work() {
                 "-o".into(),
                 dir.join("o.ply").display().to_string(),
                 "--patches-per-point".into(),
+                "99999999999".into(),
+            ],
+        ),
+        (
+            "refinement patches per point above the limit",
+            vec![
+                "denoise".into(),
+                input.into(),
+                "-o".into(),
+                dir.join("o.ply").display().to_string(),
+                "--refine-patches-per-point".into(),
                 "99999999999".into(),
             ],
         ),

@@ -7,7 +7,7 @@ use cloud_dictionary::denoise::{
 };
 use cloud_dictionary::metrics::TriangleMesh;
 use cloud_dictionary::synthetic::{add_noise, BumpySphere};
-use cloud_dictionary::{io, Error, PatchExtractor, PatchParams, PointCloud};
+use cloud_dictionary::{io, CentreStrategy, Error, PatchExtractor, PatchParams, PointCloud};
 use nalgebra::Point3;
 
 fn run(noisy: &[Point3<f64>], dictionary: DictionaryChoice) -> Vec<Point3<f64>> {
@@ -129,7 +129,25 @@ fn invalid_denoising_parameters_are_errors() {
     assert!(bad(DenoiseParams { robust_scale: Some(0.0), ..d() }));
     assert!(bad(DenoiseParams { tangential: Some(RelaxParams { step: 2.0, ..Default::default() }), ..d() }));
     assert!(bad(DenoiseParams { passes: 0, ..d() }));
+    let none = CentreStrategy::Covering { patches_per_point: 0, seed: 0 };
+    assert!(bad(DenoiseParams { centres: none.clone(), ..d() }));
+    assert!(bad(DenoiseParams { refine_centres: none, ..d() }));
     assert!(Denoiser::new(DenoiseParams { robust_scale: None, tangential: None, passes: 1, ..d() }).is_ok());
+}
+
+/// The first pass codes around `centres`, the others around `refine_centres`: with one
+/// pass the refinement's centres change nothing; with two, each choice changes the output.
+#[test]
+fn each_pass_codes_around_its_own_centres() {
+    let cloud = PointCloud::new(add_noise(&BumpySphere.sample(3000, 41), 0.01, 42)).unwrap();
+    let quick = DenoiseParams { training_patches: 500, learning_iterations: 2, ..Default::default() };
+    let out = |p: DenoiseParams| Denoiser::new(p).unwrap().denoise(&cloud).unwrap().points;
+    let few = CentreStrategy::Covering { patches_per_point: 5, seed: 0 };
+    let one = DenoiseParams { passes: 1, ..quick.clone() };
+    assert_eq!(out(one.clone()), out(DenoiseParams { refine_centres: few.clone(), ..one }));
+    let default = out(quick.clone());
+    assert_ne!(default, out(DenoiseParams { centres: few.clone(), ..quick.clone() }));
+    assert_ne!(default, out(DenoiseParams { refine_centres: few, ..quick }));
 }
 
 /// The averaging runs in fixed blocks merged in order, coding and extraction one patch per

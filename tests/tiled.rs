@@ -91,7 +91,14 @@ fn every_stage_combination_is_exact() {
         DenoiseParams { neighbourhood: Neighbourhood::Geodesic { neighbours: 12 }, seed: 9, ..base.clone() },
         DenoiseParams { centres: CentreStrategy::Every, ..base.clone() },
         // Few centres: most points move by a neighbour's patch in the relaxation.
-        DenoiseParams { centres: CentreStrategy::Covering { patches_per_point: 8, seed: 2 }, ..base },
+        DenoiseParams { centres: CentreStrategy::Covering { patches_per_point: 8, seed: 2 }, ..base.clone() },
+        // Each pass its own centres: every point in the first, few in the refinement.
+        DenoiseParams {
+            centres: CentreStrategy::Every,
+            refine_centres: CentreStrategy::Covering { patches_per_point: 8, seed: 2 },
+            ..base.clone()
+        },
+        DenoiseParams { refine_centres: CentreStrategy::Every, passes: 3, ..base },
     ];
     for params in &variants {
         assert_tiled_equals_untiled(&cloud, params, TileLayout::Side(0.6));
@@ -161,6 +168,12 @@ fn bad_layouts_and_centres_are_clear_errors_and_tiles_can_be_cancelled() {
         DenoiseParams { centres: CentreStrategy::FarthestPointCover { rounds: 2, seed: 1 }, ..quick() };
     let result = Denoiser::new(cover).unwrap().denoise_tiled(&cloud, TileLayout::Side(0.5), &mut go);
     assert!(matches!(result, Err(Error::InvalidParameter { name: "centres", .. })), "{result:?}");
+    let cover = DenoiseParams {
+        refine_centres: CentreStrategy::FarthestPointCover { rounds: 2, seed: 1 },
+        ..quick()
+    };
+    let result = Denoiser::new(cover).unwrap().denoise_tiled(&cloud, TileLayout::Side(0.5), &mut go);
+    assert!(matches!(result, Err(Error::InvalidParameter { name: "refine_centres", .. })), "{result:?}");
     let mut stop = |p: Progress| match p {
         Progress::Tile { stage: 2, .. } => ControlFlow::Break(()),
         _ => ControlFlow::Continue(()),

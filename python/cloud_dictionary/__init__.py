@@ -129,6 +129,7 @@ def denoise(
     seed: int = 0,
     one_sheet: bool = True,
     patches_per_point: Optional[int] = None,
+    refine_patches_per_point: Optional[int] = None,
 ) -> DenoiseReport:
     """Denoises ``points``, an ``(n, 3)`` float64 array.
 
@@ -148,10 +149,12 @@ def denoise(
         training; seed: every random choice.
     one_sheet: a patch keeps only the points of its centre's surface sheet, so thin
         parts and creases are not averaged across (``False``: every point of its ball).
-    patches_per_point: about this many patches around each point (default 100): where
-        points are denser, only some of them (spread evenly, chosen by position) centre a
-        patch, so the cost per point stops growing with the density; ``0``: a patch around
-        every point.
+    patches_per_point: about this many patches around each point in the first pass
+        (default 50): where points are denser, only some of them (spread evenly, chosen
+        by position) centre a patch, so the cost per point stops growing with the
+        density; ``0``: a patch around every point.
+    refine_patches_per_point: the same for the passes after the first, which make the
+        output (default 100).
 
     Raises :class:`Error` for bad input (shape, NaN, too few points) or parameters,
     ``TypeError`` for an array that is not float64.
@@ -181,6 +184,7 @@ PARAMETERS = (
     "seed",
     "one_sheet",
     "patches_per_point",
+    "refine_patches_per_point",
 )
 """The keywords of :func:`denoise` that choose the denoiser's parameters (the ones a
 :class:`TileJob` and :mod:`cloud_dictionary.dask` take too)."""

@@ -64,6 +64,7 @@ def params(
     seed: int = ...,
     one_sheet: bool = ...,
     patches_per_point: Optional[int] = ...,
+    refine_patches_per_point: Optional[int] = ...,
 ) -> Params: ...
 def denoise(points: np.ndarray, params: Params) -> Dict[str, Any]: ...
 

@@ -53,7 +53,8 @@ struct Params {
 #[pyo3(signature = (
     *, radius=None, points_per_patch=None, noise=None, dictionary="learned",
     passes=None, refine_radius=None, relax=true, normals=false, outliers=true, atoms=None,
-    training_patches=None, learning_iterations=None, seed=0, one_sheet=true, patches_per_point=None
+    training_patches=None, learning_iterations=None, seed=0, one_sheet=true, patches_per_point=None,
+    refine_patches_per_point=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn params(
@@ -72,6 +73,7 @@ fn params(
     seed: u64,
     one_sheet: bool,
     patches_per_point: Option<usize>,
+    refine_patches_per_point: Option<usize>,
 ) -> PyResult<Params> {
     // The keywords; `None` keeps the default or automatic choice.
     let defaults = DenoiseParams::default();
@@ -107,6 +109,8 @@ fn params(
         seed,
         one_sheet,
         centres: patches_per_point.map_or(defaults.centres, |n| CentreStrategy::per_point(n, seed)),
+        refine_centres: refine_patches_per_point
+            .map_or(defaults.refine_centres, |n| CentreStrategy::per_point(n, seed)),
         ..defaults
     };
     // Checked here, so that a bad keyword fails before any work.

@@ -167,7 +167,7 @@ def test_patches_per_point_thins_the_centres_of_dense_clouds():
     # 20,000 points at noise 0.01: the refinement's balls hold far more than 100 points.
     clean, noisy = sphere(n=20000, sigma=0.01, seed=4)
     thinned = cd.denoise(noisy, relax=False, **QUICK)
-    every = cd.denoise(noisy, relax=False, patches_per_point=0, **QUICK)
+    every = cd.denoise(noisy, relax=False, patches_per_point=0, refine_patches_per_point=0, **QUICK)
     error = lambda r: np.abs(np.linalg.norm(r.points, axis=1) - 1).mean()
     assert error(thinned) < 1.1 * error(every), (error(thinned), error(every))
     # Fewer centres: each point lies in fewer patches.
@@ -175,3 +175,5 @@ def test_patches_per_point_thins_the_centres_of_dense_clouds():
     assert (thinned.coverage > 0).all()
     with pytest.raises((OverflowError, TypeError, cd.Error)):
         cd.denoise(noisy, patches_per_point=-1)
+    with pytest.raises((OverflowError, TypeError, cd.Error)):
+        cd.denoise(noisy, refine_patches_per_point=-1)

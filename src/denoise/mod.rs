@@ -26,7 +26,7 @@ mod sample;
 pub use noise::estimate_noise;
 pub use params::{
     DenoiseParams, DictionaryChoice, DynDictionary, NoiseChoice, PatchPursuit, PursuitRule, RadiusChoice,
-    StoppingRule, PATCHES_PER_POINT,
+    StoppingRule, PATCHES_PER_POINT, REFINE_PATCHES_PER_POINT,
 };
 // For the out-of-core driver (`io`).
 #[cfg(feature = "io")]
@@ -103,6 +103,14 @@ pub enum Progress {
         /// Tiles in all.
         total: usize,
     },
+}
+
+/// The centres of a run's passes, for the cloud in spatial order.
+struct PassCentres {
+    /// The first pass's.
+    first: CentreStrategy,
+    /// The later passes'.
+    refine: CentreStrategy,
 }
 
 /// The centres of `strategy` for the cloud reordered by `order` (new point `k` is old point
@@ -386,7 +394,10 @@ impl Denoiser {
         // The run works on the points in spatial order: a patch's points then lie close
         // in memory, and the run depends on the positions only, not on the input order.
         let (order, sorted) = in_spatial_order(cloud)?;
-        let centres = sorted_centres(&self.params.centres, &order)?;
+        let centres = PassCentres {
+            first: sorted_centres(&self.params.centres, &order)?,
+            refine: sorted_centres(&self.params.refine_centres, &order)?,
+        };
         let mut out = self.denoise_sorted(&sorted, &centres, start, progress)?;
         out.points = to_input_order(&order, &out.points);
         out.coverage = to_input_order(&order, &out.coverage);
@@ -400,7 +411,7 @@ impl Denoiser {
     fn denoise_sorted(
         &self,
         cloud: &PointCloud<f64>,
-        centres: &CentreStrategy,
+        centres: &PassCentres,
         start: Instant,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<DenoiseReport> {
@@ -462,14 +473,15 @@ impl Denoiser {
         &self,
         cloud: &PointCloud<f64>,
         graph: CloudGraph<f64>,
-        centres: &CentreStrategy,
+        centres: &PassCentres,
         estimates: &Estimates,
         dictionary: Option<&dyn ContinuousDictionary<f64>>,
         clock: &StageClock,
         progress: &mut dyn FnMut(Progress) -> ControlFlow<()>,
     ) -> Result<(Pass, Vec<f64>)> {
         let coding = Coding { radius: estimates.radius, noise: estimates.noise, dictionary };
-        let mut pass = self.pass(1, cloud, graph, cloud.points(), centres, coding, clock, progress)?;
+        let first = &centres.first;
+        let mut pass = self.pass(1, cloud, graph, cloud.points(), first, coding, clock, progress)?;
         let mut sizes = vec![pass.fits.mean_code_size()];
         let radius = estimates.refine_radius.unwrap_or(estimates.radius);
         for number in 2..=self.params.passes {
@@ -483,7 +495,8 @@ impl Denoiser {
                 Ok::<_, crate::error::Error>((current, graph))
             })?;
             let coding = Coding { radius, ..coding };
-            pass = self.pass(number, &current, graph, cloud.points(), centres, coding, clock, progress)?;
+            let refine = &centres.refine;
+            pass = self.pass(number, &current, graph, cloud.points(), refine, coding, clock, progress)?;
             sizes.push(pass.fits.mean_code_size());
         }
         Ok((pass, sizes))

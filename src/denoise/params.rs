@@ -153,10 +153,16 @@ impl PatchPursuit {
     }
 }
 
-/// The patches wanted per point by the default centres
+/// The patches wanted per point by the first pass's default centres
 /// ([`CentreStrategy::Covering`]): where a patch's ball holds more points, only a share of
-/// them centre one.
-pub const PATCHES_PER_POINT: usize = 100;
+/// them centre one. The first pass only gives the refinement its neighbourhoods and frames,
+/// and half the refinement's overlap serves it as well or better (`docs/benchmarks.md`,
+/// "Half the patches in the first pass").
+pub const PATCHES_PER_POINT: usize = 50;
+
+/// The patches wanted per point by the default centres of the passes after the first
+/// ([`CentreStrategy::Covering`]), which make the output.
+pub const REFINE_PATCHES_PER_POINT: usize = 100;
 
 /// Parameters of [`Denoiser`](super::Denoiser).
 ///
@@ -172,7 +178,8 @@ pub const PATCHES_PER_POINT: usize = 100;
 /// | `learning_iterations` | K-SVD sweeps | 10 |
 /// | `neighbourhood` | Euclidean or geodesic patches | geodesic, 6-NN graph |
 /// | `canonical_frames` | canonical patch frames (`false`: raw PCA axes) | `true` |
-/// | `centres` | where the coded patches are | about [`PATCHES_PER_POINT`] patches per point ([`CentreStrategy::Covering`]) |
+/// | `centres` | where the first pass's coded patches are | about [`PATCHES_PER_POINT`] (50) patches per point ([`CentreStrategy::Covering`]) |
+/// | `refine_centres` | where the refinement passes' coded patches are | about [`REFINE_PATCHES_PER_POINT`] (100) patches per point |
 /// | `weighting` | averaging weights within a patch | distance to centre |
 /// | `fit_weight_exponent` | `γ`: a patch counts `min(1, σ²/mse)^γ` | 8 |
 /// | `robust_scale` | robust averaging scale in units of `σ` (`None`: plain mean) | 1 |
@@ -212,8 +219,10 @@ pub struct DenoiseParams {
     /// centre's sheet ([`PatchParams::sheet_noise`](crate::geometry::PatchParams::sheet_noise)),
     /// so thin parts and creases are not averaged across.
     pub one_sheet: bool,
-    /// Centres of the coded patches.
+    /// Centres of the first pass's coded patches.
     pub centres: CentreStrategy,
+    /// Centres of the coded patches of the passes after the first.
+    pub refine_centres: CentreStrategy,
     /// Averaging weights within a patch.
     pub weighting: Weighting,
     /// `γ`: the estimates of a patch with mean squared residual `mse` count
@@ -260,6 +269,7 @@ impl Default for DenoiseParams {
             canonical_frames: true,
             one_sheet: true,
             centres: CentreStrategy::Covering { patches_per_point: PATCHES_PER_POINT, seed: 0 },
+            refine_centres: CentreStrategy::Covering { patches_per_point: REFINE_PATCHES_PER_POINT, seed: 0 },
             weighting: Weighting::DistanceToCentre,
             fit_weight_exponent: 8.0,
             robust_scale: Some(1.0),
@@ -338,6 +348,7 @@ impl DenoiseParams {
         }
         self.neighbourhood.validate()?;
         self.centres.validate()?;
+        self.refine_centres.validate()?;
         if let NoiseChoice::Fixed(s) = self.noise {
             if !(s.is_finite() && s >= 0.0) {
                 return Err(Error::invalid("noise", s, "must be finite and >= 0"));
@@ -348,6 +359,15 @@ impl DenoiseParams {
             }
         }
         Ok(())
+    }
+
+    /// The centres of pass `pass` (from 1): [`Self::centres`] for the first,
+    /// [`Self::refine_centres`] for the others.
+    pub fn pass_centres(&self, pass: usize) -> &CentreStrategy {
+        match pass {
+            0 | 1 => &self.centres,
+            _ => &self.refine_centres,
+        }
     }
 
     fn validate_pursuit(&self) -> Result<()> {

@@ -507,12 +507,14 @@ impl Denoiser {
 
     /// The parameters a tiled run refuses: centres other than every point, normals.
     pub(crate) fn check_tiled(&self) -> Result<()> {
-        if !matches!(self.params.centres, CentreStrategy::Every | CentreStrategy::Covering { .. }) {
-            return Err(Error::invalid(
-                "centres",
-                format_args!("{:?}", self.params.centres),
-                "a tiled run centres patches by the positions alone (CentreStrategy::Every or Covering)",
-            ));
+        for (name, centres) in [("centres", &self.params.centres), ("refine_centres", &self.params.refine_centres)] {
+            if !matches!(centres, CentreStrategy::Every | CentreStrategy::Covering { .. }) {
+                return Err(Error::invalid(
+                    name,
+                    format_args!("{centres:?}"),
+                    "a tiled run centres patches by the positions alone (CentreStrategy::Every or Covering)",
+                ));
+            }
         }
         if self.params.normals {
             return Err(Error::invalid(
@@ -878,7 +880,7 @@ impl<'a> TiledRun<'a> {
         let radius = self.radius(pass);
         let candidates: Vec<usize> =
             (0..input.len()).filter(|&k| centre(&neighbourhoods.points()[k])).collect();
-        let covering = match self.denoiser.params.centres {
+        let covering = match *self.denoiser.params.pass_centres(pass) {
             CentreStrategy::Covering { patches_per_point, seed } => Some((patches_per_point, seed)),
             _ => None,
         };
@@ -1106,7 +1108,7 @@ fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, stage: usize, last_step: 
         Some(relax) if stage > passes => {
             let patches = plan.pass_radius(passes) + patch_reach(plan, passes);
             let lent = lent_reach(denoiser, plan, &relax, last_step);
-            match denoiser.params.centres {
+            match denoiser.params.pass_centres(passes) {
                 // A point that centres no patch moves by the patches around it.
                 CentreStrategy::Covering { .. } => lent + patches,
                 _ => lent.max(patches),
@@ -1133,7 +1135,7 @@ fn relax_steps(plan: &DenoisePlan, relax: &RelaxParams) -> f64 {
 /// patch moves by the patches around where that pass put it.
 fn lent_reach(denoiser: &Denoiser, plan: &DenoisePlan, relax: &RelaxParams, last_step: f64) -> f64 {
     let steps = relax_steps(plan, relax);
-    match denoiser.params.centres {
+    match denoiser.params.pass_centres(denoiser.params.passes) {
         CentreStrategy::Covering { .. } => steps + 2.0 * last_step,
         _ => steps,
     }

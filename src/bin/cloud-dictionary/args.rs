@@ -4,7 +4,7 @@
 use clap::{Args, Parser, Subcommand};
 use cloud_dictionary::{
     BasisDescriptor, CentreStrategy, DenoiseParams, DictionaryChoice, NoiseChoice, RadiusChoice, RelaxParams,
-    PATCHES_PER_POINT,
+    PATCHES_PER_POINT, REFINE_PATCHES_PER_POINT,
 };
 use std::path::PathBuf;
 
@@ -109,12 +109,17 @@ pub struct DenoiseArgs {
     /// centre's sheet (which keeps thin parts and creases from being averaged across).
     #[arg(long)]
     pub whole_balls: bool,
-    /// Patches wanted per point: where a patch's ball holds more points than this, only a
-    /// share of them (chosen by position, seeded) centre a patch, so the cost per point
-    /// stops growing with the density; 0 puts a patch around every point.
+    /// Patches wanted per point in the first pass: where a patch's ball holds more points
+    /// than this, only a share of them (chosen by position, seeded) centre a patch, so the
+    /// cost per point stops growing with the density; 0 puts a patch around every point.
     #[arg(long, value_name = "N", default_value_t = PATCHES_PER_POINT as u64,
           value_parser = clap::value_parser!(u64).range(0..=CentreStrategy::MAX_PATCHES_PER_POINT as u64))]
     pub patches_per_point: u64,
+    /// Patches wanted per point in the passes after the first, which make the output (as
+    /// --patches-per-point).
+    #[arg(long, value_name = "N", default_value_t = REFINE_PATCHES_PER_POINT as u64,
+          value_parser = clap::value_parser!(u64).range(0..=CentreStrategy::MAX_PATCHES_PER_POINT as u64))]
+    pub refine_patches_per_point: u64,
     /// Also write each point's estimated normal (`nx ny nz`, consistently oriented).
     #[arg(long)]
     pub normals: bool,
@@ -237,6 +242,7 @@ impl DenoiseArgs {
             tangential: (!self.no_relax).then(RelaxParams::default),
             one_sheet: !self.whole_balls,
             centres: CentreStrategy::per_point(self.patches_per_point as usize, defaults.seed),
+            refine_centres: CentreStrategy::per_point(self.refine_patches_per_point as usize, defaults.seed),
             normals: self.normals,
             ..defaults
         }
