@@ -2,7 +2,8 @@
 """Thin parts: two parallel sheets a small gap apart, denoised with the defaults.
 
     cargo build --release --features cli
-    python3 benches/thin_sheets.py [--cli target/release/cloud-dictionary]
+    python3 benches/thin_sheets.py [--cli target/release/cloud-dictionary] [--seeds N]
+                                   [--flags "--patches-per-point 50 ..."]
 
 Two unit squares, `z = 0` and `z = gap`, each sampled on a jittered grid of spacing 0.02
 (2,500 points per sheet), with seeded Gaussian noise along `z`. For each gap and noise
@@ -10,11 +11,14 @@ level the script denoises the cloud with the command line's defaults and reports
 each sheet's points, the mean squared distance to its own plane before and after
 (x1e4, points within 0.1 of the squares' edges left out), and whether both sheets came out
 better than they went in. A run that merges the sheets pulls both towards the middle,
-which the after-to-before ratio shows above 1.
+which the after-to-before ratio shows above 1. With `--seeds N` each case is drawn again
+under N seeds (the first is the table's) and a last column counts the draws where both
+sheets came out better; `--flags` passes more arguments to `denoise`.
 """
 import argparse
 import json
 import os
+import shlex
 import subprocess
 import tempfile
 
@@ -37,38 +41,58 @@ def sheets(gap, sigma, seed):
     return np.vstack(layers), len(u)
 
 
+def denoise_sheets(cli, flags, tmp, gap, sigma, seed):
+    """(estimate, [(before, after) per sheet]) for the two sheets drawn under `seed`."""
+    points, per_sheet = sheets(gap, sigma, seed)
+    source = os.path.join(tmp, "sheets.xyz")
+    out, report_path = source + ".out.xyz", source + ".json"
+    np.savetxt(source, points, fmt="%.17g")
+    subprocess.run([cli, "denoise", source, "-o", out, "--report", report_path, "-q", *flags], check=True)
+    with open(report_path) as f:
+        estimate = json.load(f)["noise"]
+    result = np.loadtxt(out)
+    errors = []
+    for k, height in enumerate((0.0, gap)):
+        part = slice(k * per_sheet, (k + 1) * per_sheet)
+        inside = np.all((points[part, :2] > 0.1) & (points[part, :2] < 0.9), axis=1)
+        before = np.mean((points[part][inside, 2] - height) ** 2)
+        after = np.mean((result[part][inside, 2] - height) ** 2)
+        errors.append((before, after))
+    return estimate, errors
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cli", default="target/release/cloud-dictionary")
+    parser.add_argument("--seeds", type=int, default=1, help="draws of each case (the first is the table's)")
+    parser.add_argument("--flags", default="", help="more arguments to denoise")
     args = parser.parse_args()
-    print("| gap | σ | gap / σ | noise estimate / true | lower sheet: before → after | upper sheet: before → after | both better |")
-    print("|---:|---:|---:|---:|---|---|---|")
+    flags = shlex.split(args.flags)
+    header = "| gap | σ | gap / σ | noise estimate / true | lower sheet: before → after | upper sheet: before → after | both better |"
+    rule = "|---:|---:|---:|---:|---|---|---|"
+    if args.seeds > 1:
+        header += f" both better, {args.seeds} draws |"
+        rule += "---:|"
+    print(header)
+    print(rule)
     with tempfile.TemporaryDirectory() as tmp:
         for gap in GAPS:
             for sigma in LEVELS:
-                points, per_sheet = sheets(gap, sigma, seed=int(gap * 1000) + int(sigma * 1e4))
-                source = os.path.join(tmp, "sheets.xyz")
-                out, report_path = source + ".out.xyz", source + ".json"
-                np.savetxt(source, points, fmt="%.17g")
-                subprocess.run([args.cli, "denoise", source, "-o", out, "--report", report_path, "-q"], check=True)
-                with open(report_path) as f:
-                    estimate = json.load(f)["noise"]
-                result = np.loadtxt(out)
-                cells = []
-                better = True
-                for k, height in enumerate((0.0, gap)):
-                    part = slice(k * per_sheet, (k + 1) * per_sheet)
-                    inside = np.all((points[part, :2] > 0.1) & (points[part, :2] < 0.9), axis=1)
-                    before = np.mean((points[part][inside, 2] - height) ** 2)
-                    after = np.mean((result[part][inside, 2] - height) ** 2)
-                    better &= after < before
-                    cells.append(f"{before * 1e4:.3f} → {after * 1e4:.3f}")
-                print(
+                first = int(gap * 1000) + int(sigma * 1e4)
+                draws = [first + 7919 * k for k in range(max(args.seeds, 1))]
+                results = [denoise_sheets(args.cli, flags, tmp, gap, sigma, seed) for seed in draws]
+                estimate, errors = results[0]
+                better = all(after < before for before, after in errors)
+                cells = [f"{before * 1e4:.3f} → {after * 1e4:.3f}" for before, after in errors]
+                line = (
                     f"| {gap} | {sigma} | {gap / sigma:.0f} | {estimate / sigma:.3f} | "
                     + " | ".join(cells)
-                    + f" | {'yes' if better else '**no**'} |",
-                    flush=True,
+                    + f" | {'yes' if better else '**no**'} |"
                 )
+                if args.seeds > 1:
+                    wins = sum(all(a < b for b, a in e) for _, e in results)
+                    line += f" {wins} of {len(results)} |"
+                print(line, flush=True)
 
 
 if __name__ == "__main__":

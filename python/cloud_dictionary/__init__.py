@@ -150,7 +150,7 @@ def denoise(
     one_sheet: a patch keeps only the points of its centre's surface sheet, so thin
         parts and creases are not averaged across (``False``: every point of its ball).
     patches_per_point: about this many patches around each point in the first pass
-        (default 50): where points are denser, only some of them (spread evenly, chosen
+        (default 100): where points are denser, only some of them (spread evenly, chosen
         by position) centre a patch, so the cost per point stops growing with the
         density; ``0``: a patch around every point.
     refine_patches_per_point: the same for the passes after the first, which make the

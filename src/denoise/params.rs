@@ -155,10 +155,10 @@ impl PatchPursuit {
 
 /// The patches wanted per point by the first pass's default centres
 /// ([`CentreStrategy::Covering`]): where a patch's ball holds more points, only a share of
-/// them centre one. The first pass only gives the refinement its neighbourhoods and frames,
-/// and half the refinement's overlap serves it as well or better (`docs/benchmarks.md`,
-/// "Half the patches in the first pass").
-pub const PATCHES_PER_POINT: usize = 50;
+/// them centre one. (Half as many makes the run faster and scores a little better on most
+/// shapes, but merges thin parts more often: `docs/benchmarks.md`, "Each pass its own
+/// centres".)
+pub const PATCHES_PER_POINT: usize = 100;
 
 /// The patches wanted per point by the default centres of the passes after the first
 /// ([`CentreStrategy::Covering`]), which make the output.
@@ -178,7 +178,7 @@ pub const REFINE_PATCHES_PER_POINT: usize = 100;
 /// | `learning_iterations` | K-SVD sweeps | 10 |
 /// | `neighbourhood` | Euclidean or geodesic patches | geodesic, 6-NN graph |
 /// | `canonical_frames` | canonical patch frames (`false`: raw PCA axes) | `true` |
-/// | `centres` | where the first pass's coded patches are | about [`PATCHES_PER_POINT`] (50) patches per point ([`CentreStrategy::Covering`]) |
+/// | `centres` | where the first pass's coded patches are | about [`PATCHES_PER_POINT`] (100) patches per point ([`CentreStrategy::Covering`]) |
 /// | `refine_centres` | where the refinement passes' coded patches are | about [`REFINE_PATCHES_PER_POINT`] (100) patches per point |
 /// | `weighting` | averaging weights within a patch | distance to centre |
 /// | `fit_weight_exponent` | `γ`: a patch counts `min(1, σ²/mse)^γ` | 8 |
