@@ -3,7 +3,7 @@
 
     cargo build --release --features cli
     python3 benches/thin_sheets.py [--cli target/release/cloud-dictionary] [--seeds N]
-                                   [--flags "--patches-per-point 50 ..."]
+                                   [--offset Z] [--flags "--patches-per-point 50 ..."]
 
 Two unit squares, `z = 0` and `z = gap`, each sampled on a jittered grid of spacing 0.02
 (2,500 points per sheet), with seeded Gaussian noise along `z`. For each gap and noise
@@ -13,7 +13,8 @@ each sheet's points, the mean squared distance to its own plane before and after
 better than they went in. A run that merges the sheets pulls both towards the middle,
 which the after-to-before ratio shows above 1. With `--seeds N` each case is drawn again
 under N seeds (the first is the table's) and a last column counts the draws where both
-sheets came out better; `--flags` passes more arguments to `denoise`.
+sheets came out better; `--offset` moves both sheets along `z` (against the covering's
+cubes, which start at the origin); `--flags` passes more arguments to `denoise`.
 """
 import argparse
 import json
@@ -41,9 +42,11 @@ def sheets(gap, sigma, seed):
     return np.vstack(layers), len(u)
 
 
-def denoise_sheets(cli, flags, tmp, gap, sigma, seed):
-    """(estimate, [(before, after) per sheet]) for the two sheets drawn under `seed`."""
+def denoise_sheets(cli, flags, tmp, gap, sigma, seed, offset):
+    """(estimate, [(before, after) per sheet]) for the two sheets drawn under `seed`,
+    moved by `offset` along `z`."""
     points, per_sheet = sheets(gap, sigma, seed)
+    points[:, 2] += offset
     source = os.path.join(tmp, "sheets.xyz")
     out, report_path = source + ".out.xyz", source + ".json"
     np.savetxt(source, points, fmt="%.17g")
@@ -55,8 +58,8 @@ def denoise_sheets(cli, flags, tmp, gap, sigma, seed):
     for k, height in enumerate((0.0, gap)):
         part = slice(k * per_sheet, (k + 1) * per_sheet)
         inside = np.all((points[part, :2] > 0.1) & (points[part, :2] < 0.9), axis=1)
-        before = np.mean((points[part][inside, 2] - height) ** 2)
-        after = np.mean((result[part][inside, 2] - height) ** 2)
+        before = np.mean((points[part][inside, 2] - height - offset) ** 2)
+        after = np.mean((result[part][inside, 2] - height - offset) ** 2)
         errors.append((before, after))
     return estimate, errors
 
@@ -65,6 +68,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cli", default="target/release/cloud-dictionary")
     parser.add_argument("--seeds", type=int, default=1, help="draws of each case (the first is the table's)")
+    parser.add_argument("--offset", type=float, default=0.0, help="moves both sheets along z")
     parser.add_argument("--flags", default="", help="more arguments to denoise")
     args = parser.parse_args()
     flags = shlex.split(args.flags)
@@ -80,7 +84,7 @@ def main():
             for sigma in LEVELS:
                 first = int(gap * 1000) + int(sigma * 1e4)
                 draws = [first + 7919 * k for k in range(max(args.seeds, 1))]
-                results = [denoise_sheets(args.cli, flags, tmp, gap, sigma, seed) for seed in draws]
+                results = [denoise_sheets(args.cli, flags, tmp, gap, sigma, seed, args.offset) for seed in draws]
                 estimate, errors = results[0]
                 better = all(after < before for before, after in errors)
                 cells = [f"{before * 1e4:.3f} → {after * 1e4:.3f}" for before, after in errors]
