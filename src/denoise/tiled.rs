@@ -507,7 +507,9 @@ impl Denoiser {
 
     /// The parameters a tiled run refuses: centres other than every point, normals.
     pub(crate) fn check_tiled(&self) -> Result<()> {
-        for (name, centres) in [("centres", &self.params.centres), ("refine_centres", &self.params.refine_centres)] {
+        for (name, centres) in
+            [("centres", &self.params.centres), ("refine_centres", &self.params.refine_centres)]
+        {
             if !matches!(centres, CentreStrategy::Every | CentreStrategy::Covering { .. }) {
                 return Err(Error::invalid(
                     name,
