@@ -296,7 +296,8 @@ impl DenoiseParams {
     /// a noise level that is not finite and `>= 0` or above
     /// [`PointCloud::max_coordinate`](crate::geometry::PointCloud::max_coordinate), a negative or non-finite stopping factor
     /// or fit-weight exponent, a LASSO `λ` or robust scale that is not finite and positive,
-    /// fewer than 3 points per patch, invalid [`RelaxParams`], neighbourhood or centres, or
+    /// fewer than 3 points per patch, invalid [`RelaxParams`], neighbourhood or centres (an
+    /// invalid `refine_centres` named as such), or
     /// an invalid basis size; [`Error::TooLarge`] for more than [`Self::MAX_PASSES`] passes,
     /// [`LearnerParams::MAX_ITERATIONS`](crate::learn::LearnerParams::MAX_ITERATIONS)
     /// learning sweeps, [`BasisDictionary::MAX_ATOMS`] atoms, or a neighbourhood, centre
@@ -348,7 +349,16 @@ impl DenoiseParams {
         }
         self.neighbourhood.validate()?;
         self.centres.validate()?;
-        self.refine_centres.validate()?;
+        // Named as the field, so that a bad refinement target is told from the first pass's.
+        self.refine_centres.validate().map_err(|e| match e {
+            Error::InvalidParameter { value, reason, .. } => {
+                Error::InvalidParameter { name: "refine_centres", value, reason }
+            }
+            Error::TooLarge { requested, limit, .. } => {
+                Error::TooLarge { what: "refine_centres", requested, limit }
+            }
+            other => other,
+        })?;
         if let NoiseChoice::Fixed(s) = self.noise {
             if !(s.is_finite() && s >= 0.0) {
                 return Err(Error::invalid("noise", s, "must be finite and >= 0"));
@@ -454,6 +464,14 @@ mod tests {
         assert_eq!(name(DenoiseParams { radius: RadiusChoice::Fixed(0.0), ..d() }), "radius");
         assert_eq!(name(DenoiseParams { noise: NoiseChoice::Fixed(-1.0), ..d() }), "noise");
         assert_eq!(name(DenoiseParams { robust_scale: Some(f64::INFINITY), ..d() }), "robust_scale");
+        let none = CentreStrategy::Covering { patches_per_point: 0, seed: 0 };
+        assert_eq!(name(DenoiseParams { centres: none.clone(), ..d() }), "patches_per_point");
+        assert_eq!(name(DenoiseParams { refine_centres: none, ..d() }), "refine_centres");
+        let huge = CentreStrategy::Covering { patches_per_point: usize::MAX, seed: 0 };
+        assert!(matches!(
+            DenoiseParams { refine_centres: huge, ..d() }.validate(),
+            Err(Error::TooLarge { what: "refine_centres", .. })
+        ));
         assert!(DenoiseParams { dictionary: DictionaryChoice::Axiomatic, training_patches: 0, ..d() }
             .validate()
             .is_ok());
