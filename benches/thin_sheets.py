@@ -64,6 +64,11 @@ def denoise_sheets(cli, flags, tmp, gap, sigma, seed, offset):
     return estimate, errors
 
 
+def both_better(errors):
+    """Whether every sheet's error after is below its error before."""
+    return all(after < before for before, after in errors)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cli", default="target/release/cloud-dictionary")
@@ -86,7 +91,7 @@ def main():
                 draws = [first + 7919 * k for k in range(max(args.seeds, 1))]
                 results = [denoise_sheets(args.cli, flags, tmp, gap, sigma, seed, args.offset) for seed in draws]
                 estimate, errors = results[0]
-                better = all(after < before for before, after in errors)
+                better = both_better(errors)
                 cells = [f"{before * 1e4:.3f} → {after * 1e4:.3f}" for before, after in errors]
                 line = (
                     f"| {gap} | {sigma} | {gap / sigma:.0f} | {estimate / sigma:.3f} | "
@@ -94,7 +99,7 @@ def main():
                     + f" | {'yes' if better else '**no**'} |"
                 )
                 if args.seeds > 1:
-                    wins = sum(all(a < b for b, a in e) for _, e in results)
+                    wins = sum(both_better(e) for _, e in results)
                     line += f" {wins} of {len(results)} |"
                 print(line, flush=True)
 

@@ -168,6 +168,15 @@ impl Error {
         }
         self
     }
+
+    /// The same error, naming the parameter `name` if it is about a parameter's value or
+    /// size (a check made on a part of it); other errors unchanged.
+    pub(crate) fn for_parameter(mut self, name: &'static str) -> Self {
+        if let Error::InvalidParameter { name: n, .. } | Error::TooLarge { what: n, .. } = &mut self {
+            *n = name;
+        }
+        self
+    }
 }
 
 fn file_name(path: &Option<PathBuf>) -> String {

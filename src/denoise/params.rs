@@ -350,15 +350,7 @@ impl DenoiseParams {
         self.neighbourhood.validate()?;
         self.centres.validate()?;
         // Named as the field, so that a bad refinement target is told from the first pass's.
-        self.refine_centres.validate().map_err(|e| match e {
-            Error::InvalidParameter { value, reason, .. } => {
-                Error::InvalidParameter { name: "refine_centres", value, reason }
-            }
-            Error::TooLarge { requested, limit, .. } => {
-                Error::TooLarge { what: "refine_centres", requested, limit }
-            }
-            other => other,
-        })?;
+        self.refine_centres.validate().map_err(|e| e.for_parameter("refine_centres"))?;
         if let NoiseChoice::Fixed(s) = self.noise {
             if !(s.is_finite() && s >= 0.0) {
                 return Err(Error::invalid("noise", s, "must be finite and >= 0"));

@@ -1110,7 +1110,7 @@ fn stage_halo(denoiser: &Denoiser, plan: &DenoisePlan, stage: usize, last_step: 
         Some(relax) if stage > passes => {
             let patches = plan.pass_radius(passes) + patch_reach(plan, passes);
             let lent = lent_reach(denoiser, plan, &relax, last_step);
-            match denoiser.params.pass_centres(passes) {
+            match last_centres(denoiser) {
                 // A point that centres no patch moves by the patches around it.
                 CentreStrategy::Covering { .. } => lent + patches,
                 _ => lent.max(patches),
@@ -1137,10 +1137,15 @@ fn relax_steps(plan: &DenoisePlan, relax: &RelaxParams) -> f64 {
 /// patch moves by the patches around where that pass put it.
 fn lent_reach(denoiser: &Denoiser, plan: &DenoisePlan, relax: &RelaxParams, last_step: f64) -> f64 {
     let steps = relax_steps(plan, relax);
-    match denoiser.params.pass_centres(denoiser.params.passes) {
+    match last_centres(denoiser) {
         CentreStrategy::Covering { .. } => steps + 2.0 * last_step,
         _ => steps,
     }
+}
+
+/// The centres of the last pass, whose patches the relaxation reads.
+fn last_centres(denoiser: &Denoiser) -> &CentreStrategy {
+    denoiser.params.pass_centres(denoiser.params.passes)
 }
 
 /// How far a relaxation neighbour can be.
